@@ -1,0 +1,25 @@
+# One-command entry points. Each target creates .venv if missing and installs the package.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)  ## end-to-end demo on the built-in paper-like scenario (figures under out/)
+	MPLBACKEND=Agg $(BIN)/offset-tracking demo --out out
+
+test: $(STAMP)  ## the whole test suite
+	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+bench: $(STAMP)  ## speed benchmarks (prints a table)
+	$(BIN)/python benchmarks/bench_controllers.py
+
+clean:
+	rm -rf $(VENV) out build src/*.egg-info .pytest_cache .hypothesis

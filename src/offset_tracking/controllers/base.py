@@ -1,0 +1,126 @@
+"""The interface every steering law shares: observation in, steering command out, ``reset()``.
+
+A controller sees only what a real robot measures (the errors from the projection, the curvature
+of the known path ahead, the measured steering angle, the speed); it never imports the plant.
+The shared :meth:`Controller.compute` does the checks every law needs (non-finite input, lost
+path, end of path, final saturation, never NaN) and calls the law's own :meth:`Controller._steer`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Callable
+
+from ..vehicle import Implement, VehicleGeometry
+
+__all__ = ["Status", "Observation", "SteeringCommand", "Controller"]
+
+
+class Status(str, enum.Enum):
+    """Health of one control step."""
+
+    OK = "ok"
+    SATURATED = "saturated"  # the law asked for more than the steering limit; clipped
+    SINGULAR = "singular"  # singular geometry (α → 0, 1 − γ I_y → 0, |θ̃| → π/2); inputs clipped
+    INVALID_INPUT = "invalid_input"  # a NaN or infinite measurement; last command held
+    LOST_PATH = "lost_path"  # the robot is farther from the path than the tracker allows; held
+    END_OF_PATH = "end_of_path"  # the controlled point is past the end of the path; steering straight
+
+
+def _zero_curvature(distance: float) -> float:
+    return 0.0
+
+
+@dataclass(slots=True)
+class Observation:
+    """What the robot measures at one control step (SI units, conventions of ``docs/conventions.md``).
+
+    Attributes
+    ----------
+    lateral_error: y (m), signed distance of the rear-axle centre O to the path, left-positive.
+    heading_error: θ̃ (rad), wrap(θ − θ_Γ(s)).
+    curvature: c(s) (1/m) at O's foot point s.
+    implement_error: e_I (m), signed distance of the implement to the path at its own foot point.
+    steering_measured: δ_m (rad), the measured steering angle.
+    speed: v (m/s) at O.
+    s: arc length (m) of O's foot point.
+    curvature_ahead: function of a distance Δ (m) giving c(s + Δ), the known path ahead.
+    lost: the projection says the robot is lost.
+    past_end: the controlled point (the implement) is past the end of the path. The rear axle
+        may be past it earlier (rear implement): the law then acts on the straight extension.
+    time: s since the start (informative).
+    """
+
+    lateral_error: float
+    heading_error: float
+    curvature: float
+    implement_error: float
+    steering_measured: float
+    speed: float = 1.0
+    s: float = 0.0
+    curvature_ahead: Callable[[float], float] = field(default=_zero_curvature)
+    lost: bool = False
+    past_end: bool = False
+    time: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class SteeringCommand:
+    """A steering angle (rad, left-positive, within the steering limit) and why it is what it is."""
+
+    steering_angle: float
+    status: Status = Status.OK
+    detail: str = ""
+
+
+class Controller(ABC):
+    """Base class of every steering law.
+
+    Subclasses implement :meth:`_steer` (the law itself, on finite inputs) and may extend
+    :meth:`reset`. ``geometry`` and ``implement`` describe the robot the law is tuned for.
+    """
+
+    name: str = "controller"
+
+    def __init__(self, geometry: VehicleGeometry, implement: Implement) -> None:
+        self.geometry = geometry
+        self.implement = implement
+        self._last = 0.0
+
+    def reset(self) -> None:
+        """Forget any internal state (the held command)."""
+        self._last = 0.0
+
+    def compute(self, obs: Observation) -> SteeringCommand:
+        """One control step: the steering command for this observation. Never NaN, always within
+        ±``geometry.steering_limit``."""
+        limit = self.geometry.steering_limit
+        if obs.lost:
+            return SteeringCommand(self._last, Status.LOST_PATH,
+                                   f"lateral error {obs.lateral_error:.2f} m: path lost, holding last command")
+        values = (obs.lateral_error, obs.heading_error, obs.curvature, obs.implement_error,
+                  obs.steering_measured)
+        if not all(math.isfinite(v) for v in values):
+            return SteeringCommand(self._last, Status.INVALID_INPUT,
+                                   "non-finite measurement (y, θ̃, c, e_I, δ_m) = "
+                                   f"{tuple(round(v, 4) for v in values)}: holding last command")
+        if obs.past_end:
+            self._last = 0.0
+            return SteeringCommand(0.0, Status.END_OF_PATH, "past the end of the path: steering straight")
+        delta, status, detail = self._steer(obs)
+        if not math.isfinite(delta):  # a law bug must not reach the wheels
+            return SteeringCommand(self._last, Status.INVALID_INPUT, f"law returned {delta}: holding last command")
+        if abs(delta) > limit:
+            detail = detail or f"asked {delta:+.3f} rad, limit ±{limit:.3f} rad"
+            delta = math.copysign(limit, delta)
+            if status is Status.OK:
+                status = Status.SATURATED
+        self._last = delta
+        return SteeringCommand(delta, status, detail)
+
+    @abstractmethod
+    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
+        """The law on finite inputs: (steering angle before saturation, status, detail)."""

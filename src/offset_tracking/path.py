@@ -1,0 +1,543 @@
+"""The reference path Γ: geometry, builders, and a projection that follows the robot.
+
+Conventions (``docs/conventions.md``): world frame local ENU metres (x east, y north), heading in
+rad counter-clockwise from +x, arc length ``s`` in metres from the path's start, curvature
+``c(s) > 0`` for a left turn, lateral errors signed left-positive.
+
+Representation
+--------------
+Every path is stored as a chain of *clothoid pieces*: between two knots the curvature is linear in
+``s`` (a line and an arc are clothoids with zero slope). Lines, arcs and clothoids built from
+primitives are therefore represented exactly; a path built from recorded points is fitted by a
+smoothing spline and resampled into pieces of at most ``spacing`` metres. Positions inside a piece
+come from integrating ``(cos θ, sin θ)`` with a 5-node Gauss–Legendre rule on the piece's quadratic
+heading, accurate to ~1e-12 m on 0.1 m pieces.
+
+Curvature may jump at a knot (a straight meeting an arc); ``curvature(s)`` is right-continuous
+there. Before the start and past the end the path continues as a straight line along its end
+tangents (curvature 0); those arc lengths are ``s < 0`` and ``s > length``, and a projection there
+is flagged ``before_start`` or ``past_end``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "Primitive",
+    "straight",
+    "arc",
+    "clothoid",
+    "Segment",
+    "Path",
+    "Projection",
+    "PathTracker",
+    "wrap_angle",
+]
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
+_GL_NODES = 0.5 * (_GL_NODES + 1.0)  # mapped to [0, 1]
+_GL_WEIGHTS = 0.5 * _GL_WEIGHTS  # weights sum to 1
+_GL = tuple(zip(_GL_NODES.tolist(), _GL_WEIGHTS.tolist()))
+_GLOBAL_MARGIN = 5.0  # m of straight extension searched by a projection without a hint
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle (rad) to ``(-π, π]``."""
+    return math.pi - (math.pi - angle) % (2.0 * math.pi)
+
+
+# --------------------------------------------------------------------------------------------
+# Primitives
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """A piece of path with curvature varying linearly from ``curvature_start`` to
+    ``curvature_end`` (1/m, left-positive) over ``length`` metres."""
+
+    length: float
+    curvature_start: float
+    curvature_end: float
+    name: str | None = None
+    kind: str = "clothoid"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.length) and self.length > 0.0):
+            raise ValueError(f"{self.kind} {self.name or ''}: length must be > 0 m, got {self.length}")
+        for label, value in (("curvature_start", self.curvature_start), ("curvature_end", self.curvature_end)):
+            if not math.isfinite(value):
+                raise ValueError(f"{self.kind} {self.name or ''}: {label} must be finite, got {value}")
+
+
+def straight(length: float, name: str | None = None) -> Primitive:
+    """A straight line of ``length`` metres."""
+    return Primitive(length, 0.0, 0.0, name, "straight")
+
+
+def arc(radius: float, length: float, direction: str = "left", name: str | None = None) -> Primitive:
+    """A circular arc of ``radius`` metres followed for ``length`` metres, turning ``left`` or ``right``."""
+    if not (math.isfinite(radius) and radius > 0.0):
+        raise ValueError(f"arc {name or ''}: radius must be > 0 m, got {radius}")
+    if direction not in ("left", "right"):
+        raise ValueError(f"arc {name or ''}: direction must be 'left' or 'right', got {direction!r}")
+    c = 1.0 / radius if direction == "left" else -1.0 / radius
+    return Primitive(length, c, c, name, "arc")
+
+
+def clothoid(length: float, curvature_start: float, curvature_end: float, name: str | None = None) -> Primitive:
+    """A clothoid (Euler spiral): curvature linear from ``curvature_start`` to ``curvature_end`` (1/m)."""
+    return Primitive(length, curvature_start, curvature_end, name, "clothoid")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A named stretch ``[start, end)`` of arc length, for statistics per segment (L1, C1, ...)."""
+
+    name: str
+    start: float
+    end: float
+
+    def contains(self, s: float | np.ndarray) -> bool | np.ndarray:
+        return (s >= self.start) & (s < self.end)
+
+
+# --------------------------------------------------------------------------------------------
+# Path
+# --------------------------------------------------------------------------------------------
+
+
+class Path:
+    """An immutable reference path made of clothoid pieces (see the module docstring).
+
+    Parameters
+    ----------
+    knots_s, knots_x, knots_y, knots_heading:
+        Arc length (m), position (m) and heading (rad, unwrapped) at the ``N + 1`` knots.
+    curvature_start, curvature_slope:
+        For each of the ``N`` pieces, its curvature at the start knot (1/m) and dc/ds (1/m²).
+    segments:
+        Named stretches of arc length, in order; they need not cover the whole path.
+
+    Use the builders :meth:`from_primitives` and :meth:`from_points` rather than this constructor.
+    """
+
+    def __init__(
+        self,
+        knots_s: Sequence[float],
+        knots_x: Sequence[float],
+        knots_y: Sequence[float],
+        knots_heading: Sequence[float],
+        curvature_start: Sequence[float],
+        curvature_slope: Sequence[float],
+        segments: Iterable[Segment] = (),
+    ) -> None:
+        s = np.asarray(knots_s, dtype=float)
+        if s.ndim != 1 or len(s) < 2:
+            raise ValueError("a path needs at least two knots")
+        if not np.all(np.diff(s) > 0):
+            raise ValueError("knot arc lengths must be strictly increasing")
+        if abs(s[0]) > 1e-12:
+            raise ValueError("the first knot must be at s = 0")
+        n = len(s) - 1
+        self._s = s
+        self._x = np.asarray(knots_x, dtype=float)
+        self._y = np.asarray(knots_y, dtype=float)
+        self._th = np.asarray(knots_heading, dtype=float)
+        self._c0 = np.asarray(curvature_start, dtype=float)
+        self._dc = np.asarray(curvature_slope, dtype=float)
+        for label, arr, size in (
+            ("knots_x", self._x, n + 1),
+            ("knots_y", self._y, n + 1),
+            ("knots_heading", self._th, n + 1),
+            ("curvature_start", self._c0, n),
+            ("curvature_slope", self._dc, n),
+        ):
+            if arr.shape != (size,):
+                raise ValueError(f"{label} must have {size} values, got shape {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{label} contains NaN or infinite values")
+        self.segments: tuple[Segment, ...] = tuple(segments)
+        # Python lists for the scalar fast path (indexing a list is much cheaper than numpy).
+        self._s_list = s.tolist()
+        self._x_list = self._x.tolist()
+        self._y_list = self._y.tolist()
+        self._th_list = self._th.tolist()
+        self._c0_list = self._c0.tolist()
+        self._dc_list = self._dc.tolist()
+        self._n = n
+        self.max_piece_length = float(np.max(np.diff(s)))
+
+    # ---- builders ---------------------------------------------------------------------------
+
+    @classmethod
+    def from_primitives(
+        cls,
+        primitives: Sequence[Primitive],
+        start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        spacing: float = 0.1,
+    ) -> "Path":
+        """Chain primitives (:func:`straight`, :func:`arc`, :func:`clothoid`) from ``start`` =
+        (x, y, heading). Each primitive with a ``name`` becomes a :class:`Segment`. Pieces are at
+        most ``spacing`` metres long (the geometry is exact whatever the spacing; a finer spacing
+        only makes the projection's coarse search finer)."""
+        if not primitives:
+            raise ValueError("a path needs at least one primitive")
+        if not (spacing > 0.0):
+            raise ValueError(f"spacing must be > 0 m, got {spacing}")
+        x, y, th = (float(v) for v in start)
+        ks, kx, ky, kth, c0s, dcs = [0.0], [x], [y], [th], [], []
+        segments = []
+        s = 0.0
+        for prim in primitives:
+            m = max(1, math.ceil(prim.length / spacing - 1e-9))
+            h = prim.length / m
+            slope = (prim.curvature_end - prim.curvature_start) / prim.length
+            for j in range(m):
+                c0 = prim.curvature_start + slope * j * h
+                x, y, th = _integrate_piece(x, y, th, c0, slope, h)
+                s_end = s + (j + 1) * h if j < m - 1 else s + prim.length
+                ks.append(s_end)
+                kx.append(x)
+                ky.append(y)
+                kth.append(th)
+                c0s.append(c0)
+                dcs.append(slope)
+            if prim.name:
+                segments.append(Segment(prim.name, s, s + prim.length))
+            s += prim.length
+        return cls(ks, kx, ky, kth, c0s, dcs, segments)
+
+    @classmethod
+    def from_points(
+        cls,
+        points: np.ndarray | Sequence[Sequence[float]],
+        noise: float = 0.0,
+        spacing: float = 0.1,
+        segments: Iterable[Segment] = (),
+        degree: int = 5,
+    ) -> "Path":
+        """Fit a path to recorded (x, y) points (m, in order of travel) and resample it by arc length.
+
+        Parameters
+        ----------
+        points:
+            Array of shape (n, 2), at least ``degree + 1`` distinct points.
+        noise:
+            Standard deviation (m) of the position noise per axis. It sets the smoothing of the
+            parametric spline (scipy ``splprep`` with ``s = 2 n noise²``): 0 interpolates the points
+            exactly, 0.015 suits RTK GNSS. Curvature comes from the spline's derivatives, so noisy
+            points with ``noise = 0`` give a wildly oscillating curvature.
+        spacing:
+            Length (m) of the clothoid pieces after resampling.
+        segments:
+            Named stretches of the fitted arc length.
+        degree:
+            Spline degree (3 or 5); 5 gives a curvature with a continuous derivative.
+
+        Consecutive duplicate points are dropped with a warning naming how many.
+        """
+        from scipy import interpolate  # local import: scipy is only needed here
+
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
+            raise ValueError(f"points contain NaN or infinite values at rows {bad[:10].tolist()}")
+        if degree not in (3, 5):
+            raise ValueError(f"degree must be 3 or 5, got {degree}")
+        if not (noise >= 0.0):
+            raise ValueError(f"noise must be >= 0 m, got {noise}")
+        step = np.hypot(*np.diff(pts, axis=0).T)
+        keep = np.concatenate([[True], step > 1e-9])
+        if not np.all(keep):
+            warnings.warn(
+                f"from_points: dropped {int(np.sum(~keep))} duplicated consecutive point(s) "
+                f"(first at row {int(np.flatnonzero(~keep)[0])})",
+                stacklevel=2,
+            )
+            pts = pts[keep]
+        if len(pts) < degree + 1:
+            raise ValueError(f"need at least {degree + 1} distinct points for a degree-{degree} spline, got {len(pts)}")
+        chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        smoothing = 2.0 * len(pts) * noise**2
+        tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1]], u=chord, k=degree, s=smoothing)
+        # True arc length of the spline by dense quadrature of |r'(u)|.
+        u_dense = np.linspace(chord[0], chord[-1], max(2000, 20 * len(pts)))
+        dx, dy = interpolate.splev(u_dense, tck, der=1)
+        speed = np.hypot(dx, dy)
+        s_dense = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(u_dense))])
+        length = s_dense[-1]
+        m = max(1, math.ceil(length / spacing))
+        s_knots = np.linspace(0.0, length, m + 1)
+        u_knots = np.interp(s_knots, s_dense, u_dense)
+        x, y = interpolate.splev(u_knots, tck)
+        d1x, d1y = interpolate.splev(u_knots, tck, der=1)
+        d2x, d2y = interpolate.splev(u_knots, tck, der=2)
+        heading = np.unwrap(np.arctan2(d1y, d1x))
+        curv = (d1x * d2y - d1y * d2x) / np.hypot(d1x, d1y) ** 3
+        slope = np.diff(curv) / np.diff(s_knots)
+        return cls(s_knots, x, y, heading, curv[:-1], slope, segments)
+
+    # ---- geometry ---------------------------------------------------------------------------
+
+    @property
+    def length(self) -> float:
+        """Total arc length (m)."""
+        return self._s_list[-1]
+
+    def _piece(self, s: float) -> int:
+        k = bisect.bisect_right(self._s_list, s) - 1
+        return 0 if k < 0 else (self._n - 1 if k >= self._n else k)
+
+    def pose(self, s: float) -> tuple[float, float, float, float]:
+        """(x, y, heading, curvature) at arc length ``s`` (scalar fast path)."""
+        if s < 0.0:
+            th = self._th_list[0]
+            return self._x_list[0] + s * math.cos(th), self._y_list[0] + s * math.sin(th), th, 0.0
+        if s > self._s_list[-1]:
+            th = self._th_list[-1]
+            u = s - self._s_list[-1]
+            return self._x_list[-1] + u * math.cos(th), self._y_list[-1] + u * math.sin(th), th, 0.0
+        k = self._piece(s)
+        u = s - self._s_list[k]
+        c0 = self._c0_list[k]
+        dc = self._dc_list[k]
+        th0 = self._th_list[k]
+        x, y, th = _integrate_piece(self._x_list[k], self._y_list[k], th0, c0, dc, u)
+        return x, y, th, c0 + dc * u
+
+    def curvature(self, s: float) -> float:
+        """Curvature c(s) (1/m, left-positive); 0 on the straight extensions."""
+        if s < 0.0 or s > self._s_list[-1]:
+            return 0.0
+        k = self._piece(s)
+        return self._c0_list[k] + self._dc_list[k] * (s - self._s_list[k])
+
+    def curvature_ahead(self, s: float, distance: float) -> float:
+        """Curvature ``distance`` metres ahead of ``s``: c(s + distance)."""
+        return self.curvature(s + distance)
+
+    def curvature_derivative(self, s: float) -> float:
+        """dc/ds (1/m²) inside a piece; jumps of curvature at knots are not included (they are
+        steps, not slopes). 0 on the straight extensions."""
+        if s < 0.0 or s > self._s_list[-1]:
+            return 0.0
+        return self._dc_list[self._piece(s)]
+
+    def heading(self, s: float) -> float:
+        """Heading θ_Γ(s) (rad, unwrapped along the path)."""
+        return self.pose(s)[2]
+
+    def position(self, s: float) -> tuple[float, float]:
+        x, y, _, _ = self.pose(s)
+        return x, y
+
+    def sample(self, s: np.ndarray | Sequence[float]) -> dict[str, np.ndarray]:
+        """Vectorised evaluation at many arc lengths: dict with ``s, x, y, heading, curvature``."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        out = np.array([self.pose(v) for v in s.tolist()]).reshape(-1, 4)
+        return {"s": s, "x": out[:, 0], "y": out[:, 1], "heading": out[:, 2], "curvature": out[:, 3]}
+
+    def segment_at(self, s: float) -> str | None:
+        """Name of the segment containing ``s``, or None."""
+        for seg in self.segments:
+            if seg.start <= s < seg.end:
+                return seg.name
+        return None
+
+    def knots(self) -> dict[str, np.ndarray]:
+        """The stored knots (for plotting and export)."""
+        return {"s": self._s.copy(), "x": self._x.copy(), "y": self._y.copy(), "heading": self._th.copy()}
+
+    # ---- projection -------------------------------------------------------------------------
+
+    def project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
+                s_hint: float | None = None) -> tuple[float, float]:
+        """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
+        ``(s, signed lateral distance)``.
+
+        Among the local minima of the distance in that window, the one closest in arc length to
+        ``s_hint`` is taken (the globally closest when no hint is given). This is what keeps a
+        tracker on its own branch near a parallel pass or a crossing; use :class:`PathTracker`,
+        which keeps the hint and the window, rather than calling this directly.
+        """
+        if s_hint is None:  # global search, with a margin on the straight extensions
+            lo = max(s_min, -_GLOBAL_MARGIN)
+            hi = min(s_max, self.length + _GLOBAL_MARGIN)
+        else:
+            if not (math.isfinite(s_min) and math.isfinite(s_max)):
+                raise ValueError("a hinted projection needs a finite window [s_min, s_max]")
+            lo, hi = s_min, s_max
+        if not hi > lo:
+            hi = lo + 1e-9
+        i0 = bisect.bisect_right(self._s_list, lo)
+        i1 = bisect.bisect_left(self._s_list, hi)
+        cand_s = [lo] + self._s_list[i0:i1] + [hi]
+        cx = np.empty(len(cand_s))
+        cy = np.empty(len(cand_s))
+        cx[1:-1] = self._x[i0:i1]
+        cy[1:-1] = self._y[i0:i1]
+        cx[0], cy[0], _, _ = self.pose(lo)
+        cx[-1], cy[-1], _, _ = self.pose(hi)
+        d2 = (cx - x) ** 2 + (cy - y) ** 2
+        n = len(d2)
+        # Local minima of the sampled distance (window ends count when the distance rises inward).
+        interior = np.flatnonzero((d2[1:-1] <= d2[:-2]) & (d2[1:-1] <= d2[2:])) + 1
+        minima = interior.tolist()
+        if d2[0] <= d2[1]:
+            minima.append(0)
+        if d2[-1] <= d2[-2]:
+            minima.append(n - 1)
+        if s_hint is None:
+            best = min(minima, key=lambda i: d2[i])
+        else:
+            best = min(minima, key=lambda i: (abs(cand_s[i] - s_hint), d2[i]))
+        a = cand_s[max(best - 1, 0)]
+        b = cand_s[min(best + 1, n - 1)]
+        s_foot = self._refine(x, y, cand_s[best], a, b)
+        px, py, th, _ = self.pose(s_foot)
+        lateral = -(x - px) * math.sin(th) + (y - py) * math.cos(th)
+        return s_foot, lateral
+
+    def _refine(self, x: float, y: float, s0: float, a: float, b: float) -> float:
+        """Newton iterations on f(s) = (P − p(s))·t(s) = 0, kept inside the bracket [a, b]."""
+        s = s0
+        for _ in range(12):
+            px, py, th, c = self.pose(s)
+            ct, st = math.cos(th), math.sin(th)
+            dx, dy = x - px, y - py
+            f = dx * ct + dy * st
+            fp = -1.0 + c * (-dx * st + dy * ct)
+            if fp < -1e-6:
+                step = -f / fp
+            else:  # beyond the centre of curvature: the distance is not convex here; walk to the bracket
+                step = f
+            s_new = min(max(s + step, a), b)
+            if abs(s_new - s) < 1e-11:
+                s = s_new
+                break
+            s = s_new
+        return s
+
+
+def _integrate_piece(x: float, y: float, th0: float, c0: float, dc: float, u: float) -> tuple[float, float, float]:
+    """Pose after ``u`` metres on a clothoid piece starting at (x, y, th0) with curvature c0 + dc·σ."""
+    sx = 0.0
+    sy = 0.0
+    for node, weight in _GL:
+        sig = node * u
+        th = th0 + sig * (c0 + 0.5 * dc * sig)
+        sx += weight * math.cos(th)
+        sy += weight * math.sin(th)
+    return x + u * sx, y + u * sy, th0 + u * (c0 + 0.5 * dc * u)
+
+
+# --------------------------------------------------------------------------------------------
+# Tracking projection
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Projection:
+    """Where a point stands relative to the path.
+
+    Attributes
+    ----------
+    s: arc length of the foot point (m); < 0 before the start, > length past the end.
+    lateral_error: signed distance to the path (m), left-positive.
+    heading_error: wrap(heading − θ_Γ(s)) (rad), or NaN when no heading was given.
+    curvature: c(s) at the foot point (1/m).
+    lost: True when |lateral_error| exceeds the tracker's ``lost_distance``.
+    before_start, past_end: the foot point is on the straight extension of the path.
+    """
+
+    s: float
+    lateral_error: float
+    heading_error: float
+    curvature: float
+    lost: bool
+    before_start: bool
+    past_end: bool
+
+
+class PathTracker:
+    """Projects one point of the robot (rear axle, implement, front axle) onto a path, following
+    it continuously from the last foot point.
+
+    The search is restricted to ``[s_last − window_back, s_last + window_ahead]`` and takes the
+    local minimum of the distance nearest to ``s_last``, so the foot point never jumps to a parallel
+    pass or to the other branch of a crossing. The first call (or after :meth:`reset` with no
+    ``s``) searches the whole path for the closest point; give ``initial_s`` when the start is
+    ambiguous (a robot placed on a crossing).
+
+    Parameters
+    ----------
+    path: the reference path.
+    lost_distance: a point farther than this from the path (m) is reported ``lost``.
+    window_back, window_ahead: the search window (m) around the last foot point. ``window_ahead``
+        must exceed the distance travelled between two calls.
+    initial_s: optional arc length to start from.
+    """
+
+    def __init__(self, path: Path, lost_distance: float = 2.0, window_back: float = 1.0,
+                 window_ahead: float = 3.0, initial_s: float | None = None) -> None:
+        if not lost_distance > 0:
+            raise ValueError(f"lost_distance must be > 0 m, got {lost_distance}")
+        if not (window_back > 0 and window_ahead > 0):
+            raise ValueError("window_back and window_ahead must be > 0 m")
+        self.path = path
+        self.lost_distance = float(lost_distance)
+        self.window_back = float(window_back)
+        self.window_ahead = float(window_ahead)
+        self._s: float | None = initial_s
+
+    @property
+    def last_s(self) -> float | None:
+        return self._s
+
+    def reset(self, s: float | None = None) -> None:
+        """Forget the last foot point (or restart from ``s``)."""
+        self._s = s
+
+    def project(self, x: float, y: float, heading: float | None = None) -> Projection:
+        """Project the point (x, y) (m, world frame); ``heading`` (rad) gives the heading error."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"cannot project a non-finite point ({x}, {y})")
+        path = self.path
+        if self._s is None:
+            s, lat = path.project(x, y)
+        else:
+            s_hint = self._s
+            lo, hi = s_hint - self.window_back, s_hint + self.window_ahead
+            s, lat = path.project(x, y, lo, hi, s_hint)
+            # A foot point on the edge of the window means the point moved farther than the
+            # window between two calls: slide the window that way (a few times at most).
+            for _ in range(8):
+                if hi - s <= 1e-9:
+                    lo, hi = s - self.window_back, s + self.window_ahead
+                elif s - lo <= 1e-9:
+                    lo, hi = s - self.window_ahead, s + self.window_back
+                else:
+                    break
+                s, lat = path.project(x, y, lo, hi, s)
+        self._s = s
+        _, _, th, c = path.pose(s)
+        he = wrap_angle(heading - th) if heading is not None else math.nan
+        return Projection(
+            s=s,
+            lateral_error=lat,
+            heading_error=he,
+            curvature=c,
+            lost=abs(lat) > self.lost_distance,
+            before_start=s < 0.0,
+            past_end=s > path.length,
+        )

@@ -1,0 +1,110 @@
+"""Figures: implement error along the path with the segments shaded, error distributions, and the
+trajectories of the rear axle and the implement over the path (plan view)."""
+
+from __future__ import annotations
+
+from pathlib import Path as FilePath
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no screen is needed
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .path import Path  # noqa: E402
+from .simulation import RunResult  # noqa: E402
+
+__all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories"]
+
+_SEGMENT_COLOURS = ("#dbe9f6", "#fde7cf", "#dff2df", "#f3dff2", "#eeeeee", "#fff6c8")
+
+
+def shade_segments(ax: plt.Axes, path: Path, label: bool = True) -> None:
+    """Shade each named segment of ``path`` along the x axis (arc length) and name it at the top."""
+    for i, seg in enumerate(path.segments):
+        ax.axvspan(seg.start, seg.end, color=_SEGMENT_COLOURS[i % len(_SEGMENT_COLOURS)], alpha=0.8, lw=0, zorder=0)
+        if label:
+            ax.text(0.5 * (seg.start + seg.end), 1.0, seg.name, transform=ax.get_xaxis_transform(),
+                    ha="center", va="bottom", fontsize=9)
+
+
+def _plan_view(ax: plt.Axes, path: Path, runs: Sequence[tuple[str, RunResult]]) -> None:
+    s = np.linspace(0.0, path.length, max(200, int(path.length / 0.05)))
+    ref = path.sample(s)
+    ax.plot(ref["x"], ref["y"], color="k", lw=1.2, label="path Γ")
+    for seg in path.segments:
+        x0, y0 = path.position(seg.start)
+        ax.plot([x0], [y0], "|", color="k", ms=10)
+        ax.annotate(seg.name, (x0, y0), textcoords="offset points", xytext=(4, 6), fontsize=8)
+    for label, run in runs:
+        line, = ax.plot(run.log["implement_x"], run.log["implement_y"], lw=1.4, label=f"implement I ({label})")
+        ax.plot(run.log["x"], run.log["y"], lw=0.9, ls="--", color=line.get_color(), alpha=0.7,
+                label=f"rear axle O ({label})")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.legend(fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+
+
+def plot_run(result: RunResult, file: str | FilePath, title: str | None = None) -> FilePath:
+    """One run: e_I against the implement's arc length with segments shaded (top), and the plan view
+    of the path with the rear axle's and the implement's tracks (bottom)."""
+    fig, (ax_e, ax_p) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={"height_ratios": [1, 1.4]})
+    shade_segments(ax_e, result.path)
+    ax_e.axhline(0, color="k", lw=0.6)
+    ax_e.plot(result.log["implement_s"], result.log["implement_error"], lw=1.4, color="C0")
+    ax_e.set_xlabel("arc length of the implement's foot point s_I (m)")
+    ax_e.set_ylabel("implement lateral error e_I (m)")
+    ax_e.set_xlim(0, result.path.length)
+    ax_e.grid(alpha=0.3)
+    m = result.metrics["all"]
+    ax_e.set_title(title or f"{result.scenario.name}: max |e_I| = {m['max_abs']:.3f} m, "
+                   f"median |e_I| = {m['median_abs']:.3f} m", fontsize=10, pad=16)
+    _plan_view(ax_p, result.path, [(result.scenario.controller.law, result)])
+    fig.tight_layout()
+    return _save(fig, file)
+
+
+def plot_validation(panels: Mapping[str, Mapping[str, RunResult]], file: str | FilePath) -> FilePath:
+    """The paper's validation figure: one row per implement position (e.g. front, rear); left, e_I
+    along s with segments shaded for each method; right, box plots of e_I per method."""
+    fig, axes = plt.subplots(len(panels), 2, figsize=(12, 3.6 * len(panels)), squeeze=False,
+                             gridspec_kw={"width_ratios": [4, 1]})
+    for row, (panel, runs) in enumerate(panels.items()):
+        ax_e, ax_b = axes[row]
+        first = next(iter(runs.values()))
+        shade_segments(ax_e, first.path)
+        ax_e.axhline(0, color="k", lw=0.6)
+        for method, run in runs.items():
+            ax_e.plot(run.log["implement_s"], run.log["implement_error"], lw=1.3, label=method)
+        ax_e.set_xlim(0, first.path.length)
+        ax_e.set_ylabel(f"e_I (m), {panel}")
+        ax_e.grid(alpha=0.3)
+        ax_e.legend(fontsize=8, loc="lower left")
+        ax_b.boxplot([run.log["implement_error"] for run in runs.values()], showfliers=False)
+        ax_b.set_xticks(range(1, len(runs) + 1), list(runs), rotation=20, fontsize=8)
+        ax_b.axhline(0, color="k", lw=0.6)
+        ax_b.grid(alpha=0.3)
+        ax_b.set_title("distribution of e_I", fontsize=9)
+    axes[-1][0].set_xlabel("arc length of the implement's foot point s_I (m)")
+    fig.tight_layout()
+    return _save(fig, file)
+
+
+def plot_trajectories(path: Path, runs: Mapping[str, RunResult], file: str | FilePath) -> FilePath:
+    """Plan view of the path with the rear axle's and the implement's tracks of several runs."""
+    fig, ax = plt.subplots(figsize=(9, 7))
+    _plan_view(ax, path, list(runs.items()))
+    fig.tight_layout()
+    return _save(fig, file)
+
+
+def _save(fig: plt.Figure, file: str | FilePath) -> FilePath:
+    file = FilePath(file)
+    file.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(file, dpi=130)
+    plt.close(fig)
+    return file

@@ -1,0 +1,237 @@
+"""Scenario files: one TOML file describes a whole closed-loop run, validated with clear messages.
+
+Every field has SI units and a documented range; unknown fields are refused (a typo is named, not
+ignored). See ``docs/scenario.md`` for the full schema and ``offset-tracking scenario show NAME``
+for the built-in examples.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path as FilePath
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .actuator import ActuatorParams
+from .controllers import OptimalPredictive, OptimalPredictiveParams
+from .controllers.base import Controller
+from .path import Path, Primitive, Segment, arc, clothoid, straight
+from .vehicle import Implement, VehicleGeometry
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "builtin_scenarios", "builtin_scenario_text"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class StraightSpec(_Strict):
+    type: Literal["straight"]
+    length: float = Field(gt=0, le=1e5, description="m")
+    name: str | None = None
+
+    def primitive(self) -> Primitive:
+        return straight(self.length, self.name)
+
+
+class ArcSpec(_Strict):
+    type: Literal["arc"]
+    radius: float = Field(gt=0, le=1e6, description="m")
+    length: float = Field(gt=0, le=1e5, description="m, arc length followed")
+    direction: Literal["left", "right"]
+    name: str | None = None
+
+    def primitive(self) -> Primitive:
+        return arc(self.radius, self.length, self.direction, self.name)
+
+
+class ClothoidSpec(_Strict):
+    type: Literal["clothoid"]
+    length: float = Field(gt=0, le=1e5, description="m")
+    curvature_start: float = Field(ge=-100, le=100, description="1/m, left-positive")
+    curvature_end: float = Field(ge=-100, le=100, description="1/m, left-positive")
+    name: str | None = None
+
+    def primitive(self) -> Primitive:
+        return clothoid(self.length, self.curvature_start, self.curvature_end, self.name)
+
+
+PrimitiveSpec = Annotated[Union[StraightSpec, ArcSpec, ClothoidSpec], Field(discriminator="type")]
+
+
+class SegmentSpec(_Strict):
+    name: str
+    start: float = Field(ge=0, description="m of arc length")
+    end: float = Field(gt=0, description="m of arc length")
+
+
+class PathSpec(_Strict):
+    """Either ``segments`` (primitives chained from ``start``) or ``points_file`` (a CSV of x,y in
+    metres, one point per row, relative to the scenario file)."""
+
+    start: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="x (m), y (m), heading (rad)")
+    segments: list[PrimitiveSpec] | None = None
+    points_file: str | None = None
+    noise: float = Field(0.0, ge=0, le=1.0, description="m, position noise of the recorded points")
+    spacing: float = Field(0.1, gt=0, le=5.0, description="m, length of the path's pieces")
+    named_segments: list[SegmentSpec] = Field(default_factory=list, description="for points_file paths")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "PathSpec":
+        if (self.segments is None) == (self.points_file is None):
+            raise ValueError("give exactly one of 'segments' or 'points_file'")
+        if self.segments is not None and not self.segments:
+            raise ValueError("'segments' is empty")
+        return self
+
+
+class VehicleSpec(_Strict):
+    wheelbase: float = Field(1.5, gt=0, le=20, description="L (m)")
+    steering_limit: float = Field(0.6, gt=0, lt=1.5, description="δ_max (rad)")
+
+
+class ActuatorSpec(_Strict):
+    time_constant: float = Field(0.3, ge=0, le=5, description="τ (s), first-order lag")
+    rate_limit: float = Field(0.5, gt=0, le=20, description="δ̇_max (rad/s)")
+
+
+class ImplementSpec(_Strict):
+    longitudinal: float = Field(ge=-10, le=10, description="I_s (m), + in front of the rear axle")
+    lateral: float = Field(ge=-5, le=5, description="I_y (m), + to the left")
+
+
+class InitialSpec(_Strict):
+    """The start: the implement at arc length ``implement_s``, moved ``lateral_offset`` to the left
+    of the path, with the robot's heading ``heading_error`` off the path's heading there."""
+
+    implement_s: float = Field(0.0, description="m")
+    lateral_offset: float = Field(0.0, ge=-5, le=5, description="m, left-positive")
+    heading_error: float = Field(0.0, ge=-math.pi, le=math.pi, description="rad")
+
+
+class SimulationSpec(_Strict):
+    speed: float = Field(1.0, gt=0, le=20, description="v (m/s) at the rear axle")
+    control_period: float = Field(0.05, gt=0, le=1.0, description="s")
+    integration_step: float = Field(0.01, gt=0, le=0.1, description="s")
+    lost_distance: float = Field(2.0, gt=0, le=100, description="m: farther from the path is 'lost'")
+    max_time: float | None = Field(None, gt=0, description="s; default 3 × path length / speed + 30 s")
+
+    @model_validator(mode="after")
+    def _multiple(self) -> "SimulationSpec":
+        ratio = self.control_period / self.integration_step
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(
+                f"control_period ({self.control_period} s) must be a whole multiple of "
+                f"integration_step ({self.integration_step} s)")
+        return self
+
+
+class Scenario(_Strict):
+    """A complete closed-loop run."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="used in output file names")
+    description: str = ""
+    path: PathSpec
+    vehicle: VehicleSpec = VehicleSpec()
+    actuator: ActuatorSpec = ActuatorSpec()
+    implement: ImplementSpec
+    controller: OptimalPredictiveParams
+    initial: InitialSpec = InitialSpec()
+    simulation: SimulationSpec = SimulationSpec()
+    base_dir: str = Field(".", exclude=True, description="folder that relative file names refer to")
+
+    # ---- builders ---------------------------------------------------------------------------
+
+    def build_path(self) -> Path:
+        spec = self.path
+        if spec.segments is not None:
+            return Path.from_primitives([p.primitive() for p in spec.segments], spec.start, spec.spacing)
+        file = FilePath(self.base_dir) / spec.points_file
+        try:
+            pts = np.loadtxt(file, delimiter=",", comments="#", ndmin=2)
+        except (OSError, ValueError) as exc:
+            raise ScenarioError(f"path.points_file: cannot read {file}: {exc}") from exc
+        segs = [Segment(s.name, s.start, s.end) for s in spec.named_segments]
+        return Path.from_points(pts[:, :2], noise=spec.noise, spacing=spec.spacing, segments=segs)
+
+    def geometry(self) -> VehicleGeometry:
+        return VehicleGeometry(self.vehicle.wheelbase, self.vehicle.steering_limit)
+
+    def implement_point(self) -> Implement:
+        return Implement(self.implement.longitudinal, self.implement.lateral)
+
+    def actuator_params(self) -> ActuatorParams:
+        return ActuatorParams(self.vehicle.steering_limit, self.actuator.time_constant, self.actuator.rate_limit)
+
+    def build_controller(self) -> Controller:
+        return OptimalPredictive(self.controller, self.geometry(), self.implement_point())
+
+    def with_changes(self, **sections: dict) -> "Scenario":
+        """A copy with some fields of some sections replaced, e.g.
+        ``with_changes(implement={"longitudinal": 2.0}, name="x")``; the result is validated again."""
+        data = self.model_dump()
+        for key, value in sections.items():
+            if isinstance(value, dict):
+                data[key] = {**data[key], **value}
+            else:
+                data[key] = value
+        return Scenario.from_dict(data, base_dir=self.base_dir)
+
+    @classmethod
+    def from_dict(cls, data: dict, base_dir: str = ".", source: str = "scenario") -> "Scenario":
+        try:
+            return cls.model_validate({**data, "base_dir": str(base_dir)})
+        except ValidationError as exc:
+            raise ScenarioError(_format_errors(exc, source)) from None
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message names every offending field."""
+
+
+def _format_errors(exc: ValidationError, source: str) -> str:
+    lines = [f"{source}: {exc.error_count()} problem(s)"]
+    for err in exc.errors():
+        loc = ".".join(str(part) for part in err["loc"]) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "missing":
+            msg = "missing required field"
+        elif err["type"] == "extra_forbidden":
+            msg = "unknown field (check its spelling)"
+        got = err.get("input")
+        shown = "" if err["type"] in ("missing", "extra_forbidden") or isinstance(got, dict) else f" (got {got!r})"
+        lines.append(f"  - {loc}: {msg}{shown}")
+    return "\n".join(lines)
+
+
+def load_scenario(file: str | FilePath) -> Scenario:
+    """Read and validate a scenario TOML file (or the name of a built-in scenario)."""
+    file = FilePath(file)
+    if not file.exists() and file.suffix == "" and str(file) in builtin_scenarios():
+        return Scenario.from_dict(tomllib.loads(builtin_scenario_text(str(file))), source=str(file))
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario {file}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{file}: not valid TOML: {exc}") from None
+    return Scenario.from_dict(data, base_dir=str(file.parent), source=str(file))
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    folder = resources.files("offset_tracking") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_scenario_text(name: str) -> str:
+    """The TOML text of a built-in scenario."""
+    if name not in builtin_scenarios():
+        raise ScenarioError(f"no built-in scenario {name!r}; there are: {', '.join(builtin_scenarios())}")
+    return (resources.files("offset_tracking") / "scenarios" / f"{name}.toml").read_text(encoding="utf-8")

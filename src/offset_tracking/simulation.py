@@ -1,0 +1,186 @@
+"""Closed-loop simulation: scenario → run → log and metrics.
+
+One control step, every ``control_period`` seconds::
+
+    true pose ──► measurement (ideal for now) ──► projections of O and I ──► Observation
+              ──► controller ──► steering command, held for the control period, during which
+    the actuator and the kinematic bicycle model advance by ``integration_step``.
+
+The run ends when the implement's foot point reaches the end of the path ("end"), when the robot
+is lost ("lost_path"), or after ``max_time`` ("timeout").
+
+The measurement seam is :func:`_measure`: today it returns the true pose and steering angle;
+sensor models (GNSS noise and latency, encoder noise) replace it without touching the loop.
+"""
+
+from __future__ import annotations
+
+import collections
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Callable
+
+import numpy as np
+
+from .actuator import SteeringActuator
+from .controllers.base import Controller, Observation, Status
+from .metrics import segment_statistics
+from .path import Path, PathTracker
+from .scenario import Scenario
+from .vehicle import Pose, bicycle_step, implement_error
+
+__all__ = ["RunResult", "LOG_COLUMNS", "simulate", "initial_pose", "read_log"]
+
+#: Columns of the run log, with units.
+LOG_COLUMNS = {
+    "t": "s, time",
+    "s": "m, arc length of the rear axle's foot point",
+    "x": "m, rear-axle centre, world x (east)",
+    "y": "m, rear-axle centre, world y (north)",
+    "heading": "rad, robot heading, CCW from +x",
+    "steering_command": "rad, commanded steering angle",
+    "steering_actual": "rad, actual steering angle",
+    "lateral_error": "m, y: signed distance of the rear axle to the path, left-positive",
+    "heading_error": "rad, θ̃ = wrap(θ − θ_Γ(s))",
+    "implement_error": "m, e_I: exact signed distance of the implement to the path",
+    "implement_s": "m, arc length of the implement's foot point",
+    "implement_x": "m, implement, world x",
+    "implement_y": "m, implement, world y",
+    "status": "controller status of the step",
+}
+
+
+@dataclass
+class RunResult:
+    """The outcome of one run."""
+
+    scenario: Scenario
+    path: Path
+    log: dict[str, np.ndarray]
+    termination: str
+    statuses: dict[str, int]
+    metrics: dict[str, dict[str, float]] = field(default_factory=dict)
+    controller_seconds: np.ndarray = field(default_factory=lambda: np.empty(0))
+    """Wall time (s) of each ``controller.compute`` call."""
+
+    def write_csv(self, file: str | FilePath) -> None:
+        """Write the log as CSV (one row per control step; columns and units in ``LOG_COLUMNS``)."""
+        file = FilePath(file)
+        file.parent.mkdir(parents=True, exist_ok=True)
+        cols = list(LOG_COLUMNS)
+        with file.open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(cols)
+            n = len(self.log["t"])
+            for i in range(n):
+                writer.writerow([self.log[c][i] if c == "status" else repr(float(self.log[c][i])) for c in cols])
+
+
+def read_log(file: str | FilePath) -> dict[str, np.ndarray]:
+    """Read a log written by :meth:`RunResult.write_csv`."""
+    with FilePath(file).open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    return {c: np.array([r[c] for r in rows], dtype=object if c == "status" else float) for c in LOG_COLUMNS}
+
+
+def initial_pose(scenario: Scenario, path: Path) -> Pose:
+    """The start of the run: the implement at ``initial.implement_s`` moved ``lateral_offset`` to the
+    left of the path, the robot heading ``heading_error`` off the path's heading there. With zero
+    offsets this puts the implement on the path with zero heading error (exactly so on a straight
+    start, which is the usual case)."""
+    ini = scenario.initial
+    px, py, th, _ = path.pose(ini.implement_s)
+    ix = px - ini.lateral_offset * math.sin(th)
+    iy = py + ini.lateral_offset * math.cos(th)
+    return scenario.implement_point().rear_axle_from(ix, iy, th + ini.heading_error)
+
+
+def _measure(pose: Pose, steering_actual: float) -> tuple[Pose, float]:
+    """What the robot's sensors report: ideal today (see the module docstring)."""
+    return pose, steering_actual
+
+
+def simulate(scenario: Scenario, controller: Controller | None = None,
+             progress: Callable[[float], None] | None = None) -> RunResult:
+    """Run ``scenario`` in closed loop.
+
+    Parameters
+    ----------
+    scenario: the validated scenario.
+    controller: a controller to use instead of the scenario's own (same interface).
+    progress: called now and then with the fraction of the path done (0..1).
+    """
+    path = scenario.build_path()
+    geometry = scenario.geometry()
+    implement = scenario.implement_point()
+    if controller is None:
+        controller = scenario.build_controller()
+    controller.reset()
+    sim = scenario.simulation
+    actuator = SteeringActuator(scenario.actuator_params(), 0.0)
+    pose = initial_pose(scenario, path)
+    s_i0 = scenario.initial.implement_s
+    tracker_o = PathTracker(path, sim.lost_distance, initial_s=s_i0 - implement.longitudinal)
+    tracker_i = PathTracker(path, sim.lost_distance, initial_s=s_i0)
+    dt = sim.integration_step
+    substeps = int(round(sim.control_period / dt))
+    v = sim.speed
+    t_max = sim.max_time if sim.max_time is not None else 3.0 * path.length / v + 30.0
+    cols = {c: [] for c in LOG_COLUMNS}
+    statuses: collections.Counter[str] = collections.Counter()
+    call_times: list[float] = []
+    t = 0.0
+    step = 0
+    termination = "timeout"
+    while t <= t_max + 1e-9:
+        measured_pose, steering_measured = _measure(pose, actuator.angle)
+        p_o = tracker_o.project(measured_pose.x, measured_pose.y, measured_pose.heading)
+        p_i = implement_error(tracker_i, measured_pose, implement)
+        if p_i.s >= path.length:
+            termination = "end"
+            break
+        s_o = p_o.s
+        obs = Observation(
+            lateral_error=p_o.lateral_error,
+            heading_error=p_o.heading_error,
+            curvature=p_o.curvature,
+            implement_error=p_i.lateral_error,
+            steering_measured=steering_measured,
+            speed=v,
+            s=s_o,
+            curvature_ahead=lambda d, s_o=s_o: path.curvature(s_o + d),
+            lost=p_o.lost or p_i.lost,
+            past_end=p_i.past_end,
+            time=t,
+        )
+        tic = time.perf_counter()
+        cmd = controller.compute(obs)
+        call_times.append(time.perf_counter() - tic)
+        statuses[cmd.status.value] += 1
+        ix, iy = implement.position(pose)
+        for key, value in (
+            ("t", t), ("s", s_o), ("x", pose.x), ("y", pose.y), ("heading", pose.heading),
+            ("steering_command", cmd.steering_angle), ("steering_actual", actuator.angle),
+            ("lateral_error", p_o.lateral_error), ("heading_error", p_o.heading_error),
+            ("implement_error", p_i.lateral_error), ("implement_s", p_i.s),
+            ("implement_x", ix), ("implement_y", iy), ("status", cmd.status.value),
+        ):
+            cols[key].append(value)
+        if cmd.status is Status.LOST_PATH:
+            termination = "lost_path"
+            break
+        for _ in range(substeps):
+            delta = actuator.step(cmd.steering_angle, dt)
+            pose = bicycle_step(pose, v, delta, geometry.wheelbase, dt)
+        step += 1
+        t = step * sim.control_period
+        if progress is not None and step % 100 == 0:
+            progress(min(max(p_i.s / path.length, 0.0), 1.0))
+    log = {c: np.array(vals, dtype=object if c == "status" else float) for c, vals in cols.items()}
+    result = RunResult(scenario, path, log, termination, dict(statuses),
+                       controller_seconds=np.array(call_times))
+    result.metrics = segment_statistics(log["implement_s"], log["implement_error"], path.segments)
+    return result

@@ -1,0 +1,160 @@
+"""Vehicle geometry, the implement point, kinematics, and the implement error.
+
+Frames: the robot frame has its origin O at the rear-axle centre, x forward, y left; the world
+frame is local ENU metres, heading θ counter-clockwise from +x. Steering angle δ is that of the
+virtual centre front wheel of the bicycle model, positive to the left.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .path import Path, PathTracker, Projection
+
+__all__ = [
+    "Pose",
+    "VehicleGeometry",
+    "Implement",
+    "bicycle_step",
+    "implement_error",
+    "implement_error_straight",
+    "implement_error_osculating",
+    "implement_error_rate",
+    "curvilinear_rates",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """Pose of the rear-axle centre O: position (m, world) and heading θ (rad)."""
+
+    x: float
+    y: float
+    heading: float
+
+
+@dataclass(frozen=True)
+class VehicleGeometry:
+    """Bicycle-model geometry.
+
+    Attributes
+    ----------
+    wheelbase: L (m), rear axle to front axle.
+    steering_limit: δ_max (rad), the largest steering angle either way.
+    """
+
+    wheelbase: float = 1.5
+    steering_limit: float = 0.6
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.wheelbase) and self.wheelbase > 0):
+            raise ValueError(f"wheelbase must be > 0 m, got {self.wheelbase}")
+        if not (0 < self.steering_limit < math.pi / 2):
+            raise ValueError(f"steering_limit must be in (0, π/2) rad, got {self.steering_limit}")
+
+    @property
+    def min_turning_radius(self) -> float:
+        """Radius (m) of the rear-axle centre's circle at full lock."""
+        return self.wheelbase / math.tan(self.steering_limit)
+
+    def front_axle(self, pose: Pose) -> tuple[float, float]:
+        """World position of the front-axle centre."""
+        return (pose.x + self.wheelbase * math.cos(pose.heading),
+                pose.y + self.wheelbase * math.sin(pose.heading))
+
+
+@dataclass(frozen=True)
+class Implement:
+    """A point rigidly attached to the robot: I = (I_s, I_y) in the robot frame (m).
+
+    ``longitudinal`` (I_s) is positive in front of the rear axle, negative behind it; ``lateral``
+    (I_y) is positive to the left.
+    """
+
+    longitudinal: float
+    lateral: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.longitudinal) and math.isfinite(self.lateral)):
+            raise ValueError("implement offsets must be finite")
+
+    def position(self, pose: Pose) -> tuple[float, float]:
+        """World position of I: P_O + I_s (cos θ, sin θ) + I_y (−sin θ, cos θ)."""
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        return (pose.x + self.longitudinal * c - self.lateral * s,
+                pose.y + self.longitudinal * s + self.lateral * c)
+
+    def rear_axle_from(self, x: float, y: float, heading: float) -> Pose:
+        """The pose of O that puts I at (x, y) with the robot heading ``heading``."""
+        c, s = math.cos(heading), math.sin(heading)
+        return Pose(x - self.longitudinal * c + self.lateral * s,
+                    y - self.longitudinal * s - self.lateral * c, heading)
+
+
+def bicycle_step(pose: Pose, speed: float, steering: float, wheelbase: float, dt: float) -> Pose:
+    """Advance the kinematic bicycle model (no slip) by ``dt`` seconds at constant speed (m/s, at O)
+    and steering angle (rad): exact integration along the arc of curvature tan δ / L."""
+    kappa = math.tan(steering) / wheelbase
+    ds = speed * dt
+    dth = kappa * ds
+    th = pose.heading
+    if abs(dth) < 1e-9:  # straight (second-order accurate in dth, exact as dth → 0)
+        mid = th + 0.5 * dth
+        return Pose(pose.x + ds * math.cos(mid), pose.y + ds * math.sin(mid), th + dth)
+    return Pose(
+        pose.x + (math.sin(th + dth) - math.sin(th)) / kappa,
+        pose.y - (math.cos(th + dth) - math.cos(th)) / kappa,
+        th + dth,
+    )
+
+
+def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:
+    """The exact implement error: project I onto the path at its own foot point.
+
+    ``tracker`` is the implement's own :class:`PathTracker` (it follows I's foot point, which
+    runs about I_s ahead of or behind the rear axle's). The returned projection's
+    ``lateral_error`` is e_I (m, left-positive) and its ``s`` is I's foot point s_I.
+    """
+    x, y = implement.position(pose)
+    return tracker.project(x, y, pose.heading)
+
+
+def implement_error_straight(lateral_error: float, heading_error: float, implement: Implement) -> float:
+    """Straight-path approximation e_I ≈ y + I_s sin θ̃ + I_y cos θ̃ (exact when c = 0; on an arc
+    it leaves a bias of about c I_s² / 2)."""
+    return (lateral_error + implement.longitudinal * math.sin(heading_error)
+            + implement.lateral * math.cos(heading_error))
+
+
+def implement_error_osculating(lateral_error: float, heading_error: float, curvature: float,
+                               implement: Implement) -> float:
+    """Osculating-circle approximation of e_I around the rear axle's foot point (exact on a circle):
+    e_I ≈ [1 − sqrt((c x_I)² + (1 − c y_I)²)] / c with x_I = I_s cos θ̃ − I_y sin θ̃ and
+    y_I = y + I_s sin θ̃ + I_y cos θ̃. Falls back to the straight form when c → 0."""
+    xi = implement.longitudinal * math.cos(heading_error) - implement.lateral * math.sin(heading_error)
+    yi = (lateral_error + implement.longitudinal * math.sin(heading_error)
+          + implement.lateral * math.cos(heading_error))
+    c = curvature
+    if abs(c) < 1e-9:
+        return yi
+    # (1 − √r²)/c rewritten as (1 − r²)/(c (1 + √r²)): no cancellation for small c.
+    r2 = (c * xi) ** 2 + (1.0 - c * yi) ** 2
+    return (1.0 - r2) / (c * (1.0 + math.sqrt(r2)))
+
+
+def implement_error_rate(heading_error: float, heading_error_rate: float, speed: float,
+                         implement: Implement) -> float:
+    """The paper's time derivative ė_I = v sin θ̃ + θ̃̇ (I_s cos θ̃ − I_y sin θ̃) (m/s)."""
+    return speed * math.sin(heading_error) + heading_error_rate * (
+        implement.longitudinal * math.cos(heading_error) - implement.lateral * math.sin(heading_error))
+
+
+def curvilinear_rates(lateral_error: float, heading_error: float, curvature: float, steering: float,
+                      speed: float, wheelbase: float) -> tuple[float, float, float]:
+    """The kinematic model in path coordinates: (ṡ, ẏ, θ̃̇) (control-laws §2)."""
+    alpha = 1.0 - curvature * lateral_error
+    s_dot = speed * math.cos(heading_error) / alpha
+    y_dot = speed * math.sin(heading_error)
+    th_dot = speed * (math.tan(steering) / wheelbase - curvature * math.cos(heading_error) / alpha)
+    return s_dot, y_dot, th_dot
