@@ -196,7 +196,8 @@ class ScenarioError(ValueError):
 def _format_errors(exc: ValidationError, source: str) -> str:
     lines = [f"{source}: {exc.error_count()} problem(s)"]
     for err in exc.errors():
-        loc = ".".join(str(part) for part in err["loc"]) or "(top level)"
+        loc = "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in err["loc"]).lstrip(".")
+        loc = loc or "(top level)"
         msg = err["msg"]
         if err["type"] == "missing":
             msg = "missing required field"

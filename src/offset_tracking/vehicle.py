@@ -95,18 +95,14 @@ class Implement:
 def bicycle_step(pose: Pose, speed: float, steering: float, wheelbase: float, dt: float) -> Pose:
     """Advance the kinematic bicycle model (no slip) by ``dt`` seconds at constant speed (m/s, at O)
     and steering angle (rad): exact integration along the arc of curvature tan δ / L."""
-    kappa = math.tan(steering) / wheelbase
     ds = speed * dt
-    dth = kappa * ds
-    th = pose.heading
-    if abs(dth) < 1e-9:  # straight (second-order accurate in dth, exact as dth → 0)
-        mid = th + 0.5 * dth
-        return Pose(pose.x + ds * math.cos(mid), pose.y + ds * math.sin(mid), th + dth)
-    return Pose(
-        pose.x + (math.sin(th + dth) - math.sin(th)) / kappa,
-        pose.y - (math.cos(th + dth) - math.cos(th)) / kappa,
-        th + dth,
-    )
+    dth = ds * math.tan(steering) / wheelbase
+    # The chord of the arc, 2 sin(Δθ/2)/κ = ds·sinc(Δθ/2), along the mean heading: exact, and free of
+    # the cancellation of (sin(θ+Δθ) − sin θ)/κ when Δθ is small.
+    half = 0.5 * dth
+    chord = ds * (1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half)
+    mid = pose.heading + half
+    return Pose(pose.x + chord * math.cos(mid), pose.y + chord * math.sin(mid), pose.heading + dth)
 
 
 def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:

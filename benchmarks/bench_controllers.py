@@ -1,0 +1,73 @@
+"""Speed of the inner loop: the optimal predictive law, the projection, and a whole closed-loop run.
+
+Prints a table and writes it as JSON to out/bench.json. Each timing is the median over repeats of
+a batch of calls on the observations of a real demo run (path 1, rear implement), so branches and
+inputs are those of practice. Run with ``make bench``.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+from offset_tracking.controllers import Observation
+from offset_tracking.path import PathTracker
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
+
+
+def _per_call(fn, items, repeats=7):
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for it in items:
+            fn(it)
+        samples.append((time.perf_counter() - t0) / len(items))
+    return statistics.median(samples) * 1e6
+
+
+def main() -> None:
+    scenario = load_scenario("path1_rear")
+    run = simulate(scenario)
+    path, log = run.path, run.log
+    observations = [
+        Observation(log["lateral_error"][i], log["heading_error"][i], path.curvature(log["s"][i]),
+                    log["implement_error"][i], log["steering_actual"][i], 1.0, log["s"][i],
+                    curvature_ahead=lambda d, s=log["s"][i]: path.curvature(s + d))
+        for i in range(len(log["t"]))
+    ]
+    law = scenario.build_controller()
+    rows = {"optimal predictive law, compute() (µs/call)": _per_call(law.compute, observations)}
+    points = list(zip(log["x"], log["y"], log["heading"]))
+
+    def project_all(_):
+        tracker = PathTracker(path, initial_s=log["s"][0])
+        for x, y, th in points:
+            tracker.project(x, y, th)
+
+    rows["projection, PathTracker.project() (µs/call)"] = _per_call(project_all, [None], repeats=5) / len(points)
+    rows["curvature lookup, Path.curvature() (µs/call)"] = _per_call(path.curvature, list(log["s"]))
+    t0 = time.perf_counter()
+    for _ in range(3):
+        simulate(scenario)
+    wall = (time.perf_counter() - t0) / 3
+    rows["closed-loop run of path 1, rear (s wall)"] = wall
+    rows["simulated metres per wall second"] = path.length / wall
+    rows["law / projection cost ratio"] = rows["optimal predictive law, compute() (µs/call)"] / rows[
+        "projection, PathTracker.project() (µs/call)"]
+    width = max(map(len, rows))
+    print(f"machine: {platform.machine()}, {platform.python_implementation()} {platform.python_version()}")
+    for key, value in rows.items():
+        print(f"{key:<{width}}  {value:10.2f}")
+    out = Path("out")
+    out.mkdir(exist_ok=True)
+    (out / "bench.json").write_text(json.dumps({"machine": platform.platform(), "python": platform.python_version(),
+                                                "results": rows}, indent=2), encoding="utf-8")
+    print("wrote out/bench.json")
+
+
+if __name__ == "__main__":
+    main()

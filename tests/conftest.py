@@ -1,0 +1,19 @@
+import os
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+# Bounded example counts keep the suite fast; CI uses the same profile.
+settings.register_profile("project", max_examples=200, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("project")
+
+
+@pytest.fixture
+def path1():
+    from offset_tracking.path import Path, arc, straight
+
+    return Path.from_primitives([straight(10, "L1"), arc(20, 20, "left", "C1"), arc(15, 20, "right", "C2"),
+                                 straight(8, "L2")])

@@ -1,0 +1,56 @@
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from offset_tracking.cli import app
+
+runner = CliRunner()
+
+
+@pytest.mark.parametrize("args", [[], ["simulate"], ["demo"], ["scenario"], ["scenario", "list"],
+                                  ["scenario", "show"]])
+def test_every_command_has_help(args):
+    result = runner.invoke(app, args + ["--help"])
+    assert result.exit_code == 0, result.output
+    assert "Usage" in result.output
+
+
+def test_simulate_a_builtin_scenario_writes_log_figure_and_metrics(tmp_path):
+    result = runner.invoke(app, ["simulate", "path1_front", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    for suffix in ("csv", "png", "json"):
+        assert (tmp_path / f"path1_front.{suffix}").stat().st_size > 0
+    summary = json.loads((tmp_path / "path1_front.json").read_text())
+    assert summary["termination"] == "end"
+    assert set(summary["metrics_m"]) == {"all", "L1", "C1", "C2", "L2"}
+    assert "C2" in result.output
+
+
+def test_simulate_a_bad_scenario_fails_with_the_field_named(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('name = "bad"\n[path]\nsegments = [{ type = "straight", length = -1 }]\n', encoding="utf-8")
+    result = runner.invoke(app, ["simulate", str(f), "--out", str(tmp_path)])
+    assert result.exit_code == 2
+    assert "path.segments[0].straight.length" in result.output
+    assert "implement: missing required field" in result.output
+
+
+def test_scenario_show_prints_valid_toml(tmp_path):
+    result = runner.invoke(app, ["scenario", "show", "path1_rear"])
+    assert result.exit_code == 0
+    f = tmp_path / "copy.toml"
+    f.write_text(result.output, encoding="utf-8")
+    assert runner.invoke(app, ["simulate", str(f), "--out", str(tmp_path), "--no-figure"]).exit_code == 0
+    assert runner.invoke(app, ["scenario", "show", "nope"]).exit_code == 2
+
+
+def test_demo_writes_figures_and_summary(tmp_path):
+    result = runner.invoke(app, ["demo", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    for name in ("validation.png", "trajectories.png", "summary.md", "summary.json", "path1_rear.csv",
+                 "path1_front.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert {"front", "rear"} == set(summary)
+    assert summary["rear"]["metrics_m"]["all"]["max_abs"] < 0.3

@@ -1,0 +1,98 @@
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from offset_tracking.scenario import (Scenario, ScenarioError, builtin_scenario_text, builtin_scenarios,
+                                      load_scenario)
+
+
+def _write(tmp_path, text, name="s.toml"):
+    f = tmp_path / name
+    f.write_text(text, encoding="utf-8")
+    return f
+
+
+def _rear_without(line_start):
+    return "\n".join(l for l in builtin_scenario_text("path1_rear").splitlines() if not l.startswith(line_start))
+
+
+def test_builtin_scenarios_load():
+    assert {"path1_rear", "path1_front"} <= set(builtin_scenarios())
+    for name in builtin_scenarios():
+        sc = load_scenario(name)
+        assert sc.name == name and sc.build_path().length == pytest.approx(58.0)
+
+
+def test_table1_parameters_are_the_papers():
+    rear, front = load_scenario("path1_rear"), load_scenario("path1_front")
+    assert (rear.implement.longitudinal, rear.implement.lateral) == (-2.0, -0.5)
+    c = rear.controller
+    assert (c.convergence_rate, c.heading_gain, c.horizon, c.horizon_step) == (0.1, 0.6, 2.0, 0.15)
+    assert (front.implement.longitudinal, front.implement.lateral) == (2.0, -0.5)
+    c = front.controller
+    assert (c.convergence_rate, c.heading_gain, c.horizon, c.horizon_step) == (0.25, 0.3, 1.5, 0.15)
+
+
+def test_missing_field_is_named(tmp_path):
+    f = _write(tmp_path, _rear_without("longitudinal"))
+    with pytest.raises(ScenarioError, match=r"implement\.longitudinal: missing required field"):
+        load_scenario(f)
+
+
+def test_missing_section_is_named(tmp_path):
+    text = builtin_scenario_text("path1_rear").split("[implement]")[0]
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, text))
+    assert "implement: missing required field" in str(info.value)
+    assert "controller: missing required field" in str(info.value)
+
+
+@pytest.mark.parametrize("old, new, field", [
+    ("wheelbase = 1.5", "wheelbase = -1.5", "vehicle.wheelbase"),
+    ("steering_limit = 0.6", "steering_limit = 3.0", "vehicle.steering_limit"),
+    ("convergence_rate = 0.1", "convergence_rate = -2", "controller.convergence_rate"),
+    ("horizon = 2.0", "horizon = 0", "controller.horizon"),
+    ("speed = 1.0", "speed = 0.0", "simulation.speed"),
+    ("radius = 20.0", "radius = -20.0", "path.segments[1].arc.radius"),
+    ('direction = "left"', 'direction = "up"', "path.segments[1].arc.direction"),
+    ("lateral = -0.5", "lateral = -50", "implement.lateral"),
+    ("integration_step = 0.01", "integration_step = 0.03", "simulation"),
+    ('law = "optimal_predictive"', 'law = "magic"', "controller.law"),
+])
+def test_out_of_range_field_is_named(tmp_path, old, new, field):
+    text = builtin_scenario_text("path1_rear")
+    assert old in text
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, text.replace(old, new, 1)))
+    assert f"- {field}" in str(info.value)
+
+
+def test_unknown_field_is_named(tmp_path):
+    text = builtin_scenario_text("path1_rear").replace("wheelbase = 1.5", "wheelbase = 1.5\nwheel_base = 1.5")
+    with pytest.raises(ScenarioError, match=r"vehicle\.wheel_base: unknown field"):
+        load_scenario(_write(tmp_path, text))
+
+
+def test_bad_toml_and_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(_write(tmp_path, "name = [unclosed"))
+    with pytest.raises(ScenarioError, match="cannot read scenario"):
+        load_scenario(tmp_path / "nope.toml")
+
+
+def test_path_from_points_file(tmp_path):
+    t = np.linspace(0, math.pi, 200)
+    np.savetxt(tmp_path / "pts.csv", np.column_stack([10 * np.sin(t), 10 * (1 - np.cos(t))]), delimiter=",",
+               header="x,y")
+    data = tomllib.loads(builtin_scenario_text("path1_rear"))
+    data["path"] = {"points_file": "pts.csv", "named_segments": [{"name": "arc", "start": 0.0, "end": 31.4}]}
+    (tmp_path / "p.toml").write_text("", encoding="utf-8")
+    sc = Scenario.from_dict(data, base_dir=str(tmp_path))
+    path = sc.build_path()
+    assert path.length == pytest.approx(10 * math.pi, rel=1e-5)
+    assert path.curvature(15.0) == pytest.approx(0.1, abs=1e-4)
+    data["path"] = {"points_file": "pts.csv", "segments": [{"type": "straight", "length": 1.0}]}
+    with pytest.raises(ScenarioError, match="exactly one of 'segments' or 'points_file'"):
+        Scenario.from_dict(data)
