@@ -32,7 +32,7 @@ def test_simulate_a_bad_scenario_fails_with_the_field_named(tmp_path):
     f.write_text('name = "bad"\n[path]\nsegments = [{ type = "straight", length = -1 }]\n', encoding="utf-8")
     result = runner.invoke(app, ["simulate", str(f), "--out", str(tmp_path)])
     assert result.exit_code == 2
-    assert "path.segments[0].straight.length" in result.output
+    assert "path.segments[0].length" in result.output
     assert "implement: missing required field" in result.output
 
 

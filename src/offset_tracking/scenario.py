@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .actuator import ActuatorParams
-from .controllers import OptimalPredictive, OptimalPredictiveParams
+from .controllers import LAWS, ControllerParams, LawParams, make_controller
 from .controllers.base import Controller
 from .path import Path, Primitive, Segment, arc, clothoid, straight
 from .vehicle import Implement, VehicleGeometry
@@ -139,7 +139,9 @@ class Scenario(_Strict):
     vehicle: VehicleSpec = VehicleSpec()
     actuator: ActuatorSpec = ActuatorSpec()
     implement: ImplementSpec
-    controller: OptimalPredictiveParams
+    controller: ControllerParams
+    alternatives: list[ControllerParams] = Field(
+        default_factory=list, description="parameters of other laws, for 'compare' (one per law)")
     initial: InitialSpec = InitialSpec()
     simulation: SimulationSpec = SimulationSpec()
     base_dir: str = Field(".", exclude=True, description="folder that relative file names refer to")
@@ -167,8 +169,20 @@ class Scenario(_Strict):
     def actuator_params(self) -> ActuatorParams:
         return ActuatorParams(self.vehicle.steering_limit, self.actuator.time_constant, self.actuator.rate_limit)
 
-    def build_controller(self) -> Controller:
-        return OptimalPredictive(self.controller, self.geometry(), self.implement_point())
+    def build_controller(self, params: LawParams | None = None) -> Controller:
+        """The scenario's controller, or one of ``params`` for this robot."""
+        return make_controller(params or self.controller, self.geometry(), self.implement_point(),
+                               self.actuator_params())
+
+    def params_for(self, law: str) -> LawParams:
+        """Parameters of ``law`` here: the scenario's controller or alternatives if they name it,
+        else the law's defaults for this implement (the paper's gains where it gives them)."""
+        from .controllers import default_params
+
+        for params in (self.controller, *self.alternatives):
+            if params.law == law:
+                return params
+        return default_params(law, self.implement_point())
 
     def with_changes(self, **sections: dict) -> "Scenario":
         """A copy with some fields of some sections replaced, e.g.
@@ -189,6 +203,9 @@ class Scenario(_Strict):
             raise ScenarioError(_format_errors(exc, source)) from None
 
 
+_UNION_TAGS = {"straight", "arc", "clothoid", *LAWS}
+
+
 class ScenarioError(ValueError):
     """A scenario that cannot be used; the message names every offending field."""
 
@@ -196,7 +213,11 @@ class ScenarioError(ValueError):
 def _format_errors(exc: ValidationError, source: str) -> str:
     lines = [f"{source}: {exc.error_count()} problem(s)"]
     for err in exc.errors():
-        loc = "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in err["loc"]).lstrip(".")
+        # pydantic names the member of a tagged union (controller.optimal_predictive.horizon): drop the tag
+        parts = [part for part in err["loc"] if part not in _UNION_TAGS]
+        loc = "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in parts).lstrip(".")
+        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
+            loc += "." + str(err.get("ctx", {}).get("discriminator", "")).strip("'")
         loc = loc or "(top level)"
         msg = err["msg"]
         if err["type"] == "missing":

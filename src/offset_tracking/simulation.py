@@ -155,6 +155,11 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
             lost=p_o.lost or p_i.lost,
             past_end=p_i.past_end,
             time=t,
+            position_x=measured_pose.x,
+            position_y=measured_pose.y,
+            heading=measured_pose.heading,
+            implement_s=p_i.s,
+            path=path,
         )
         tic = time.perf_counter()
         cmd = controller.compute(obs)

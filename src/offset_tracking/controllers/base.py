@@ -12,9 +12,12 @@ import enum
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from ..vehicle import Implement, VehicleGeometry
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..path import Path
 
 __all__ = ["Status", "Observation", "SteeringCommand", "Controller"]
 
@@ -27,6 +30,7 @@ class Status(str, enum.Enum):
     SINGULAR = "singular"  # singular geometry (α → 0, 1 − γ I_y → 0, |θ̃| → π/2); inputs clipped
     INVALID_INPUT = "invalid_input"  # a NaN or infinite measurement; last command held
     LOST_PATH = "lost_path"  # the robot is farther from the path than the tracker allows; held
+    SOLVER_FAILED = "solver_failed"  # a numerical optimiser did not converge; the previous plan is used
     END_OF_PATH = "end_of_path"  # the controlled point is past the end of the path; steering straight
 
 
@@ -51,7 +55,12 @@ class Observation:
     lost: the projection says the robot is lost.
     past_end: the controlled point (the implement) is past the end of the path. The rear axle
         may be past it earlier (rear implement): the law then acts on the straight extension.
-    time: s since the start (informative).
+    time: s since the start.
+    position_x, position_y, heading: measured pose of O in the world frame (m, m, rad), for the laws
+        that work in the world or the robot frame (pure pursuit, Stanley, NMPC).
+    implement_s: arc length (m) of the implement's foot point.
+    path: the known reference path (the robot carries it), for laws that need more of it than
+        the curvature ahead.
     """
 
     lateral_error: float
@@ -65,6 +74,11 @@ class Observation:
     lost: bool = False
     past_end: bool = False
     time: float = 0.0
+    position_x: float = math.nan
+    position_y: float = math.nan
+    heading: float = math.nan
+    implement_s: float = math.nan
+    path: "Path | None" = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -32,28 +32,26 @@ Our reading of what the paper leaves open (each is a choice, stated here once):
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Callable, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from ..vehicle import Implement, VehicleGeometry
-from .base import Controller, Observation, Status
+from .two_stage import StageOneTerms, TwoStageLaw, TwoStageParams
 
 __all__ = ["OptimalPredictiveParams", "OptimalPredictive", "horizon_sums"]
 
 
-class OptimalPredictiveParams(BaseModel):
+class OptimalPredictiveParams(TwoStageParams):
     """Parameters of the optimal predictive law (paper symbols in brackets; distances in metres)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {
+        "convergence_rate": (0.02, 1.0), "heading_gain": (0.1, 2.0), "horizon": (0.5, 5.0)}
 
     law: Literal["optimal_predictive"] = "optimal_predictive"
     convergence_rate: float = Field(0.1, ge=0.0, le=10.0, description="λ (1/m): rate of the desired exponential decay of e_I")
-    heading_gain: float = Field(0.6, gt=0.0, le=20.0, description="k_θ (1/m): convergence rate of θ̃ to θ̃_d")
     horizon: float = Field(2.0, gt=0.0, le=50.0, description="s_h (m): prediction horizon in distance")
     horizon_step: float = Field(0.15, gt=0.0, le=50.0, description="s_t (m): spacing of the horizon points")
-    singularity_margin: float = Field(0.1, gt=0.0, lt=1.0, description="lower clip of α and of 1 − γ I_y")
-    max_heading_error: float = Field(1.4, gt=0.0, lt=math.pi / 2, description="|θ̃| clip (rad) inside cos/tan")
 
     @model_validator(mode="after")
     def _at_least_one_point(self) -> "OptimalPredictiveParams":
@@ -77,7 +75,7 @@ def horizon_sums(convergence_rate: float, horizon: float, horizon_step: float) -
             sum(v * math.exp(-convergence_rate * v) for v in d))
 
 
-class OptimalPredictive(Controller):
+class OptimalPredictive(TwoStageLaw):
     """The paper's optimal predictive law (faithful; see the module docstring for our reading).
 
     Parameters
@@ -88,51 +86,17 @@ class OptimalPredictive(Controller):
     """
 
     name = "optimal_predictive"
+    params: OptimalPredictiveParams
 
     def __init__(self, params: OptimalPredictiveParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
+        super().__init__(params, geometry, implement)
         self.n_h, self.sigma1, self.sigma2, self.sigma3, self.sigma_e = horizon_sums(
             params.convergence_rate, params.horizon, params.horizon_step)
-        self._cos_min = math.cos(params.max_heading_error)
 
-    def desired_heading_error(self, implement_error: float, lateral_error: float, heading_error: float,
-                              curvature: float, curvature_ahead: float, steering_measured: float
-                              ) -> tuple[float, float, str]:
-        """Stage 1: (θ̃_d, ξ_d, reason for a singular clip or '')."""
-        p = self.params
-        L = self.geometry.wheelbase
-        i_s = self.implement.longitudinal
-        i_y = self.implement.lateral
-        margin = p.singularity_margin
-        reason = ""
-        alpha = 1.0 - curvature * lateral_error
-        if alpha < margin:
-            reason = f"α = {alpha:.3f} < {margin} (robot near the centre of curvature)"
-            alpha = margin
-        cos_t = math.cos(heading_error)
-        if cos_t < self._cos_min:
-            reason = reason or f"|θ̃| = {abs(heading_error):.2f} rad beyond {p.max_heading_error} rad"
-            cos_t = self._cos_min
-        curv_steer = math.tan(steering_measured) / L
-        gamma = curv_steer - curvature * cos_t / alpha
-        e2 = alpha * alpha / cos_t * (curv_steer - curvature_ahead * cos_t / alpha)
-        xi_d = -(implement_error * self.sigma1 + alpha * gamma * i_s * self.sigma2
+    def _desired_xi(self, implement_error: float, terms: StageOneTerms,
+                    curvature_ahead: Callable[[float], float]) -> float:
+        # e''_I at the end of the horizon, from the curvature there: (α²/cos θ̃)[tan δ_m/L − c_h cos θ̃/α]
+        alpha, cos_t = terms.alpha, terms.cos_t
+        e2 = alpha * alpha / cos_t * (terms.curv_steer - curvature_ahead(self.params.horizon) * cos_t / alpha)
+        return -(implement_error * self.sigma1 + alpha * terms.gamma * self.implement.longitudinal * self.sigma2
                  + e2 * self.sigma3 - implement_error * self.sigma_e) / self.sigma2
-        denom = 1.0 - gamma * i_y
-        if denom < margin:
-            reason = reason or f"1 − γ I_y = {denom:.3f} < {margin}"
-            denom = margin
-        return math.atan(xi_d / (alpha * denom)), xi_d, reason
-
-    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
-        p = self.params
-        c = obs.curvature
-        theta_d, _, reason = self.desired_heading_error(
-            obs.implement_error, obs.lateral_error, obs.heading_error, c,
-            obs.curvature_ahead(p.horizon), obs.steering_measured)
-        alpha = max(1.0 - c * obs.lateral_error, p.singularity_margin)
-        cos_t = max(math.cos(obs.heading_error), self._cos_min)
-        e_theta = obs.heading_error - theta_d
-        delta = math.atan(self.geometry.wheelbase * (-p.heading_gain * e_theta + c) * cos_t / alpha)
-        return delta, (Status.SINGULAR if reason else Status.OK), reason

@@ -1,0 +1,111 @@
+"""The two-stage structure shared by the offset-point laws of the paper and its predecessor.
+
+Stage 1 chooses a desired heading error θ̃_d through the change of variable
+ξ = α (1 − γ I_y) tan θ̃ (so that e'_I = ξ + α γ I_s); stage 2 steers θ̃ to θ̃_d by backstepping::
+
+    δ = arctan(L (−k_θ (θ̃ − θ̃_d) + c) cos θ̃ / α),  saturated to ±δ_max
+
+A law of this family only says how it picks ξ_d (:meth:`TwoStageLaw._desired_xi`). The guards of
+the singular geometry are here, once: α ≥ ``singularity_margin``, 1 − γ I_y ≥
+``singularity_margin``, |θ̃| ≤ ``max_heading_error`` inside cos and tan; each clip is reported as
+``Status.SINGULAR`` with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import abstractmethod
+from typing import Callable, ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..vehicle import Implement, VehicleGeometry
+from .base import Controller, Observation, Status
+
+__all__ = ["LawParams", "TwoStageParams", "TwoStageLaw", "StageOneTerms"]
+
+
+class LawParams(BaseModel):
+    """Base of every law's parameter model: strict (unknown fields refused) and immutable.
+
+    ``tuning_ranges`` gives, for the fields a tuner may search, the documented (low, high) range."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
+
+
+class TwoStageParams(LawParams):
+    heading_gain: float = Field(0.6, gt=0.0, le=20.0, description="k_θ (1/m): convergence rate of θ̃ to θ̃_d")
+    singularity_margin: float = Field(0.1, gt=0.0, lt=1.0, description="lower clip of α and of 1 − γ I_y")
+    max_heading_error: float = Field(1.4, gt=0.0, lt=math.pi / 2, description="|θ̃| clip (rad) inside cos/tan")
+
+
+class StageOneTerms:
+    """The measured quantities of stage 1, guarded (a plain record, built once per step)."""
+
+    __slots__ = ("alpha", "cos_t", "gamma", "denom", "curv_steer", "reason")
+
+    def __init__(self, alpha, cos_t, gamma, denom, curv_steer, reason):
+        self.alpha = alpha
+        self.cos_t = cos_t
+        self.gamma = gamma
+        self.denom = denom
+        self.curv_steer = curv_steer
+        self.reason = reason
+
+
+class TwoStageLaw(Controller):
+    """Base of the two-stage offset-point laws (see the module docstring)."""
+
+    def __init__(self, params: TwoStageParams, geometry: VehicleGeometry, implement: Implement) -> None:
+        super().__init__(geometry, implement)
+        self.params = params
+        self._cos_min = math.cos(params.max_heading_error)
+
+    def stage_one_terms(self, lateral_error: float, heading_error: float, curvature: float,
+                        steering_measured: float) -> StageOneTerms:
+        """α = 1 − c y, cos θ̃, γ = tan δ_m / L − c cos θ̃ / α and 1 − γ I_y, each guarded."""
+        margin = self.params.singularity_margin
+        reason = ""
+        alpha = 1.0 - curvature * lateral_error
+        if alpha < margin:
+            reason = f"α = {alpha:.3f} < {margin} (robot near the centre of curvature)"
+            alpha = margin
+        cos_t = math.cos(heading_error)
+        if cos_t < self._cos_min:
+            reason = reason or f"|θ̃| = {abs(heading_error):.2f} rad beyond {self.params.max_heading_error} rad"
+            cos_t = self._cos_min
+        curv_steer = math.tan(steering_measured) / self.geometry.wheelbase
+        gamma = curv_steer - curvature * cos_t / alpha
+        denom = 1.0 - gamma * self.implement.lateral
+        if denom < margin:
+            reason = reason or f"1 − γ I_y = {denom:.3f} < {margin}"
+            denom = margin
+        return StageOneTerms(alpha, cos_t, gamma, denom, curv_steer, reason)
+
+    @abstractmethod
+    def _desired_xi(self, implement_error: float, terms: StageOneTerms, curvature_ahead: Callable[[float], float]) -> float:
+        """ξ_d of the law, from the guarded stage-1 terms."""
+
+    def desired_heading_error(self, implement_error: float, lateral_error: float, heading_error: float,
+                              curvature: float, curvature_ahead, steering_measured: float
+                              ) -> tuple[float, float, str]:
+        """Stage 1: (θ̃_d, ξ_d, reason for a singular clip or ''). ``curvature_ahead`` is a function
+        of the distance ahead, or a number (the curvature at the end of the horizon)."""
+        if not callable(curvature_ahead):
+            value = float(curvature_ahead)
+            curvature_ahead = lambda d: value  # noqa: E731
+        terms = self.stage_one_terms(lateral_error, heading_error, curvature, steering_measured)
+        xi_d = self._desired_xi(implement_error, terms, curvature_ahead)
+        return math.atan(xi_d / (terms.alpha * terms.denom)), xi_d, terms.reason
+
+    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
+        c = obs.curvature
+        terms = self.stage_one_terms(obs.lateral_error, obs.heading_error, c, obs.steering_measured)
+        xi_d = self._desired_xi(obs.implement_error, terms, obs.curvature_ahead)
+        theta_d = math.atan(xi_d / (terms.alpha * terms.denom))
+        e_theta = obs.heading_error - theta_d
+        delta = math.atan(self.geometry.wheelbase * (-self.params.heading_gain * e_theta + c) * terms.cos_t
+                          / terms.alpha)
+        return delta, (Status.SINGULAR if terms.reason else Status.OK), terms.reason
+
