@@ -8,8 +8,8 @@ from offset_tracking.cli import app
 runner = CliRunner()
 
 
-@pytest.mark.parametrize("args", [[], ["simulate"], ["demo"], ["scenario"], ["scenario", "list"],
-                                  ["scenario", "show"]])
+@pytest.mark.parametrize("args", [[], ["simulate"], ["demo"], ["compare"], ["tune"], ["laws"], ["scenario"],
+                                  ["scenario", "list"], ["scenario", "show"]])
 def test_every_command_has_help(args):
     result = runner.invoke(app, args + ["--help"])
     assert result.exit_code == 0, result.output
@@ -48,9 +48,41 @@ def test_scenario_show_prints_valid_toml(tmp_path):
 def test_demo_writes_figures_and_summary(tmp_path):
     result = runner.invoke(app, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
-    for name in ("validation.png", "trajectories.png", "summary.md", "summary.json", "path1_rear.csv",
-                 "path1_front.png"):
+    for name in ("validation.png", "classics.png", "trajectories.png", "summary.md", "summary.json",
+                 "path1_rear.csv", "path1_front.png", "path1_rear_compare.csv"):
         assert (tmp_path / name).stat().st_size > 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert {"front", "rear"} == set(summary)
     assert summary["rear"]["metrics_m"]["all"]["max_abs"] < 0.3
+    methods = {r["method"] for r in summary["rear"]["comparison"]}
+    assert {"optimal_predictive", "backstepping", "lateral_servoing", "nmpc", "offline_optimum"} <= methods
+    assert "offline_optimum" in (tmp_path / "summary.md").read_text()
+
+
+def test_compare_writes_figure_and_tables(tmp_path):
+    result = runner.invoke(app, ["compare", "path1_front", "--controllers", "optimal_predictive,backstepping",
+                                 "--no-optimum", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    for suffix in ("png", "csv", "md"):
+        assert (tmp_path / f"path1_front_compare.{suffix}").stat().st_size > 0
+    assert "backstepping" in (tmp_path / "path1_front_compare.md").read_text()
+    bad = runner.invoke(app, ["compare", "path1_front", "--controllers", "magic", "--out", str(tmp_path)])
+    assert bad.exit_code == 2 and "unknown law" in bad.output
+
+
+def test_tune_prints_a_controller_table(tmp_path):
+    result = runner.invoke(app, ["tune", "path1_front", "--law", "backstepping", "--budget", "12",
+                                 "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert '[controller]' in result.output and 'law = "backstepping"' in result.output
+    assert (tmp_path / "path1_front_tuned_backstepping.toml").exists()
+
+
+def test_laws_reference_is_current():
+    from pathlib import Path
+
+    result = runner.invoke(app, ["laws"])
+    assert result.exit_code == 0
+    assert "## `nmpc`" in result.output and "`lateral_gain`" in result.output
+    docs = Path(__file__).resolve().parents[1] / "docs" / "laws.md"
+    assert docs.read_text(encoding="utf-8") == result.output, "regenerate: offset-tracking laws > docs/laws.md"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path as FilePath
 from typing import Annotated
 
@@ -23,9 +24,11 @@ app = typer.Typer(
 )
 scenario_app = typer.Typer(help="List and print the built-in scenarios.", no_args_is_help=True)
 app.add_typer(scenario_app, name="scenario")
-console = Console()
+console = Console(width=None if sys.stdout.isatty() else 120)
 
 DEMO_SCENARIOS = {"front": "path1_front", "rear": "path1_rear"}
+#: The paper's three methods, the NMPC and the offline optimum: the lines of the validation figure.
+PAPER_METHODS = ("lateral_servoing", "backstepping", "optimal_predictive", "nmpc")
 
 
 def _run_with_progress(names_or_files: dict[str, str]) -> dict[str, RunResult]:
@@ -107,36 +110,53 @@ def simulate_cmd(
 @app.command("demo")
 def demo_cmd(
     out: Annotated[FilePath, typer.Option(help="Folder for the figures, logs and summary.")] = FilePath("out"),
+    optimum: Annotated[bool, typer.Option(help="Solve the offline optimum too (about 3 s).")] = True,
 ) -> None:
     """The built-in paper-like scenario: path 1 (L1, C1, C2, L2) with the implement at the front and
-    at the rear, the optimal predictive law with the paper's Table 1 parameters. Writes per-run logs
-    and figures, the validation figure, the trajectories and a summary (Markdown and JSON)."""
+    at the rear. Runs the paper's optimal predictive law (Table 1 parameters) and every alternative
+    (lateral servoing, backstepping, rear-axle chained form, pure pursuit and its offset variant,
+    Stanley, the NMPC) and the offline optimum; writes the validation figure, the trajectories, per-run
+    figures and logs of the optimal predictive law, the comparison tables and a summary."""
+    from .controllers import LAWS
     from .plotting import plot_run, plot_trajectories, plot_validation
 
-    results = _run_with_progress(DEMO_SCENARIOS)
     out.mkdir(parents=True, exist_ok=True)
+    comparisons = {label: _run_comparison(load_scenario(name), list(LAWS), optimum)
+                   for label, name in DEMO_SCENARIOS.items()}
+    results = {label: c.results["optimal_predictive"] for label, c in comparisons.items()}
     written = []
     for label, result in results.items():
         result.write_csv(out / f"{result.scenario.name}.csv")
         written.append(plot_run(result, out / f"{result.scenario.name}.png"))
-    written.append(plot_validation({f"{k} implement": {"optimal predictive": r} for k, r in results.items()},
-                                   out / "validation.png"))
+        comparisons[label].write_csv(out / f"{result.scenario.name}_compare.csv")
+    shown = [*PAPER_METHODS, "offline_optimum"]
+    written.append(plot_validation(
+        {f"{label} implement": {m: c.results[m] for m in shown if m in c.results} for label, c in comparisons.items()},
+        out / "validation.png"))
+    classics = ["optimal_predictive", "rear_axle", "pure_pursuit", "pure_pursuit_offset", "stanley"]
+    written.append(plot_validation(
+        {f"{label} implement": {m: c.results[m] for m in classics} for label, c in comparisons.items()},
+        out / "classics.png"))
     written.append(plot_trajectories(results["rear"].path, results, out / "trajectories.png"))
-    summary = {label: _summary(r) for label, r in results.items()}
+    summary = {label: {**_summary(r), "comparison": comparisons[label].rows()} for label, r in results.items()}
     (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    (out / "summary.md").write_text(_markdown_summary(results), encoding="utf-8")
+    (out / "summary.md").write_text(_markdown_summary(results, comparisons), encoding="utf-8")
     written += [out / "summary.json", out / "summary.md"]
     console.print(_metrics_table("Path 1, optimal predictive law (paper's Table 1 parameters)", results))
+    for label, comparison in comparisons.items():
+        console.print(_comparison_table(f"Path 1, {label} implement: every method (whole run)", comparison,
+                                        segments=False))
     for label, result in results.items():
         t = _timing(result)
-        console.print(f"{label}: termination {result.termination}, statuses {result.statuses}, controller "
-                      f"{t['median_us']:.1f} µs per call (median; p99 {t['p99_us']:.1f} µs)")
+        console.print(f"{label}: termination {result.termination}, statuses {result.statuses}, optimal predictive "
+                      f"law {t['median_us']:.1f} µs per call (median; p99 {t['p99_us']:.1f} µs)")
     console.print("wrote " + ", ".join(str(p) for p in written))
 
 
-def _markdown_summary(results: dict[str, RunResult]) -> str:
-    lines = ["# Demo: path 1, optimal predictive law", "",
-             "Implement lateral error e_I (m) per segment (exact error, at the implement's own foot point).", "",
+def _markdown_summary(results: dict[str, RunResult], comparisons: dict) -> str:
+    lines = ["# Demo: path 1", "",
+             "Implement lateral error e_I (m) of the optimal predictive law per segment (exact error, at the "
+             "implement's own foot point).", "",
              "| implement | segment | max abs | median abs | IQR abs | median | RMS |",
              "|---|---|---:|---:|---:|---:|---:|"]
     for label, result in results.items():
@@ -144,12 +164,114 @@ def _markdown_summary(results: dict[str, RunResult]) -> str:
             if m["n"]:
                 lines.append(f"| {label} | {seg} | {m['max_abs']:.4f} | {m['median_abs']:.4f} | "
                              f"{m['iqr_abs']:.4f} | {m['median']:+.4f} | {m['rms']:.4f} |")
-    lines += ["", "Controller time per call (µs, this machine):", ""]
+    for label, comparison in comparisons.items():
+        lines += ["", f"## Every method, {label} implement", "", comparison.markdown(segments=False)]
+    lines += ["", "Optimal predictive law, time per call (µs, this machine):", ""]
     for label, result in results.items():
         t = _timing(result)
         lines.append(f"- {label}: median {t['median_us']:.1f}, p99 {t['p99_us']:.1f} ({t['calls']} calls)")
-    lines += ["", "![validation](validation.png)", "", "![trajectories](trajectories.png)", ""]
+    lines += ["", "![validation](validation.png)", "", "![classics](classics.png)", "",
+              "![trajectories](trajectories.png)", ""]
     return "\n".join(lines)
+
+
+def _run_comparison(scenario, laws: list[str], optimum: bool):
+    from .compare import compare
+
+    with Progress(TextColumn("{task.description}"), TimeElapsedColumn(), console=console, transient=True) as progress:
+        task = progress.add_task(f"{scenario.name}: starting", total=None)
+        result = compare(scenario, laws, optimum,
+                         progress=lambda law: progress.update(task, description=f"{scenario.name}: {law}"))
+    return result
+
+
+def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
+    table = Table(title=title, title_justify="left")
+    for col in ("method", "segment", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "peak/opt", "µs/call"):
+        table.add_column(col, justify="left" if col in ("method", "segment") else "right")
+    for r in comparison.rows():
+        if not segments and r["segment"] != "all":
+            continue
+        ratio = r["peak_ratio_to_optimum"]
+        table.add_row(r["method"] if r["segment"] == "all" else "", r["segment"], f"{r['max_abs']:.4f}",
+                      f"{r['median_abs']:.4f}", f"{r['iqr_abs']:.4f}", f"{r['rms']:.4f}",
+                      "—" if not np.isfinite(ratio) else f"{ratio:.3g}",
+                      "—" if not np.isfinite(r["us_per_call_median"]) or r["method"] == "offline_optimum"
+                      else f"{r['us_per_call_median']:.0f}")
+    return table
+
+
+@app.command("compare")
+def compare_cmd(
+    scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
+    controllers: Annotated[str, typer.Option(help="Comma-separated laws, or 'all'.")] = "all",
+    optimum: Annotated[bool, typer.Option(help="Also solve the offline optimum (the lower bound).")] = True,
+    out: Annotated[FilePath, typer.Option(help="Folder for the figure, the table (CSV, Markdown) and the logs.")] = FilePath("out"),
+) -> None:
+    """Run several controllers on one scenario: writes OUT/NAME_compare.png (e_I along s with the
+    segments shaded, box plots per method), OUT/NAME_compare.csv and .md (max / median / IQR / RMS
+    per method and segment, ratio of the peak to the offline optimum's, time per call)."""
+    from .controllers import LAWS
+    from .plotting import plot_validation
+
+    laws = list(LAWS) if controllers.strip() == "all" else [c.strip() for c in controllers.split(",") if c.strip()]
+    try:
+        sc = load_scenario(scenario)
+        comparison = _run_comparison(sc, laws, optimum)
+    except (ScenarioError, ValueError) as exc:
+        _fail(exc)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{sc.name}_compare"
+    comparison.write_csv(stem.with_suffix(".csv"))
+    stem.with_suffix(".md").write_text(comparison.markdown(), encoding="utf-8")
+    figure = plot_validation({sc.name: comparison.results}, stem.with_suffix(".png"))
+    console.print(_comparison_table(f"{sc.name}: implement error per method (m)", comparison))
+    console.print(f"wrote {stem.with_suffix('.csv')}, {stem.with_suffix('.md')}, {figure}")
+
+
+@app.command("tune")
+def tune_cmd(
+    scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
+    law: Annotated[str, typer.Option(help="The law to tune (see 'offset-tracking compare --help').")],
+    metric: Annotated[str, typer.Option(help="max_abs, median_abs, rms, iqr_abs, ...")] = "max_abs",
+    segment: Annotated[str, typer.Option(help="'all' or a segment name of the path.")] = "all",
+    budget: Annotated[int, typer.Option(min=10, help="About how many simulations to spend.")] = 200,
+    seed: Annotated[int, typer.Option(help="Seed of the search.")] = 0,
+    out: Annotated[FilePath, typer.Option(help="Folder for the result (JSON and a TOML snippet).")] = FilePath("out"),
+) -> None:
+    """Search a law's gains within its documented ranges (differential evolution) to minimise a
+    metric of the implement error; prints the best parameters as a [controller] table."""
+    from .tuning import tune
+
+    try:
+        sc = load_scenario(scenario)
+        with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                      TimeElapsedColumn(), console=console, transient=True) as progress:
+            task = progress.add_task(f"tuning {law}", total=budget)
+            result = tune(sc, law, metric, segment, budget, seed,
+                          progress=lambda n, best: progress.update(
+                              task, completed=min(n, budget), description=f"tuning {law}: best {best:.4f} m"))
+    except (ScenarioError, ValueError) as exc:
+        _fail(exc)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{sc.name}_tuned_{law}"
+    stem.with_suffix(".toml").write_text(result.toml(), encoding="utf-8")
+    stem.with_suffix(".json").write_text(json.dumps({
+        "law": law, "metric": metric, "segment": segment, "start_value_m": result.start_value,
+        "best_value_m": result.best_value, "evaluations": result.evaluations, "best": result.best.model_dump(),
+        "history": result.history}, indent=2), encoding="utf-8")
+    console.print(f"{law} on {sc.name}: {metric} over {segment} {result.start_value:.4f} m → {result.best_value:.4f} m "
+                  f"in {result.evaluations} runs")
+    typer.echo(result.toml(), nl=False)
+    console.print(f"wrote {stem.with_suffix('.toml')}, {stem.with_suffix('.json')}")
+
+
+@app.command("laws")
+def laws_cmd() -> None:
+    """Every steering law with its parameters: default, meaning, range (Markdown)."""
+    from .controllers import parameter_reference
+
+    typer.echo(parameter_reference())
 
 
 @scenario_app.command("list")

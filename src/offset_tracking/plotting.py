@@ -85,7 +85,8 @@ def plot_validation(panels: Mapping[str, Mapping[str, RunResult]], file: str | F
         ax_e.grid(alpha=0.3)
         ax_e.legend(fontsize=8, loc="lower left")
         ax_b.boxplot([run.log["implement_error"] for run in runs.values()], showfliers=False)
-        ax_b.set_xticks(range(1, len(runs) + 1), list(runs), rotation=20, fontsize=8)
+        ax_b.set_xticks(range(1, len(runs) + 1), [m.replace("_", " ") for m in runs], rotation=35, ha="right",
+                        fontsize=8)
         ax_b.axhline(0, color="k", lw=0.6)
         ax_b.grid(alpha=0.3)
         ax_b.set_title("distribution of e_I", fontsize=9)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .path import Path, PathTracker, Projection
+from .path import PathTracker, Projection
 
 __all__ = [
     "Pose",

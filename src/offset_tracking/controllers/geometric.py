@@ -25,7 +25,7 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from ..path import Path, PathTracker, wrap_angle
+from ..path import Path, PathTracker
 from ..vehicle import Implement, VehicleGeometry
 from .base import Controller, Observation, Status
 from .two_stage import LawParams
@@ -35,7 +35,7 @@ __all__ = ["PurePursuitParams", "PurePursuit", "OffsetPurePursuitParams", "Offse
 
 
 def goal_point(path: Path, s_from: float, px: float, py: float, lookahead: float, shift: float = 0.0,
-               step: float = 0.1) -> tuple[float, float, float, bool]:
+               step: float = 0.25) -> tuple[float, float, float, bool]:
     """The first point G ahead of ``s_from`` on the path (shifted ``shift`` m to the left) at
     distance ``lookahead`` from (px, py): returns (s_g, g_x, g_y, found). When the point is already
     farther than ``lookahead`` at ``s_from``, G is ``lookahead`` metres ahead along the path and
@@ -57,7 +57,7 @@ def goal_point(path: Path, s_from: float, px: float, py: float, lookahead: float
     limit = s_from + 4.0 * lookahead + 10.0
     while gap(hi) < 0.0 and hi < limit:
         lo, hi = hi, hi + step
-    for _ in range(40):  # bisection to ~1e-13 m
+    for _ in range(32):  # bisection to ~6e-11 m
         mid = 0.5 * (lo + hi)
         if gap(mid) < 0.0:
             lo = mid

@@ -1,0 +1,95 @@
+"""Several controllers on one scenario, side by side, measured against the offline optimum."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .controllers import LAWS, CommandReplay
+from .scenario import Scenario
+from .simulation import RunResult, simulate
+
+__all__ = ["OPTIMUM", "Comparison", "compare"]
+
+OPTIMUM = "offline_optimum"
+
+
+@dataclass
+class Comparison:
+    """Runs of several methods on one scenario; ``results`` keeps the order asked for, with the
+    offline optimum (when computed) under :data:`OPTIMUM`."""
+
+    scenario: Scenario
+    results: dict[str, RunResult] = field(default_factory=dict)
+    optimum_seconds: float = float("nan")
+
+    def rows(self) -> list[dict]:
+        """One row per method and segment: the statistics, the ratio of the peak to the optimum's,
+        and the controller's time per call."""
+        best = self.results.get(OPTIMUM)
+        out = []
+        for method, run in self.results.items():
+            t = run.controller_seconds * 1e6
+            for segment, m in run.metrics.items():
+                if m["n"] == 0:
+                    continue
+                ref = best.metrics.get(segment, {}).get("max_abs", np.nan) if best is not None else np.nan
+                out.append({
+                    "method": method, "segment": segment, "termination": run.termination,
+                    **{k: m[k] for k in ("max_abs", "median_abs", "iqr_abs", "median", "rms", "n")},
+                    "peak_ratio_to_optimum": m["max_abs"] / ref if ref and np.isfinite(ref) and ref > 0 else np.nan,
+                    "us_per_call_median": float(np.median(t)) if t.size else np.nan,
+                    "us_per_call_max": float(np.max(t)) if t.size else np.nan,
+                })
+        return out
+
+    def write_csv(self, file: str | FilePath) -> None:
+        rows = self.rows()
+        with FilePath(file).open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+
+    def markdown(self, segments: bool = True) -> str:
+        lines = ["| method | segment | max \\|e_I\\| (m) | median \\|e_I\\| (m) | IQR \\|e_I\\| (m) | RMS (m) | "
+                 "peak / optimum | µs per call (median / max) |",
+                 "|---|---|---:|---:|---:|---:|---:|---:|"]
+        for r in self.rows():
+            if not segments and r["segment"] != "all":
+                continue
+            ratio = "—" if not np.isfinite(r["peak_ratio_to_optimum"]) else f"{r['peak_ratio_to_optimum']:.1f}"
+            timing = ("—" if r["method"] == OPTIMUM else
+                      f"{r['us_per_call_median']:.0f} / {r['us_per_call_max']:.0f}")
+            lines.append(f"| {r['method']} | {r['segment']} | {r['max_abs']:.4f} | {r['median_abs']:.4f} | "
+                         f"{r['iqr_abs']:.4f} | {r['rms']:.4f} | {ratio} | {timing} |")
+        return "\n".join(lines) + "\n"
+
+
+def compare(scenario: Scenario, laws: Sequence[str], optimum: bool = True,
+            progress: Callable[[str], None] | None = None) -> Comparison:
+    """Run each law of ``laws`` on ``scenario`` with :meth:`Scenario.params_for` (the scenario's
+    own parameters for it, else the paper's or the law's defaults), then, with ``optimum``, the
+    offline optimum (minimum peak |e_I|) replayed in the same simulator."""
+    unknown = [law for law in laws if law not in LAWS]
+    if unknown:
+        raise ValueError(f"unknown law(s) {', '.join(unknown)}; known: {', '.join(LAWS)}")
+    comparison = Comparison(scenario)
+    for law in laws:
+        if progress:
+            progress(law)
+        comparison.results[law] = simulate(scenario, scenario.build_controller(scenario.params_for(law)))
+    if optimum:
+        from .optimal_control import solve_offline_optimum  # casadi loads only when used
+
+        if progress:
+            progress(OPTIMUM)
+        best = solve_offline_optimum(scenario, "peak")
+        replay = CommandReplay(best.commands, scenario.simulation.control_period, scenario.geometry(),
+                               scenario.implement_point(), name=OPTIMUM)
+        comparison.results[OPTIMUM] = simulate(scenario, replay)
+        comparison.optimum_seconds = best.seconds
+    return comparison

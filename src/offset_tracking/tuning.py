@@ -1,0 +1,104 @@
+"""Fair tuning: search a law's gains, within its documented ranges, to minimise a metric of the
+implement error on a scenario, so that every method is compared under its most favourable
+conditions (the paper tuned by hand).
+
+The search is scipy's differential evolution (global, derivative-free, seeded, bounded) over the
+law's ``tuning_ranges`` (or ranges given by the caller), starting from a population that includes
+the current parameters. A run that does not reach the end of the path (lost, timeout) scores its
+metric plus a penalty of 10 m, so a tuner never prefers it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from .controllers import LAWS, LawParams
+from .metrics import STATISTICS
+from .scenario import Scenario
+from .simulation import simulate
+
+__all__ = ["TuningResult", "tune", "evaluate"]
+
+_FAILED_PENALTY = 10.0
+
+
+@dataclass
+class TuningResult:
+    law: str
+    metric: str
+    segment: str
+    best: LawParams
+    best_value: float
+    start_value: float
+    evaluations: int
+    history: list[tuple[dict, float]] = field(default_factory=list)
+
+    def toml(self) -> str:
+        """The tuned parameters as a ``[controller]`` table for a scenario file."""
+        lines = ["[controller]"]
+        for key, value in self.best.model_dump().items():
+            lines.append(f"{key} = {value!r}" if not isinstance(value, str) else f'{key} = "{value}"')
+        return "\n".join(lines) + "\n"
+
+
+def evaluate(scenario: Scenario, params: LawParams, metric: str = "max_abs", segment: str = "all") -> float:
+    """The ``metric`` of the implement error over ``segment`` for one run with ``params``
+    (+10 m if the run did not reach the end)."""
+    run = simulate(scenario, scenario.build_controller(params))
+    value = run.metrics.get(segment, {}).get(metric, math.nan)
+    if not math.isfinite(value):
+        value = _FAILED_PENALTY
+    return value + (0.0 if run.termination == "end" else _FAILED_PENALTY)
+
+
+def tune(scenario: Scenario, law: str, metric: str = "max_abs", segment: str = "all", budget: int = 200,
+         seed: int = 0, ranges: dict[str, tuple[float, float]] | None = None,
+         progress: Callable[[int, float], None] | None = None) -> TuningResult:
+    """Tune ``law`` on ``scenario``; ``budget`` bounds the number of simulations (about)."""
+    if law not in LAWS:
+        raise ValueError(f"unknown law {law!r}; known: {', '.join(LAWS)}")
+    if metric not in STATISTICS:
+        raise ValueError(f"unknown metric {metric!r}; known: {', '.join(STATISTICS)}")
+    seg_names = {"all", *(s.name for s in scenario.build_path().segments)}
+    if segment not in seg_names:
+        raise ValueError(f"unknown segment {segment!r}; this path has: {', '.join(sorted(seg_names))}")
+    model = LAWS[law][0]
+    start = scenario.params_for(law)
+    ranges = dict(ranges or model.tuning_ranges)
+    if not ranges:
+        raise ValueError(f"{law} has no tunable parameters")
+    names = list(ranges)
+    bounds = [ranges[n] for n in names]
+    history: list[tuple[dict, float]] = []
+
+    def params_of(x: np.ndarray) -> LawParams:
+        return model(**{**start.model_dump(), **{n: float(v) for n, v in zip(names, x)}})
+
+    def objective(x: np.ndarray) -> float:
+        value = evaluate(scenario, params_of(x), metric, segment)
+        history.append(({n: float(v) for n, v in zip(names, x)}, value))
+        if progress:
+            progress(len(history), min(v for _, v in history))
+        return value
+
+    start_value = evaluate(scenario, start, metric, segment)
+    popsize = max(5, min(15, budget // (4 * len(names))))
+    pop = popsize * len(names)
+    maxiter = max(1, budget // pop - 1)
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(bounds, float).T
+    init = lo + rng.random((pop, len(names))) * (hi - lo)
+    x0 = np.array([getattr(start, n) for n in names], float)
+    init[0] = np.clip(x0, lo, hi)
+    result = differential_evolution(objective, bounds, maxiter=maxiter, init=init, seed=seed, polish=False,
+                                    tol=1e-6, updating="immediate")
+    best_params = params_of(result.x)
+    best_value = float(result.fun)
+    if start_value <= best_value:  # the search never returns worse than where it started
+        best_params, best_value = start, start_value
+    return TuningResult(law, metric, segment, best_params, best_value, start_value, len(history), history)
