@@ -25,7 +25,7 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from ..path import Path, PathTracker
+from ..path import Path, PathTracker, Projection
 from ..vehicle import Implement, VehicleGeometry
 from .base import Controller, Observation, Status
 from .two_stage import LawParams
@@ -73,10 +73,29 @@ def _to_robot_frame(gx: float, gy: float, obs: Observation) -> tuple[float, floa
 
 
 class _NeedsPose(Controller):
+    """A law that reads the measured pose and the path, and may follow a point of its own on it."""
+
+    def __init__(self, params: LawParams, geometry: VehicleGeometry, implement: Implement) -> None:
+        super().__init__(geometry, implement)
+        self.params = params
+        self._tracker: PathTracker | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        self._tracker = None
+
     def _check(self, obs: Observation) -> str:
         if obs.path is None or not all(map(math.isfinite, (obs.position_x, obs.position_y, obs.heading))):
             return f"{self.name} needs the measured pose and the path in the observation"
         return ""
+
+    def _project_own_point(self, obs: Observation, x: float, y: float, ahead: float,
+                           heading: float | None = None) -> Projection:
+        """Projection of the law's own reference point (x, y), about ``ahead`` m from O along the
+        robot, with a tracker of its own (started near the rear axle's foot + ``ahead``)."""
+        if self._tracker is None or self._tracker.path is not obs.path:
+            self._tracker = PathTracker(obs.path, lost_distance=math.inf, initial_s=obs.s + ahead)
+        return self._tracker.project(x, y, heading)
 
 
 class PurePursuitParams(LawParams):
@@ -92,10 +111,6 @@ class PurePursuit(_NeedsPose):
     """Pure pursuit of the rear axle (the implement is ignored)."""
 
     name = "pure_pursuit"
-
-    def __init__(self, params: PurePursuitParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         missing = self._check(obs)
@@ -122,15 +137,6 @@ class OffsetPurePursuit(_NeedsPose):
 
     name = "pure_pursuit_offset"
 
-    def __init__(self, params: OffsetPurePursuitParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
-        self._tracker: PathTracker | None = None
-
-    def reset(self) -> None:
-        super().reset()
-        self._tracker = None
-
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         missing = self._check(obs)
         if missing:
@@ -138,9 +144,7 @@ class OffsetPurePursuit(_NeedsPose):
         i_s = self.implement.longitudinal
         c, s = math.cos(obs.heading), math.sin(obs.heading)
         px, py = obs.position_x + i_s * c, obs.position_y + i_s * s
-        if self._tracker is None or self._tracker.path is not obs.path:
-            self._tracker = PathTracker(obs.path, lost_distance=math.inf, initial_s=obs.s + i_s)
-        s_p = self._tracker.project(px, py).s
+        s_p = self._project_own_point(obs, px, py, i_s).s
         l = self.params.lookahead + self.params.lookahead_gain * abs(obs.speed)
         _, gx, gy, found = goal_point(obs.path, s_p, px, py, l, shift=-self.implement.lateral)
         x_r, y_r = _to_robot_frame(gx, gy, obs)
@@ -167,15 +171,6 @@ class Stanley(_NeedsPose):
 
     name = "stanley"
 
-    def __init__(self, params: StanleyParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
-        self._tracker: PathTracker | None = None
-
-    def reset(self) -> None:
-        super().reset()
-        self._tracker = None
-
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         missing = self._check(obs)
         if missing:
@@ -183,9 +178,7 @@ class Stanley(_NeedsPose):
         L = self.geometry.wheelbase
         fx = obs.position_x + L * math.cos(obs.heading)
         fy = obs.position_y + L * math.sin(obs.heading)
-        if self._tracker is None or self._tracker.path is not obs.path:
-            self._tracker = PathTracker(obs.path, lost_distance=math.inf, initial_s=obs.s + L)
-        front = self._tracker.project(fx, fy, obs.heading)
+        front = self._project_own_point(obs, fx, fy, L, obs.heading)
         delta = -front.heading_error - math.atan(
             self.params.gain * front.lateral_error / (self.params.softening_speed + abs(obs.speed)))
         return delta, Status.OK, ""
