@@ -1,33 +1,52 @@
 """The steering actuator: what turns a steering command into the wheels' actual angle.
 
-The chain, in order: saturation of the command to ±δ_max, a first-order lag of time constant τ
-on the angle, a rate limit |δ̇| ≤ δ̇_max, and saturation of the angle. Dead time, dead band, bias
-and encoder noise have their place in :meth:`SteeringActuator.step` (a later extension; see
-``docs/conventions.md``).
+The chain, in order (Autoware's simple simulator is the checklist)::
+
+    command ─► dead time τ_d (FIFO) ─► saturation ±δ_max ─► dead band ─► first-order lag τ
+            ─► rate limit |δ̇| ≤ δ̇_max ─► saturation ─► + bias ─► wheels
+                                                      └─► + encoder noise ─► δ_m (measured)
+
+* dead time: a command reaches the actuator ``dead_time`` seconds after it was issued (a FIFO of
+  integration steps; before the first one arrives the actuator holds its initial angle);
+* dead band: a target within ``dead_band`` rad of the current angle does not move it;
+* bias: the wheels point ``bias`` rad to the left of what the actuator (and its encoder) believe,
+  a misalignment the encoder cannot see;
+* encoder noise: white, σ = ``encoder_noise`` rad, on the measured angle δ_m only.
 """
 
 from __future__ import annotations
 
+import collections
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-__all__ = ["ActuatorParams", "SteeringActuator"]
+import numpy as np
+
+__all__ = ["ActuatorParams", "SteeringActuator", "ACTUATOR_PRESETS"]
 
 
 @dataclass(frozen=True)
 class ActuatorParams:
-    """Steering actuator parameters.
+    """Steering actuator parameters (rad, s).
 
     Attributes
     ----------
     limit: δ_max (rad), saturation of the command and of the angle.
-    time_constant: τ (s) of the first-order lag; 0 for an ideal actuator.
+    time_constant: τ (s) of the first-order lag; 0 for none.
     rate_limit: δ̇_max (rad/s); ``math.inf`` for none.
+    dead_time: τ_d (s), delay between a command and its effect.
+    dead_band: rad; a target this close to the current angle does not move it.
+    bias: rad, constant offset of the wheels from the believed angle (left-positive).
+    encoder_noise: rad, standard deviation of the white noise on the measured angle.
     """
 
     limit: float = 0.6
     time_constant: float = 0.3
     rate_limit: float = 0.5
+    dead_time: float = 0.0
+    dead_band: float = 0.0
+    bias: float = 0.0
+    encoder_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if not (0 < self.limit < math.pi / 2):
@@ -36,27 +55,72 @@ class ActuatorParams:
             raise ValueError(f"time_constant must be >= 0 s, got {self.time_constant}")
         if not (self.rate_limit > 0):
             raise ValueError(f"rate_limit must be > 0 rad/s, got {self.rate_limit}")
+        for name in ("dead_time", "dead_band", "encoder_noise"):
+            value = getattr(self, name)
+            if not (value >= 0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        if not (abs(self.bias) < 0.2):
+            raise ValueError(f"bias must be within ±0.2 rad, got {self.bias}")
+
+    def ideal_timing(self) -> "ActuatorParams":
+        """The same actuator without dead time (for a model that compensates it separately)."""
+        return replace(self, dead_time=0.0)
+
+
+#: Typical actuators (``control-laws.md`` §7): a small electric robot and a hydraulic tractor.
+ACTUATOR_PRESETS: dict[str, dict[str, float]] = {
+    "ideal": {"time_constant": 0.0, "rate_limit": 20.0},
+    "electric_robot": {"time_constant": 0.2, "rate_limit": 0.5, "dead_time": 0.1, "dead_band": 0.002,
+                       "bias": 0.0, "encoder_noise": math.radians(0.5)},
+    "hydraulic_tractor": {"time_constant": 0.4, "rate_limit": 0.25, "dead_time": 0.25, "dead_band": 0.005,
+                          "bias": 0.005, "encoder_noise": math.radians(1.0)},
+}
 
 
 class SteeringActuator:
-    """Stateful steering actuator; ``angle`` is the actual steering angle δ (rad)."""
+    """Stateful steering actuator.
 
-    def __init__(self, params: ActuatorParams, initial_angle: float = 0.0) -> None:
+    ``angle`` is the actuator's angle (what a perfect encoder reads); the wheels point at
+    ``angle + bias`` (:attr:`wheel_angle`). :meth:`measure` returns the noisy encoder reading.
+    """
+
+    def __init__(self, params: ActuatorParams, initial_angle: float = 0.0, dt: float = 0.01,
+                 rng: np.random.Generator | None = None) -> None:
         self.params = params
-        self.angle = float(initial_angle)
+        self.dt = float(dt)
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self._delay_steps = int(round(params.dead_time / self.dt))
+        self.reset(initial_angle)
 
     def reset(self, angle: float = 0.0) -> None:
         self.angle = float(angle)
+        self._fifo: collections.deque[float] = collections.deque([self.angle] * self._delay_steps)
 
-    def step(self, command: float, dt: float) -> float:
-        """Advance by ``dt`` seconds holding ``command`` (rad); returns the new actual angle.
+    @property
+    def wheel_angle(self) -> float:
+        """The angle the wheels actually have (rad): the actuator's angle plus the bias."""
+        return self.angle + self.params.bias
 
-        The lag is integrated exactly (δ → δ_c + (δ − δ_c) e^(−dt/τ)); the rate limit then bounds
-        the change to δ̇_max dt. Both are exact for a step held over ``dt``; where the limit binds
-        only part of the step, the error is below δ̇_max dt.
+    def measure(self) -> float:
+        """The encoder's reading δ_m (rad)."""
+        sigma = self.params.encoder_noise
+        return self.angle + (float(self.rng.normal(0.0, sigma)) if sigma > 0 else 0.0)
+
+    def step(self, command: float, dt: float | None = None) -> float:
+        """Advance by one integration step holding ``command`` (rad); returns the new wheel angle.
+
+        ``dt`` defaults to the step the actuator was built for (the dead-time FIFO counts in those
+        steps). The lag is integrated exactly (δ → δ_c + (δ − δ_c) e^(−dt/τ)); the rate limit then
+        bounds the change to δ̇_max dt.
         """
         p = self.params
+        dt = self.dt if dt is None else dt
+        if self._delay_steps:
+            self._fifo.append(command)
+            command = self._fifo.popleft()
         target = min(max(command, -p.limit), p.limit)
+        if abs(target - self.angle) <= p.dead_band:
+            target = self.angle
         if p.time_constant > 0:
             new = target + (self.angle - target) * math.exp(-dt / p.time_constant)
         else:
@@ -64,4 +128,4 @@ class SteeringActuator:
         max_change = p.rate_limit * dt
         change = min(max(new - self.angle, -max_change), max_change)
         self.angle = min(max(self.angle + change, -p.limit), p.limit)
-        return self.angle
+        return self.wheel_angle

@@ -266,6 +266,48 @@ def tune_cmd(
     console.print(f"wrote {stem.with_suffix('.toml')}, {stem.with_suffix('.json')}")
 
 
+@app.command("monte-carlo")
+def monte_carlo_cmd(
+    scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
+    controllers: Annotated[str, typer.Option(help="Comma-separated laws.")] = "optimal_predictive",
+    runs: Annotated[int, typer.Option(min=1, help="Seeds per law.")] = 20,
+    seed: Annotated[int, typer.Option(min=0, help="First seed.")] = 0,
+    workers: Annotated[int, typer.Option(min=1, help="Processes to run in parallel.")] = 2,
+    out: Annotated[FilePath, typer.Option(help="Folder for the per-run table (CSV) and the figure.")] = FilePath("out"),
+) -> None:
+    """Run a scenario with many seeds (its noise, bias and dropouts) for each law; prints the median
+    and quartiles across runs of the peak and of the median |e_I|, writes every run's metrics and a
+    box plot of the peaks."""
+    from .monte_carlo import monte_carlo
+    from .plotting import plot_peaks
+
+    laws = [c.strip() for c in controllers.split(",") if c.strip()]
+    try:
+        sc = load_scenario(scenario)
+        for law in laws:
+            sc.params_for(law)
+        with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                      TimeElapsedColumn(), console=console, transient=True) as progress:
+            task = progress.add_task(f"{sc.name}: Monte Carlo", total=runs * len(laws))
+            result = monte_carlo(sc, laws, runs, seed, workers, progress=lambda k, n: progress.update(task, completed=k))
+    except (ScenarioError, ValueError) as exc:
+        _fail(exc)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{sc.name}_monte_carlo"
+    result.write_csv(stem.with_suffix(".csv"))
+    figure = plot_peaks(result, stem.with_suffix(".png"))
+    table = Table(title=f"{sc.name}: {runs} seeds per law (m)", title_justify="left")
+    for col in ("law", "reached end", "peak: median", "peak: IQR", "peak: worst", "median |e_I|: median",
+                "median |e_I|: IQR"):
+        table.add_column(col, justify="left" if col == "law" else "right", no_wrap=col == "law")
+    for law, s in result.summary().items():
+        table.add_row(law, f"{s['reached_end']}/{s['runs']}", f"{s['peak_median']:.4f}",
+                      f"{s['peak_q25']:.4f}–{s['peak_q75']:.4f}", f"{s['peak_max']:.4f}",
+                      f"{s['median_median']:.4f}", f"{s['median_q25']:.4f}–{s['median_q75']:.4f}")
+    console.print(table)
+    console.print(f"wrote {stem.with_suffix('.csv')}, {figure}")
+
+
 @app.command("laws")
 def laws_cmd() -> None:
     """Every steering law with its parameters: default, meaning, range (Markdown)."""

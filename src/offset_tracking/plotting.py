@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from .path import Path  # noqa: E402
 from .simulation import RunResult  # noqa: E402
 
-__all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories"]
+__all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories", "plot_peaks"]
 
 _SEGMENT_COLOURS = ("#dbe9f6", "#fde7cf", "#dff2df", "#f3dff2", "#eeeeee", "#fff6c8")
 
@@ -99,6 +99,23 @@ def plot_trajectories(path: Path, runs: Mapping[str, RunResult], file: str | Fil
     """Plan view of the path with the rear axle's and the implement's tracks of several runs."""
     fig, ax = plt.subplots(figsize=(9, 7))
     _plan_view(ax, path, list(runs.items()))
+    fig.tight_layout()
+    return _save(fig, file)
+
+
+def plot_peaks(result, file: str | FilePath) -> FilePath:
+    """Box plots, per law, of the peak and of the median |e_I| across the runs of a Monte Carlo."""
+    summary = result.summary()
+    laws = list(summary)
+    fig, (ax_p, ax_m) = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, key, title in ((ax_p, "max_abs", "peak |e_I| per run"), (ax_m, "median_abs", "median |e_I| per run")):
+        ax.boxplot([[r[key] for r in result.of(law)] for law in laws])
+        ax.set_xticks(range(1, len(laws) + 1), [m.replace("_", " ") for m in laws], rotation=25, ha="right",
+                      fontsize=8)
+        ax.set_ylabel("m")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{result.scenario.name}: {summary[laws[0]]['runs']} seeds per law", fontsize=10)
     fig.tight_layout()
     return _save(fig, file)
 

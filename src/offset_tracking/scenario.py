@@ -16,11 +16,12 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .actuator import ActuatorParams
+from .actuator import ACTUATOR_PRESETS, ActuatorParams
 from .controllers import LAWS, ControllerParams, LawParams, make_controller
 from .controllers.base import Controller
 from .path import Path, Primitive, Segment, arc, clothoid, straight
-from .vehicle import Implement, VehicleGeometry
+from .sensors import GNSS_PRESETS, GNSSParams
+from .vehicle import GROUND_PRESETS, Implement, SlipParams, VehicleGeometry
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "builtin_scenarios", "builtin_scenario_text"]
 
@@ -95,8 +96,61 @@ class VehicleSpec(_Strict):
 
 
 class ActuatorSpec(_Strict):
-    time_constant: float = Field(0.3, ge=0, le=5, description="τ (s), first-order lag")
-    rate_limit: float = Field(0.5, gt=0, le=20, description="δ̇_max (rad/s)")
+    """Steering actuator; a ``preset`` fills the fields not given (given fields win)."""
+
+    preset: Literal["ideal", "electric_robot", "hydraulic_tractor"] | None = None
+    time_constant: float | None = Field(None, ge=0, le=5, description="τ (s), first-order lag (default 0.3)")
+    rate_limit: float | None = Field(None, gt=0, le=20, description="δ̇_max (rad/s) (default 0.5)")
+    dead_time: float | None = Field(None, ge=0, le=2, description="τ_d (s), command delay (default 0)")
+    dead_band: float | None = Field(None, ge=0, le=0.1, description="rad (default 0)")
+    bias: float | None = Field(None, ge=-0.1, le=0.1, description="rad, wheels off the believed angle (default 0)")
+    encoder_noise: float | None = Field(None, ge=0, le=0.1, description="rad, σ of the measured angle (default 0)")
+
+    def values(self) -> dict[str, float]:
+        base = {"time_constant": 0.3, "rate_limit": 0.5, "dead_time": 0.0, "dead_band": 0.0, "bias": 0.0,
+                "encoder_noise": 0.0}
+        base.update(ACTUATOR_PRESETS.get(self.preset or "", {}))
+        base.update({k: v for k, v in self.model_dump(exclude={"preset"}).items() if v is not None})
+        return base
+
+
+class GNSSSpec(_Strict):
+    """GNSS receiver (see :mod:`offset_tracking.sensors`); a ``preset`` fills the fields not given."""
+
+    preset: Literal["ideal", "rtk_10hz", "rtk_20hz"] | None = None
+    rate: float | None = Field(None, ge=0, le=100, description="Hz; 0 = ideal (true pose every step)")
+    position_noise: float | None = Field(None, ge=0, le=1, description="m, σ per axis")
+    bias_sigma: float | None = Field(None, ge=0, le=1, description="m, σ of the Gauss–Markov bias per axis")
+    bias_time: float | None = Field(None, gt=0, le=1e4, description="s, correlation time of the bias")
+    heading_noise: float | None = Field(None, ge=0, le=0.2, description="rad, σ of the heading")
+    latency: float | None = Field(None, ge=0, le=1, description="s")
+    dropout: float | None = Field(None, ge=0, lt=1, description="probability that a fix is lost")
+    stale_after: float | None = Field(None, gt=0, le=10, description="s: an older fix is 'stale_input'")
+
+    def values(self) -> dict[str, float]:
+        base = dict(GNSS_PRESETS.get(self.preset or "", {}))
+        base.update({k: v for k, v in self.model_dump(exclude={"preset"}).items() if v is not None})
+        return base
+
+
+class SlipSpec(_Strict):
+    """Wheel sideslip (see :class:`offset_tracking.vehicle.SlipParams`); ``ground`` fills the gains."""
+
+    ground: Literal["none", "dry", "grass", "wet"] = "none"
+    rear_gain: float | None = Field(None, ge=0, le=1, description="rad per m/s² of lateral acceleration")
+    front_gain: float | None = Field(None, ge=0, le=1, description="rad per m/s² of lateral acceleration")
+    rear_offset: float = Field(0.0, ge=-0.25, le=0.25, description="rad, constant rear sideslip")
+    front_offset: float = Field(0.0, ge=-0.25, le=0.25, description="rad, constant front sideslip")
+    slope: float = Field(0.0, ge=0, lt=0.5, description="rad, cross-slope of the field")
+    downhill: float = Field(0.0, ge=-2 * math.pi, le=2 * math.pi, description="rad, downhill direction (world)")
+
+    def params(self) -> SlipParams:
+        gains = dict(GROUND_PRESETS[self.ground])
+        for key in ("rear_gain", "front_gain"):
+            if getattr(self, key) is not None:
+                gains[key] = getattr(self, key)
+        return SlipParams(gains["rear_gain"], gains["front_gain"], self.rear_offset, self.front_offset,
+                          self.slope, self.downhill)
 
 
 class ImplementSpec(_Strict):
@@ -118,6 +172,7 @@ class SimulationSpec(_Strict):
     control_period: float = Field(0.05, gt=0, le=1.0, description="s")
     integration_step: float = Field(0.01, gt=0, le=0.1, description="s")
     lost_distance: float = Field(2.0, gt=0, le=100, description="m: farther from the path is 'lost'")
+    seed: int = Field(0, ge=0, description="seed of every random effect (noise, bias, dropouts)")
     max_time: float | None = Field(None, gt=0, description="s; default 3 × path length / speed + 30 s")
 
     @model_validator(mode="after")
@@ -144,6 +199,10 @@ class Scenario(_Strict):
         default_factory=list, description="parameters of other laws, for 'compare' (one per law)")
     initial: InitialSpec = InitialSpec()
     simulation: SimulationSpec = SimulationSpec()
+    gnss: GNSSSpec = GNSSSpec()
+    slip: SlipSpec = SlipSpec()
+    delay_compensation: bool = Field(False, description="feed the law the state predicted over the dead time "
+                                                        "and the measurement's age")
     base_dir: str = Field(".", exclude=True, description="folder that relative file names refer to")
 
     # ---- builders ---------------------------------------------------------------------------
@@ -167,12 +226,25 @@ class Scenario(_Strict):
         return Implement(self.implement.longitudinal, self.implement.lateral)
 
     def actuator_params(self) -> ActuatorParams:
-        return ActuatorParams(self.vehicle.steering_limit, self.actuator.time_constant, self.actuator.rate_limit)
+        return ActuatorParams(self.vehicle.steering_limit, **self.actuator.values())
+
+    def gnss_params(self) -> GNSSParams:
+        return GNSSParams(**self.gnss.values())
+
+    def slip_params(self) -> SlipParams:
+        return self.slip.params()
 
     def build_controller(self, params: LawParams | None = None) -> Controller:
-        """The scenario's controller, or one of ``params`` for this robot."""
-        return make_controller(params or self.controller, self.geometry(), self.implement_point(),
-                               self.actuator_params())
+        """The scenario's controller, or one of ``params`` for this robot; wrapped in the delay
+        compensation when the scenario asks for it."""
+        actuator = self.actuator_params()
+        law = make_controller(params or self.controller, self.geometry(), self.implement_point(),
+                              actuator.ideal_timing())
+        if self.delay_compensation:
+            from .controllers.delay import DelayCompensated
+
+            return DelayCompensated(law, actuator)
+        return law
 
     def params_for(self, law: str) -> LawParams:
         """Parameters of ``law`` here: the scenario's controller or alternatives if they name it,

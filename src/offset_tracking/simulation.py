@@ -2,15 +2,17 @@
 
 One control step, every ``control_period`` seconds::
 
-    true pose ──► measurement (ideal for now) ──► projections of O and I ──► Observation
+    latest GNSS fix, encoder reading ──► projections of the *measured* O and I ──► Observation
               ──► controller ──► steering command, held for the control period, during which
-    the actuator and the kinematic bicycle model advance by ``integration_step``.
+    the actuator (dead time, lag, rate limit, bias), the sideslip and the kinematic bicycle model
+    advance by ``integration_step``, and the GNSS receiver takes its fixes of the true pose.
+
+The log records the *true* errors (the exact implement error of the true pose, for the metrics)
+beside what the controller saw. Every random effect draws from its own stream of one seed
+(``simulation.seed``), so switching one effect on does not change the noise of another.
 
 The run ends when the implement's foot point reaches the end of the path ("end"), when the robot
 is lost ("lost_path"), or after ``max_time`` ("timeout").
-
-The measurement seam is :func:`_measure`: today it returns the true pose and steering angle;
-sensor models (GNSS noise and latency, encoder noise) replace it without touching the loop.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from .controllers.base import Controller, Observation, Status
 from .metrics import segment_statistics
 from .path import Path, PathTracker
 from .scenario import Scenario
+from .sensors import GNSSReceiver
 from .vehicle import Pose, bicycle_step, implement_error
 
 __all__ = ["RunResult", "LOG_COLUMNS", "simulate", "initial_pose", "read_log"]
@@ -49,6 +52,11 @@ LOG_COLUMNS = {
     "implement_s": "m, arc length of the implement's foot point",
     "implement_x": "m, implement, world x",
     "implement_y": "m, implement, world y",
+    "implement_error_measured": "m, e_I as the controller computed it from the measured pose",
+    "steering_measured": "rad, δ_m: the encoder's reading",
+    "rear_slip": "rad, β_R of the plant",
+    "front_slip": "rad, β_F of the plant",
+    "measurement_age": "s, age of the GNSS fix the controller used",
     "status": "controller status of the step",
 }
 
@@ -98,11 +106,6 @@ def initial_pose(scenario: Scenario, path: Path) -> Pose:
     return scenario.implement_point().rear_axle_from(ix, iy, th + ini.heading_error)
 
 
-def _measure(pose: Pose, steering_actual: float) -> tuple[Pose, float]:
-    """What the robot's sensors report: ideal today (see the module docstring)."""
-    return pose, steering_actual
-
-
 def simulate(scenario: Scenario, controller: Controller | None = None,
              progress: Callable[[float], None] | None = None) -> RunResult:
     """Run ``scenario`` in closed loop.
@@ -120,11 +123,20 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
         controller = scenario.build_controller()
     controller.reset()
     sim = scenario.simulation
-    actuator = SteeringActuator(scenario.actuator_params(), 0.0)
+    streams = np.random.SeedSequence(sim.seed).spawn(2)
+    actuator = SteeringActuator(scenario.actuator_params(), 0.0, sim.integration_step,
+                                np.random.default_rng(streams[0]))
+    gnss = GNSSReceiver(scenario.gnss_params(), np.random.default_rng(streams[1]))
+    slip = scenario.slip_params()
     pose = initial_pose(scenario, path)
     s_i0 = scenario.initial.implement_s
-    tracker_o = PathTracker(path, sim.lost_distance, initial_s=s_i0 - implement.longitudinal)
+    s_o0 = s_i0 - implement.longitudinal
+    # trackers of what the controller sees (measured pose) and of the truth (for the log)
+    tracker_o = PathTracker(path, sim.lost_distance, initial_s=s_o0)
     tracker_i = PathTracker(path, sim.lost_distance, initial_s=s_i0)
+    ideal_sensors = gnss.params.ideal
+    true_o = tracker_o if ideal_sensors else PathTracker(path, math.inf, initial_s=s_o0)
+    true_i = tracker_i if ideal_sensors else PathTracker(path, math.inf, initial_s=s_i0)
     dt = sim.integration_step
     substeps = int(round(sim.control_period / dt))
     v = sim.speed
@@ -134,12 +146,22 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
     call_times: list[float] = []
     t = 0.0
     step = 0
+    beta_r = beta_f = 0.0
     termination = "timeout"
+    gnss.update(0.0, pose)
     while t <= t_max + 1e-9:
-        measured_pose, steering_measured = _measure(pose, actuator.angle)
-        p_o = tracker_o.project(measured_pose.x, measured_pose.y, measured_pose.heading)
-        p_i = implement_error(tracker_i, measured_pose, implement)
-        if p_i.s >= path.length:
+        fix = gnss.latest()
+        measured = fix.pose
+        age = t - fix.time
+        steering_measured = actuator.measure()
+        p_o = tracker_o.project(measured.x, measured.y, measured.heading)
+        p_i = implement_error(tracker_i, measured, implement)
+        if ideal_sensors:
+            t_o, t_i = p_o, p_i
+        else:
+            t_o = true_o.project(pose.x, pose.y, pose.heading)
+            t_i = implement_error(true_i, pose, implement)
+        if t_i.s >= path.length:
             termination = "end"
             break
         s_o = p_o.s
@@ -155,11 +177,13 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
             lost=p_o.lost or p_i.lost,
             past_end=p_i.past_end,
             time=t,
-            position_x=measured_pose.x,
-            position_y=measured_pose.y,
-            heading=measured_pose.heading,
+            position_x=measured.x,
+            position_y=measured.y,
+            heading=measured.heading,
             implement_s=p_i.s,
             path=path,
+            measurement_age=age,
+            stale=age > gnss.params.stale_after,
         )
         tic = time.perf_counter()
         cmd = controller.compute(obs)
@@ -167,23 +191,28 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
         statuses[cmd.status.value] += 1
         ix, iy = implement.position(pose)
         for key, value in (
-            ("t", t), ("s", s_o), ("x", pose.x), ("y", pose.y), ("heading", pose.heading),
-            ("steering_command", cmd.steering_angle), ("steering_actual", actuator.angle),
-            ("lateral_error", p_o.lateral_error), ("heading_error", p_o.heading_error),
-            ("implement_error", p_i.lateral_error), ("implement_s", p_i.s),
-            ("implement_x", ix), ("implement_y", iy), ("status", cmd.status.value),
+            ("t", t), ("s", t_o.s), ("x", pose.x), ("y", pose.y), ("heading", pose.heading),
+            ("steering_command", cmd.steering_angle), ("steering_actual", actuator.wheel_angle),
+            ("lateral_error", t_o.lateral_error), ("heading_error", t_o.heading_error),
+            ("implement_error", t_i.lateral_error), ("implement_s", t_i.s),
+            ("implement_x", ix), ("implement_y", iy), ("implement_error_measured", p_i.lateral_error),
+            ("steering_measured", steering_measured), ("rear_slip", beta_r), ("front_slip", beta_f),
+            ("measurement_age", age), ("status", cmd.status.value),
         ):
             cols[key].append(value)
         if cmd.status is Status.LOST_PATH:
             termination = "lost_path"
             break
-        for _ in range(substeps):
-            delta = actuator.step(cmd.steering_angle, dt)
-            pose = bicycle_step(pose, v, delta, geometry.wheelbase, dt)
+        for j in range(substeps):
+            delta = actuator.step(cmd.steering_angle)
+            if slip.active:
+                beta_r, beta_f = slip.sideslip(v, delta, pose.heading, geometry.wheelbase)
+            pose = bicycle_step(pose, v, delta, geometry.wheelbase, dt, beta_r, beta_f)
+            gnss.update(step * sim.control_period + (j + 1) * dt, pose)
         step += 1
         t = step * sim.control_period
         if progress is not None and step % 100 == 0:
-            progress(min(max(p_i.s / path.length, 0.0), 1.0))
+            progress(min(max(t_i.s / path.length, 0.0), 1.0))
     log = {c: np.array(vals, dtype=object if c == "status" else float) for c, vals in cols.items()}
     result = RunResult(scenario, path, log, termination, dict(statuses),
                        controller_seconds=np.array(call_times))

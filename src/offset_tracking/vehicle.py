@@ -22,6 +22,8 @@ __all__ = [
     "implement_error_osculating",
     "implement_error_rate",
     "curvilinear_rates",
+    "SlipParams",
+    "GROUND_PRESETS",
 ]
 
 
@@ -92,17 +94,81 @@ class Implement:
                     y - self.longitudinal * s - self.lateral * c, heading)
 
 
-def bicycle_step(pose: Pose, speed: float, steering: float, wheelbase: float, dt: float) -> Pose:
-    """Advance the kinematic bicycle model (no slip) by ``dt`` seconds at constant speed (m/s, at O)
-    and steering angle (rad): exact integration along the arc of curvature tan δ / L."""
+def bicycle_step(pose: Pose, speed: float, steering: float, wheelbase: float, dt: float,
+                 rear_slip: float = 0.0, front_slip: float = 0.0) -> Pose:
+    """Advance the kinematic bicycle model by ``dt`` seconds at constant speed (m/s, at O) and
+    steering angle (rad), with sideslip angles β_R, β_F (rad) held over the step.
+
+    Extended model (``control-laws.md`` §7): O moves at speed v in the direction θ + β_R and the
+    heading turns at θ̇ = v cos β_R (tan(δ + β_F) − tan β_R) / L. With β constant over the step the
+    path of O is an arc; it is integrated exactly (chord along the mean direction).
+    """
     ds = speed * dt
-    dth = ds * math.tan(steering) / wheelbase
+    if rear_slip == 0.0 and front_slip == 0.0:
+        dth = ds * math.tan(steering) / wheelbase
+    else:
+        dth = ds * math.cos(rear_slip) * (math.tan(steering + front_slip) - math.tan(rear_slip)) / wheelbase
     # The chord of the arc, 2 sin(Δθ/2)/κ = ds·sinc(Δθ/2), along the mean heading: exact, and free of
     # the cancellation of (sin(θ+Δθ) − sin θ)/κ when Δθ is small.
     half = 0.5 * dth
     chord = ds * (1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half)
-    mid = pose.heading + half
+    mid = pose.heading + rear_slip + half
     return Pose(pose.x + chord * math.cos(mid), pose.y + chord * math.sin(mid), pose.heading + dth)
+
+
+GRAVITY = 9.81
+
+#: Sideslip per lateral acceleration (rad per m/s²) of the rear and front axles, by ground.
+GROUND_PRESETS: dict[str, dict[str, float]] = {
+    "none": {"rear_gain": 0.0, "front_gain": 0.0},
+    "dry": {"rear_gain": 0.01, "front_gain": 0.01},
+    "grass": {"rear_gain": 0.03, "front_gain": 0.04},
+    "wet": {"rear_gain": 0.06, "front_gain": 0.08},
+}
+
+
+@dataclass(frozen=True)
+class SlipParams:
+    """Wheel sideslip: β = β_0 + k (a_gravity,left − v² κ), per axle.
+
+    Attributes
+    ----------
+    rear_gain, front_gain: k_R, k_F (rad per m/s²), how much each axle slides per lateral
+        acceleration (ground presets: :data:`GROUND_PRESETS`).
+    rear_offset, front_offset: β_R0, β_F0 (rad), constant sideslip (e.g. a side draft).
+    slope: cross-slope angle of the field (rad), and ``downhill`` its downhill direction (rad,
+        world): gravity pulls the robot with g sin(slope) sin(downhill − θ) to its left.
+
+    The centripetal term makes the axles slide out of a turn (β < 0 in a left turn); the slope term
+    makes them slide downhill.
+    """
+
+    rear_gain: float = 0.0
+    front_gain: float = 0.0
+    rear_offset: float = 0.0
+    front_offset: float = 0.0
+    slope: float = 0.0
+    downhill: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("rear_gain", "front_gain"):
+            if not (0 <= getattr(self, name) <= 1):
+                raise ValueError(f"{name} must be in [0, 1] rad per m/s², got {getattr(self, name)}")
+        for name in ("rear_offset", "front_offset"):
+            if not (abs(getattr(self, name)) < 0.3):
+                raise ValueError(f"{name} must be within ±0.3 rad, got {getattr(self, name)}")
+        if not (0 <= self.slope < 0.5):
+            raise ValueError(f"slope must be in [0, 0.5) rad, got {self.slope}")
+
+    @property
+    def active(self) -> bool:
+        return any((self.rear_gain, self.front_gain, self.rear_offset, self.front_offset, self.slope))
+
+    def sideslip(self, speed: float, steering: float, heading: float, wheelbase: float) -> tuple[float, float]:
+        """(β_R, β_F) for the current motion (rad)."""
+        lateral = GRAVITY * math.sin(self.slope) * math.sin(self.downhill - heading) - speed * speed * math.tan(
+            steering) / wheelbase
+        return (self.rear_offset + self.rear_gain * lateral, self.front_offset + self.front_gain * lateral)
 
 
 def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:

@@ -10,6 +10,11 @@
 | ``pure_pursuit_offset`` | point (I_s, 0), path shifted by −I_y | our construction |
 | ``stanley`` | front axle | Thrun / Hoffmann |
 | ``nmpc`` | implement | numerical MPC (CasADi + IPOPT) |
+| ``optimal_predictive_slip`` | implement | the paper's law with sideslip observer (named variant) |
+| ``backstepping_slip`` | implement | backstepping with sideslip observer (named variant) |
+
+:class:`~offset_tracking.controllers.delay.DelayCompensated` wraps any of them to feed it the
+state predicted over the known dead time.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ from .lateral_servoing import LateralServoing, LateralServoingParams, RearAxle, 
 from .nmpc import NMPC, NMPCParams
 from .optimal_predictive import OptimalPredictive, OptimalPredictiveParams, horizon_sums
 from .replay import CommandReplay
+from .slip import (BacksteppingSlip, BacksteppingSlipParams, OptimalPredictiveSlip, OptimalPredictiveSlipParams,
+                   SlipObserver)
 from .two_stage import LawParams
 
 __all__ = [
@@ -35,7 +42,8 @@ __all__ = [
     "OptimalPredictive", "OptimalPredictiveParams", "horizon_sums",
     "Backstepping", "BacksteppingParams", "LateralServoing", "LateralServoingParams", "RearAxle", "RearAxleParams",
     "PurePursuit", "PurePursuitParams", "OffsetPurePursuit", "OffsetPurePursuitParams", "Stanley", "StanleyParams",
-    "NMPC", "NMPCParams", "CommandReplay", "LAWS", "ControllerParams", "make_controller", "default_params",
+    "NMPC", "NMPCParams", "CommandReplay", "SlipObserver", "OptimalPredictiveSlip", "OptimalPredictiveSlipParams",
+    "BacksteppingSlip", "BacksteppingSlipParams", "LAWS", "ControllerParams", "make_controller", "default_params",
     "parameter_reference",
 ]
 
@@ -49,12 +57,14 @@ LAWS: dict[str, tuple[type[LawParams], type[Controller]]] = {
     "pure_pursuit_offset": (OffsetPurePursuitParams, OffsetPurePursuit),
     "stanley": (StanleyParams, Stanley),
     "nmpc": (NMPCParams, NMPC),
+    "optimal_predictive_slip": (OptimalPredictiveSlipParams, OptimalPredictiveSlip),
+    "backstepping_slip": (BacksteppingSlipParams, BacksteppingSlip),
 }
 
 #: The parameters of any law, told apart by their ``law`` field (for scenario files).
 ControllerParams = Annotated[
     Union[OptimalPredictiveParams, BacksteppingParams, LateralServoingParams, RearAxleParams, PurePursuitParams,
-          OffsetPurePursuitParams, StanleyParams, NMPCParams],
+          OffsetPurePursuitParams, StanleyParams, NMPCParams, OptimalPredictiveSlipParams, BacksteppingSlipParams],
     Field(discriminator="law"),
 ]
 
@@ -67,6 +77,8 @@ _PAPER_GAINS = {
     ("backstepping", "rear"): {"lateral_gain": 0.2, "heading_gain": 0.6},
     ("backstepping", "front"): {"lateral_gain": 0.1, "heading_gain": 0.5},
 }
+for (_law, _side), _gains in list(_PAPER_GAINS.items()):
+    _PAPER_GAINS[(f"{_law}_slip", _side)] = _gains
 
 
 def parameter_reference() -> str:

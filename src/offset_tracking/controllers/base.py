@@ -30,6 +30,7 @@ class Status(str, enum.Enum):
     SINGULAR = "singular"  # singular geometry (α → 0, 1 − γ I_y → 0, |θ̃| → π/2); inputs clipped
     INVALID_INPUT = "invalid_input"  # a NaN or infinite measurement; last command held
     LOST_PATH = "lost_path"  # the robot is farther from the path than the tracker allows; held
+    STALE_INPUT = "stale_input"  # the pose measurement is too old; last command held
     SOLVER_FAILED = "solver_failed"  # a numerical optimiser did not converge; the previous plan is used
     END_OF_PATH = "end_of_path"  # the controlled point is past the end of the path; steering straight
 
@@ -59,6 +60,8 @@ class Observation:
     position_x, position_y, heading: measured pose of O in the world frame (m, m, rad), for the laws
         that work in the world or the robot frame (pure pursuit, Stanley, NMPC).
     implement_s: arc length (m) of the implement's foot point.
+    measurement_age: s since the pose measurement was taken (GNSS latency and rate).
+    stale: the pose measurement is older than the sensor allows.
     path: the known reference path (the robot carries it), for laws that need more of it than
         the curvature ahead.
     """
@@ -79,6 +82,8 @@ class Observation:
     heading: float = math.nan
     implement_s: float = math.nan
     path: "Path | None" = None
+    measurement_age: float = 0.0
+    stale: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,6 +126,9 @@ class Controller(ABC):
             return SteeringCommand(self._last, Status.INVALID_INPUT,
                                    "non-finite measurement (y, θ̃, c, e_I, δ_m) = "
                                    f"{tuple(round(v, 4) for v in values)}: holding last command")
+        if obs.stale:
+            return SteeringCommand(self._last, Status.STALE_INPUT,
+                                   f"pose measurement {obs.measurement_age:.2f} s old: holding last command")
         if obs.past_end:
             self._last = 0.0
             return SteeringCommand(0.0, Status.END_OF_PATH, "past the end of the path: steering straight")

@@ -63,8 +63,12 @@ class TwoStageLaw(Controller):
         self._cos_min = math.cos(params.max_heading_error)
 
     def stage_one_terms(self, lateral_error: float, heading_error: float, curvature: float,
-                        steering_measured: float) -> StageOneTerms:
-        """α = 1 − c y, cos θ̃, γ = tan δ_m / L − c cos θ̃ / α and 1 − γ I_y, each guarded."""
+                        steering_measured: float, rear_slip: float = 0.0, front_slip: float = 0.0) -> StageOneTerms:
+        """α = 1 − c y, cos θ̃, γ = tan δ_m / L − c cos θ̃ / α and 1 − γ I_y, each guarded.
+
+        With sideslip angles (the slip-aware variants) θ̃ is the velocity's heading error θ̃ + β_R
+        (given so by the caller) and the steering's curvature is that of the extended model,
+        cos β_R (tan(δ_m + β_F) − tan β_R) / L; with zero sideslip both are the faithful ones."""
         margin = self.params.singularity_margin
         reason = ""
         alpha = 1.0 - curvature * lateral_error
@@ -75,7 +79,11 @@ class TwoStageLaw(Controller):
         if cos_t < self._cos_min:
             reason = reason or f"|θ̃| = {abs(heading_error):.2f} rad beyond {self.params.max_heading_error} rad"
             cos_t = self._cos_min
-        curv_steer = math.tan(steering_measured) / self.geometry.wheelbase
+        if rear_slip == 0.0 and front_slip == 0.0:
+            curv_steer = math.tan(steering_measured) / self.geometry.wheelbase
+        else:
+            curv_steer = math.cos(rear_slip) * (math.tan(steering_measured + front_slip)
+                                                - math.tan(rear_slip)) / self.geometry.wheelbase
         gamma = curv_steer - curvature * cos_t / alpha
         denom = 1.0 - gamma * self.implement.lateral
         if denom < margin:
@@ -84,7 +92,8 @@ class TwoStageLaw(Controller):
         return StageOneTerms(alpha, cos_t, gamma, denom, curv_steer, reason)
 
     @abstractmethod
-    def _desired_xi(self, implement_error: float, terms: StageOneTerms, curvature_ahead: Callable[[float], float]) -> float:
+    def _desired_xi(self, implement_error: float, terms: StageOneTerms,
+                    curvature_ahead: Callable[[float], float]) -> float:
         """ξ_d of the law, from the guarded stage-1 terms."""
 
     def desired_heading_error(self, implement_error: float, lateral_error: float, heading_error: float,
@@ -99,13 +108,22 @@ class TwoStageLaw(Controller):
         xi_d = self._desired_xi(implement_error, terms, curvature_ahead)
         return math.atan(xi_d / (terms.alpha * terms.denom)), xi_d, terms.reason
 
+    def _sideslip(self, obs: Observation) -> tuple[float, float]:
+        """(β_R, β_F) the law compensates: none for the faithful laws."""
+        return 0.0, 0.0
+
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         c = obs.curvature
-        terms = self.stage_one_terms(obs.lateral_error, obs.heading_error, c, obs.steering_measured)
+        beta_r, beta_f = self._sideslip(obs)
+        heading = obs.heading_error + beta_r
+        terms = self.stage_one_terms(obs.lateral_error, heading, c, obs.steering_measured, beta_r, beta_f)
         xi_d = self._desired_xi(obs.implement_error, terms, obs.curvature_ahead)
         theta_d = math.atan(xi_d / (terms.alpha * terms.denom))
-        e_theta = obs.heading_error - theta_d
-        delta = math.atan(self.geometry.wheelbase * (-self.params.heading_gain * e_theta + c) * terms.cos_t
-                          / terms.alpha)
+        e_theta = heading - theta_d
+        L = self.geometry.wheelbase
+        wanted = (-self.params.heading_gain * e_theta + c) * terms.cos_t / terms.alpha  # wanted θ̇ / v
+        if beta_r == 0.0 and beta_f == 0.0:
+            delta = math.atan(L * wanted)
+        else:  # invert the extended model: cos β_R (tan(δ + β_F) − tan β_R) / L = wanted
+            delta = math.atan(math.tan(beta_r) + L * wanted / math.cos(beta_r)) - beta_f
         return delta, (Status.SINGULAR if terms.reason else Status.OK), terms.reason
-
