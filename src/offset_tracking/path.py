@@ -322,6 +322,13 @@ class Path:
         k = self._piece(s)
         return self._c0_list[k] + self._dc_list[k] * (s - self._s_list[k])
 
+    def curvature_array(self, s: np.ndarray) -> np.ndarray:
+        """c at many arc lengths at once (vectorised :meth:`curvature`; 0 on the extensions)."""
+        s = np.asarray(s, dtype=float)
+        k = np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, self._n - 1)
+        c = self._c0[k] + self._dc[k] * (s - self._s[k])
+        return np.where((s < 0.0) | (s > self._s_list[-1]), 0.0, c)
+
     def curvature_ahead(self, s: float, distance: float) -> float:
         """Curvature ``distance`` metres ahead of ``s``: c(s + distance)."""
         return self.curvature(s + distance)

@@ -239,7 +239,7 @@ class Scenario(_Strict):
         compensation when the scenario asks for it."""
         actuator = self.actuator_params()
         law = make_controller(params or self.controller, self.geometry(), self.implement_point(),
-                              actuator.ideal_timing())
+                              actuator.ideal_timing(), self.simulation.control_period)
         if self.delay_compensation:
             from .controllers.delay import DelayCompensated
 

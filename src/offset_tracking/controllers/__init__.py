@@ -12,6 +12,7 @@
 | ``nmpc`` | implement | numerical MPC (CasADi + IPOPT) |
 | ``optimal_predictive_slip`` | implement | the paper's law with sideslip observer (named variant) |
 | ``backstepping_slip`` | implement | backstepping with sideslip observer (named variant) |
+| ``optimal_preview`` | implement | LQ optimal preview control (beyond the paper, this project's law) |
 
 :class:`~offset_tracking.controllers.delay.DelayCompensated` wraps any of them to feed it the
 state predicted over the known dead time.
@@ -32,6 +33,7 @@ from .geometric import (OffsetPurePursuit, OffsetPurePursuitParams, PurePursuit,
 from .lateral_servoing import LateralServoing, LateralServoingParams, RearAxle, RearAxleParams
 from .nmpc import NMPC, NMPCParams
 from .optimal_predictive import OptimalPredictive, OptimalPredictiveParams, horizon_sums
+from .preview import OptimalPreview, PreviewParams
 from .replay import CommandReplay
 from .slip import (BacksteppingSlip, BacksteppingSlipParams, OptimalPredictiveSlip, OptimalPredictiveSlipParams,
                    SlipObserver)
@@ -43,7 +45,7 @@ __all__ = [
     "Backstepping", "BacksteppingParams", "LateralServoing", "LateralServoingParams", "RearAxle", "RearAxleParams",
     "PurePursuit", "PurePursuitParams", "OffsetPurePursuit", "OffsetPurePursuitParams", "Stanley", "StanleyParams",
     "NMPC", "NMPCParams", "CommandReplay", "SlipObserver", "OptimalPredictiveSlip", "OptimalPredictiveSlipParams",
-    "BacksteppingSlip", "BacksteppingSlipParams", "LAWS", "ControllerParams", "make_controller", "default_params",
+    "BacksteppingSlip", "BacksteppingSlipParams", "OptimalPreview", "PreviewParams", "LAWS", "ControllerParams", "make_controller", "default_params",
     "parameter_reference",
 ]
 
@@ -59,12 +61,14 @@ LAWS: dict[str, tuple[type[LawParams], type[Controller]]] = {
     "nmpc": (NMPCParams, NMPC),
     "optimal_predictive_slip": (OptimalPredictiveSlipParams, OptimalPredictiveSlip),
     "backstepping_slip": (BacksteppingSlipParams, BacksteppingSlip),
+    "optimal_preview": (PreviewParams, OptimalPreview),
 }
 
 #: The parameters of any law, told apart by their ``law`` field (for scenario files).
 ControllerParams = Annotated[
     Union[OptimalPredictiveParams, BacksteppingParams, LateralServoingParams, RearAxleParams, PurePursuitParams,
-          OffsetPurePursuitParams, StanleyParams, NMPCParams, OptimalPredictiveSlipParams, BacksteppingSlipParams],
+          OffsetPurePursuitParams, StanleyParams, NMPCParams, OptimalPredictiveSlipParams, BacksteppingSlipParams,
+          PreviewParams],
     Field(discriminator="law"),
 ]
 
@@ -114,10 +118,12 @@ def default_params(law: str, implement: Implement) -> LawParams:
 
 
 def make_controller(params: LawParams, geometry: VehicleGeometry, implement: Implement,
-                    actuator: ActuatorParams | None = None) -> Controller:
-    """Build the controller of ``params.law``; ``actuator`` is the plant model a model-based law
-    (the NMPC) believes."""
+                    actuator: ActuatorParams | None = None, control_period: float = 0.05) -> Controller:
+    """Build the controller of ``params.law``; ``actuator`` (and ``control_period``) is the plant
+    model a model-based law (the NMPC, the preview law) believes."""
     _, cls = LAWS[params.law]
     if cls is NMPC:
         return NMPC(params, geometry, implement, actuator)
+    if cls is OptimalPreview:
+        return OptimalPreview(params, geometry, implement, actuator, control_period)
     return cls(params, geometry, implement)

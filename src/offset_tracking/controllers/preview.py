@@ -1,0 +1,235 @@
+"""Optimal preview control of the offset point: beyond the paper (a new, named law).
+
+The offline optimum shows that the implement's overshoot at curvature changes is not inherent: a
+steering profile that starts several |I_s| before the change keeps it within millimetres. This law
+captures most of that with a closed form: Tomizuka-style discrete LQ optimal preview control, in
+distance, of the implement error linearised along the path, with the path's curvature over a
+preview window as the known disturbance.
+
+Model (step h = v T in metres, T the control period; small angles about the path)::
+
+    y' = θ̃,   θ̃' = δ / L − c(s),   δ' = (u − δ) / (v τ)          (rear axle, lagged steering)
+    e_I ≈ y + I_s θ̃ + I_y − Δ(s),   Δ(s) = ∫_0^{I_s} (I_s − σ) c(s + σ) dσ
+
+Δ is how far the path bends away from its tangent at s over the implement's lever arm. The state
+is x = (y, θ̃, δ, u_prev) and the input the command's change Δu (so its weight penalises the steering
+rate); the exact zero-order-hold discretisation over h gives x⁺ = A x + B Δu + E c. The cost is
+Σ (e_I,k² + ρ Δu_k²) with ρ = ``rate_weight`` (m² per rad²).
+
+With P the stationary solution of the Riccati equation (scipy), K = (ρ + BᵀPB)⁻¹BᵀPA and
+A_c = A − BK, the optimal input given the future disturbances is::
+
+    Δu_k = −K x_k − Σ_i (f_w,i c_(k+i) + f_r,i r_(k+i)),   r = Δ − I_y
+    f_w,0 = G BᵀPE,  f_w,i+1 = G Bᵀ (A_cᵀ)^(i+1) P E,  f_r,i+1 = −G Bᵀ (A_cᵀ)^i Cᵀ,  G = (ρ + BᵀPB)⁻¹
+
+truncated after ``preview`` metres. Since Δ is itself linear in the curvature, the whole
+feed-forward is one dot product of precomputed gains with the curvature sampled every h from
+s + min(I_s, 0) to s + preview + max(I_s, 0). Gains are computed once per (vehicle, implement,
+speed, step) and cached; a speed change recomputes them (a gain schedule in speed).
+
+The command is u_prev + Δu, saturated at ±δ_max (u_prev is the command actually sent, so the
+integrator in the model cannot wind up), with Δu limited to the rate limit over one period.
+With ``preview = 0`` only the current curvature is used (the law degrades to an LQ regulator with
+curvature feed-forward at s); with ``use_curvature = false`` there is no curvature at all (a plain
+LQ regulator of the linear model).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+from scipy.linalg import expm, solve_discrete_are
+
+from ..actuator import ActuatorParams
+from ..vehicle import Implement, VehicleGeometry
+from .base import Controller, Observation, Status
+from .two_stage import LawParams
+
+__all__ = ["PreviewParams", "OptimalPreview", "preview_gains"]
+
+
+class PreviewParams(LawParams):
+    """Parameters of the optimal preview law."""
+
+    tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {"rate_weight": (1e-3, 10.0), "preview": (1.0, 15.0)}
+    law: Literal["optimal_preview"] = "optimal_preview"
+    preview: float = Field(8.0, ge=0.0, le=50.0, description="m of curvature preview ahead")
+    rate_weight: float = Field(10.0, gt=0.0, le=1e4, description="ρ (m²/rad²): weight of Δu² against e_I²")
+    heading_weight: float = Field(1e-4, ge=0.0, le=1e3, description="weight of θ̃² (rad⁻²·m²), regularisation")
+    use_curvature: bool = Field(True, description="false: a plain LQ regulator, no curvature at all")
+    output_correction: bool = Field(True, description="correct the model's e_I by the measured one (offset-free)")
+
+
+def _model(wheelbase: float, implement: Implement, speed: float, tau: float, step: float):
+    """(A, B, E, C) of the discrete model in distance (see the module docstring)."""
+    tau_s = max(speed * tau, 1e-3)  # the lag, in metres
+    Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / wheelbase], [0.0, 0.0, -1.0 / tau_s]])
+    Bc = np.array([0.0, 0.0, 1.0 / tau_s])
+    Ec = np.array([0.0, -1.0, 0.0])
+    M = np.zeros((5, 5))
+    M[:3, :3] = Ac
+    M[:3, 3] = Bc
+    M[:3, 4] = Ec
+    Phi = expm(M * step)
+    A3, B3, E3 = Phi[:3, :3], Phi[:3, 3], Phi[:3, 4]
+    A = np.zeros((4, 4))
+    A[:3, :3] = A3
+    A[:3, 3] = B3
+    A[3, 3] = 1.0
+    B = np.append(B3, 1.0)
+    E = np.append(E3, 0.0)
+    C = np.array([1.0, implement.longitudinal, 0.0, 0.0])
+    return A, B, E, C
+
+
+def _bend_weights(i_s: float, step: float) -> tuple[int, np.ndarray]:
+    """Δ(s) = ∫_0^{I_s} (I_s − σ) c(s + σ) dσ ≈ Σ_j ω_j c(s + (j0 + j) h): returns (j0, ω)."""
+    if i_s == 0.0:
+        return 0, np.zeros(1)
+    sigma = np.linspace(0.0, i_s, 401)
+    quad = np.full(sigma.size, abs(i_s) / (sigma.size - 1))
+    quad[[0, -1]] *= 0.5
+    weight = quad * (i_s - sigma) * math.copysign(1.0, i_s)  # signed integral: ∫_0^{I_s}
+    pos = sigma / step
+    j0 = int(math.floor(pos.min()))
+    omega = np.zeros(int(math.ceil(pos.max())) - j0 + 2)
+    lo = np.floor(pos).astype(int)
+    frac = pos - lo
+    np.add.at(omega, lo - j0, weight * (1 - frac))
+    np.add.at(omega, lo - j0 + 1, weight * frac)
+    return j0, omega
+
+
+@functools.lru_cache(maxsize=64)
+def preview_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float,
+                  preview: float, rate_weight: float, heading_weight: float, use_curvature: bool):
+    """Cached gains: (K, offset n0, curvature gains g over c(s + (n0 + n) h), constant term,
+    Σ f_r (the gain of a constant reference offset), P)."""
+    imp = Implement(i_s, i_y)
+    A, B, E, C = _model(wheelbase, imp, speed, tau, step)
+    Q = np.outer(C, C) + heading_weight * np.diag([0.0, 1.0, 0.0, 0.0]) + 1e-9 * np.eye(4)
+    R = np.array([[rate_weight]])
+    P = solve_discrete_are(A, B[:, None], Q, R)
+    G = 1.0 / (rate_weight + B @ P @ B)
+    K = G * (B @ P @ A)
+    Acl_T = (A - np.outer(B, K)).T
+    n_prev = int(round(preview / step))
+    f_w = np.zeros(n_prev + 1)
+    f_r = np.zeros(n_prev + 1)
+    f_w[0] = G * (B @ P @ E)
+    power = np.eye(4)  # (A_cᵀ)^i
+    for i in range(n_prev):
+        f_r[i + 1] = -G * (B @ power @ C)
+        power = Acl_T @ power
+        f_w[i + 1] = G * (B @ power @ P @ E)
+    # Beyond the window the disturbance and the reference are taken to stay at their last previewed
+    # values: the tails of the (convergent) sums go onto the last gains. A constant reference (the
+    # −I_y part, an output offset) thus gets the exact infinite-horizon gain Σ f_r.
+    inv = np.linalg.inv(np.eye(4) - Acl_T)
+    f_w[-1] += G * (B @ power @ Acl_T @ inv @ P @ E)
+    f_r[-1] += -G * (B @ power @ inv @ C)
+    if not use_curvature:
+        f_w[:] = 0.0
+    # r_i = Δ(s_i) − I_y, Δ(s_i) = Σ_j ω_j c(s + (i + j0 + j) h): fold into gains on c
+    j0, omega = _bend_weights(i_s, step) if use_curvature else (0, np.zeros(1))
+    n0 = min(0, j0)
+    n1 = n_prev + max(0, j0 + len(omega) - 1)
+    g = np.zeros(n1 - n0 + 1)
+    g[-n0:-n0 + n_prev + 1] += f_w
+    for i in range(n_prev + 1):
+        start = i + j0 - n0
+        g[start:start + len(omega)] += f_r[i] * omega
+    const = -i_y * float(np.sum(f_r))
+    return K, n0, g, const, float(np.sum(f_r)), P
+
+
+class OptimalPreview(Controller):
+    """Optimal preview control of the implement point (see the module docstring)."""
+
+    name = "optimal_preview"
+
+    def __init__(self, params: PreviewParams, geometry: VehicleGeometry, implement: Implement,
+                 actuator: ActuatorParams | None = None, control_period: float = 0.05) -> None:
+        super().__init__(geometry, implement)
+        self.params = params
+        self.actuator = actuator or ActuatorParams(geometry.steering_limit)
+        self.control_period = control_period
+        self._grid_key = None
+        self._grid: tuple[float, np.ndarray] = (0.0, np.zeros(0))
+        self._bend_step = None
+        self._bend_weights = (0, np.zeros(1))
+
+    def reset(self) -> None:
+        super().reset()
+        self._grid_key = None
+
+    def gains(self, speed: float):
+        p = self.params
+        speed = round(max(abs(speed), 0.05), 3)
+        step = round(speed * self.control_period, 6)
+        if self._bend_step != step:
+            self._bend_weights = _bend_weights(self.implement.longitudinal, step)
+            self._bend_step = step
+        return preview_gains(self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, speed,
+                             self.actuator.time_constant, round(step, 6), p.preview, p.rate_weight,
+                             p.heading_weight, p.use_curvature), step
+
+    def _curvature_grid(self, path, step: float, n0: int, n: int) -> tuple[float, np.ndarray]:
+        """The path's curvature sampled every ``step`` m once per path (cached): (start, values)."""
+        key = (id(path), step)
+        if self._grid_key != key:
+            start = n0 * step - 1.0
+            count = int(math.ceil((path.length + (n + 2) * step + 2.0 - start) / step))
+            self._grid = (start, path.curvature_array(start + step * np.arange(count)))
+            self._grid_key = key
+        return self._grid
+
+    def _feedforward(self, obs: Observation, step: float, n0: int, g: np.ndarray) -> float:
+        """Σ g_n c(s + (n0 + n) h): linear interpolation in the cached grid, two dot products."""
+        n = len(g)
+        if obs.path is None:
+            return float(g @ np.array([obs.curvature_ahead(step * k) for k in range(n0, n0 + n)]))
+        start, grid = self._curvature_grid(obs.path, step, n0, n)
+        pos = (obs.s + n0 * step - start) / step
+        i = int(pos)
+        if i < 0 or i + n + 1 >= len(grid):  # far outside the path: sample it directly
+            return float(g @ obs.path.curvature_array(obs.s + step * np.arange(n0, n0 + n)))
+        f = pos - i
+        return (1.0 - f) * float(g @ grid[i:i + n]) + f * float(g @ grid[i + 1:i + n + 1])
+
+    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
+        (K, n0, g, const, f_r_sum, _), step = self.gains(obs.speed)
+        y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
+        du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
+        if self.params.use_curvature:
+            du -= self._feedforward(obs, step, n0, g)
+        if self.params.output_correction:
+            # the model's e_I at s minus the measured one: a constant output offset over the preview
+            model = y + self.implement.longitudinal * th + self.implement.lateral - self._bend(obs, step)
+            du -= f_r_sum * (model - obs.implement_error)
+        max_du = self.actuator.rate_limit * self.control_period
+        detail = ""
+        if abs(du) > max_du:
+            du = math.copysign(max_du, du)
+            detail = "command change limited to the steering rate"
+        return self._last + du, Status.OK, detail
+
+    def _bend(self, obs: Observation, step: float) -> float:
+        """Δ(s) of the model, from the same grid."""
+        j0, omega = self._bend_weights
+        if not omega.any():
+            return 0.0
+        if obs.path is None:
+            return float(omega @ np.array([obs.curvature_ahead(step * (j0 + k)) for k in range(len(omega))]))
+        start, grid = self._curvature_grid(obs.path, step, min(j0, 0), len(omega))
+        pos = (obs.s + j0 * step - start) / step
+        i = int(pos)
+        n = len(omega)
+        if i < 0 or i + n + 1 >= len(grid):
+            return float(omega @ obs.path.curvature_array(obs.s + step * np.arange(j0, j0 + n)))
+        f = pos - i
+        return (1.0 - f) * float(omega @ grid[i:i + n]) + f * float(omega @ grid[i + 1:i + n + 1])

@@ -1,0 +1,131 @@
+"""The optimal preview law against an independent LQ solution and analytic cases."""
+
+import math
+
+import numpy as np
+import pytest
+
+from offset_tracking.controllers import Observation, OptimalPreview, PreviewParams
+from offset_tracking.controllers.preview import _model, preview_gains
+from offset_tracking.path import Path, straight
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
+from offset_tracking.vehicle import Implement, VehicleGeometry
+
+GEOM = VehicleGeometry(1.5, 0.6)
+ARGS = dict(wheelbase=1.5, i_s=-2.0, i_y=-0.5, speed=1.0, tau=0.3, step=0.05)
+
+
+def _value_iteration(A, B, Q, rho, iterations=20000):
+    """The stationary LQ gain by iterating the Riccati difference equation (no scipy)."""
+    P = Q.copy()
+    for _ in range(iterations):
+        G = 1.0 / (rho + B @ P @ B)
+        P_next = Q + A.T @ P @ A - G * np.outer(A.T @ P @ B, B @ P @ A)
+        if np.max(np.abs(P_next - P)) < 1e-13 * np.max(np.abs(P)):
+            P = P_next
+            break
+        P = P_next
+    return (B @ P @ A) / (rho + B @ P @ B), P
+
+
+def test_feedback_gain_is_the_stationary_lq_solution():
+    K, *_, P = preview_gains(**ARGS, preview=4.0, rate_weight=10.0, heading_weight=1e-4, use_curvature=True)
+    A, B, E, C = _model(1.5, Implement(-2.0, -0.5), 1.0, 0.3, 0.05)
+    Q = np.outer(C, C) + 1e-4 * np.diag([0.0, 1.0, 0.0, 0.0]) + 1e-9 * np.eye(4)
+    K_vi, P_vi = _value_iteration(A, B, Q, 10.0)
+    np.testing.assert_allclose(K, K_vi, rtol=1e-6)
+    np.testing.assert_allclose(P, P_vi, rtol=1e-6)
+
+
+def test_preview_feedforward_is_the_finite_horizon_optimum():
+    # A long finite horizon with the stationary P as terminal cost and a curvature bump inside the
+    # preview window: the optimal first input, solved as a least-squares problem, is the law's.
+    rho, preview, step = 10.0, 3.0, 0.05
+    # I_y = 0: the reference is the path's bend alone and vanishes beyond the bump, so the terminal
+    # cost x_Mᵀ P x_M (steady state x = 0) is exact for the tail
+    K, n0, g, const, f_r_sum, P = preview_gains(**{**ARGS, "i_y": 0.0}, preview=preview, rate_weight=rho,
+                                                heading_weight=0.0, use_curvature=True)
+    A, B, E, C = _model(1.5, Implement(-2.0, -0.5), 1.0, 0.3, step)
+    Q = np.outer(C, C) + 1e-9 * np.eye(4)
+    n = int(round(preview / step))
+    M = n + 400
+    rng = np.random.default_rng(0)
+    x0 = rng.normal(0, 0.05, 4)
+    curv = np.zeros(M + 200)
+    curv[3:15] = 0.05  # a bump well inside the window: it and the bend it causes end before the window does
+    # r_k = Δ(s_k) − I_y with Δ from the law's own quadrature of the bend (checked separately)
+    from offset_tracking.controllers.preview import _bend_weights
+    j0, omega = _bend_weights(-2.0, step)
+    offset = 100
+    c_ext = np.concatenate([np.zeros(offset), curv])
+    delta = np.array([omega @ c_ext[offset + k + j0: offset + k + j0 + len(omega)] for k in range(M + 1)])
+    r = delta
+    # stack x_k = Φ_k x0 + Σ Γ_kj Δu_j + known terms; minimise Σ_{k=1..M} (C x_k − r_k)² + ρ Δu² + x_Mᵀ P x_M
+    Phi = [np.eye(4)]
+    for _ in range(M):
+        Phi.append(A @ Phi[-1])
+    rows, rhs = [], []
+    free = [x0]
+    for k in range(M):
+        free.append(A @ free[-1] + E * curv[k])
+    for k in range(1, M + 1):
+        row = np.zeros(M)
+        for j in range(k):
+            row[j] = C @ Phi[k - 1 - j] @ B
+        rows.append(row)
+        rhs.append(r[k] - C @ free[k])
+    W = np.vstack(rows + [math.sqrt(rho) * np.eye(M)[j] for j in range(M)])
+    b = np.concatenate([rhs, np.zeros(M)])
+    # terminal cost x_Mᵀ P x_M via its Cholesky factor
+    Lc = np.linalg.cholesky(P + 1e-12 * np.eye(4)).T
+    Gam = np.zeros((4, M))
+    for j in range(M):
+        Gam[:, j] = Phi[M - 1 - j] @ B
+    W = np.vstack([W, Lc @ Gam])
+    b = np.concatenate([b, -Lc @ free[M]])
+    du = np.linalg.lstsq(W, b, rcond=None)[0]
+    law = -(K @ x0) - const - g @ np.concatenate([np.zeros(-n0), curv])[: len(g)]
+    # g over c(s + (n0 + i) h): the samples behind s (n0 < 0, rear implement) are zero here
+    assert law == pytest.approx(du[0], abs=2e-5)
+    assert abs(du[0]) > 1e-3
+
+
+def test_without_curvature_it_is_a_plain_lq_regulator():
+    line = Path.from_primitives([straight(30.0)])
+    on = OptimalPreview(PreviewParams(output_correction=False), GEOM, Implement(-2.0, -0.5))
+    off = OptimalPreview(PreviewParams(use_curvature=False, output_correction=False), GEOM, Implement(-2.0, -0.5))
+    obs = Observation(0.51, 0.002, 0.0, 0.0, 0.001, s=5.0, path=line)  # near steady state: no rate clip
+    K, _, _, const, f_r_sum, _ = preview_gains(**ARGS, preview=8.0, rate_weight=10.0, heading_weight=1e-4,
+                                               use_curvature=False)
+    expected = -(K @ np.array([0.51, 0.002, 0.001, 0.0])) - const
+    assert abs(expected) < 0.025
+    assert off.compute(obs).steering_angle == pytest.approx(expected, abs=1e-12)
+    assert on.compute(obs).steering_angle == pytest.approx(expected, abs=1e-9)  # straight: nothing to preview
+    assert const == pytest.approx(0.5 * f_r_sum)  # the constant reference −I_y with its infinite-horizon gain
+
+
+@pytest.mark.parametrize("i_s, bound", [(-2.0, 0.005), (2.0, 0.02)])
+def test_straight_with_an_initial_offset_converges_without_overshoot(i_s, bound):
+    sc = load_scenario("path1_rear").with_changes(path={"segments": [{"type": "straight", "length": 60.0}]},
+                                                  implement={"longitudinal": i_s}, initial={"lateral_offset": 0.3})
+    run = simulate(sc, sc.build_controller(PreviewParams()))
+    s, e = run.log["implement_s"], run.log["implement_error"]
+    assert np.max(np.abs(e[s > 20])) < 0.005
+    assert np.min(e) > -bound  # overshoot below the stated bound: 5 mm (rear), 2 cm (front) for 0.3 m
+
+
+@pytest.mark.parametrize("name", ["path1_rear", "path1_front"])
+def test_path1_peak_within_two_centimetres(name):
+    sc = load_scenario(name)
+    run = simulate(sc, sc.build_controller(PreviewParams()))
+    assert run.termination == "end"
+    assert run.metrics["all"]["max_abs"] < 0.02
+    assert np.max(np.abs(np.diff(run.log["steering_actual"]))) <= 0.5 * 0.05 + 1e-12
+
+
+def test_speed_change_recomputes_the_gains():
+    law = OptimalPreview(PreviewParams(), GEOM, Implement(-2.0, -0.5))
+    (k1, *_), h1 = law.gains(1.0)
+    (k2, *_), h2 = law.gains(2.0)
+    assert h2 == pytest.approx(2 * h1) and not np.allclose(k1, k2)
