@@ -47,7 +47,6 @@ def test_preview_feedforward_is_the_finite_horizon_optimum():
     K, n0, g, const, f_r_sum, P = preview_gains(**{**ARGS, "i_y": 0.0}, preview=preview, rate_weight=rho,
                                                 heading_weight=0.0, use_curvature=True)
     A, B, E, C = _model(1.5, Implement(-2.0, -0.5), 1.0, 0.3, step)
-    Q = np.outer(C, C) + 1e-9 * np.eye(4)
     n = int(round(preview / step))
     M = n + 400
     rng = np.random.default_rng(0)
