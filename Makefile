@@ -19,7 +19,7 @@ test: $(STAMP)  ## the whole test suite
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
 bench: $(STAMP)  ## speed benchmarks (prints a table)
-	$(BIN)/python benchmarks/bench_controllers.py
+	$(BIN)/python benchmarks/bench.py
 
 clean:
 	rm -rf $(VENV) out build src/*.egg-info .pytest_cache .hypothesis

@@ -186,7 +186,16 @@ def test_from_points_drops_duplicates_with_a_warning():
         Path.from_points(pts)
 
 
-@pytest.mark.parametrize("bad", [[(0, 0), (1, 1)], [(0, 0)] * 10, [(0, 0), (1, math.nan)] * 4])
+def test_from_points_with_two_or_three_points():
+    line = Path.from_points([(1.0, 1.0), (4.0, 5.0)])
+    assert line.length == pytest.approx(5.0) and line.curvature(2.0) == 0.0
+    assert line.heading(1.0) == pytest.approx(math.atan2(4, 3))
+    with pytest.warns(UserWarning, match="straight pieces"):
+        three = Path.from_points([(0, 0), (1, 0), (2, 0)])
+    assert three.length == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("bad", [[(0, 0)] * 10, [(0, 0), (1, math.nan)] * 4, [(0, 0, 0)]])
 def test_from_points_refuses_unusable_input(bad):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -19,10 +19,11 @@ def _rear_without(line_start):
 
 
 def test_builtin_scenarios_load():
-    assert {"path1_rear", "path1_front"} <= set(builtin_scenarios())
+    assert {"path1_rear", "path1_front", "path1_rear_field", "path2_rear", "path2_front"} <= set(builtin_scenarios())
     for name in builtin_scenarios():
         sc = load_scenario(name)
-        assert sc.name == name and sc.build_path().length == pytest.approx(58.0)
+        assert sc.name == name
+        assert sc.build_path().length == pytest.approx(58.0 if name.startswith("path1") else 72.0)
 
 
 def test_table1_parameters_are_the_papers():

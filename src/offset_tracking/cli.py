@@ -27,8 +27,8 @@ app.add_typer(scenario_app, name="scenario")
 console = Console(width=None if sys.stdout.isatty() else 120)
 
 DEMO_SCENARIOS = {"front": "path1_front", "rear": "path1_rear"}
-#: The paper's three methods, the NMPC and the offline optimum: the lines of the validation figure.
-PAPER_METHODS = ("lateral_servoing", "backstepping", "optimal_predictive", "nmpc")
+#: The paper's three methods, our preview law, the NMPC and the offline optimum: the validation figure.
+PAPER_METHODS = ("lateral_servoing", "backstepping", "optimal_predictive", "optimal_preview", "nmpc")
 
 
 def _run_with_progress(names_or_files: dict[str, str]) -> dict[str, RunResult]:

@@ -73,7 +73,8 @@ def monte_carlo(scenario: Scenario, laws: Sequence[str], runs: int = 20, seed: i
     result = MonteCarlo(scenario)
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            for k, row in enumerate(pool.map(_run_packed, jobs, chunksize=2)):
+            chunk = max(1, min(25, len(jobs) // (4 * workers)))
+            for k, row in enumerate(pool.map(_run_packed, jobs, chunksize=chunk)):
                 result.runs.append(row)
                 if progress:
                     progress(k + 1, len(jobs))

@@ -240,9 +240,11 @@ class Path:
         segments:
             Named stretches of the fitted arc length.
         degree:
-            Spline degree (3 or 5); 5 gives a curvature with a continuous derivative.
+            Spline degree (5, 3 or 1); 5 gives a curvature with a continuous derivative.
 
-        Consecutive duplicate points are dropped with a warning naming how many.
+        Consecutive duplicate points are dropped with a warning naming how many. Two points give a
+        straight line; fewer points than ``degree + 1`` lower the degree (3, or straight pieces for
+        three points, with a warning).
         """
         from scipy import interpolate  # local import: scipy is only needed here
 
@@ -252,7 +254,7 @@ class Path:
         if not np.all(np.isfinite(pts)):
             bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
             raise ValueError(f"points contain NaN or infinite values at rows {bad[:10].tolist()}")
-        if degree not in (3, 5):
+        if degree not in (1, 3, 5):
             raise ValueError(f"degree must be 3 or 5, got {degree}")
         if not (noise >= 0.0):
             raise ValueError(f"noise must be >= 0 m, got {noise}")
@@ -265,8 +267,17 @@ class Path:
                 stacklevel=2,
             )
             pts = pts[keep]
-        if len(pts) < degree + 1:
-            raise ValueError(f"need at least {degree + 1} distinct points for a degree-{degree} spline, got {len(pts)}")
+        if len(pts) < 2:
+            raise ValueError(f"need at least 2 distinct points, got {len(pts)}")
+        if len(pts) == 2:  # a straight line, exactly
+            (x0, y0), (x1, y1) = pts
+            length = math.hypot(x1 - x0, y1 - y0)
+            return cls.from_primitives([straight(length)], (x0, y0, math.atan2(y1 - y0, x1 - x0)), spacing)
+        if len(pts) < degree + 1:  # too few points for the degree asked: the highest odd degree they allow
+            degree = 3 if len(pts) >= 4 else 1
+            if degree == 1:
+                warnings.warn(f"from_points: {len(pts)} points: fitted by straight pieces (no curvature)",
+                              stacklevel=2)
         chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         smoothing = 2.0 * len(pts) * noise**2
         tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1]], u=chord, k=degree, s=smoothing)
@@ -281,7 +292,10 @@ class Path:
         u_knots = np.interp(s_knots, s_dense, u_dense)
         x, y = interpolate.splev(u_knots, tck)
         d1x, d1y = interpolate.splev(u_knots, tck, der=1)
-        d2x, d2y = interpolate.splev(u_knots, tck, der=2)
+        if degree > 1:
+            d2x, d2y = interpolate.splev(u_knots, tck, der=2)
+        else:  # straight pieces: no curvature inside them
+            d2x = d2y = np.zeros_like(u_knots)
         heading = np.unwrap(np.arctan2(d1y, d1x))
         curv = (d1x * d2y - d1y * d2x) / np.hypot(d1x, d1y) ** 3
         slope = np.diff(curv) / np.diff(s_knots)
@@ -482,7 +496,8 @@ class PathTracker:
 
     The search is restricted to ``[s_last − window_back, s_last + window_ahead]`` and takes the
     local minimum of the distance nearest to ``s_last``, so the foot point never jumps to a parallel
-    pass or to the other branch of a crossing. The first call (or after :meth:`reset` with no
+    pass or to the other branch of a crossing. A point farther than ``lost_distance`` is reported
+    ``lost`` and does not move the remembered foot point (one outlier fix does not derail it). The first call (or after :meth:`reset` with no
     ``s``) searches the whole path for the closest point; give ``initial_s`` when the start is
     ambiguous (a robot placed on a crossing).
 
@@ -536,7 +551,9 @@ class PathTracker:
                 else:
                     break
                 s, lat = path.project(x, y, lo, hi, s)
-        self._s = s
+        lost = abs(lat) > self.lost_distance
+        if not lost or self._s is None:  # a point far off the path (an outlier fix) does not move the foot
+            self._s = s
         _, _, th, c = path.pose(s)
         he = wrap_angle(heading - th) if heading is not None else math.nan
         return Projection(
@@ -544,7 +561,7 @@ class PathTracker:
             lateral_error=lat,
             heading_error=he,
             curvature=c,
-            lost=abs(lat) > self.lost_distance,
+            lost=lost,
             before_start=s < 0.0,
             past_end=s > path.length,
         )

@@ -172,6 +172,7 @@ class SimulationSpec(_Strict):
     control_period: float = Field(0.05, gt=0, le=1.0, description="s")
     integration_step: float = Field(0.01, gt=0, le=0.1, description="s")
     lost_distance: float = Field(2.0, gt=0, le=100, description="m: farther from the path is 'lost'")
+    lost_timeout: float = Field(1.0, ge=0, le=60, description="s: lost for longer than this stops the run")
     seed: int = Field(0, ge=0, description="seed of every random effect (noise, bias, dropouts)")
     max_time: float | None = Field(None, gt=0, description="s; default 3 × path length / speed + 30 s")
 

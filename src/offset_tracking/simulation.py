@@ -12,7 +12,8 @@ beside what the controller saw. Every random effect draws from its own stream of
 (``simulation.seed``), so switching one effect on does not change the noise of another.
 
 The run ends when the implement's foot point reaches the end of the path ("end"), when the robot
-is lost ("lost_path"), or after ``max_time`` ("timeout").
+has been lost for ``lost_timeout`` seconds ("lost_path"; a single outlier fix does not end it), or
+after ``max_time`` ("timeout").
 """
 
 from __future__ import annotations
@@ -147,6 +148,7 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
     t = 0.0
     step = 0
     beta_r = beta_f = 0.0
+    lost_since: float | None = None
     termination = "timeout"
     gnss.update(0.0, pose)
     while t <= t_max + 1e-9:
@@ -201,8 +203,12 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
         ):
             cols[key].append(value)
         if cmd.status is Status.LOST_PATH:
-            termination = "lost_path"
-            break
+            lost_since = t if lost_since is None else lost_since
+            if t - lost_since >= sim.lost_timeout - 1e-9:
+                termination = "lost_path"
+                break
+        else:
+            lost_since = None
         for j in range(substeps):
             delta = actuator.step(cmd.steering_angle)
             if slip.active:

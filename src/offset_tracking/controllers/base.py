@@ -126,6 +126,9 @@ class Controller(ABC):
             return SteeringCommand(self._last, Status.INVALID_INPUT,
                                    "non-finite measurement (y, θ̃, c, e_I, δ_m) = "
                                    f"{tuple(round(v, 4) for v in values)}: holding last command")
+        if obs.speed < 0 or not math.isfinite(obs.speed):
+            return SteeringCommand(self._last, Status.INVALID_INPUT,
+                                   f"speed {obs.speed} m/s: reversing is not supported, holding last command")
         if obs.stale:
             return SteeringCommand(self._last, Status.STALE_INPUT,
                                    f"pose measurement {obs.measurement_age:.2f} s old: holding last command")

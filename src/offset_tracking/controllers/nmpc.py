@@ -102,7 +102,7 @@ class NMPC(Controller):
         v = self._key[1]
         if self._plan is not None:
             shift = int(round((obs.time - self._plan_time) / step))
-            if shift < n:
+            if 0 <= shift < n:  # (time running backwards, e.g. a replay: start afresh)
                 idx = np.minimum(np.arange(n) + shift, n - 1)
                 return problem.initial_guess(self._plan["states"][idx], self._plan["commands"][idx],
                                              self._plan["foot"][idx])

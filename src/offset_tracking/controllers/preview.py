@@ -57,7 +57,7 @@ class PreviewParams(LawParams):
 
     tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {"rate_weight": (1e-3, 10.0), "preview": (1.0, 15.0)}
     law: Literal["optimal_preview"] = "optimal_preview"
-    preview: float = Field(8.0, ge=0.0, le=50.0, description="m of curvature preview ahead")
+    preview: float = Field(10.0, ge=0.0, le=50.0, description="m of curvature preview ahead")
     rate_weight: float = Field(10.0, gt=0.0, le=1e4, description="ρ (m²/rad²): weight of Δu² against e_I²")
     heading_weight: float = Field(1e-4, ge=0.0, le=1e3, description="weight of θ̃² (rad⁻²·m²), regularisation")
     use_curvature: bool = Field(True, description="false: a plain LQ regulator, no curvature at all")
@@ -169,7 +169,7 @@ class OptimalPreview(Controller):
 
     def gains(self, speed: float):
         p = self.params
-        speed = round(max(abs(speed), 0.05), 3)
+        speed = round(min(max(abs(speed), 0.05), 25.0), 3)  # the model's range of speeds
         step = round(speed * self.control_period, 6)
         if self._bend_step != step:
             self._bend_weights = _bend_weights(self.implement.longitudinal, step)
@@ -202,7 +202,10 @@ class OptimalPreview(Controller):
         return (1.0 - f) * float(g @ grid[i:i + n]) + f * float(g @ grid[i + 1:i + n + 1])
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
-        (K, n0, g, const, f_r_sum, _), step = self.gains(obs.speed)
+        try:
+            (K, n0, g, const, f_r_sum, _), step = self.gains(obs.speed)
+        except np.linalg.LinAlgError as exc:
+            return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
         y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
         du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
         if self.params.use_curvature:

@@ -1,0 +1,185 @@
+"""The hostile-input campaign (docs/robustness.md lists every case and its expected behaviour)."""
+
+import math
+import tomllib
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from offset_tracking.controllers import LAWS, Observation, Status, default_params, make_controller
+from offset_tracking.path import Path, PathTracker, arc, straight
+from offset_tracking.scenario import Scenario, ScenarioError, builtin_scenario_text, load_scenario
+from offset_tracking.sensors import Fix, GNSSReceiver
+from offset_tracking.simulation import simulate
+from offset_tracking.vehicle import Implement, Pose, VehicleGeometry
+
+GEOM = VehicleGeometry(1.5, 0.6)
+PATH = Path.from_primitives([straight(10), arc(15, 20, "left"), straight(10)])
+FAST_LAWS = sorted(set(LAWS) - {"nmpc"})
+nasty = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e9, 1e9), st.floats(-3, 3),
+                  st.just(0.0), st.just(1e-300))
+
+
+@settings(max_examples=150)
+@given(law=st.sampled_from(FAST_LAWS), y=nasty, th=nasty, c=nasty, e=nasty, dm=nasty, v=nasty, x=nasty,
+       wy=nasty, heading=nasty, s=nasty, ch=nasty, lost=st.booleans(), stale=st.booleans(),
+       past_end=st.booleans(), i_s=st.floats(-4, 4), i_y=st.floats(-2, 2))
+def test_no_input_makes_a_law_return_nan_or_exceed_its_limits(law, y, th, c, e, dm, v, x, wy, heading, s, ch, lost,
+                                                               stale, past_end, i_s, i_y):
+    imp = Implement(i_s, i_y)
+    ctrl = make_controller(default_params(law, imp), GEOM, imp)
+    obs = Observation(y, th, c, e, dm, speed=v, s=s, curvature_ahead=lambda d: ch, lost=lost, past_end=past_end,
+                      position_x=x, position_y=wy, heading=heading, implement_s=s, path=PATH, stale=stale,
+                      measurement_age=1.0 if stale else 0.0)
+    for _ in range(2):
+        cmd = ctrl.compute(obs)  # never raises
+        assert math.isfinite(cmd.steering_angle) and abs(cmd.steering_angle) <= GEOM.steering_limit
+        assert isinstance(cmd.status, Status)
+        if lost:
+            assert cmd.status is Status.LOST_PATH
+        elif not all(map(math.isfinite, (y, th, c, e, dm))):
+            assert cmd.status is Status.INVALID_INPUT
+
+
+@pytest.mark.parametrize("law", sorted(LAWS))
+@pytest.mark.parametrize("case, expected", [
+    (dict(lateral_error=math.nan), Status.INVALID_INPUT),
+    (dict(speed=-1.0), Status.INVALID_INPUT),
+    (dict(lost=True), Status.LOST_PATH),
+    (dict(stale=True, measurement_age=0.9), Status.STALE_INPUT),
+    (dict(past_end=True), Status.END_OF_PATH),
+])
+def test_each_refusal_has_its_status_and_holds_or_straightens(law, case, expected):
+    imp = Implement(-2.0, -0.5)
+    ctrl = make_controller(default_params(law, imp), GEOM, imp)
+    base = dict(lateral_error=0.5, heading_error=0.0, curvature=0.0, implement_error=0.0, steering_measured=0.0,
+                s=2.0, position_x=2.0, position_y=0.5, heading=0.0, implement_s=0.0, path=PATH)
+    first = ctrl.compute(Observation(**base))
+    cmd = ctrl.compute(Observation(**{**base, **case}))
+    assert cmd.status is expected and cmd.detail
+    assert cmd.steering_angle == (0.0 if expected is Status.END_OF_PATH else first.steering_angle)
+
+
+def test_the_nmpc_far_off_and_facing_backwards_stays_finite():
+    imp = Implement(-2.0, -0.5)
+    ctrl = make_controller(default_params("nmpc", imp), GEOM, imp)
+    for y, heading in ((1.5, 0.0), (0.5, math.pi), (-1.0, 1.2)):
+        cmd = ctrl.compute(Observation(y, heading, 0.0, y, 0.0, s=2.0, position_x=2.0, position_y=y,
+                                       heading=heading, implement_s=0.0, path=PATH))
+        assert math.isfinite(cmd.steering_angle) and abs(cmd.steering_angle) <= 0.6
+
+
+def test_singular_geometry_is_flagged():
+    imp = Implement(-2.0, 5.0)  # a 5 m wide implement: 1 − γ I_y reaches 0 at full lock
+    for law in ("optimal_predictive", "backstepping"):
+        ctrl = make_controller(default_params(law, imp), GEOM, imp)
+        cmd = ctrl.compute(Observation(0.0, 0.0, 0.0, 0.0, 0.6))
+        assert cmd.status is Status.SINGULAR
+    # curvature beyond what the implement allows: |c I_s| ≥ 1 has no steady offset
+    ctrl = make_controller(default_params("lateral_servoing", Implement(-2.0)), GEOM, Implement(-2.0))
+    cmd = ctrl.compute(Observation(0.0, 0.0, 0.7, 0.0, 0.0))
+    assert cmd.status is Status.SINGULAR and "c I_s" in cmd.detail
+
+
+def test_projection_refuses_a_non_finite_point_and_survives_an_outlier():
+    tracker = PathTracker(PATH, lost_distance=2.0, initial_s=3.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        tracker.project(math.nan, 0.0)
+    assert tracker.project(3.0, 0.1).s == pytest.approx(3.0)
+    outlier = tracker.project(3.2, 5.1)  # a GNSS fix 5 m off
+    assert outlier.lost and tracker.last_s == pytest.approx(3.0)  # the foot point does not follow it
+    assert tracker.project(3.3, 0.1).s == pytest.approx(3.3)  # and the next good fix is found
+    ahead = tracker.project(8.3, 0.0)  # a 5 m jump along the path is followed
+    assert ahead.s == pytest.approx(8.3) and not ahead.lost
+
+
+@given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=0, max_size=12))
+def test_any_point_list_gives_a_path_or_a_clear_error(points):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            path = Path.from_points(points)
+        except ValueError:
+            return
+    assert path.length > 0 and math.isfinite(path.curvature(path.length / 2))
+
+
+def test_collinear_and_duplicated_points():
+    pts = [(0, 0), (1, 1), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5), (6, 6)]
+    with pytest.warns(UserWarning, match="duplicated"):
+        path = Path.from_points(pts)
+    assert path.length == pytest.approx(6 * math.sqrt(2), rel=1e-6)
+    assert abs(path.curvature(4.0)) < 1e-6
+
+
+@pytest.mark.parametrize("make", [lambda: straight(0.0), lambda: arc(0.0, 3.0), lambda: arc(5.0, -1.0),
+                                  lambda: straight(math.inf)])
+def test_degenerate_primitives_are_refused(make):
+    with pytest.raises(ValueError):
+        make()
+
+
+def _mutations():
+    leaf_values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+                            st.text(max_size=5), st.lists(st.integers(), max_size=3))
+    return st.lists(st.tuples(st.sampled_from(["path", "vehicle", "actuator", "implement", "controller",
+                                               "initial", "simulation", "gnss", "slip", "name", "bogus"]),
+                              st.sampled_from(["wheelbase", "longitudinal", "law", "horizon", "speed", "segments",
+                                               "preset", "slope", "seed", "radius", "x"]), leaf_values,
+                              st.booleans()), max_size=4)
+
+
+@settings(max_examples=150)
+@given(_mutations())
+def test_any_scenario_mutation_is_accepted_or_refused_clearly(mutations):
+    data = tomllib.loads(builtin_scenario_text("path1_rear"))
+    for section, key, value, drop in mutations:
+        if section == "name":
+            data["name"] = value
+        elif isinstance(data.get(section), dict):
+            if drop:
+                data[section].pop(key, None)
+            else:
+                data[section][key] = value
+        elif drop:
+            data.pop(section, None)
+        else:
+            data[section] = {key: value}
+    try:
+        sc = Scenario.from_dict(data)
+    except ScenarioError as exc:
+        assert str(exc).count(" - ") >= 1  # names at least one field
+        return
+    try:
+        sc.build_path()
+        sc.build_controller()
+    except (ScenarioError, ValueError):
+        return
+
+
+def test_a_single_outlier_fix_does_not_end_a_run(monkeypatch):
+    sc = load_scenario("path1_rear").with_changes(gnss={"rate": 20.0})
+    original = GNSSReceiver.latest
+    calls = {"n": 0}
+
+    def latest(self):
+        calls["n"] += 1
+        fix = original(self)
+        if calls["n"] == 200:  # one fix, 5 m to the side
+            return Fix(fix.time, Pose(fix.pose.x, fix.pose.y + 5.0, fix.pose.heading))
+        return fix
+
+    monkeypatch.setattr(GNSSReceiver, "latest", latest)
+    run = simulate(sc)
+    assert run.termination == "end"
+    assert run.statuses.get("lost_path") == 1
+    assert run.metrics["all"]["max_abs"] < 0.3
+
+
+def test_the_log_counts_every_status():
+    run = simulate(load_scenario("path1_rear_field"))
+    assert sum(run.statuses.values()) == len(run.log["t"])
+    assert set(run.log["status"]) <= {s.value for s in Status}
+    assert np.isfinite(run.log["implement_error"]).all()
