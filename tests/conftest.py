@@ -8,7 +8,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # Bounded example counts keep the suite fast; CI uses the same profile.
 settings.register_profile("project", max_examples=200, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile("project")
+# CI replays the same examples every time (a failure there is reproducible); local runs explore.
+settings.register_profile("ci", parent=settings.get_profile("project"), derandomize=True)
+settings.load_profile("ci" if os.environ.get("CI") else "project")
 
 
 @pytest.fixture

@@ -62,6 +62,17 @@ def test_each_refusal_has_its_status_and_holds_or_straightens(law, case, expecte
     assert cmd.steering_angle == (0.0 if expected is Status.END_OF_PATH else first.steering_angle)
 
 
+@pytest.mark.parametrize("law", ["pure_pursuit", "pure_pursuit_offset", "stanley"])
+@pytest.mark.parametrize("s", [1e300, -1e300, 1e17])
+def test_an_absurd_arc_length_does_not_hang_the_goal_search(law, s):
+    # regression: the goal search once looped forever where s + step == s
+    imp = Implement(-2.0, -0.5)
+    ctrl = make_controller(default_params(law, imp), GEOM, imp)
+    cmd = ctrl.compute(Observation(0.1, 0.0, 0.0, 0.0, 0.0, s=s, position_x=1.0, position_y=0.0, heading=0.0,
+                                   implement_s=s, path=PATH))
+    assert math.isfinite(cmd.steering_angle)
+
+
 def test_the_nmpc_far_off_and_facing_backwards_stays_finite():
     imp = Implement(-2.0, -0.5)
     ctrl = make_controller(default_params("nmpc", imp), GEOM, imp)

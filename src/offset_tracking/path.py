@@ -403,17 +403,17 @@ class Path:
         i0 = bisect.bisect_right(self._s_list, lo)
         i1 = bisect.bisect_left(self._s_list, hi)
         cand_s = [lo] + self._s_list[i0:i1] + [hi]
-        cx = np.empty(len(cand_s))
-        cy = np.empty(len(cand_s))
-        cx[1:-1] = self._x[i0:i1]
-        cy[1:-1] = self._y[i0:i1]
-        cx[0], cy[0], _, _ = self.pose(lo)
-        cx[-1], cy[-1], _, _ = self.pose(hi)
-        d2 = (cx - x) ** 2 + (cy - y) ** 2
+        x_lo, y_lo, _, _ = self.pose(lo)
+        x_hi, y_hi, _, _ = self.pose(hi)
+        xs = [x_lo] + self._x_list[i0:i1] + [x_hi]
+        ys = [y_lo] + self._y_list[i0:i1] + [y_hi]
+        if len(cand_s) > 400:  # a long (global) search: vectorised
+            d2 = ((np.asarray(xs) - x) ** 2 + (np.asarray(ys) - y) ** 2).tolist()
+        else:  # the tracking window (~40 samples): plain Python is cheaper than numpy's overhead
+            d2 = [(px - x) * (px - x) + (py - y) * (py - y) for px, py in zip(xs, ys, strict=True)]
         n = len(d2)
         # Local minima of the sampled distance (window ends count when the distance rises inward).
-        interior = np.flatnonzero((d2[1:-1] <= d2[:-2]) & (d2[1:-1] <= d2[2:])) + 1
-        minima = interior.tolist()
+        minima = [i for i in range(1, n - 1) if d2[i] <= d2[i - 1] and d2[i] <= d2[i + 1]]
         if d2[0] <= d2[1]:
             minima.append(0)
         if d2[-1] <= d2[-2]:
@@ -451,7 +451,15 @@ class Path:
 
 
 def _integrate_piece(x: float, y: float, th0: float, c0: float, dc: float, u: float) -> tuple[float, float, float]:
-    """Pose after ``u`` metres on a clothoid piece starting at (x, y, th0) with curvature c0 + dc·σ."""
+    """Pose after ``u`` metres on a clothoid piece starting at (x, y, th0) with curvature c0 + dc·σ.
+
+    Lines and arcs (dc = 0) are integrated in closed form (the chord along the mean heading);
+    clothoids by the 5-node Gauss–Legendre rule."""
+    if dc == 0.0:
+        half = 0.5 * c0 * u
+        chord = u * (1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half)
+        mid = th0 + half
+        return x + chord * math.cos(mid), y + chord * math.sin(mid), th0 + 2.0 * half
     sx = 0.0
     sy = 0.0
     for node, weight in _GL:

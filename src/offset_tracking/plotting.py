@@ -81,6 +81,7 @@ def plot_validation(panels: Mapping[str, Mapping[str, RunResult]], file: str | F
         for method, run in runs.items():
             ax_e.plot(run.log["implement_s"], run.log["implement_error"], lw=1.3, label=method)
         ax_e.set_xlim(0, first.path.length)
+        _clip_outliers(ax_e, runs)
         ax_e.set_ylabel(f"e_I (m), {panel}")
         ax_e.grid(alpha=0.3)
         ax_e.legend(fontsize=8, loc="lower left")
@@ -93,6 +94,21 @@ def plot_validation(panels: Mapping[str, Mapping[str, RunResult]], file: str | F
     axes[-1][0].set_xlabel("arc length of the implement's foot point s_I (m)")
     fig.tight_layout()
     return _save(fig, file)
+
+
+def _clip_outliers(ax: plt.Axes, runs: Mapping[str, RunResult]) -> None:
+    """Keep the scale readable when one method's error is far larger than the others' (an
+    unstable law): clip the axis to 1.5 × the largest of the rest and say who is off scale."""
+    peaks = {m: float(np.nanmax(np.abs(r.log["implement_error"]))) for m, r in runs.items()}
+    if len(peaks) < 3:
+        return
+    ordered = sorted(peaks.values())
+    ceiling = 1.5 * ordered[-2]
+    off = [m for m, p in peaks.items() if p > 2.5 * ordered[-2] and ceiling > 0]
+    if off:
+        ax.set_ylim(-ceiling, ceiling)
+        ax.text(0.99, 0.97, "off scale: " + ", ".join(f"{m} (peak {peaks[m]:.2f} m)" for m in off),
+                transform=ax.transAxes, ha="right", va="top", fontsize=8, color="0.3")
 
 
 def plot_trajectories(path: Path, runs: Mapping[str, RunResult], file: str | FilePath) -> FilePath:

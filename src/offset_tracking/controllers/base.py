@@ -121,10 +121,10 @@ class Controller(ABC):
             return SteeringCommand(self._last, Status.LOST_PATH,
                                    f"lateral error {obs.lateral_error:.2f} m: path lost, holding last command")
         values = (obs.lateral_error, obs.heading_error, obs.curvature, obs.implement_error,
-                  obs.steering_measured)
+                  obs.steering_measured, obs.s)
         if not all(math.isfinite(v) for v in values):
             return SteeringCommand(self._last, Status.INVALID_INPUT,
-                                   "non-finite measurement (y, θ̃, c, e_I, δ_m) = "
+                                   "non-finite measurement (y, θ̃, c, e_I, δ_m, s) = "
                                    f"{tuple(round(v, 4) for v in values)}: holding last command")
         if obs.speed < 0 or not math.isfinite(obs.speed):
             return SteeringCommand(self._last, Status.INVALID_INPUT,

@@ -49,13 +49,14 @@ def goal_point(path: Path, s_from: float, px: float, py: float, lookahead: float
         gx, gy = at(s)
         return math.hypot(gx - px, gy - py) - lookahead
 
-    if gap(s_from) >= 0.0:
+    if not gap(s_from) < 0.0:  # already farther than the look-ahead (or a non-finite input)
         s_g = s_from + lookahead
         return (s_g, *at(s_g), False)
     lo = s_from
     hi = s_from + step
-    limit = s_from + 4.0 * lookahead + 10.0
-    while gap(hi) < 0.0 and hi < limit:
+    for _ in range(int((4.0 * lookahead + 10.0) / step)):  # bounded by a count, not by s (s + step == s for huge s)
+        if not gap(hi) < 0.0:
+            break
         lo, hi = hi, hi + step
     for _ in range(32):  # bisection to ~6e-11 m
         mid = 0.5 * (lo + hi)
