@@ -194,3 +194,13 @@ def test_the_log_counts_every_status():
     assert sum(run.statuses.values()) == len(run.log["t"])
     assert set(run.log["status"]) <= {s.value for s in Status}
     assert np.isfinite(run.log["implement_error"]).all()
+
+
+@pytest.mark.parametrize("law", ["pure_pursuit", "pure_pursuit_offset"])
+def test_an_absurd_speed_does_not_make_an_endless_look_ahead(law):
+    # regression: a speed of 1e9 m/s once made the goal search run for billions of steps
+    imp = Implement(-2.0, -0.5)
+    ctrl = make_controller(default_params(law, imp), GEOM, imp)
+    cmd = ctrl.compute(Observation(0.1, 0.0, 0.0, 0.0, 0.0, speed=1e9, s=2.0, position_x=2.0, position_y=0.1,
+                                   heading=0.0, implement_s=0.0, path=PATH))
+    assert math.isfinite(cmd.steering_angle)

@@ -384,7 +384,14 @@ class Path:
     def project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
                 s_hint: float | None = None) -> tuple[float, float]:
         """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
-        ``(s, signed lateral distance)``.
+        ``(s, signed lateral distance)``. See :meth:`_project` for how the foot is chosen."""
+        s, lateral, _, _ = self._project(x, y, s_min, s_max, s_hint)
+        return s, lateral
+
+    def _project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
+                 s_hint: float | None = None) -> tuple[float, float, float, float]:
+        """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
+        ``(s, signed lateral distance, heading and curvature at s)``.
 
         Among the local minima of the distance in that window, the one closest in arc length to
         ``s_hint`` is taken (the globally closest when no hint is given). This is what keeps a
@@ -424,30 +431,32 @@ class Path:
             best = min(minima, key=lambda i: (abs(cand_s[i] - s_hint), d2[i]))
         a = cand_s[max(best - 1, 0)]
         b = cand_s[min(best + 1, n - 1)]
-        s_foot = self._refine(x, y, cand_s[best], a, b)
-        px, py, th, _ = self.pose(s_foot)
-        lateral = -(x - px) * math.sin(th) + (y - py) * math.cos(th)
-        return s_foot, lateral
+        return self._refine(x, y, cand_s[best], a, b)
 
-    def _refine(self, x: float, y: float, s0: float, a: float, b: float) -> float:
-        """Newton iterations on f(s) = (P − p(s))·t(s) = 0, kept inside the bracket [a, b]."""
+    def _refine(self, x: float, y: float, s0: float, a: float, b: float) -> tuple[float, float, float, float]:
+        """Newton iterations on f(s) = (P − p(s))·t(s) = 0, kept inside the bracket [a, b]:
+        (s, signed lateral distance, heading and curvature at s)."""
         s = s0
         for _ in range(12):
             px, py, th, c = self.pose(s)
             ct, st = math.cos(th), math.sin(th)
             dx, dy = x - px, y - py
             f = dx * ct + dy * st
-            fp = -1.0 + c * (-dx * st + dy * ct)
+            lateral = -dx * st + dy * ct
+            fp = -1.0 + c * lateral
             if fp < -1e-6:
                 step = -f / fp
             else:  # beyond the centre of curvature: the distance is not convex here; walk to the bracket
                 step = f
             s_new = min(max(s + step, a), b)
             if abs(s_new - s) < 1e-11:
-                s = s_new
+                if s_new == s:
+                    return s, lateral, th, c
+                s = s_new  # (evaluated once more: at a curvature jump the last step may cross it)
                 break
             s = s_new
-        return s
+        px, py, th, c = self.pose(s)
+        return s, -(x - px) * math.sin(th) + (y - py) * math.cos(th), th, c
 
 
 def _integrate_piece(x: float, y: float, th0: float, c0: float, dc: float, u: float) -> tuple[float, float, float]:
@@ -518,8 +527,8 @@ class PathTracker:
     initial_s: optional arc length to start from.
     """
 
-    def __init__(self, path: Path, lost_distance: float = 2.0, window_back: float = 1.0,
-                 window_ahead: float = 3.0, initial_s: float | None = None) -> None:
+    def __init__(self, path: Path, lost_distance: float = 2.0, window_back: float = 0.5,
+                 window_ahead: float = 2.0, initial_s: float | None = None) -> None:
         if not lost_distance > 0:
             raise ValueError(f"lost_distance must be > 0 m, got {lost_distance}")
         if not (window_back > 0 and window_ahead > 0):
@@ -544,11 +553,11 @@ class PathTracker:
             raise ValueError(f"cannot project a non-finite point ({x}, {y})")
         path = self.path
         if self._s is None:
-            s, lat = path.project(x, y)
+            s, lat, th, c = path._project(x, y)
         else:
             s_hint = self._s
             lo, hi = s_hint - self.window_back, s_hint + self.window_ahead
-            s, lat = path.project(x, y, lo, hi, s_hint)
+            s, lat, th, c = path._project(x, y, lo, hi, s_hint)
             # A foot point on the edge of the window means the point moved farther than the
             # window between two calls: slide the window that way (a few times at most).
             for _ in range(8):
@@ -558,11 +567,10 @@ class PathTracker:
                     lo, hi = s - self.window_ahead, s + self.window_back
                 else:
                     break
-                s, lat = path.project(x, y, lo, hi, s)
+                s, lat, th, c = path._project(x, y, lo, hi, s)
         lost = abs(lat) > self.lost_distance
         if not lost or self._s is None:  # a point far off the path (an outlier fix) does not move the foot
             self._s = s
-        _, _, th, c = path.pose(s)
         he = wrap_angle(heading - th) if heading is not None else math.nan
         return Projection(
             s=s,

@@ -22,6 +22,7 @@ from .base import Controller, Observation, Status
 __all__ = ["DelayCompensated"]
 
 _STEP = 0.01  # s, integration step of the prediction
+_MAX_AGE = 2.0  # s: an older measurement is predicted over this much at most (it is stale anyway)
 
 
 class DelayCompensated(Controller):
@@ -47,7 +48,7 @@ class DelayCompensated(Controller):
         L = self.geometry.wheelbase
         pose = Pose(obs.position_x, obs.position_y, obs.heading)
         v = obs.speed
-        n_age = int(round(obs.measurement_age / _STEP))
+        n_age = int(round(min(max(obs.measurement_age, 0.0), _MAX_AGE) / _STEP))
         for _ in range(n_age):
             pose = bicycle_step(pose, v, obs.steering_measured, L, _STEP)
         act = SteeringActuator(self.actuator.ideal_timing(), obs.steering_measured, _STEP)

@@ -54,7 +54,8 @@ def goal_point(path: Path, s_from: float, px: float, py: float, lookahead: float
         return (s_g, *at(s_g), False)
     lo = s_from
     hi = s_from + step
-    for _ in range(int((4.0 * lookahead + 10.0) / step)):  # bounded by a count, not by s (s + step == s for huge s)
+    # bounded by a count, not by s (s + step == s for huge s), and never more than 4000 steps
+    for _ in range(min(int((4.0 * lookahead + 10.0) / step), 4000)):
         if not gap(hi) < 0.0:
             break
         lo, hi = hi, hi + step
@@ -99,6 +100,13 @@ class _NeedsPose(Controller):
         return self._tracker.project(x, y, heading)
 
 
+_MAX_SPEED = 50.0  # m/s: beyond it the speed is a measurement error, not a reason for a longer look-ahead
+
+
+def _lookahead(params: "PurePursuitParams", speed: float) -> float:
+    return params.lookahead + params.lookahead_gain * min(abs(speed), _MAX_SPEED)
+
+
 class PurePursuitParams(LawParams):
     """Pure pursuit on the rear axle: look-ahead l = ``lookahead`` + ``lookahead_gain`` · v."""
 
@@ -117,7 +125,7 @@ class PurePursuit(_NeedsPose):
         missing = self._check(obs)
         if missing:
             return self._last, Status.INVALID_INPUT, missing
-        l = self.params.lookahead + self.params.lookahead_gain * abs(obs.speed)
+        l = _lookahead(self.params, obs.speed)
         _, gx, gy, found = goal_point(obs.path, obs.s, obs.position_x, obs.position_y, l)
         x_r, y_r = _to_robot_frame(gx, gy, obs)
         kappa = 2.0 * y_r / (x_r * x_r + y_r * y_r)
@@ -146,7 +154,7 @@ class OffsetPurePursuit(_NeedsPose):
         c, s = math.cos(obs.heading), math.sin(obs.heading)
         px, py = obs.position_x + i_s * c, obs.position_y + i_s * s
         s_p = self._project_own_point(obs, px, py, i_s).s
-        l = self.params.lookahead + self.params.lookahead_gain * abs(obs.speed)
+        l = _lookahead(self.params, obs.speed)
         _, gx, gy, found = goal_point(obs.path, s_p, px, py, l, shift=-self.implement.lateral)
         x_r, y_r = _to_robot_frame(gx, gy, obs)
         denom = x_r * x_r + y_r * y_r - i_s * i_s
