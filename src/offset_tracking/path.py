@@ -287,7 +287,14 @@ class Path:
         speed = np.hypot(dx, dy)
         s_dense = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(u_dense))])
         length = s_dense[-1]
+        if not (math.isfinite(length) and length <= 3.0 * chord[-1]):
+            raise ValueError(
+                f"from_points: the fitted spline is {length / chord[-1]:.3g} times longer than the points' polyline "
+                f"({chord[-1]:.3g} m): the points reverse or are too noisy for noise = {noise} m; clean them or "
+                "give a larger noise")
         m = max(1, math.ceil(length / spacing))
+        if m > 2_000_000:
+            raise ValueError(f"from_points: {m} pieces of {spacing} m: give a larger spacing")
         s_knots = np.linspace(0.0, length, m + 1)
         u_knots = np.interp(s_knots, s_dense, u_dense)
         x, y = interpolate.splev(u_knots, tck)
