@@ -121,15 +121,20 @@ class PurePursuit(_NeedsPose):
 
     name = "pure_pursuit"
 
+    def _pursue(self, obs: Observation, px: float, py: float, s_p: float, shift: float
+                ) -> tuple[float, float, float, str]:
+        """The goal at the look-ahead from (px, py), in the robot frame: (g_x, g_y, l, detail)."""
+        l = _lookahead(self.params, obs.speed)
+        _, gx, gy, found = goal_point(obs.path, s_p, px, py, l, shift=shift)
+        x_r, y_r = _to_robot_frame(gx, gy, obs)
+        return x_r, y_r, l, "" if found else "farther than the look-ahead from the path: goal taken along the path"
+
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         missing = self._check(obs)
         if missing:
             return self._last, Status.INVALID_INPUT, missing
-        l = _lookahead(self.params, obs.speed)
-        _, gx, gy, found = goal_point(obs.path, obs.s, obs.position_x, obs.position_y, l)
-        x_r, y_r = _to_robot_frame(gx, gy, obs)
+        x_r, y_r, _, detail = self._pursue(obs, obs.position_x, obs.position_y, obs.s, 0.0)
         kappa = 2.0 * y_r / (x_r * x_r + y_r * y_r)
-        detail = "" if found else "farther than the look-ahead from the path: goal taken along the path"
         return math.atan(self.geometry.wheelbase * kappa), Status.OK, detail
 
 
@@ -141,7 +146,7 @@ class OffsetPurePursuitParams(PurePursuitParams):
     singularity_margin: float = Field(0.1, gt=0.0, lt=1.0, description="clip of the denominator, × l²")
 
 
-class OffsetPurePursuit(_NeedsPose):
+class OffsetPurePursuit(PurePursuit):
     """Pure pursuit of the point (I_s, 0) on the path shifted by −I_y."""
 
     name = "pure_pursuit_offset"
@@ -154,12 +159,10 @@ class OffsetPurePursuit(_NeedsPose):
         c, s = math.cos(obs.heading), math.sin(obs.heading)
         px, py = obs.position_x + i_s * c, obs.position_y + i_s * s
         s_p = self._project_own_point(obs, px, py, i_s).s
-        l = _lookahead(self.params, obs.speed)
-        _, gx, gy, found = goal_point(obs.path, s_p, px, py, l, shift=-self.implement.lateral)
-        x_r, y_r = _to_robot_frame(gx, gy, obs)
+        x_r, y_r, l, detail = self._pursue(obs, px, py, s_p, -self.implement.lateral)
         denom = x_r * x_r + y_r * y_r - i_s * i_s
         floor = self.params.singularity_margin * l * l
-        status, detail = Status.OK, "" if found else "farther than the look-ahead from the path"
+        status = Status.OK
         if denom < floor:
             status, detail = Status.SINGULAR, f"g² − I_s² = {denom:.2f} m² < {floor:.2f}: look-ahead too short"
             denom = floor
