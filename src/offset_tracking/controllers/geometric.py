@@ -21,6 +21,7 @@ left-positive lateral error y_F and heading error θ̃_F, δ = −θ̃_F − arc
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from typing import ClassVar, Literal
 
 from pydantic import Field
@@ -86,10 +87,14 @@ class _NeedsPose(Controller):
         super().reset()
         self._tracker = None
 
-    def _check(self, obs: Observation) -> str:
+    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         if obs.path is None or not all(map(math.isfinite, (obs.position_x, obs.position_y, obs.heading))):
-            return f"{self.name} needs the measured pose and the path in the observation"
-        return ""
+            return self._last, Status.INVALID_INPUT, f"{self.name} needs the measured pose and the path in the observation"
+        return self._steer_with_pose(obs)
+
+    @abstractmethod
+    def _steer_with_pose(self, obs: Observation) -> tuple[float, Status, str]:
+        """The law, with a finite measured pose and the path."""
 
     def _project_own_point(self, obs: Observation, x: float, y: float, ahead: float,
                            heading: float | None = None) -> Projection:
@@ -129,10 +134,7 @@ class PurePursuit(_NeedsPose):
         x_r, y_r = _to_robot_frame(gx, gy, obs)
         return x_r, y_r, l, "" if found else "farther than the look-ahead from the path: goal taken along the path"
 
-    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
-        missing = self._check(obs)
-        if missing:
-            return self._last, Status.INVALID_INPUT, missing
+    def _steer_with_pose(self, obs: Observation) -> tuple[float, Status, str]:
         x_r, y_r, _, detail = self._pursue(obs, obs.position_x, obs.position_y, obs.s, 0.0)
         kappa = 2.0 * y_r / (x_r * x_r + y_r * y_r)
         return math.atan(self.geometry.wheelbase * kappa), Status.OK, detail
@@ -151,10 +153,7 @@ class OffsetPurePursuit(PurePursuit):
 
     name = "pure_pursuit_offset"
 
-    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
-        missing = self._check(obs)
-        if missing:
-            return self._last, Status.INVALID_INPUT, missing
+    def _steer_with_pose(self, obs: Observation) -> tuple[float, Status, str]:
         i_s = self.implement.longitudinal
         c, s = math.cos(obs.heading), math.sin(obs.heading)
         px, py = obs.position_x + i_s * c, obs.position_y + i_s * s
@@ -183,10 +182,7 @@ class Stanley(_NeedsPose):
 
     name = "stanley"
 
-    def _steer(self, obs: Observation) -> tuple[float, Status, str]:
-        missing = self._check(obs)
-        if missing:
-            return self._last, Status.INVALID_INPUT, missing
+    def _steer_with_pose(self, obs: Observation) -> tuple[float, Status, str]:
         L = self.geometry.wheelbase
         fx = obs.position_x + L * math.cos(obs.heading)
         fy = obs.position_y + L * math.sin(obs.heading)

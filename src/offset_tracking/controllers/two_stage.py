@@ -104,9 +104,18 @@ class TwoStageLaw(Controller):
         if not callable(curvature_ahead):
             value = float(curvature_ahead)
             curvature_ahead = lambda d: value  # noqa: E731
-        terms = self.stage_one_terms(lateral_error, heading_error, curvature, steering_measured)
+        theta_d, xi_d, terms = self._stage_one(implement_error, lateral_error, heading_error, curvature,
+                                               steering_measured, curvature_ahead)
+        return theta_d, xi_d, terms.reason
+
+    def _stage_one(self, implement_error: float, lateral_error: float, heading_error: float, curvature: float,
+                   steering_measured: float, curvature_ahead: Callable[[float], float], rear_slip: float = 0.0,
+                   front_slip: float = 0.0) -> tuple[float, float, StageOneTerms]:
+        """(θ̃_d, ξ_d, the guarded terms) — shared by :meth:`desired_heading_error` and the law."""
+        terms = self.stage_one_terms(lateral_error, heading_error, curvature, steering_measured, rear_slip,
+                                     front_slip)
         xi_d = self._desired_xi(implement_error, terms, curvature_ahead)
-        return math.atan(xi_d / (terms.alpha * terms.denom)), xi_d, terms.reason
+        return math.atan(xi_d / (terms.alpha * terms.denom)), xi_d, terms
 
     def _sideslip(self, obs: Observation) -> tuple[float, float]:
         """(β_R, β_F) the law compensates: none for the faithful laws."""
@@ -116,9 +125,8 @@ class TwoStageLaw(Controller):
         c = obs.curvature
         beta_r, beta_f = self._sideslip(obs)
         heading = obs.heading_error + beta_r
-        terms = self.stage_one_terms(obs.lateral_error, heading, c, obs.steering_measured, beta_r, beta_f)
-        xi_d = self._desired_xi(obs.implement_error, terms, obs.curvature_ahead)
-        theta_d = math.atan(xi_d / (terms.alpha * terms.denom))
+        theta_d, _, terms = self._stage_one(obs.implement_error, obs.lateral_error, heading, c, obs.steering_measured,
+                                            obs.curvature_ahead, beta_r, beta_f)
         e_theta = heading - theta_d
         L = self.geometry.wheelbase
         wanted = (-self.params.heading_gain * e_theta + c) * terms.cos_t / terms.alpha  # wanted θ̇ / v
