@@ -175,31 +175,36 @@ class OptimalPreview(Controller):
             self._bend_weights = _bend_weights(self.implement.longitudinal, step)
             self._bend_step = step
         return preview_gains(self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, speed,
-                             self.actuator.time_constant, round(step, 6), p.preview, p.rate_weight,
+                             self.actuator.time_constant, step, p.preview, p.rate_weight,
                              p.heading_weight, p.use_curvature), step
 
-    def _curvature_grid(self, path, step: float, n0: int, n: int) -> tuple[float, np.ndarray]:
-        """The path's curvature sampled every ``step`` m once per path (cached): (start, values)."""
+    def _curvature_grid(self, path, step: float) -> tuple[float, np.ndarray]:
+        """The path's curvature sampled every ``step`` m once per path (cached): (start, values).
+
+        It spans every sample any caller asks for: from the implement's lever behind the start to
+        the preview and the lever past the end."""
         key = (id(path), step)
         if self._grid_key != key:
-            start = n0 * step - 1.0
-            count = int(math.ceil((path.length + (n + 2) * step + 2.0 - start) / step))
+            lever = abs(self.implement.longitudinal) + 1.0
+            start = -lever - 2.0 * step
+            count = int(math.ceil((path.length + self.params.preview + lever + 4.0 * step - start) / step))
             self._grid = (start, path.curvature_array(start + step * np.arange(count)))
             self._grid_key = key
         return self._grid
 
-    def _feedforward(self, obs: Observation, step: float, n0: int, g: np.ndarray) -> float:
-        """Σ g_n c(s + (n0 + n) h): linear interpolation in the cached grid, two dot products."""
-        n = len(g)
+    def _weighted_curvature(self, obs: Observation, step: float, first: int, weights: np.ndarray) -> float:
+        """Σ_k w_k c(s + (first + k) h): linear interpolation in the cached grid (two dot products),
+        sampled directly far outside the path, or through ``curvature_ahead`` without a path."""
+        n = len(weights)
         if obs.path is None:
-            return float(g @ np.array([obs.curvature_ahead(step * k) for k in range(n0, n0 + n)]))
-        start, grid = self._curvature_grid(obs.path, step, n0, n)
-        pos = (obs.s + n0 * step - start) / step
+            return float(weights @ np.array([obs.curvature_ahead(step * k) for k in range(first, first + n)]))
+        start, grid = self._curvature_grid(obs.path, step)
+        pos = (obs.s + first * step - start) / step
         i = int(pos)
-        if i < 0 or i + n + 1 >= len(grid):  # far outside the path: sample it directly
-            return float(g @ obs.path.curvature_array(obs.s + step * np.arange(n0, n0 + n)))
+        if i < 0 or i + n + 1 >= len(grid):
+            return float(weights @ obs.path.curvature_array(obs.s + step * np.arange(first, first + n)))
         f = pos - i
-        return (1.0 - f) * float(g @ grid[i:i + n]) + f * float(g @ grid[i + 1:i + n + 1])
+        return (1.0 - f) * float(weights @ grid[i:i + n]) + f * float(weights @ grid[i + 1:i + n + 1])
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         try:
@@ -209,10 +214,12 @@ class OptimalPreview(Controller):
         y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
         du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
         if self.params.use_curvature:
-            du -= self._feedforward(obs, step, n0, g)
+            du -= self._weighted_curvature(obs, step, n0, g)
         if self.params.output_correction:
             # the model's e_I at s minus the measured one: a constant output offset over the preview
-            model = y + self.implement.longitudinal * th + self.implement.lateral - self._bend(obs, step)
+            j0, omega = self._bend_weights
+            bend = self._weighted_curvature(obs, step, j0, omega) if omega.any() else 0.0
+            model = y + self.implement.longitudinal * th + self.implement.lateral - bend
             du -= f_r_sum * (model - obs.implement_error)
         max_du = self.actuator.rate_limit * self.control_period
         detail = ""
@@ -220,19 +227,3 @@ class OptimalPreview(Controller):
             du = math.copysign(max_du, du)
             detail = "command change limited to the steering rate"
         return self._last + du, Status.OK, detail
-
-    def _bend(self, obs: Observation, step: float) -> float:
-        """Δ(s) of the model, from the same grid."""
-        j0, omega = self._bend_weights
-        if not omega.any():
-            return 0.0
-        if obs.path is None:
-            return float(omega @ np.array([obs.curvature_ahead(step * (j0 + k)) for k in range(len(omega))]))
-        start, grid = self._curvature_grid(obs.path, step, min(j0, 0), len(omega))
-        pos = (obs.s + j0 * step - start) / step
-        i = int(pos)
-        n = len(omega)
-        if i < 0 or i + n + 1 >= len(grid):
-            return float(omega @ obs.path.curvature_array(obs.s + step * np.arange(j0, j0 + n)))
-        f = pos - i
-        return (1.0 - f) * float(omega @ grid[i:i + n]) + f * float(omega @ grid[i + 1:i + n + 1])
