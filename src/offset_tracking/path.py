@@ -382,10 +382,6 @@ class Path:
                 return seg.name
         return None
 
-    def knots(self) -> dict[str, np.ndarray]:
-        """The stored knots (for plotting and export)."""
-        return {"s": self._s.copy(), "x": self._x.copy(), "y": self._y.copy(), "heading": self._th.copy()}
-
     # ---- projection -------------------------------------------------------------------------
 
     def project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,

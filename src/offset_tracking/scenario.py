@@ -95,6 +95,13 @@ class VehicleSpec(_Strict):
     steering_limit: float = Field(0.6, gt=0, lt=1.5, description="δ_max (rad)")
 
 
+def _with_preset(spec: BaseModel, presets: dict[str, dict[str, float]], defaults: dict[str, float]) -> dict:
+    """Defaults, then the spec's preset, then the fields the spec gives (None = not given)."""
+    values = {**defaults, **presets.get(spec.preset or "", {})}
+    values.update({k: v for k, v in spec.model_dump(exclude={"preset"}).items() if v is not None})
+    return values
+
+
 class ActuatorSpec(_Strict):
     """Steering actuator; a ``preset`` fills the fields not given (given fields win)."""
 
@@ -107,11 +114,8 @@ class ActuatorSpec(_Strict):
     encoder_noise: float | None = Field(None, ge=0, le=0.1, description="rad, σ of the measured angle (default 0)")
 
     def values(self) -> dict[str, float]:
-        base = {"time_constant": 0.3, "rate_limit": 0.5, "dead_time": 0.0, "dead_band": 0.0, "bias": 0.0,
-                "encoder_noise": 0.0}
-        base.update(ACTUATOR_PRESETS.get(self.preset or "", {}))
-        base.update({k: v for k, v in self.model_dump(exclude={"preset"}).items() if v is not None})
-        return base
+        return _with_preset(self, ACTUATOR_PRESETS, {"time_constant": 0.3, "rate_limit": 0.5, "dead_time": 0.0,
+                                                     "dead_band": 0.0, "bias": 0.0, "encoder_noise": 0.0})
 
 
 class GNSSSpec(_Strict):
@@ -128,9 +132,7 @@ class GNSSSpec(_Strict):
     stale_after: float | None = Field(None, gt=0, le=10, description="s: an older fix is 'stale_input'")
 
     def values(self) -> dict[str, float]:
-        base = dict(GNSS_PRESETS.get(self.preset or "", {}))
-        base.update({k: v for k, v in self.model_dump(exclude={"preset"}).items() if v is not None})
-        return base
+        return _with_preset(self, GNSS_PRESETS, {})
 
 
 class SlipSpec(_Strict):

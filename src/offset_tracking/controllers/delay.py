@@ -33,7 +33,6 @@ class DelayCompensated(Controller):
         self.law = law
         self.actuator = actuator
         self.name = f"{law.name}+delay"
-        self.params = getattr(law, "params", None)
         self.reset()
 
     def reset(self) -> None:
@@ -59,7 +58,6 @@ class DelayCompensated(Controller):
             command = self._command_at(t_issue)
             pose = bicycle_step(pose, v, act.step(command), L, _STEP)
         path = obs.path
-        i_s = self.implement.longitudinal
         if self._trackers is None or self._trackers[0].path is not path:
             self._trackers = (PathTracker(path, math.inf, initial_s=obs.s),
                               PathTracker(path, math.inf, initial_s=obs.implement_s))
@@ -72,7 +70,7 @@ class DelayCompensated(Controller):
             implement_error=p_i.lateral_error, steering_measured=act.angle, speed=v, s=s_o,
             curvature_ahead=lambda d: path.curvature(s_o + d), lost=obs.lost, past_end=obs.past_end,
             time=obs.time + dead, position_x=pose.x, position_y=pose.y, heading=pose.heading,
-            implement_s=p_i.s if math.isfinite(i_s) else obs.implement_s, path=path, measurement_age=0.0,
+            implement_s=p_i.s, path=path, measurement_age=0.0,
             stale=obs.stale)
 
     def _command_at(self, t: float) -> float:
