@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench reproduce clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,6 +17,9 @@ demo: $(STAMP)  ## end-to-end demo on the built-in paper-like scenario (figures 
 
 test: $(STAMP)  ## the whole test suite
 	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+reproduce: $(STAMP)  ## the paper's two experiments: out/reproduce/report.md (about 2 min on 2 cores)
+	MPLBACKEND=Agg $(BIN)/offset-tracking reproduce --out out/reproduce
 
 bench: $(STAMP)  ## speed benchmarks (prints a table)
 	$(BIN)/python benchmarks/bench.py

@@ -308,6 +308,132 @@ def monte_carlo_cmd(
     console.print(f"wrote {stem.with_suffix('.csv')}, {figure}")
 
 
+class _Stages:
+    """A rich progress bar per named stage, fed by ``callback(stage, done, total)``."""
+
+    def __init__(self, progress: Progress) -> None:
+        self.progress = progress
+        self.tasks: dict[str, int] = {}
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if stage not in self.tasks:
+            self.tasks[stage] = self.progress.add_task(stage, total=total)
+        self.progress.update(self.tasks[stage], completed=done, total=total)
+
+
+def _stage_progress() -> Progress:
+    return Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                    TimeElapsedColumn(), console=console)
+
+
+@app.command("sweep")
+def sweep_cmd(
+    scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
+    param: Annotated[list[str], typer.Option(
+        "--param", "-p", help="A swept field: 'section.field=v1,v2' (list), 'section.field=lo:hi:n' (n values, "
+        "ends included) or, with --random, 'section.field=lo:hi'. Repeat for several fields.")] = [],
+    zip_: Annotated[bool, typer.Option("--zip", help="Take the lists side by side instead of their product.")] = False,
+    random: Annotated[int, typer.Option(min=0, help="Draw this many random points (Latin hypercube) in the "
+                                                    "lo:hi ranges instead of a grid.")] = 0,
+    seeds: Annotated[int, typer.Option(min=1, help="Seeds per point.")] = 1,
+    first_seed: Annotated[int, typer.Option(min=0, help="First seed.")] = 0,
+    workers: Annotated[int, typer.Option(min=1, help="Local processes.")] = 2,
+    scheduler: Annotated[str | None, typer.Option(help="A Dask scheduler address (tcp://host:8786): run there "
+                                                       "instead of locally.")] = None,
+    cache: Annotated[FilePath | None, typer.Option(help="Folder of finished runs (reused when nothing that "
+                                                        "affects them changed).")] = FilePath("out/cache"),
+    no_cache: Annotated[bool, typer.Option("--no-cache", help="Recompute everything, store nothing.")] = False,
+    out: Annotated[FilePath, typer.Option(help="The tidy table (CSV): one row per run and segment.")]
+    = FilePath("out/sweep.csv"),
+    plot: Annotated[str | None, typer.Option(help="A swept field to plot the median |e_I| (25–75 % band) and "
+                                                  "the peak against.")] = None,
+) -> None:
+    """Run a scenario over a grid, a list or random samples of any of its fields, times many seeds,
+    in parallel (or on Dask), caching finished runs; writes one tidy table and prints the median
+    over seeds of each point's peak and median |e_I|."""
+    from .sweep import Sweep, grid_of, parse_axis, random_points, run_sweep, summarise, zipped
+
+    try:
+        sc = load_scenario(scenario)
+        axes = dict(parse_axis(p) for p in param)
+        if random:
+            bad = [k for k, v in axes.items() if not isinstance(v, tuple)]
+            if bad:
+                raise ValueError(f"--random needs lo:hi ranges, not lists, for {', '.join(bad)}")
+            points = random_points(random, axes, seed=first_seed)
+        else:
+            bad = [k for k, v in axes.items() if isinstance(v, tuple)]
+            if bad:
+                raise ValueError(f"lo:hi ranges are for --random; give lo:hi:n or a list for {', '.join(bad)}")
+            points = zipped(axes) if zip_ else grid_of(axes)
+        sweep = Sweep(sc, points, range(first_seed, first_seed + seeds))
+        with _stage_progress() as progress:
+            stages = _Stages(progress)
+            result = run_sweep(sweep, workers=workers, cache=None if no_cache else cache, scheduler=scheduler,
+                               progress=lambda d, n: stages(f"{sc.name}: sweep", d, n))
+    except (ScenarioError, ValueError, RuntimeError, OSError) as exc:
+        _fail(exc)
+    table_file = result.write_csv(out)
+    keys = list(axes)
+    summary = summarise(result.rows, by=keys) if keys else summarise(result.rows, by=["law"])
+    table = Table(title=f"{sc.name}: {len(points)} points × {seeds} seeds, whole run (m; median over seeds)",
+                  title_justify="left")
+    for col in (*keys, "reached end", "peak", "median |e_I|", "q25–q75 |e_I|"):
+        table.add_column(col, justify="right")
+    for r in summary:
+        table.add_row(*(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys),
+                      f"{r['reached_end']}/{r['runs']}", f"{r['max_abs']:.4f}", f"{r['median_abs']:.4f}",
+                      f"{r['q25_abs']:.4f}–{r['q75_abs']:.4f}")
+    console.print(table)
+    written = [table_file]
+    if plot:
+        from .plotting import plot_sweep
+
+        if plot not in keys:
+            _fail(ValueError(f"--plot {plot!r} is not a swept field ({', '.join(keys) or 'none'})"))
+        written.append(plot_sweep(summary, plot, out.with_suffix(".png"), title=sc.name))
+    console.print(f"{result.computed} runs computed, {result.cached} from the cache; wrote "
+                  + ", ".join(str(w) for w in written))
+
+
+@app.command("reproduce")
+def reproduce_cmd(
+    out: Annotated[FilePath, typer.Option(help="Folder for the report, its figures and tables.")]
+    = FilePath("out/reproduce"),
+    quick: Annotated[bool, typer.Option(help="A token amount of work (2 seeds, a token tuning), for tests.")] = False,
+    seeds: Annotated[int | None, typer.Option(min=1, help="Seeds per field-plant point (default 20; 2 with "
+                                                          "--quick).")] = None,
+    tune_budget: Annotated[int | None, typer.Option(min=4, help="Simulations per law and implement in the "
+                                                                "tuning (default 150).")] = None,
+    workers: Annotated[int, typer.Option(min=1, help="Local processes.")] = 2,
+    scheduler: Annotated[str | None, typer.Option(help="A Dask scheduler address: run the sweeps there.")] = None,
+    cache: Annotated[FilePath | None, typer.Option(help="Folder of finished runs (default OUT/cache).")] = None,
+) -> None:
+    """Reproduce the paper's two experiments (path 1 validation, front and rear, Table 1 and tuned
+    gains, ideal and field plant; path 2 prediction horizon, Table 2) and write OUT/report.md with
+    its figures and tidy tables, comparing our numbers with the paper's statements."""
+    from .reproduce import ReproduceConfig, reproduce
+
+    overrides = {k: v for k, v in (("seeds", seeds), ("tune_budget", tune_budget)) if v is not None}
+    config = (ReproduceConfig.quick_mode if quick else ReproduceConfig)(workers=workers, scheduler=scheduler,
+                                                                        cache=cache, **overrides)
+    try:
+        with _stage_progress() as progress:
+            report = reproduce(out, config, progress=_Stages(progress))
+    except (ScenarioError, ValueError, RuntimeError, OSError) as exc:
+        _fail(exc)
+    table = Table(title="The paper's statements against our simulation", title_justify="left")
+    for col in ("statement", "where", "ours", "verdict"):
+        table.add_column(col)
+    for c in report.claims:
+        table.add_row(c["statement"], c["where"], c["ours_text"],
+                      f"[green]{c['verdict']}[/]" if c["verdict"] == "agrees" else f"[red]{c['verdict']}[/]")
+    console.print(table)
+    console.print("best horizon (Experiment 2): " + ", ".join(f"{p} plant {h:.1f} m"
+                                                              for p, h in report.best_horizon.items()))
+    console.print(f"report written in {report.seconds:.0f} s: {out / 'report.md'}")
+
+
 @app.command("laws")
 def laws_cmd() -> None:
     """Every steering law with its parameters: default, meaning, range (Markdown)."""

@@ -4,7 +4,6 @@ and the statistics of its implement error across runs."""
 from __future__ import annotations
 
 import csv
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
@@ -12,23 +11,14 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .scenario import Scenario
-from .simulation import simulate
+from .sweep import Sweep, grid_of, run_sweep
 
 __all__ = ["MonteCarlo", "monte_carlo", "run_seed"]
 
 
 def run_seed(scenario: Scenario, law: str, seed: int) -> dict:
     """One run of ``law`` on ``scenario`` with ``simulation.seed = seed``: its whole-run metrics."""
-    sc = scenario.with_changes(simulation={"seed": seed})
-    run = simulate(sc, sc.build_controller(sc.params_for(law)))
-    m = run.metrics["all"]
-    return {"law": law, "seed": seed, "termination": run.termination, "max_abs": m["max_abs"],
-            "median_abs": m["median_abs"], "rms": m["rms"],
-            "saturated": run.statuses.get("saturated", 0), "steps": int(len(run.log["t"]))}
-
-
-def _run_packed(args: tuple) -> dict:
-    return run_seed(*args)
+    return monte_carlo(scenario, [law], runs=1, seed=seed).runs[0]
 
 
 @dataclass
@@ -64,23 +54,15 @@ class MonteCarlo:
 
 
 def monte_carlo(scenario: Scenario, laws: Sequence[str], runs: int = 20, seed: int = 0, workers: int = 1,
-                progress: Callable[[int, int], None] | None = None) -> MonteCarlo:
+                progress: Callable[[int, int], None] | None = None, cache: str | FilePath | None = None,
+                scheduler: str | None = None) -> MonteCarlo:
     """Run each law with seeds ``seed .. seed + runs − 1`` (the same seeds for every law, so they
-    meet the same noise); ``workers`` > 1 runs them in that many processes."""
+    meet the same noise): a :mod:`~offset_tracking.sweep` over ``controller.law`` × seeds, so
+    ``workers`` > 1 runs them in that many processes, ``cache`` keeps finished runs and
+    ``scheduler`` sends them to a Dask cluster."""
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
-    jobs = [(scenario, law, s) for law in laws for s in range(seed, seed + runs)]
-    result = MonteCarlo(scenario)
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            chunk = max(1, min(25, len(jobs) // (4 * workers)))
-            for k, row in enumerate(pool.map(_run_packed, jobs, chunksize=chunk)):
-                result.runs.append(row)
-                if progress:
-                    progress(k + 1, len(jobs))
-    else:
-        for k, job in enumerate(jobs):
-            result.runs.append(run_seed(*job))
-            if progress:
-                progress(k + 1, len(jobs))
-    return result
+    sweep = Sweep(scenario, grid_of({"controller.law": list(laws)}), range(seed, seed + runs))
+    table = run_sweep(sweep, workers=workers, cache=cache, scheduler=scheduler, progress=progress)
+    keep = ("law", "seed", "termination", "max_abs", "median_abs", "rms", "saturated", "steps")
+    return MonteCarlo(scenario, [{k: r[k] for k in keep} for r in table.rows if r["segment"] == "all"])

@@ -136,6 +136,70 @@ def plot_peaks(result, file: str | FilePath) -> FilePath:
     return _save(fig, file)
 
 
+def plot_horizon(rows: Sequence[Mapping], fixed_rows: Sequence[Mapping], implement_offset: float,
+                 file: str | FilePath) -> FilePath:
+    """Experiment 2's figure: one panel per plant, the median |e_I| with its 25–75 % band against
+    the horizon s_h (``rows``, solid, with the best marked) and the same with fixed gains
+    (``fixed_rows``, dashed); a vertical line at the implement's longitudinal offset |I_s|."""
+    plants = list(dict.fromkeys(r["plant"] for r in rows))
+    fig, axes = plt.subplots(1, len(plants), figsize=(5.5 * len(plants), 4), squeeze=False)
+    for ax, plant in zip(axes[0], plants):
+        for data, style, label in ((rows, "-o", "Table 2 gains"), (fixed_rows, "--", "s_h = 2.0 m gains, fixed")):
+            rs = sorted((r for r in data if r["plant"] == plant), key=lambda r: r["horizon"])
+            if not rs:
+                continue
+            h = np.array([r["horizon"] for r in rs])
+            med = np.array([r["median_abs"] for r in rs])
+            line, = ax.plot(h, med, style, lw=1.5, ms=4, label=f"median |e_I|, {label}")
+            ax.fill_between(h, [r["q25_abs"] for r in rs], [r["q75_abs"] for r in rs], color=line.get_color(),
+                            alpha=0.2 if style == "-o" else 0.08, lw=0)
+            if style == "-o":
+                k = int(np.argmin(med))
+                ax.plot([h[k]], [med[k]], "*", ms=14, color=line.get_color(),
+                        label=f"best s_h = {h[k]:.1f} m ({med[k]:.3f} m)")
+        ax.axvline(implement_offset, color="0.4", lw=0.8, ls=":", label=f"|I_s| = {implement_offset:g} m")
+        ax.set_xlabel("prediction horizon s_h (m)")
+        ax.set_ylabel("|e_I| (m): median and 25–75 % band")
+        ax.set_title(f"{plant} plant" + (" (median over seeds)" if plant != "ideal" else ""), fontsize=10)
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, file)
+
+
+def plot_sweep(summary: Sequence[Mapping], x: str, file: str | FilePath, title: str = "") -> FilePath:
+    """A sweep's summary against one swept field ``x``: the median |e_I| with its 25–75 % band
+    (left) and the peak |e_I| with its quartiles across seeds (right); one line per value of the
+    other swept fields."""
+    others = [k for k in summary[0] if "." in k and k != x]
+    groups: dict[tuple, list[Mapping]] = {}
+    for r in summary:
+        groups.setdefault(tuple(r[k] for k in others), []).append(r)
+    fig, (ax_m, ax_p) = plt.subplots(1, 2, figsize=(11, 4))
+    for key, rs in groups.items():
+        rs = sorted(rs, key=lambda r: r[x])
+        xs = np.array([float(r[x]) for r in rs])
+        label = ", ".join(f"{k.split('.')[-1]} {v:g}" if isinstance(v, float) else f"{k.split('.')[-1]} {v}"
+                          for k, v in zip(others, key)) or None
+        line, = ax_m.plot(xs, [r["median_abs"] for r in rs], "-o", ms=3, label=label)
+        ax_m.fill_between(xs, [r["q25_abs"] for r in rs], [r["q75_abs"] for r in rs], color=line.get_color(),
+                          alpha=0.2, lw=0)
+        ax_p.plot(xs, [r["max_abs"] for r in rs], "-o", ms=3, color=line.get_color(), label=label)
+        ax_p.fill_between(xs, [r["max_abs_q25"] for r in rs], [r["max_abs_q75"] for r in rs],
+                          color=line.get_color(), alpha=0.2, lw=0)
+    for ax, what in ((ax_m, "median |e_I| (25–75 % band)"), (ax_p, "peak |e_I| (quartiles across seeds)")):
+        ax.set_xlabel(x)
+        ax.set_ylabel(f"{what} (m)")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        if len(groups) > 1:
+            ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, file)
+
+
 def _save(fig: plt.Figure, file: str | FilePath) -> FilePath:
     file = FilePath(file)
     file.parent.mkdir(parents=True, exist_ok=True)

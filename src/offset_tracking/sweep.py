@@ -1,0 +1,352 @@
+"""Parameter sweeps that scale: any scenario field over a grid, an explicit list or random samples,
+times many seeds, run in parallel on the local cores or on a Dask cluster, with finished runs
+cached on disk, into one tidy table.
+
+A *point* is a mapping of dotted scenario fields to values, e.g. ``{"controller.horizon": 2.0,
+"controller.convergence_rate": 0.175}``; ``"controller.law"`` switches the law (its other
+parameters then start from the scenario's own for that law, see :meth:`Scenario.params_for`). A
+*job* is one point with one seed (``simulation.seed``). Each job is one closed-loop run; its
+result is one row per path segment (``segment = "all"`` for the whole run) with the point's
+fields as columns, the seed, the law, the termination and the statistics of the implement error
+of :mod:`~offset_tracking.metrics` (m). That table is *tidy*: one observation per row, one
+variable per column, so a plot or a groupby reads it directly.
+
+Cache: a finished job is stored as a small JSON file named by the SHA-256 of the fully resolved
+scenario (with the seed), the package version and a fingerprint of the package's source code, so
+a job is recomputed exactly when something that could change its result has changed.
+
+Where the jobs run:
+
+* ``workers = 1``: in this process, in order (the reference).
+* ``workers > 1``: a local process pool (``concurrent.futures``); results are identical to the
+  serial run (each run is deterministic given its seed).
+* ``scheduler = "tcp://host:8786"``: a running ``dask.distributed`` scheduler (optional extra
+  ``dask``); its workers must have the same version of ``offset-tracking`` installed.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import hashlib
+import itertools
+import json
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path as FilePath
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .scenario import Scenario, ScenarioError
+
+__all__ = ["Sweep", "SweepResult", "grid", "grid_of", "zipped", "random_points", "parse_axis", "apply_changes",
+           "run_job", "run_sweep", "read_table", "summarise", "job_key"]
+
+Point = dict[str, Any]
+
+#: Statistics columns of a row (m), in order.
+STAT_COLUMNS = ("max_abs", "median_abs", "q25_abs", "q75_abs", "iqr_abs", "median", "rms", "n")
+RUN_COLUMNS = ("seed", "law", "termination", "segment", "steps", "saturated")
+
+
+# ---- points ---------------------------------------------------------------------------------------
+
+def grid(**axes: Sequence[Any]) -> list[Point]:
+    """Every combination of the axes' values (keyword names use ``__`` for the dot:
+    ``grid(controller__horizon=[1, 2])``), or pass a dict through :func:`grid_of`."""
+    return grid_of({k.replace("__", "."): v for k, v in axes.items()})
+
+
+def grid_of(axes: Mapping[str, Sequence[Any]]) -> list[Point]:
+    """Every combination of ``axes`` (dotted field → values), the last axis varying fastest."""
+    names = list(axes)
+    for name in names:
+        if len(axes[name]) == 0:
+            raise ValueError(f"sweep axis {name!r} has no values")
+    return [dict(zip(names, combo)) for combo in itertools.product(*(axes[n] for n in names))]
+
+
+def zipped(axes: Mapping[str, Sequence[Any]]) -> list[Point]:
+    """Points taken side by side (the i-th value of every axis), e.g. a horizon with the gains tuned
+    for it; all axes must have the same length."""
+    lengths = {n: len(v) for n, v in axes.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"zipped axes must have equal lengths, got {lengths}")
+    names = list(axes)
+    return [dict(zip(names, values)) for values in zip(*(axes[n] for n in names))]
+
+
+def random_points(n: int, ranges: Mapping[str, tuple[float, float]], seed: int = 0) -> list[Point]:
+    """``n`` points drawn uniformly (Latin hypercube, scipy's ``qmc``) in the box ``ranges``."""
+    from scipy.stats import qmc
+
+    if n < 1:
+        raise ValueError(f"the number of random samples must be >= 1, got {n}")
+    names = list(ranges)
+    lo = np.array([ranges[k][0] for k in names], float)
+    hi = np.array([ranges[k][1] for k in names], float)
+    if np.any(~(hi > lo)):
+        raise ValueError(f"every random range needs low < high, got {dict(ranges)}")
+    unit = qmc.LatinHypercube(d=len(names), seed=seed).random(n)
+    values = qmc.scale(unit, lo, hi)
+    return [{k: float(v) for k, v in zip(names, row)} for row in values]
+
+
+def _number(text: str) -> Any:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    return text
+
+
+def parse_axis(spec: str) -> tuple[str, list[Any] | tuple[float, float]]:
+    """Parse a command-line axis: ``field=v1,v2,...`` (a list), ``field=lo:hi:n`` (``n`` values
+    evenly spaced, ends included) or ``field=lo:hi`` (a range, for random samples)."""
+    if "=" not in spec:
+        raise ValueError(f"a sweep parameter is 'field=values', got {spec!r} (e.g. controller.horizon=0.5:3.5:7)")
+    name, _, values = spec.partition("=")
+    name = name.strip()
+    if not name or "." not in name:
+        raise ValueError(f"a sweep field is 'section.field' (e.g. controller.horizon), got {name!r}")
+    if ":" in values:
+        parts = values.split(":")
+        try:
+            nums = [float(p) for p in parts]
+        except ValueError:
+            raise ValueError(f"{spec!r}: a range is lo:hi or lo:hi:n with numbers") from None
+        if len(parts) == 2:
+            return name, (nums[0], nums[1])
+        if len(parts) == 3 and nums[2] >= 1 and nums[2] == int(nums[2]):
+            return name, [float(v) for v in np.linspace(nums[0], nums[1], int(nums[2]))]
+        raise ValueError(f"{spec!r}: a range is lo:hi (random) or lo:hi:n (grid of n values)")
+    items = [_number(v.strip()) for v in values.split(",") if v.strip()]
+    if not items:
+        raise ValueError(f"{spec!r}: no values")
+    return name, items
+
+
+def apply_changes(scenario: Scenario, changes: Mapping[str, Any]) -> Scenario:
+    """``scenario`` with fields replaced, validated again (a bad field or value raises
+    :class:`ScenarioError` naming it). A dotted key (``"controller.horizon"``) replaces one field of
+    a section; a plain key replaces a whole section or top-level field (``"slip": {...}``); the key
+    ``"tag"`` is a label carried to the table and applied to nothing."""
+    data = scenario.model_dump()
+    merged: dict[str, dict[str, Any]] = {}
+    for key, value in changes.items():
+        if key == "tag":
+            continue
+        section, dot, name = key.partition(".")
+        if section not in data:
+            raise ScenarioError(f"sweep: unknown scenario section {section!r} in {key!r}")
+        if dot:
+            if not isinstance(data[section], dict):
+                raise ScenarioError(f"sweep: {section!r} is not a table, so {key!r} means nothing")
+            merged.setdefault(section, {})[name] = value
+        else:
+            data[section] = value
+    law = merged.get("controller", {}).get("law")
+    if law is not None and law != data["controller"]["law"]:
+        # another law: start from that law's parameters for this scenario, not the current law's
+        data["controller"] = scenario.params_for(law).model_dump()
+    for section, fields in merged.items():
+        data[section] = {**data[section], **fields}
+    return Scenario.from_dict(data, base_dir=scenario.base_dir, source="sweep point " + json.dumps(dict(changes)))
+
+
+# ---- running one job ---------------------------------------------------------------------------------
+
+def run_job(scenario_data: dict, base_dir: str, changes: Point, seed: int) -> list[dict]:
+    """One run: the rows of the tidy table (one per segment, ``"all"`` first). Top-level and
+    picklable, so that process pools and Dask workers can call it."""
+    from .simulation import simulate
+
+    base = Scenario.from_dict(scenario_data, base_dir=base_dir)
+    scenario = apply_changes(base, {**changes, "simulation.seed": seed})
+    run = simulate(scenario)
+    law = scenario.controller.law
+    rows = []
+    for segment, stats in run.metrics.items():
+        rows.append({**changes, "seed": seed, "law": law, "termination": run.termination, "segment": segment,
+                     "steps": int(len(run.log["t"])), "saturated": int(run.statuses.get("saturated", 0)),
+                     **{k: stats[k] for k in STAT_COLUMNS}})
+    return rows
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """SHA-256 of the package's Python sources and built-in scenarios (a cache salt)."""
+    from . import __version__
+
+    digest = hashlib.sha256(__version__.encode())
+    root = resources.files("offset_tracking")
+    files = sorted(str(p) for p in FilePath(str(root)).rglob("*") if p.suffix in (".py", ".toml"))
+    for name in files:
+        digest.update(name.rsplit("offset_tracking", 1)[-1].encode())
+        digest.update(FilePath(name).read_bytes())
+    return digest.hexdigest()
+
+
+def job_key(scenario: Scenario, changes: Point, seed: int) -> str:
+    """The cache key of a job: the resolved scenario (every field, with the seed) and the code."""
+    resolved = apply_changes(scenario, {**changes, "simulation.seed": seed})
+    text = json.dumps({"scenario": resolved.model_dump(mode="json"), "base_dir": str(scenario.base_dir),
+                       "code": code_fingerprint()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+# ---- a sweep --------------------------------------------------------------------------------------
+
+@dataclass
+class Sweep:
+    """A base scenario, the points and the seeds; ``jobs()`` is their product, point-major."""
+
+    scenario: Scenario
+    points: list[Point] = field(default_factory=lambda: [{}])
+    seeds: Sequence[int] = (0,)
+
+    def __post_init__(self) -> None:
+        self.points = [dict(p) for p in self.points] or [{}]
+        if len(self.seeds) == 0:
+            raise ValueError("a sweep needs at least one seed")
+        for point in self.points:  # validate every point now, before any work is done
+            apply_changes(self.scenario, point)
+
+    def jobs(self) -> list[tuple[Point, int]]:
+        return [(p, int(s)) for p in self.points for s in self.seeds]
+
+
+@dataclass
+class SweepResult:
+    """The tidy table (``rows``) and how many jobs were computed and how many came from the cache."""
+
+    rows: list[dict]
+    computed: int
+    cached: int
+    columns: list[str]
+
+    def where(self, **equal: Any) -> list[dict]:
+        """The rows whose columns equal the given values (dotted names with ``__``)."""
+        want = {k.replace("__", "."): v for k, v in equal.items()}
+        return [r for r in self.rows if all(r.get(k) == v for k, v in want.items())]
+
+    def write_csv(self, file: str | FilePath) -> FilePath:
+        file = FilePath(file)
+        file.parent.mkdir(parents=True, exist_ok=True)
+        with file.open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.DictWriter(fh, fieldnames=self.columns)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        return file
+
+
+def read_table(file: str | FilePath) -> list[dict]:
+    """Read a table written by :meth:`SweepResult.write_csv` (numbers back as numbers)."""
+    with FilePath(file).open(newline="", encoding="utf-8") as fh:
+        return [{k: _number(v) if k not in ("law", "termination", "segment") else v for k, v in row.items()}
+                for row in csv.DictReader(fh)]
+
+
+def _cache_file(cache: FilePath, key: str) -> FilePath:
+    return cache / key[:2] / f"{key}.json"
+
+
+def run_sweep(sweep: Sweep, workers: int = 1, cache: str | FilePath | None = None,
+              scheduler: str | None = None, progress: Callable[[int, int], None] | None = None) -> SweepResult:
+    """Run every job of ``sweep`` not already in ``cache`` (a folder; ``None`` caches nothing).
+
+    ``workers`` > 1 runs them in a local process pool; ``scheduler`` (a Dask scheduler address)
+    runs them on that cluster instead. ``progress(done, total)`` is called after each job. The rows
+    come back in the order of ``sweep.jobs()`` whatever the order of completion."""
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    jobs = sweep.jobs()
+    cache_dir = FilePath(cache) if cache is not None else None
+    keys = [job_key(sweep.scenario, p, s) for p, s in jobs] if cache_dir is not None else [None] * len(jobs)
+    results: list[list[dict] | None] = [None] * len(jobs)
+    if cache_dir is not None:
+        for i, key in enumerate(keys):
+            f = _cache_file(cache_dir, key)
+            if f.exists():
+                try:
+                    results[i] = json.loads(f.read_text(encoding="utf-8"))
+                except (OSError, json.JSONDecodeError):
+                    results[i] = None  # a torn file is recomputed
+    todo = [i for i, r in enumerate(results) if r is None]
+    done = len(jobs) - len(todo)
+    if progress:
+        progress(done, len(jobs))
+    data = sweep.scenario.model_dump(mode="json")
+    base_dir = str(sweep.scenario.base_dir)
+
+    def finish(i: int, rows: list[dict]) -> None:
+        nonlocal done
+        results[i] = rows
+        if cache_dir is not None:
+            f = _cache_file(cache_dir, keys[i])
+            f.parent.mkdir(parents=True, exist_ok=True)
+            tmp = f.with_suffix(".tmp")
+            tmp.write_text(json.dumps(rows), encoding="utf-8")
+            tmp.replace(f)
+        done += 1
+        if progress:
+            progress(done, len(jobs))
+
+    if todo and scheduler is not None:
+        _run_dask(scheduler, data, base_dir, [(i, *jobs[i]) for i in todo], finish)
+    elif todo and workers > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
+            futures = {pool.submit(run_job, data, base_dir, jobs[i][0], jobs[i][1]): i for i in todo}
+            for fut in as_completed(futures):
+                finish(futures[fut], fut.result())
+    else:
+        for i in todo:
+            finish(i, run_job(data, base_dir, *jobs[i]))
+    rows = [row for r in results for row in r]  # type: ignore[union-attr]
+    point_cols = list(dict.fromkeys(k for p in sweep.points for k in p))
+    columns = [*point_cols, *RUN_COLUMNS, *STAT_COLUMNS]
+    rows = [{c: r.get(c, "") for c in columns} for r in rows]
+    return SweepResult(rows, computed=len(todo), cached=len(jobs) - len(todo), columns=columns)
+
+
+def _run_dask(address: str, data: dict, base_dir: str, jobs: Iterable[tuple[int, Point, int]],
+              finish: Callable[[int, list[dict]], None]) -> None:
+    try:
+        from distributed import Client, as_completed as dask_completed
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise RuntimeError("running on a Dask cluster needs 'distributed': pip install 'offset-tracking[dask]'") from None
+    with Client(address, timeout="20s") as client:
+        futures = {}
+        for i, point, seed in jobs:
+            futures[client.submit(run_job, data, base_dir, point, seed, pure=False)] = i
+        for fut in dask_completed(list(futures)):
+            finish(futures[fut], fut.result())
+
+
+# ---- summaries the plots read ------------------------------------------------------------------------
+
+def summarise(rows: Iterable[Mapping[str, Any]], by: Sequence[str], segment: str = "all") -> list[dict]:
+    """Across seeds, per group of ``by`` columns (rows of ``segment``): the median over runs of
+    each run's median, 25 % and 75 % quantiles and peak of |e_I| (m), the quartiles of the peaks
+    and of the medians across runs, and how many runs reached the end."""
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        if r["segment"] == segment:
+            groups.setdefault(tuple(r[c] for c in by), []).append(r)
+    out = []
+    for key, rs in groups.items():
+        col = {k: np.array([float(r[k]) for r in rs]) for k in ("max_abs", "median_abs", "q25_abs", "q75_abs")}
+        out.append({**dict(zip(by, key)), "runs": len(rs), "reached_end": sum(r["termination"] == "end" for r in rs),
+                    "median_abs": float(np.median(col["median_abs"])),
+                    "q25_abs": float(np.median(col["q25_abs"])), "q75_abs": float(np.median(col["q75_abs"])),
+                    "max_abs": float(np.median(col["max_abs"])),
+                    "max_abs_q25": float(np.percentile(col["max_abs"], 25)),
+                    "max_abs_q75": float(np.percentile(col["max_abs"], 75)),
+                    "median_abs_q25": float(np.percentile(col["median_abs"], 25)),
+                    "median_abs_q75": float(np.percentile(col["median_abs"], 75))})
+    return out

@@ -1,0 +1,211 @@
+"""Sweeps: rows equal single runs with the same seeds, the cache is used, Dask gives the local
+results, points are validated and the command line works."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+import offset_tracking.sweep as sweep_mod
+from offset_tracking.cli import app
+from offset_tracking.scenario import ScenarioError, load_scenario
+from offset_tracking.simulation import simulate
+from offset_tracking.sweep import (Sweep, apply_changes, grid_of, parse_axis, random_points, read_table, run_sweep,
+                                   summarise, zipped)
+
+
+@pytest.fixture(scope="module")
+def field():
+    # a short field-plant scenario (noise, bias, dropouts: seeds matter); stops after 20 s
+    return load_scenario("path1_rear_field").with_changes(simulation={"max_time": 20.0})
+
+
+def _same(rows_a, rows_b) -> bool:
+    """Equal tables, NaN (a segment the run never reached) equal to NaN."""
+    def key(v):
+        return "nan" if isinstance(v, float) and np.isnan(v) else v
+    return [{k: key(v) for k, v in r.items()} for r in rows_a] == [{k: key(v) for k, v in r.items()} for r in rows_b]
+
+
+def _single(scenario, horizon, seed):
+    sc = scenario.with_changes(controller={"horizon": horizon}, simulation={"seed": seed})
+    return simulate(sc)
+
+
+def test_sweep_rows_equal_single_runs_with_the_same_seeds(field):
+    sweep = Sweep(field, grid_of({"controller.horizon": [1.5, 2.5]}), seeds=[3, 4])
+    result = run_sweep(sweep, workers=2)
+    assert result.computed == 4 and result.cached == 0
+    assert [(r["controller.horizon"], r["seed"]) for r in result.where(segment="all")] == [
+        (1.5, 3), (1.5, 4), (2.5, 3), (2.5, 4)]
+    seen = set()
+    for row in result.rows:
+        run = _single(field, row["controller.horizon"], row["seed"])
+        m = run.metrics[row["segment"]]
+        for key in ("max_abs", "median_abs", "q25_abs", "q75_abs", "rms", "n"):
+            assert row[key] == m[key] or (np.isnan(row[key]) and np.isnan(m[key])), (row, key)
+        assert row["termination"] == run.termination
+        seen.add(row["seed"])
+    assert seen == {3, 4}
+    # the seeds do change the noise: different seeds, different numbers
+    a, b = result.where(segment="all")[:2]
+    assert a["max_abs"] != b["max_abs"]
+
+
+def test_cached_sweep_is_not_recomputed(field, tmp_path, monkeypatch):
+    sweep = Sweep(field, grid_of({"controller.horizon": [1.5, 2.5]}), seeds=[0, 1])
+    first = run_sweep(sweep, cache=tmp_path)
+    assert (first.computed, first.cached) == (4, 0)
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("a cached job was recomputed")
+
+    monkeypatch.setattr(sweep_mod, "run_job", forbidden)
+    second = run_sweep(sweep, cache=tmp_path)
+    assert (second.computed, second.cached) == (0, 4)
+    assert _same(second.rows, first.rows)
+    monkeypatch.undo()
+    # one new point: only its jobs run
+    more = Sweep(field, grid_of({"controller.horizon": [1.5, 2.5, 3.0]}), seeds=[0, 1])
+    third = run_sweep(more, cache=tmp_path)
+    assert (third.computed, third.cached) == (2, 4)
+    # a change anywhere in the scenario is a different job
+    other = Sweep(field.with_changes(simulation={"speed": 1.2}), grid_of({"controller.horizon": [1.5]}), seeds=[0])
+    assert run_sweep(other, cache=tmp_path).computed == 1
+
+
+def test_table_round_trip_and_summary(field, tmp_path):
+    sweep = Sweep(field, zipped({"controller.horizon": [1.5, 2.5], "controller.heading_gain": [0.5, 0.7]}),
+                  seeds=[0, 1, 2])
+    result = run_sweep(sweep)
+    file = result.write_csv(tmp_path / "t.csv")
+    back = read_table(file)
+    assert len(back) == len(result.rows)
+    for a, b in zip(back, result.rows):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert _same([{k: a[k]}], [{k: b[k]}]), k
+    summary = summarise(back, by=["controller.horizon"])
+    assert [s["controller.horizon"] for s in summary] == [1.5, 2.5]
+    for s in summary:
+        peaks = [r["max_abs"] for r in back if r["segment"] == "all" and r["controller.horizon"] == s["controller.horizon"]]
+        assert s["runs"] == 3 and s["max_abs"] == pytest.approx(float(np.median(peaks)))
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster():
+    """A real dask.distributed scheduler and one worker process with 2 threads, on loopback."""
+    pytest.importorskip("distributed")  # in the 'test' extra; the skip only protects bare installs
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    cmd = [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
+           "--dashboard-address", ":0", "--no-show"]
+    scheduler = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "1",
+                               "--nthreads", "2", "--host", "127.0.0.1", "--dashboard-address", ":0"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        from distributed import Client
+
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with Client(address, timeout="5s") as client:
+                    client.wait_for_workers(1, timeout=30)
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.5)
+        yield address
+    finally:
+        for proc in (worker, scheduler):
+            proc.terminate()
+        for proc in (worker, scheduler):
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def test_dask_cluster_gives_the_local_results(field, dask_cluster, tmp_path):
+    sweep = Sweep(field, grid_of({"controller.horizon": [1.5, 2.5]}), seeds=[0, 7])
+    remote = run_sweep(sweep, scheduler=dask_cluster, cache=tmp_path)
+    local = run_sweep(sweep, workers=1)
+    assert remote.computed == 4
+    assert _same(remote.rows, local.rows)
+    # and what it cached is what a local run reads back
+    assert _same(run_sweep(sweep, cache=tmp_path).rows, local.rows)
+
+
+def test_law_switch_and_validation(field):
+    sc = apply_changes(field, {"controller.law": "backstepping", "controller.lateral_gain": 0.3})
+    assert sc.controller.law == "backstepping" and sc.controller.lateral_gain == 0.3
+    # the other fields come from the law's defaults for this implement (paper's gains)
+    assert sc.controller.heading_gain == field.params_for("backstepping").heading_gain
+    with pytest.raises(ScenarioError, match="horizon_typo"):
+        apply_changes(field, {"controller.horizon_typo": 1.0})
+    with pytest.raises(ScenarioError, match="horizon"):
+        Sweep(field, [{"controller.horizon": -1.0}])
+    with pytest.raises(ScenarioError, match="unknown scenario section 'nope'"):
+        apply_changes(field, {"nope.x": 1})
+    assert apply_changes(field, {"tag": "anything"}) == field
+
+
+def test_parse_axis():
+    assert parse_axis("controller.horizon=0.5:3.5:7") == ("controller.horizon", [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5])
+    assert parse_axis("controller.law=backstepping,optimal_predictive") == (
+        "controller.law", ["backstepping", "optimal_predictive"])
+    assert parse_axis("simulation.seed=1,2") == ("simulation.seed", [1, 2])
+    assert parse_axis("controller.horizon=1:3") == ("controller.horizon", (1.0, 3.0))
+    for bad in ("controller.horizon", "horizon=1,2", "controller.horizon=a:b", "controller.horizon=1:2:0",
+                "controller.horizon="):
+        with pytest.raises(ValueError):
+            parse_axis(bad)
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 40), lo=st.floats(-10, 10), width=st.floats(0.01, 10), seed=st.integers(0, 2**16))
+def test_random_points_cover_their_box(n, lo, width, seed):
+    pts = random_points(n, {"controller.horizon": (lo, lo + width), "controller.heading_gain": (1.0, 2.0)}, seed)
+    assert len(pts) == n
+    h = np.array([p["controller.horizon"] for p in pts])
+    assert np.all((h >= lo) & (h <= lo + width))
+    # Latin hypercube: exactly one sample in each of the n strata of every axis
+    strata = np.floor((h - lo) / width * n).clip(0, n - 1)
+    assert len(set(strata.tolist())) == n
+    assert random_points(n, {"controller.horizon": (lo, lo + width), "controller.heading_gain": (1.0, 2.0)},
+                         seed) == pts
+
+
+def test_sweep_command(tmp_path):
+    out = tmp_path / "s.csv"
+    res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.horizon=1.0:2.0:3", "--seeds", "1",
+                                   "--workers", "1", "--cache", str(tmp_path / "c"), "--out", str(out),
+                                   "--plot", "controller.horizon"])
+    assert res.exit_code == 0, res.output
+    rows = [r for r in read_table(out) if r["segment"] == "all"]
+    assert [r["controller.horizon"] for r in rows] == [1.0, 1.5, 2.0]
+    assert out.with_suffix(".png").stat().st_size > 10_000
+    assert "3 runs computed, 0 from the cache" in res.output
+    res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.horizon=1.0:2.0:3", "--cache",
+                                   str(tmp_path / "c"), "--out", str(out)])
+    assert "0 runs computed, 3 from the cache" in res.output
+    res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.horizon=1:2"])
+    assert res.exit_code == 2 and "--random" in res.output
+    res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.bogus=1,2", "--no-cache"])
+    assert res.exit_code == 2 and "bogus" in res.output
