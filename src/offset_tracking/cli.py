@@ -351,7 +351,7 @@ def sweep_cmd(
     """Run a scenario over a grid, a list or random samples of any of its fields, times many seeds,
     in parallel (or on Dask), caching finished runs; writes one tidy table and prints the median
     over seeds of each point's peak and median |e_I|."""
-    from .sweep import Sweep, grid_of, parse_axis, random_points, run_sweep, summarise, zipped
+    from .sweep import Sweep, grid_of, parse_axis, random_points, read_table, run_sweep, summarise, zipped
 
     try:
         sc = load_scenario(scenario)
@@ -375,7 +375,8 @@ def sweep_cmd(
         _fail(exc)
     table_file = result.write_csv(out)
     keys = list(axes)
-    summary = summarise(result.rows, by=keys) if keys else summarise(result.rows, by=["law"])
+    rows = read_table(table_file)  # the summary and the figure read the tidy table
+    summary = summarise(rows, by=keys) if keys else summarise(rows, by=["law"])
     table = Table(title=f"{sc.name}: {len(points)} points × {seeds} seeds, whole run (m; median over seeds)",
                   title_justify="left")
     for col in (*keys, "reached end", "peak", "median |e_I|", "q25–q75 |e_I|"):

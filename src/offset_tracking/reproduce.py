@@ -43,7 +43,7 @@ import numpy as np
 from .controllers import LawParams
 from .scenario import Scenario, load_scenario
 from .simulation import RunResult, simulate
-from .sweep import Sweep, SweepResult, apply_changes, code_fingerprint, run_sweep, summarise, zipped
+from .sweep import Sweep, SweepResult, apply_changes, code_fingerprint, read_table, run_sweep, summarise, zipped
 
 __all__ = ["ReproduceConfig", "Report", "reproduce", "PAPER_METHODS", "TABLE2", "PAPER_CLAIMS",
            "field_plant"]
@@ -176,66 +176,95 @@ def _sweep(scenario: Scenario, points: list[dict], seeds: range | list[int], con
                      scheduler=config.scheduler, progress=cb)
 
 
-def _experiment1(config: ReproduceConfig, tuned: dict, progress: Progress | None
-                 ) -> tuple[list[dict], dict[str, dict[str, dict[str, RunResult]]]]:
-    """Rows: side, gains (paper/tuned), plant (ideal/field), method and the statistics; and the
-    ideal and field seed-0 runs kept for the figures."""
-    rows: list[dict] = []
-    runs: dict[str, dict[str, dict[str, RunResult]]] = {}
-    for side in SIDES:
-        base = load_scenario(f"path1_{side}")
-        points = []
-        for gains in ("paper", "tuned"):
-            for law in PAPER_METHODS:
-                params = base.params_for(law) if gains == "paper" else tuned[side][law]["params"]
-                points.append(_controller_point(params, f"{gains}:{law}"))
-        for plant, scenario, seeds in (("ideal", base, [0]), ("field", field_plant(base), range(config.seeds))):
-            result = _sweep(scenario, points, list(seeds), config, f"Experiment 1, {side} implement, {plant} plant",
-                            progress)
-            for s in summarise(result.rows, by=["tag"]):
-                gains, law = s["tag"].split(":")
-                seg = {r["tag"]: r for r in result.rows if r["segment"] == "all"}
-                signed = [r["median"] for r in result.rows if r["segment"] == "all" and r["tag"] == s["tag"]]
-                rows.append({"side": side, "gains": gains, "plant": plant, "method": law,
-                             "runs": s["runs"], "reached_end": s["reached_end"],
-                             "max_abs": s["max_abs"], "max_abs_q25": s["max_abs_q25"],
-                             "max_abs_q75": s["max_abs_q75"], "median_abs": s["median_abs"],
-                             "q25_abs": s["q25_abs"], "q75_abs": s["q75_abs"],
-                             "median_signed": float(np.median(signed)),
-                             "termination": seg[s["tag"]]["termination"]})
-            for gains in ("paper", "tuned"):
-                key = f"{side}/{plant}/{gains}"
-                runs[key] = {}
-                for point in points:
-                    if point["tag"].startswith(gains + ":"):
-                        sc = apply_changes(scenario, {**point, "simulation.seed": 0})
-                        runs[key][point["tag"].split(":")[1]] = simulate(sc)
-    return rows, runs
+def _exp1_points(side: str, tuned: dict) -> list[dict]:
+    base = load_scenario(f"path1_{side}")
+    points = []
+    for gains in ("paper", "tuned"):
+        for law in PAPER_METHODS:
+            params = base.params_for(law) if gains == "paper" else tuned[side][law]["params"]
+            points.append(_controller_point(params, f"{gains}:{law}"))
+    return points
 
 
-def _experiment2(config: ReproduceConfig, progress: Progress | None) -> tuple[list[dict], list[dict]]:
-    """Rows per plant and s_h with Table 2's gains; and the fine grid with the s_h = 2.0 m gains."""
-    base = load_scenario("path2_rear")
+def _exp2_points(fine_horizons: tuple[float, ...]) -> dict[str, list[dict]]:
     horizons = list(TABLE2)
     table = zipped({"controller.horizon": horizons,
                     "controller.convergence_rate": [TABLE2[h][0] for h in horizons],
                     "controller.heading_gain": [TABLE2[h][1] for h in horizons],
                     "controller.horizon_step": [TABLE2_STEP] * len(horizons)})
     lam, k_theta = TABLE2[2.0]
-    fine = [{"controller.horizon": h, "controller.convergence_rate": lam, "controller.heading_gain": k_theta,
-             "controller.horizon_step": TABLE2_STEP} for h in config.fine_horizons]
-    rows, fine_rows = [], []
-    for plant, scenario, seeds in (("ideal", base, [0]), ("field", field_plant(base), list(range(config.seeds)))):
-        for points, out, label in ((table, rows, "Table 2 gains"), (fine, fine_rows, "fixed gains")):
-            result = _sweep(scenario, points, seeds, config, f"Experiment 2, {plant} plant, {label}", progress)
-            for s in summarise(result.rows, by=["controller.horizon", "controller.convergence_rate",
-                                                "controller.heading_gain"]):
-                out.append({"plant": plant, "horizon": s["controller.horizon"],
-                            "convergence_rate": s["controller.convergence_rate"],
-                            "heading_gain": s["controller.heading_gain"], "runs": s["runs"],
-                            "reached_end": s["reached_end"], "median_abs": s["median_abs"],
-                            "q25_abs": s["q25_abs"], "q75_abs": s["q75_abs"], "max_abs": s["max_abs"]})
-    return rows, fine_rows
+    fixed = [{"controller.horizon": h, "controller.convergence_rate": lam, "controller.heading_gain": k_theta,
+              "controller.horizon_step": TABLE2_STEP} for h in fine_horizons]
+    return {"exp2": table, "exp2_fixed": fixed}
+
+
+def _run_experiments(config: ReproduceConfig, tuned: dict, progress: Progress | None) -> list[dict]:
+    """Every run of both experiments as one tidy table: a row per run and path segment, with the
+    columns ``experiment`` (exp1, exp2, exp2_fixed), ``side``, ``plant`` and the sweep's."""
+    rows: list[dict] = []
+    plants = (("ideal", lambda sc: sc, [0]), ("field", field_plant, list(range(config.seeds))))
+    for side in SIDES:
+        base = load_scenario(f"path1_{side}")
+        for plant, make, seeds in plants:
+            result = _sweep(make(base), _exp1_points(side, tuned), seeds, config,
+                            f"Experiment 1, {side} implement, {plant} plant", progress)
+            rows += [{"experiment": "exp1", "side": side, "plant": plant, **r} for r in result.rows]
+    base = load_scenario("path2_rear")
+    for plant, make, seeds in plants:
+        for experiment, points in _exp2_points(config.fine_horizons).items():
+            label = "Table 2 gains" if experiment == "exp2" else "fixed gains"
+            result = _sweep(make(base), points, seeds, config, f"Experiment 2, {plant} plant, {label}", progress)
+            rows += [{"experiment": experiment, "side": "rear", "plant": plant, **r} for r in result.rows]
+    return rows
+
+
+def exp1_summary(table: list[dict]) -> list[dict]:
+    """Experiment 1 per side, gains (paper/tuned), plant (ideal/field) and method, from the tidy
+    table: the statistics of :func:`~offset_tracking.sweep.summarise` and the signed median."""
+    rows = []
+    sel = [r for r in table if r["experiment"] == "exp1"]
+    for s in summarise(sel, by=["side", "plant", "tag"]):
+        gains, law = s["tag"].split(":")
+        runs = [r for r in sel if r["segment"] == "all" and (r["side"], r["plant"], r["tag"]) ==
+                (s["side"], s["plant"], s["tag"])]
+        rows.append({"side": s["side"], "gains": gains, "plant": s["plant"], "method": law,
+                     "runs": s["runs"], "reached_end": s["reached_end"],
+                     "max_abs": s["max_abs"], "max_abs_q25": s["max_abs_q25"], "max_abs_q75": s["max_abs_q75"],
+                     "median_abs": s["median_abs"], "q25_abs": s["q25_abs"], "q75_abs": s["q75_abs"],
+                     "median_signed": float(np.median([r["median"] for r in runs]))})
+    order = {(side, plant, gains, law): i for i, (plant, side, gains, law) in enumerate(
+        (p, sd, g, m) for p in ("ideal", "field") for sd in SIDES for g in ("paper", "tuned") for m in PAPER_METHODS)}
+    return sorted(rows, key=lambda r: order[(r["side"], r["plant"], r["gains"], r["method"])])
+
+
+def exp2_summary(table: list[dict], experiment: str = "exp2") -> list[dict]:
+    """Experiment 2 per plant and s_h (``experiment`` = exp2 for Table 2's gains, exp2_fixed for
+    the fixed gains), from the tidy table."""
+    sel = [r for r in table if r["experiment"] == experiment]
+    out = []
+    for s in summarise(sel, by=["plant", "controller.horizon", "controller.convergence_rate",
+                                "controller.heading_gain"]):
+        out.append({"plant": s["plant"], "horizon": s["controller.horizon"],
+                    "convergence_rate": s["controller.convergence_rate"],
+                    "heading_gain": s["controller.heading_gain"], "runs": s["runs"],
+                    "reached_end": s["reached_end"], "median_abs": s["median_abs"],
+                    "q25_abs": s["q25_abs"], "q75_abs": s["q75_abs"], "max_abs": s["max_abs"]})
+    return out
+
+
+def _figure_runs(tuned: dict) -> dict[str, dict[str, RunResult]]:
+    """The seed-0 runs of Experiment 1 whose logs the figures draw, keyed ``side/plant/gains``."""
+    runs: dict[str, dict[str, RunResult]] = {}
+    for side in SIDES:
+        base = load_scenario(f"path1_{side}")
+        for plant, scenario in (("ideal", base), ("field", field_plant(base))):
+            for point in _exp1_points(side, tuned):
+                gains, law = point["tag"].split(":")
+                if (plant, gains) == ("field", "tuned"):
+                    continue
+                sc = apply_changes(scenario, {**point, "simulation.seed": 0})
+                runs.setdefault(f"{side}/{plant}/{gains}", {})[law] = simulate(sc)
+    return runs
 
 
 def best_horizons(rows: list[dict]) -> dict[str, float]:
@@ -388,7 +417,7 @@ def _write_report(out: FilePath, rep: Report, figures: dict[str, FilePath]) -> F
         f"Generated by `offset-tracking reproduce{' --quick' if cfg.quick else ''}` (offset-tracking, code "
         f"fingerprint `{code_fingerprint()[:12]}`) in {rep.seconds:.0f} s: {cfg.seeds} seeds per field-plant point, "
         f"a tuning budget of {cfg.tune_budget} simulations per law and implement. Every number below is in "
-        "the tidy tables beside this file (`exp1.csv`, `exp2.csv`, `exp2_fixed_gains.csv`, `results.json`); "
+        "the tidy tables beside this file (`runs.csv`: every run and segment; `exp1.csv`, `exp2.csv`, `exp2_fixed_gains.csv`, `results.json`); "
         "the statistics are defined in the module docstring of `offset_tracking.reproduce`.",
         "",
         "Plants: *ideal* = the kinematic bicycle with a first-order steering lag (τ 0.3 s) and rate limit "
@@ -460,7 +489,7 @@ def _write_csv(file: FilePath, rows: list[dict]) -> FilePath:
     import csv
 
     with file.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         writer.writeheader()
         writer.writerows(rows)
     return file
@@ -480,8 +509,10 @@ def reproduce(out: str | FilePath = "out/reproduce", config: ReproduceConfig | N
         config.cache = out / "cache"
     tic = time.perf_counter()
     tuned = _tuned_gains(config, progress)
-    exp1, runs = _experiment1(config, tuned, progress)
-    exp2, exp2_fine = _experiment2(config, progress)
+    runs_file = _write_csv(out / "runs.csv", _run_experiments(config, tuned, progress))
+    table = read_table(runs_file)  # the summaries, and so the figures and the report, read the tidy table
+    exp1, exp2, exp2_fine = exp1_summary(table), exp2_summary(table), exp2_summary(table, "exp2_fixed")
+    runs = _figure_runs(tuned)
     best = best_horizons(exp2)
     claims = _claims(exp1, best)
     figures = {}
@@ -494,7 +525,7 @@ def reproduce(out: str | FilePath = "out/reproduce", config: ReproduceConfig | N
     best_run = simulate(apply_changes(path2, {"controller.horizon": h, "controller.convergence_rate": TABLE2[h][0],
                                               "controller.heading_gain": TABLE2[h][1]}))
     figures["exp2_path"] = plot_trajectories(best_run.path, {f"s_h = {h:.1f} m": best_run}, out / "exp2_path.png")
-    files = [_write_csv(out / "exp1.csv", exp1), _write_csv(out / "exp2.csv", exp2),
+    files = [runs_file, _write_csv(out / "exp1.csv", exp1), _write_csv(out / "exp2.csv", exp2),
              _write_csv(out / "exp2_fixed_gains.csv", exp2_fine)]
     report = Report(exp1, exp2, exp2_fine, tuned, claims, best, [], time.perf_counter() - tic, config)
     results = {"exp1": exp1, "exp2": exp2, "exp2_fixed_gains": exp2_fine, "tuned": tuned, "claims": claims,
