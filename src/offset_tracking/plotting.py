@@ -49,9 +49,11 @@ def _plan_view(ax: plt.Axes, path: Path, runs: Sequence[tuple[str, RunResult]]) 
     ax.grid(alpha=0.3)
 
 
-def plot_run(result: RunResult, file: str | FilePath, title: str | None = None) -> FilePath:
+def plot_run(result: RunResult, file: str | FilePath, title: str | None = None, label: str | None = None) -> FilePath:
     """One run: e_I against the implement's arc length with segments shaded (top), and the plan view
-    of the path with the rear axle's and the implement's tracks (bottom)."""
+    of the path with the rear axle's and the implement's tracks (bottom). ``label`` names the tracks
+    (default: the scenario's law). Anything with ``path``, ``log`` (the run log's columns) and
+    ``metrics`` can be drawn, e.g. the evaluation of a logged run, given ``title`` and ``label``."""
     fig, (ax_e, ax_p) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={"height_ratios": [1, 1.4]})
     shade_segments(ax_e, result.path)
     ax_e.axhline(0, color="k", lw=0.6)
@@ -63,7 +65,7 @@ def plot_run(result: RunResult, file: str | FilePath, title: str | None = None) 
     m = result.metrics["all"]
     ax_e.set_title(title or f"{result.scenario.name}: max |e_I| = {m['max_abs']:.3f} m, "
                    f"median |e_I| = {m['median_abs']:.3f} m", fontsize=10, pad=16)
-    _plan_view(ax_p, result.path, [(result.scenario.controller.law, result)])
+    _plan_view(ax_p, result.path, [(label or result.scenario.controller.law, result)])
     fig.tight_layout()
     return _save(fig, file)
 

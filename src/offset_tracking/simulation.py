@@ -31,12 +31,12 @@ import numpy as np
 from .actuator import SteeringActuator
 from .controllers.base import Controller, Observation, Status
 from .metrics import segment_statistics
-from .path import Path, PathTracker
+from .path import Path, PathTracker, Projection
 from .scenario import Scenario
 from .sensors import GNSSReceiver
 from .vehicle import Pose, bicycle_step, implement_error
 
-__all__ = ["RunResult", "LOG_COLUMNS", "simulate", "initial_pose", "read_log"]
+__all__ = ["RunResult", "LOG_COLUMNS", "simulate", "initial_pose", "make_observation", "read_log", "write_log_csv"]
 
 #: Columns of the run log, with units.
 LOG_COLUMNS = {
@@ -77,15 +77,20 @@ class RunResult:
 
     def write_csv(self, file: str | FilePath) -> None:
         """Write the log as CSV (one row per control step; columns and units in ``LOG_COLUMNS``)."""
-        file = FilePath(file)
-        file.parent.mkdir(parents=True, exist_ok=True)
-        cols = list(LOG_COLUMNS)
-        with file.open("w", newline="", encoding="utf-8") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(cols)
-            n = len(self.log["t"])
-            for i in range(n):
-                writer.writerow([self.log[c][i] if c == "status" else repr(float(self.log[c][i])) for c in cols])
+        write_log_csv(self.log, file)
+
+
+def write_log_csv(log: dict[str, np.ndarray], file: str | FilePath, columns: list[str] | None = None) -> None:
+    """Write a run log (one row per step; ``columns`` default: ``LOG_COLUMNS``) as CSV, floats in
+    full precision and ``status`` as text."""
+    file = FilePath(file)
+    file.parent.mkdir(parents=True, exist_ok=True)
+    cols = list(LOG_COLUMNS) if columns is None else list(columns)
+    with file.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(cols)
+        for i in range(len(log["t"])):
+            writer.writerow([log[c][i] if c == "status" else repr(float(log[c][i])) for c in cols])
 
 
 def read_log(file: str | FilePath) -> dict[str, np.ndarray]:
@@ -93,6 +98,36 @@ def read_log(file: str | FilePath) -> dict[str, np.ndarray]:
     with FilePath(file).open(newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     return {c: np.array([r[c] for r in rows], dtype=object if c == "status" else float) for c in LOG_COLUMNS}
+
+
+def make_observation(path: Path, rear: Projection, implement: Projection, pose: Pose, steering_measured: float,
+                     speed: float, time: float, measurement_age: float = 0.0, stale: bool = False) -> Observation:
+    """What a controller sees at one step: the projections of the measured rear axle O (``rear``)
+    and implement (``implement``, whose ``lateral_error`` is e_I) onto ``path``, the measured pose of
+    O (m, m, rad, world frame), the measured steering angle δ_m (rad), the speed (m/s at O), the
+    time (s), and the age (s) of the pose measurement. Shared by the simulator, the replay of a
+    log and the ROS adapter, so all three feed a law the same way."""
+    s_o = rear.s
+    return Observation(
+        lateral_error=rear.lateral_error,
+        heading_error=rear.heading_error,
+        curvature=rear.curvature,
+        implement_error=implement.lateral_error,
+        steering_measured=steering_measured,
+        speed=speed,
+        s=s_o,
+        curvature_ahead=lambda d: path.curvature(s_o + d),
+        lost=rear.lost or implement.lost,
+        past_end=implement.past_end,
+        time=time,
+        position_x=pose.x,
+        position_y=pose.y,
+        heading=pose.heading,
+        implement_s=implement.s,
+        path=path,
+        measurement_age=measurement_age,
+        stale=stale,
+    )
 
 
 def initial_pose(scenario: Scenario, path: Path) -> Pose:
@@ -166,27 +201,8 @@ def simulate(scenario: Scenario, controller: Controller | None = None,
         if t_i.s >= path.length:
             termination = "end"
             break
-        s_o = p_o.s
-        obs = Observation(
-            lateral_error=p_o.lateral_error,
-            heading_error=p_o.heading_error,
-            curvature=p_o.curvature,
-            implement_error=p_i.lateral_error,
-            steering_measured=steering_measured,
-            speed=v,
-            s=s_o,
-            curvature_ahead=lambda d, s_o=s_o: path.curvature(s_o + d),
-            lost=p_o.lost or p_i.lost,
-            past_end=p_i.past_end,
-            time=t,
-            position_x=measured.x,
-            position_y=measured.y,
-            heading=measured.heading,
-            implement_s=p_i.s,
-            path=path,
-            measurement_age=age,
-            stale=age > gnss.params.stale_after,
-        )
+        obs = make_observation(path, p_o, p_i, measured, steering_measured, v, t, age,
+                               age > gnss.params.stale_after)
         tic = time.perf_counter()
         cmd = controller.compute(obs)
         call_times.append(time.perf_counter() - tic)
