@@ -46,6 +46,7 @@ _GL_NODES = 0.5 * (_GL_NODES + 1.0)  # mapped to [0, 1]
 _GL_WEIGHTS = 0.5 * _GL_WEIGHTS  # weights sum to 1
 _GL = tuple(zip(_GL_NODES.tolist(), _GL_WEIGHTS.tolist()))
 _GLOBAL_MARGIN = 5.0  # m of straight extension searched by a projection without a hint
+SMOOTHING_PER_NOISE2 = 1.0e4  # m: λ of the smoothing spline per noise² (Path.from_points, docs/real-data.md)
 
 
 def wrap_angle(angle: float) -> float:
@@ -231,10 +232,19 @@ class Path:
         points:
             Array of shape (n, 2), at least ``degree + 1`` distinct points.
         noise:
-            Standard deviation (m) of the position noise per axis. It sets the smoothing of the
-            parametric spline (scipy ``splprep`` with ``s = 2 n noise²``): 0 interpolates the points
-            exactly, 0.015 suits RTK GNSS. Curvature comes from the spline's derivatives, so noisy
-            points with ``noise = 0`` give a wildly oscillating curvature.
+            Standard deviation (m) of the position noise per axis; 0.015 suits RTK GNSS. 0
+            interpolates the points exactly (scipy ``splprep``, ``s = 0``, of ``degree``). A noise
+            > 0 fits x(u) and y(u) (u: chord length, m) with a cubic smoothing spline (scipy
+            ``make_smoothing_spline``) minimising Σ residual² + λ ∫ r''(u)² du with
+            ``λ = SMOOTHING_PER_NOISE2 · noise²`` (1e4 m · noise²). That constant was chosen by the
+            study in ``docs/real-data.md`` (paths sampled every 0.1–0.2 m, noise 0.5–3 cm): it keeps
+            the curvature error of the fit near its smallest (0.003–0.0045 1/m RMS, < 0.01 1/m
+            inside arcs, at 1.5 cm noise) with projection errors of 2.5–5 mm RMS, and it degrades
+            gracefully when the true noise is 2× the stated one. (FITPACK's ``splprep`` with
+            ``s = 2 n noise²``, used before, picks its knots to just meet that residual: it cut
+            corners by ~1 cm, and with a noise stated 2× too small it fitted the noise, curvature
+            errors of ~1 1/m.) Curvature comes from the spline's derivatives, so noisy points with
+            ``noise = 0`` give a wildly oscillating curvature.
         spacing:
             Length (m) of the clothoid pieces after resampling.
         segments:
@@ -244,7 +254,9 @@ class Path:
 
         Consecutive duplicate points are dropped with a warning naming how many. Two points give a
         straight line; fewer points than ``degree + 1`` lower the degree (3, or straight pieces for
-        three points, with a warning).
+        three points, with a warning). ``degree = 1``, or fewer than 5 points, keep ``splprep`` with
+        ``s = 2 n noise²`` even when ``noise > 0``. For recordings with stops, reversals and gaps,
+        clean the points first (:func:`offset_tracking.path_io.clean_points`).
         """
         from scipy import interpolate  # local import: scipy is only needed here
 
@@ -279,11 +291,21 @@ class Path:
                 warnings.warn(f"from_points: {len(pts)} points: fitted by straight pieces (no curvature)",
                               stacklevel=2)
         chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        smoothing = 2.0 * len(pts) * noise**2
-        tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1]], u=chord, k=degree, s=smoothing)
+        if noise > 0.0 and degree > 1 and len(pts) >= 5:  # penalised smoothing spline (see noise)
+            lam = SMOOTHING_PER_NOISE2 * noise**2
+            splines = [interpolate.make_smoothing_spline(chord, pts[:, j], lam=lam) for j in (0, 1)]
+            derivatives = {der: [b.derivative(der) if der else b for b in splines] for der in (0, 1, 2)}
+
+            def curve(u: np.ndarray, der: int = 0) -> list[np.ndarray]:
+                return [b(u) for b in derivatives[der]]
+        else:
+            tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1]], u=chord, k=degree, s=2.0 * len(pts) * noise**2)
+
+            def curve(u: np.ndarray, der: int = 0) -> list[np.ndarray]:
+                return interpolate.splev(u, tck, der=der)
         # True arc length of the spline by dense quadrature of |r'(u)|.
         u_dense = np.linspace(chord[0], chord[-1], max(2000, 20 * len(pts)))
-        dx, dy = interpolate.splev(u_dense, tck, der=1)
+        dx, dy = curve(u_dense, 1)
         speed = np.hypot(dx, dy)
         s_dense = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(u_dense))])
         length = s_dense[-1]
@@ -297,16 +319,20 @@ class Path:
             raise ValueError(f"from_points: {m} pieces of {spacing} m: give a larger spacing")
         s_knots = np.linspace(0.0, length, m + 1)
         u_knots = np.interp(s_knots, s_dense, u_dense)
-        x, y = interpolate.splev(u_knots, tck)
-        d1x, d1y = interpolate.splev(u_knots, tck, der=1)
+        x, y = curve(u_knots)
+        d1x, d1y = curve(u_knots, 1)
         if degree > 1:
-            d2x, d2y = interpolate.splev(u_knots, tck, der=2)
+            d2x, d2y = curve(u_knots, 2)
         else:  # straight pieces: no curvature inside them
             d2x = d2y = np.zeros_like(u_knots)
         heading = np.unwrap(np.arctan2(d1y, d1x))
         curv = (d1x * d2y - d1y * d2x) / np.hypot(d1x, d1y) ** 3
         slope = np.diff(curv) / np.diff(s_knots)
         return cls(s_knots, x, y, heading, curv[:-1], slope, segments)
+
+    def with_segments(self, segments: Iterable[Segment]) -> "Path":
+        """The same geometry with other named segments."""
+        return Path(self._s, self._x, self._y, self._th, self._c0, self._dc, segments)
 
     # ---- geometry ---------------------------------------------------------------------------
 
