@@ -13,7 +13,6 @@ from importlib import resources
 from pathlib import Path as FilePath
 from typing import Annotated, Literal, Union
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .actuator import ACTUATOR_PRESETS, ActuatorParams
@@ -71,12 +70,18 @@ class SegmentSpec(_Strict):
 
 
 class PathSpec(_Strict):
-    """Either ``segments`` (primitives chained from ``start``) or ``points_file`` (a CSV of x,y in
-    metres, one point per row, relative to the scenario file)."""
+    """Either ``segments`` (primitives chained from ``start``) or ``points_file``: a path file
+    relative to the scenario file, read by :func:`offset_tracking.path_io.load_path` — a plain CSV
+    of x,y in metres (one point per row), or any format it supports (CSV of lat/lon, NMEA,
+    GeoJSON, Fields2Cover, ROS 2 bag), guessed unless ``format`` is given. Geographic points are
+    projected into an ENU frame centred on the first point; the points are cleaned (stops,
+    reversals, gaps) with warnings."""
 
     start: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="x (m), y (m), heading (rad)")
     segments: list[PrimitiveSpec] | None = None
     points_file: str | None = None
+    format: Literal["csv", "nmea", "geojson", "fields2cover", "rosbag"] | None = Field(
+        None, description="format of points_file; guessed from its name and content when not given")
     noise: float = Field(0.0, ge=0, le=1.0, description="m, position noise of the recorded points")
     spacing: float = Field(0.1, gt=0, le=5.0, description="m, length of the path's pieces")
     named_segments: list[SegmentSpec] = Field(default_factory=list, description="for points_file paths")
@@ -87,6 +92,8 @@ class PathSpec(_Strict):
             raise ValueError("give exactly one of 'segments' or 'points_file'")
         if self.segments is not None and not self.segments:
             raise ValueError("'segments' is empty")
+        if self.format is not None and self.points_file is None:
+            raise ValueError("'format' is only for 'points_file'")
         return self
 
 
@@ -214,13 +221,14 @@ class Scenario(_Strict):
         spec = self.path
         if spec.segments is not None:
             return Path.from_primitives([p.primitive() for p in spec.segments], spec.start, spec.spacing)
+        from .path_io import load_path  # local import: pyproj and the readers only for recorded paths
+
         file = FilePath(self.base_dir) / spec.points_file
-        try:
-            pts = np.loadtxt(file, delimiter=",", comments="#", ndmin=2)
-        except (OSError, ValueError) as exc:
-            raise ScenarioError(f"path.points_file: cannot read {file}: {exc}") from exc
         segs = [Segment(s.name, s.start, s.end) for s in spec.named_segments]
-        return Path.from_points(pts[:, :2], noise=spec.noise, spacing=spec.spacing, segments=segs)
+        try:
+            return load_path(file, spec.format, noise=spec.noise, spacing=spec.spacing, segments=segs).path
+        except ValueError as exc:  # PathFormatError, PathDataError
+            raise ScenarioError(f"path.points_file: {exc}") from None
 
     def geometry(self) -> VehicleGeometry:
         return VehicleGeometry(self.vehicle.wheelbase, self.vehicle.steering_limit)
