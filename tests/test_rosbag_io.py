@@ -1,0 +1,216 @@
+"""rosbag2 (sqlite3 and MCAP) out and back in: a simulated run survives the trip with its metrics."""
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from offset_tracking.geo import LocalFrame
+from offset_tracking.logs import LoggedRun, evaluate, read_log, replay
+from offset_tracking.rosbag_io import (ACKERMANN_DRIVE_STAMPED, TRACKING_ERROR, read_bag, run_to_bag, typestore,
+                                       write_bag)
+from offset_tracking.ros_node import quaternion_from_yaw
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
+
+FRAME = LocalFrame.around(45.7597, 3.1106)
+
+
+@pytest.fixture(scope="module")
+def rear_run():
+    scenario = load_scenario("path1_rear")
+    return scenario, simulate(scenario)
+
+
+@pytest.fixture(scope="module", params=["sqlite3", "mcap"])
+def bag(request, rear_run, tmp_path_factory):
+    _, result = rear_run
+    folder = tmp_path_factory.mktemp(request.param) / "run"
+    run_to_bag(result, folder, storage=request.param, frame=FRAME, start_time=1.7e9)
+    return request.param, folder
+
+
+def max_metric_difference(got, expected):
+    assert {k: v["n"] for k, v in got.items()} == {k: v["n"] for k, v in expected.items()}
+    return max(abs(got[seg][key] - value) for seg, stats in expected.items() for key, value in stats.items()
+               if stats["n"])
+
+
+def test_bag_end_to_end_gives_the_simulation_metrics(rear_run, bag):
+    scenario, result = rear_run
+    storage, folder = bag
+    assert next(folder.glob("*.db3" if storage == "sqlite3" else "*.mcap"))
+    run = read_log(folder)
+    assert "pose /odom" in run.source and "steering /steering/measured" in run.source
+    assert run.warnings == []
+    assert run.start_time == pytest.approx(1.7e9)
+    np.testing.assert_allclose(run.t, result.log["t"], atol=1e-9)
+    ev = evaluate(run, result.path, scenario.implement_point())
+    assert max_metric_difference(ev.metrics, result.metrics) < 1e-9  # poses are float64 in Odometry
+    # the steering and the speed went through float32 (AckermannDrive)
+    np.testing.assert_allclose(run.steering, result.log["steering_measured"], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(run.steering_command, result.log["steering_command"], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(run.speed, scenario.simulation.speed, rtol=1e-7)
+
+
+def test_replaying_the_bag_reproduces_the_simulation_commands_up_to_float32(rear_run, bag):
+    scenario, result = rear_run
+    run = read_log(bag[1])
+    rep = replay(run, result.path, scenario.implement_point(), scenario.build_controller())
+    # δ_m in float32 (relative 6e-8) enters the law through γ: the commands move by ~1e-9 rad
+    assert rep.command_difference() < 1e-6
+    np.testing.assert_allclose(rep.log["steering_command"], result.log["steering_command"], atol=1e-6)
+
+
+def test_the_bag_from_the_simulation_is_read_through_the_navsatfix_too(rear_run, bag):
+    scenario, result = rear_run
+    run = read_log(bag[1], topics={"pose": "/fix"}, frame=FRAME)  # heading from the Odometry's orientation
+    assert run.frame == FRAME and "heading /odom" in run.source
+    ev = evaluate(run, result.path, scenario.implement_point())
+    assert max_metric_difference(ev.metrics, result.metrics) < 1e-6  # lat/lon to 1e-12 degrees or so
+    track = read_log(bag[1], topics={"pose": "/fix", "heading": ""}, frame=FRAME)
+    assert any("direction of the track" in w for w in track.warnings)
+    ev = evaluate(track, result.path, scenario.implement_point())
+    # the track's direction lags the heading where the curvature jumps: a few mm at most
+    assert max_metric_difference(ev.metrics, result.metrics) < 5e-3
+
+
+def test_the_bag_carries_every_message_definition(rear_run, bag):
+    _, result = rear_run
+    with AnyReader([bag[1]]) as reader:  # no typestore given: the bag's own definitions only
+        kinds = {c.topic: c.msgtype for c in reader.connections}
+        assert kinds == {"/odom": "nav_msgs/msg/Odometry", "/fix": "sensor_msgs/msg/NavSatFix",
+                         "/steering/measured": ACKERMANN_DRIVE_STAMPED, "/cmd_ackermann": ACKERMANN_DRIVE_STAMPED,
+                         "/offset_tracking/tracking_error": TRACKING_ERROR}
+        errors = [c for c in reader.connections if c.msgtype == TRACKING_ERROR]
+        assert "float64 implement_error" in errors[0].msgdef.data
+        ackermann = next(c for c in reader.connections if c.msgtype == ACKERMANN_DRIVE_STAMPED)
+        assert "float32 steering_angle" in ackermann.msgdef.data
+        got = [reader.deserialize(raw, conn.msgtype) for conn, _, raw in reader.messages(connections=errors)]
+    np.testing.assert_array_equal([m.implement_error for m in got], result.log["implement_error"])
+    np.testing.assert_array_equal([m.implement_arc_length for m in got], result.log["implement_s"])
+    assert [m.status for m in got] == list(result.log["status"])
+
+
+def test_a_storage_file_is_read_through_its_folder_and_a_lone_one_is_refused(bag, tmp_path):
+    storage, folder = bag
+    file = next(folder.glob("*.db3" if storage == "sqlite3" else "*.mcap"))
+    assert len(read_log(file)) == len(read_log(folder))
+    lone = tmp_path / file.name
+    shutil.copy(file, lone)
+    with pytest.raises(ValueError, match="metadata.yaml.*reindex"):
+        read_log(lone)
+
+
+def test_write_bag_of_a_logged_run_round_trips(tmp_path):
+    t = np.arange(50) * 0.1
+    run = LoggedRun(t, np.cos(t), np.sin(t), t + math.pi / 2, steering=0.01 * t, speed=np.full(50, 0.5),
+                    start_time=100.0)
+    run.steering[10] = math.nan  # a missing sample is not written, and comes back interpolated
+    write_bag(tmp_path / "b", run, storage="mcap")
+    back = read_log(tmp_path / "b")
+    np.testing.assert_allclose(back.x, run.x, atol=1e-15)
+    np.testing.assert_allclose(np.cos(back.heading - run.heading), 1.0, atol=1e-15)
+    np.testing.assert_allclose(back.steering, 0.01 * t, rtol=1e-6)
+    assert np.isnan(back.steering_command).all()
+    with pytest.raises(ValueError, match="storage must be"):
+        write_bag(tmp_path / "c", run, storage="rosbag1")
+
+
+# ---- bags from elsewhere: topic choice, merging, errors -----------------------------------------
+
+
+def write_custom_bag(folder, messages):
+    """messages: list of (topic, msgtype, time s, message)."""
+    store = typestore()
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connections = {}
+        for topic, msgtype, t, msg in messages:
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(connections[topic], int(round(t * 1e9)), store.serialize_cdr(msg, msgtype))
+    return folder
+
+
+def pose_stamped(t, x, y, yaw, stamped=True):
+    T = typestore().types
+    sec, nsec = (int(t), int(round((t % 1) * 1e9))) if stamped else (0, 0)
+    qx, qy, qz, qw = quaternion_from_yaw(yaw)
+    return T["geometry_msgs/msg/PoseStamped"](
+        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id="map"),
+        pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                                         orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)))
+
+
+def float64(value):
+    return typestore().types["std_msgs/msg/Float64"](data=value)
+
+
+def test_signals_on_other_topics_are_interpolated_onto_the_pose_times(tmp_path):
+    poses = [("/pose", "geometry_msgs/msg/PoseStamped", 10 + 0.1 * k, pose_stamped(10 + 0.1 * k, 0.1 * k, 0.0, 0.0))
+             for k in range(30)]
+    # a linear steering signal published between the poses, without a header (bag times)
+    steer = [("/steering_angle", "std_msgs/msg/Float64", 10.05 + 0.1 * k, float64(0.2 + 0.01 * (0.05 + 0.1 * k)))
+             for k in range(25)]
+    run = read_bag(write_custom_bag(tmp_path / "b", sorted(poses + steer, key=lambda m: m[2])))
+    assert "pose /pose" in run.source and "steering /steering_angle" in run.source
+    inside = (run.t >= 0.05) & (run.t <= 0.05 + 0.1 * 24)
+    np.testing.assert_allclose(run.steering[inside], 0.2 + 0.01 * run.t[inside], atol=1e-12)
+    assert np.isnan(run.steering[~inside]).all() and (~inside).sum() == 6  # t = 0 and 2.5 … 2.9 s
+    assert any("outside the span of /steering_angle" in w for w in run.warnings)
+    assert any("receive times" in w for w in run.warnings)  # the Float64 has no header: one clock for all
+    np.testing.assert_allclose(run.speed, 1.0, rtol=1e-9)  # no speed topic: along the track
+    assert any("speed" in w for w in run.warnings)
+
+
+def test_ambiguous_or_wrong_topics_are_refused_naming_them(tmp_path):
+    msgs = [(topic, "geometry_msgs/msg/PoseStamped", 0.1 * k, pose_stamped(0.1 * k, 0.1 * k, 0.0, 0.0))
+            for k in range(5) for topic in ("/a/pose", "/b/pose")]
+    folder = write_custom_bag(tmp_path / "b", msgs)
+    with pytest.raises(ValueError, match=r"several topics could be the pose \(/a/pose, /b/pose\).*topics="):
+        read_log(folder)
+    assert "pose /b/pose" in read_log(folder, topics={"pose": "/b/pose"}).source
+    with pytest.raises(ValueError, match=r"no topic '/c' \(given for pose\); the bag has: /a/pose"):
+        read_log(folder, topics={"pose": "/c"})
+    with pytest.raises(ValueError, match="unknown role"):
+        read_log(folder, topics={"yaw": "/a/pose"})
+    empty = write_custom_bag(tmp_path / "e", [("/x", "std_msgs/msg/Float64", 0.0, float64(1.0))])
+    with pytest.raises(ValueError, match=r"no pose topic.*the bag has: /x \[std_msgs/msg/Float64\]"):
+        read_log(empty)
+    with pytest.raises(ValueError, match="is a std_msgs/msg/Float64, which cannot give the pose"):
+        read_log(empty, topics={"pose": "/x"})
+
+
+def test_a_command_topic_is_not_taken_for_the_measured_steering(rear_run, tmp_path):
+    _, result = rear_run
+    run = LoggedRun.from_result(result)
+    run.steering = np.full(len(run), math.nan)
+    run.speed = np.full(len(run), math.nan)
+    write_bag(tmp_path / "b", run)  # only /odom and /cmd_ackermann
+    back = read_log(tmp_path / "b")
+    assert np.isnan(back.steering).all()
+    assert any("only command topics (/cmd_ackermann)" in w for w in back.warnings)
+    np.testing.assert_allclose(back.steering_command, result.log["steering_command"], rtol=1e-7, atol=1e-9)
+    forced = read_log(tmp_path / "b", topics={"steering": "/cmd_ackermann"})
+    np.testing.assert_allclose(forced.steering, result.log["steering_command"], rtol=1e-7, atol=1e-9)
+
+
+def test_navsatfix_without_fix_is_dropped(tmp_path):
+    T = typestore().types
+    msgs = []
+    for k in range(20):
+        lat, lon = FRAME.to_geographic(0.5 * k, 0.0)
+        status = -1 if k == 7 else 0
+        fix = T["sensor_msgs/msg/NavSatFix"](
+            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id="gps"),
+            status=T["sensor_msgs/msg/NavSatStatus"](status=status, service=1), latitude=float(lat),
+            longitude=float(lon), altitude=0.0, position_covariance=np.zeros(9), position_covariance_type=0)
+        msgs.append(("/gps/fix", "sensor_msgs/msg/NavSatFix", float(k), fix))
+    run = read_log(write_custom_bag(tmp_path / "b", msgs), frame=FRAME)
+    assert len(run) == 19 and 7.0 not in run.t
+    np.testing.assert_allclose(run.x, [0.5 * k for k in range(20) if k != 7], atol=1e-9)
+    np.testing.assert_allclose(run.heading, 0.0, atol=1e-8)  # from the track: due east
+    assert any("without a fix dropped" in w for w in run.warnings)
