@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from offset_tracking.geo import LocalFrame
-from offset_tracking.logs import (LoggedRun, evaluate, heading_from_track, read_log, replay, resample,
+from offset_tracking.logs import (LoggedRun, evaluate, evaluate_files, heading_from_track, read_log, replay, resample,
                                   speed_from_track)
 from offset_tracking.path import Path, arc, straight
 from offset_tracking.scenario import load_scenario
@@ -244,3 +244,44 @@ def test_replay_at_a_faster_rate_holds_the_latest_pose_and_ages_it(rear_run):
     np.testing.assert_allclose(rep.log["measurement_age"][0::2], 0.0, atol=1e-12)
     assert set(rep.log["status"][1::2]) == {"stale_input"}  # 25 ms old > 10 ms allowed: held
     np.testing.assert_array_equal(rep.log["steering_command"][1::2], rep.log["steering_command"][0:-1:2])
+
+
+def test_replay_log_is_written_as_csv(rear_run, tmp_path):
+    scenario, result = rear_run
+    rep = replay(LoggedRun.from_result(result), result.path, scenario.implement_point(), scenario.build_controller())
+    rep.write_csv(tmp_path / "replay.csv")
+    back = read_log(tmp_path / "replay.csv")  # t, steering_measured, speed, steering_command, status
+    np.testing.assert_array_equal(back.steering_command, rep.log["steering_command"])
+    assert list(back.status) == list(rep.log["status"])
+
+
+# ---- from files -------------------------------------------------------------------------------
+
+
+def test_evaluate_files_puts_the_log_in_the_frame_of_the_path(rear_run, tmp_path):
+    scenario, result = rear_run
+    frame = LocalFrame.around(45.77, 3.08)
+    s = np.arange(0.0, result.path.length + 0.05, 0.1)
+    pts = result.path.sample(s)
+    lat, lon = frame.to_geographic(pts["x"], pts["y"])
+    np.savetxt(tmp_path / "path_geo.csv", np.column_stack([lat, lon]), delimiter=",", header="lat,lon",
+               comments="", fmt="%.12f")
+    np.savetxt(tmp_path / "path_xy.csv", np.column_stack([pts["x"], pts["y"]]), delimiter=",", header="x,y",
+               comments="")
+    log_lat, log_lon = frame.to_geographic(result.log["x"], result.log["y"])
+    np.savetxt(tmp_path / "log_geo.csv", np.column_stack([result.log["t"], log_lat, log_lon, result.log["heading"]]),
+               delimiter=",", header="t,latitude,longitude,heading", comments="", fmt="%.12f")
+    result.write_csv(tmp_path / "log_xy.csv")
+    implement = scenario.implement_point()
+    # the path's own frame is around its first point, not `frame`: the log must follow it
+    geo = evaluate_files(tmp_path / "log_geo.csv", tmp_path / "path_geo.csv", implement)
+    xy = evaluate_files(tmp_path / "log_xy.csv", tmp_path / "path_xy.csv", implement)
+    for ev in (geo, xy):
+        # the path is refitted from points 0.1 m apart: millimetres, not more
+        assert ev.metrics["all"]["max_abs"] == pytest.approx(result.metrics["all"]["max_abs"], abs=2e-3)
+        assert ev.metrics["all"]["median_abs"] == pytest.approx(result.metrics["all"]["median_abs"], abs=2e-3)
+    assert geo.run.frame is not None and geo.name == "log_geo"
+    with pytest.raises(ValueError, match="latitude/longitude but .*path_xy.csv is in local x/y"):
+        evaluate_files(tmp_path / "log_geo.csv", tmp_path / "path_xy.csv", implement)
+    mixed = evaluate_files(tmp_path / "log_xy.csv", tmp_path / "path_geo.csv", implement)
+    assert any("taken to be in the path's local frame" in w for w in mixed.warnings)

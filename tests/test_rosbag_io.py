@@ -33,10 +33,18 @@ def bag(request, rear_run, tmp_path_factory):
     return request.param, folder
 
 
-def max_metric_difference(got, expected):
-    assert {k: v["n"] for k, v in got.items()} == {k: v["n"] for k, v in expected.items()}
-    return max(abs(got[seg][key] - value) for seg, stats in expected.items() for key, value in stats.items()
-               if stats["n"])
+def max_metric_difference(got, expected, boundary_samples=0):
+    """Largest difference of any statistic (m) over the run and the segments. A sample whose
+    implement foot point lies exactly on a segment boundary (s_I = 10 m at t = 10 s on the first
+    straight) may change sides under a 1e-10 m perturbation: ``boundary_samples`` allows that many
+    per segment, whose other statistics are then not compared."""
+    assert got["all"]["n"] == expected["all"]["n"]
+    same = []
+    for seg, stats in expected.items():
+        assert abs(got[seg]["n"] - stats["n"]) <= boundary_samples, seg
+        if got[seg]["n"] == stats["n"] and stats["n"]:
+            same.append(seg)
+    return max(abs(got[seg][key] - value) for seg in same for key, value in expected[seg].items())
 
 
 def test_bag_end_to_end_gives_the_simulation_metrics(rear_run, bag):
@@ -70,12 +78,12 @@ def test_the_bag_from_the_simulation_is_read_through_the_navsatfix_too(rear_run,
     run = read_log(bag[1], topics={"pose": "/fix"}, frame=FRAME)  # heading from the Odometry's orientation
     assert run.frame == FRAME and "heading /odom" in run.source
     ev = evaluate(run, result.path, scenario.implement_point())
-    assert max_metric_difference(ev.metrics, result.metrics) < 1e-6  # lat/lon to 1e-12 degrees or so
+    assert max_metric_difference(ev.metrics, result.metrics, 1) < 1e-6  # pyproj's round trip: ~1e-9 m
     track = read_log(bag[1], topics={"pose": "/fix", "heading": ""}, frame=FRAME)
     assert any("direction of the track" in w for w in track.warnings)
     ev = evaluate(track, result.path, scenario.implement_point())
-    # the track's direction lags the heading where the curvature jumps: a few mm at most
-    assert max_metric_difference(ev.metrics, result.metrics) < 5e-3
+    # the track's direction is the heading's but where the steering moves: 0.1 mm on the peak
+    assert max_metric_difference(ev.metrics, result.metrics, 1) < 5e-4
 
 
 def test_the_bag_carries_every_message_definition(rear_run, bag):
@@ -178,7 +186,7 @@ def test_ambiguous_or_wrong_topics_are_refused_naming_them(tmp_path):
     with pytest.raises(ValueError, match="unknown role"):
         read_log(folder, topics={"yaw": "/a/pose"})
     empty = write_custom_bag(tmp_path / "e", [("/x", "std_msgs/msg/Float64", 0.0, float64(1.0))])
-    with pytest.raises(ValueError, match=r"no pose topic.*the bag has: /x \[std_msgs/msg/Float64\]"):
+    with pytest.raises(ValueError, match=r"no pose topic.*the bag has: /x \(std_msgs/msg/Float64\)"):
         read_log(empty)
     with pytest.raises(ValueError, match="is a std_msgs/msg/Float64, which cannot give the pose"):
         read_log(empty, topics={"pose": "/x"})

@@ -509,7 +509,8 @@ def evaluate_files(log_file: str | FilePath, path_file: str | FilePath, implemen
 class ReplayResult:
     """What a law would have commanded on a logged run (open loop: the robot did what it did).
 
-    ``log`` has one row per control step: ``t`` (s), ``sample`` (index of the logged pose used),
+    ``log`` has one row per control step (steps without a finite pose are left out): ``t`` (s),
+    ``sample`` (index of the logged pose used), ``x``, ``y``, ``heading`` (that pose),
     ``steering_command`` (rad, the law's), ``status``, ``detail``, the errors the law saw
     (``lateral_error``, ``heading_error``, ``implement_error``, ``s``, ``implement_s``), its inputs
     (``steering_measured``, ``speed``, ``measurement_age``), and ``logged_command`` (the run's own
@@ -519,6 +520,11 @@ class ReplayResult:
     log: dict[str, np.ndarray]
     statuses: dict[str, int]
     law: str
+
+    def write_csv(self, file: str | FilePath) -> FilePath:
+        """The replay's log as CSV, one row per control step (columns as in ``log``)."""
+        write_log_csv(self.log, file, list(self.log))
+        return FilePath(file)
 
     def command_difference(self) -> float:
         """max |replayed − logged command| (rad) over the steps where both exist (NaN if none)."""
@@ -584,8 +590,8 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: "Contro
             raise ValueError(f"period must be > 0 s, got {period}")
         times = run.t[0] + period * np.arange(int(math.floor((run.t[-1] - run.t[0]) / period + 1e-9)) + 1)
         indices = np.searchsorted(run.t, times + 1e-12, side="right") - 1
-    keys = ("t", "sample", "steering_command", "lateral_error", "heading_error", "implement_error", "s",
-            "implement_s", "steering_measured", "speed", "measurement_age", "logged_command")
+    keys = ("t", "sample", "x", "y", "heading", "steering_command", "lateral_error", "heading_error",
+            "implement_error", "s", "implement_s", "steering_measured", "speed", "measurement_age", "logged_command")
     log: dict[str, list] = {k: [] for k in (*keys, "status", "detail")}
     statuses: collections.Counter[str] = collections.Counter()
     for step, i, pose, rear, point in _track(run, path, implement, lost_distance, indices):
@@ -595,7 +601,7 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: "Contro
                                age > stale_after)
         cmd = ctrl.compute(obs)
         statuses[cmd.status.value] += 1
-        for key, value in zip(keys, (t, i, cmd.steering_angle, rear.lateral_error, rear.heading_error,
+        for key, value in zip(keys, (t, i, pose.x, pose.y, pose.heading, cmd.steering_angle, rear.lateral_error, rear.heading_error,
                                      point.lateral_error, rear.s, point.s, run.steering[i], run.speed[i], age,
                                      run.steering_command[i])):
             log[key].append(value)

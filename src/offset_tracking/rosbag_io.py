@@ -257,6 +257,11 @@ ROLE_TYPES = {
 ROLES = tuple(ROLE_TYPES)
 
 
+def _listing(types: Mapping[str, str]) -> str:
+    """'topic (type), ...' of a bag, for messages (no square brackets: rich would take them for markup)."""
+    return ", ".join(f"{t} ({ty})" for t, ty in sorted(types.items())) or "no topics"
+
+
 def _is_command(topic: str) -> bool:
     return any(word in topic.lower() for word in _COMMAND_WORDS)
 
@@ -283,7 +288,7 @@ def _choose(source: str, types: Mapping[str, str], given: Mapping[str, str]) -> 
     for role, topic in given.items():
         if topic and topic not in types:
             raise ValueError(f"{source}: no topic {topic!r} (given for {role}); the bag has: "
-                             + ", ".join(f"{t} [{ty}]" for t, ty in sorted(types.items())))
+                             + _listing(types))
         if topic and types[topic] not in ROLE_TYPES[role]:
             raise ValueError(f"{source}: topic {topic} is a {types[topic]}, which cannot give the {role} "
                              f"(types: {', '.join(ROLE_TYPES[role])})")
@@ -297,7 +302,7 @@ def _choose(source: str, types: Mapping[str, str], given: Mapping[str, str]) -> 
                 break
     if pose is None:
         raise ValueError(f"{source}: no pose topic (one of {', '.join(POSE_TYPES)}); the bag has: "
-                         + (", ".join(f"{t} [{ty}]" for t, ty in sorted(types.items())) or "no topics"))
+                         + _listing(types))
     chosen["pose"] = pose
     ackermann = [t for t, ty in types.items() if ty in ACKERMANN_TYPES]
     chosen["steering"] = (given["steering"] or None) if "steering" in given else _pick(
@@ -385,7 +390,7 @@ def read_bag(file: str | FilePath, *, frame: "LocalFrame | None" = None, topics:
         try:
             return np.array([fn(msg) for _, _, msg in raw[topic]], dtype=float)
         except (AttributeError, ValueError) as exc:
-            raise ValueError(f"{source}: topic {topic} [{types[topic]}] cannot give the {role}: {exc}") from None
+            raise ValueError(f"{source}: topic {topic} ({types[topic]}) cannot give the {role}: {exc}") from None
 
     t_pose = times(pose_topic)
     run_frame = None
@@ -446,4 +451,4 @@ def read_bag(file: str | FilePath, *, frame: "LocalFrame | None" = None, topics:
     used = ", ".join(f"{role} {topic}" for role, topic in chosen.items() if topic)
     t0 = float(t_pose[0])  # 0 unless the first fixes were dropped
     return LoggedRun(t_pose - t0, x, y, heading, steering, speed, command, frame=run_frame,
-                     source=f"{source} [{used}]", warnings=notes, start_time=ns0 * 1e-9 + t0)
+                     source=f"{source} ({used})", warnings=notes, start_time=ns0 * 1e-9 + t0)

@@ -82,7 +82,7 @@ class RunResult:
 
 def write_log_csv(log: dict[str, np.ndarray], file: str | FilePath, columns: list[str] | None = None) -> None:
     """Write a run log (one row per step; ``columns`` default: ``LOG_COLUMNS``) as CSV, floats in
-    full precision and ``status`` as text."""
+    full precision, text (``status``) as is."""
     file = FilePath(file)
     file.parent.mkdir(parents=True, exist_ok=True)
     cols = list(LOG_COLUMNS) if columns is None else list(columns)
@@ -90,7 +90,7 @@ def write_log_csv(log: dict[str, np.ndarray], file: str | FilePath, columns: lis
         writer = csv.writer(fh)
         writer.writerow(cols)
         for i in range(len(log["t"])):
-            writer.writerow([log[c][i] if c == "status" else repr(float(log[c][i])) for c in cols])
+            writer.writerow([v if isinstance(v := log[c][i], str) else repr(float(v)) for c in cols])
 
 
 def read_log(file: str | FilePath) -> dict[str, np.ndarray]:
