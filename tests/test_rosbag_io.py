@@ -75,13 +75,14 @@ def test_replaying_the_bag_reproduces_the_simulation_commands_up_to_float32(rear
 
 def test_the_bag_from_the_simulation_is_read_through_the_navsatfix_too(rear_run, bag):
     scenario, result = rear_run
-    run = read_log(bag[1], topics={"pose": "/fix"}, frame=FRAME)  # heading from the Odometry's orientation
+    auto = read_log(bag[1], topics={"pose": "/fix"}, frame=FRAME)
+    assert "heading" not in auto.source  # an Odometry's yaw is not taken unless asked for
+    run = read_log(bag[1], topics={"pose": "/fix", "heading": "/odom"}, frame=FRAME)
     assert run.frame == FRAME and "heading /odom" in run.source
     ev = evaluate(run, result.path, scenario.implement_point())
     assert max_metric_difference(ev.metrics, result.metrics, 1) < 1e-6  # pyproj's round trip: ~1e-9 m
-    track = read_log(bag[1], topics={"pose": "/fix", "heading": ""}, frame=FRAME)
-    assert any("direction of the track" in w for w in track.warnings)
-    ev = evaluate(track, result.path, scenario.implement_point())
+    assert any("direction of the track" in w for w in auto.warnings)
+    ev = evaluate(auto, result.path, scenario.implement_point())
     # the track's direction is the heading's but where the steering moves: 0.1 mm on the peak
     assert max_metric_difference(ev.metrics, result.metrics, 1) < 5e-4
 

@@ -199,6 +199,10 @@ class Watchdog:
             raise KeyError(f"unknown watchdog input {name!r}; known: {', '.join(self.timeouts)}")
         self._last[name] = float(t)
 
+    def clear(self) -> None:
+        """Forget every input (as if none had been received)."""
+        self._last.clear()
+
     def last(self, name: str) -> float | None:
         """Time (s) of the last value of ``name``, or None."""
         return self._last.get(name)
@@ -282,7 +286,7 @@ class TrackingCore:
         self._invalid: dict[str, str] = {}
         self._held = 0.0
         self._start: float | None = None
-        self.watchdog._last.clear()
+        self.watchdog.clear()
 
     # ---- inputs ---------------------------------------------------------------------------
 

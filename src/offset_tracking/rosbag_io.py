@@ -10,35 +10,30 @@ Message types (:func:`typestore`: ROS 2 Humble's, plus two registered from their
   (s of the rear axle, m), ``implement_arc_length`` (s_I, m), ``string status``.
 
 Bags written here carry every message definition (rosbags stores the typestore's definition with
-each connection), so Foxglove, PlotJuggler or ``ros2 bag`` decode them without our packages.
+each connection), so a reader of the embedded definitions (Foxglove, PlotJuggler, rosbags)
+decodes them without our packages.
 
 Reading (:func:`read_bag`) picks one topic per role by message type; ``topics={"pose": "/gps/fix",
 ...}`` overrides any of them:
 
-=========  ===========================================================================  ==================
-role       types                                                                         automatic choice
-=========  ===========================================================================  ==================
-pose       ``nav_msgs/Odometry`` > ``geometry_msgs/PoseStamped`` >                       the first type present;
-           ``PoseWithCovarianceStamped`` > ``sensor_msgs/NavSatFix`` (lat/lon → frame)   among topics of that
-                                                                                         type, see below
-heading    only with a NavSatFix pose: ``sensor_msgs/Imu`` (ENU yaw, REP 103), a pose     else the direction of
-           type, ``std_msgs/Float64``/``Float32`` (rad, CCW from east; name with          the track (forward
-           "heading" or "yaw")                                                           driving), warned
-steering   ``ackermann_msgs/AckermannDriveStamped`` / ``AckermannDrive``                  not command-like names
-           (``drive.steering_angle``), ``std_msgs/Float64``/``Float32`` (name with
-           "steer")
-speed      the steering topic's Ackermann ``speed``, else the Odometry's                  else along the track
-           ``twist.twist.linear.x``, ``geometry_msgs/TwistStamped``, ``Float64`` (name
-           with "speed" or "velocity")
-command    Ackermann topics with a command-like name ("cmd", "command", "setpoint",       kept as
-                                                                                         ``steering_command``
-           "target")
-=========  ===========================================================================  ==================
+- **pose**: ``nav_msgs/Odometry`` > ``geometry_msgs/PoseStamped`` > ``PoseWithCovarianceStamped``
+  > ``sensor_msgs/NavSatFix`` (lat/lon → ``frame``): the first type present.
+- **heading**, only with a NavSatFix pose: ``sensor_msgs/Imu`` (ENU yaw, REP 103), or a
+  ``std_msgs/Float64`` / ``Float32`` named "heading" or "yaw" (rad, CCW from east); a pose type
+  only when given (wheel odometry's yaw is in its own odom frame); else the direction of the
+  track (forward driving), warned.
+- **steering**: ``ackermann_msgs/AckermannDriveStamped`` / ``AckermannDrive``
+  (``drive.steering_angle``), or a ``Float64`` / ``Float32`` named "steer"; never a topic with a
+  command-like name ("cmd", "command", "setpoint", "target") unless given.
+- **speed**: the Ackermann steering topic's ``speed``, else the Odometry's
+  ``twist.twist.linear.x``, a ``geometry_msgs/TwistStamped``, a ``Float64`` named "speed" or
+  "velocity"; else along the track.
+- **command**: an Ackermann topic with a command-like name, kept as ``steering_command``.
 
-An empty topic (``topics={"heading": ""}``) means "none": the role is not read (the heading
-then comes from the track, the speed from the track, the steering is NaN). When several topics fit a role, one whose name says it is measured ("measured", "feedback",
-"state", "actual", "current", "sensor") is taken; a still ambiguous choice is an error naming the
-candidates. Poses are the time base; the other signals are interpolated onto the pose times
+An empty topic (``topics={"heading": ""}``) means "none": the role is not read (the heading and
+the speed then come from the track, the steering is NaN). When several topics fit a role, one
+whose name says it is measured ("measured", "feedback", "state", "actual", "current", "sensor")
+is taken; a still ambiguous choice is an error naming the candidates. Poses are the time base; the other signals are interpolated onto the pose times
 (:func:`offset_tracking.logs.resample`: angles unwrapped, never extrapolated, not across gaps
 longer than ``max_gap``). Times are each topic's ``header.stamp`` when all its messages have a
 non-zero one, else the bag's receive times; if the chosen topics do not all have header stamps,
@@ -315,8 +310,8 @@ def _choose(source: str, types: Mapping[str, str], given: Mapping[str, str]) -> 
         source, "command", [t for t in ackermann if _is_command(t) and t != chosen["steering"]])
     heading = given.get("heading") or None
     if "heading" not in given and types[pose] == NAVSATFIX:
+        # not a pose topic unless asked: wheel odometry's yaw is in its own odom frame, not ENU
         heading = _pick(source, "heading", [t for t, ty in types.items() if ty == "sensor_msgs/msg/Imu"]
-                        or [t for t, ty in types.items() if ty in HEADING_TYPES[1:]]
                         or _named(types, FLOAT_TYPES, ("heading", "yaw")))
     chosen["heading"] = heading
     speed = given.get("speed") or None
