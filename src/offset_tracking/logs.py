@@ -490,7 +490,7 @@ def evaluate_files(log_file: str | FilePath, path_file: str | FilePath, implemen
 
     loaded = load_path(path_file, path_format, frame=None)
     run = read_log(log_file, frame=loaded.frame, topics=topics, columns=columns, pose_offset=pose_offset)
-    notes = [f"path: {w}" for w in getattr(loaded, "warnings", [])]
+    notes = [f"path: {w}" for w in loaded.warnings]
     if run.frame is not None and loaded.frame is None:
         raise ValueError(f"{log_file} is in latitude/longitude but {path_file} is in local x/y metres with no "
                          "geographic frame: give the path in latitude/longitude, or the log in the path's x/y")
