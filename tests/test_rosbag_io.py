@@ -127,6 +127,8 @@ def test_write_bag_of_a_logged_run_round_trips(tmp_path):
     assert np.isnan(back.steering_command).all()
     with pytest.raises(ValueError, match="storage must be"):
         write_bag(tmp_path / "c", run, storage="rosbag1")
+    with pytest.raises(FileExistsError, match="exists already"):
+        write_bag(tmp_path / "b", run)
 
 
 # ---- bags from elsewhere: topic choice, merging, errors -----------------------------------------

@@ -166,6 +166,8 @@ def write_bag(file: str | FilePath, run: LoggedRun, *, commands: np.ndarray | No
         lat, lon = frame.to_geographic(np.nan_to_num(run.x), np.nan_to_num(run.y))
         lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
     file = FilePath(file)
+    if file.exists():
+        raise FileExistsError(f"{file} exists already: a bag is written to a new folder")
     with rb.rosbag2.Writer(file, version=9, storage_plugin=plugins[storage]) as writer:
         def connect(key: str, msgtype: str):
             return writer.add_connection(names[key], msgtype, typestore=store)
