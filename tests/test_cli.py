@@ -1,4 +1,7 @@
 import json
+import re
+
+import numpy as np
 
 import pytest
 from typer.testing import CliRunner
@@ -9,7 +12,9 @@ runner = CliRunner()
 
 
 @pytest.mark.parametrize("args", [[], ["simulate"], ["demo"], ["compare"], ["tune"], ["laws"], ["scenario"],
-                                  ["scenario", "list"], ["scenario", "show"]])
+                                  ["scenario", "list"], ["scenario", "show"], ["monte-carlo"], ["sweep"],
+                                  ["reproduce"], ["evaluate"], ["replay"], ["export-bag"], ["path"],
+                                  ["path", "import"], ["path", "info"]])
 def test_every_command_has_help(args):
     result = runner.invoke(app, args + ["--help"])
     assert result.exit_code == 0, result.output
@@ -86,3 +91,55 @@ def test_laws_reference_is_current():
     assert "## `nmpc`" in result.output and "`lateral_gain`" in result.output
     docs = Path(__file__).resolve().parents[1] / "docs" / "laws.md"
     assert docs.read_text(encoding="utf-8") == result.output, "regenerate: offset-tracking laws > docs/laws.md"
+
+
+def test_evaluate_replay_and_export_bag_commands(tmp_path):
+    from offset_tracking.path_io import save_path_csv
+    from offset_tracking.scenario import load_scenario
+
+    bag = tmp_path / "bag"
+    res = runner.invoke(app, ["export-bag", "path1_rear", str(bag), "--storage", "mcap", "--origin", "45.77,3.08"])
+    assert res.exit_code == 0, res.output
+    assert (bag / "metadata.yaml").exists()
+    save_path_csv(load_scenario("path1_rear").build_path(), tmp_path / "path.csv")
+    res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement=-2.0,-0.5",
+                              "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    assert "max |e_I|" in res.output and "pose /odom" in res.output
+    for name in ("bag_evaluated.csv", "bag_evaluation.json", "bag_evaluation.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 0
+    res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement", "-2.0"])
+    assert res.exit_code == 2 and "2 comma-separated numbers" in res.output
+    res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement=-2,-0.5",
+                              "--topic", "pose=/nope"])
+    assert res.exit_code == 2 and "no topic '/nope'" in res.output
+    res = runner.invoke(app, ["replay", str(bag), "--scenario", "path1_rear", "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    assert "max |replayed − logged command|" in res.output and (tmp_path / "out" / "bag_replay.csv").exists()
+
+
+def test_path_import_and_info_commands(tmp_path):
+    from offset_tracking.geo import LocalFrame
+    from offset_tracking.scenario import load_scenario
+
+    # path 1 written as latitude/longitude near Clermont-Ferrand, read back through the CLI
+    path = load_scenario("path1_rear").build_path()
+    s = np.arange(0.0, path.length, 0.2)
+    xy = np.array([path.position(v) for v in s])
+    frame = LocalFrame.around(45.77, 3.08)
+    lat, lon = frame.to_geographic(xy[:, 0], xy[:, 1])
+    src = tmp_path / "pass.csv"
+    src.write_text("latitude,longitude\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(lat, lon)))
+    res = runner.invoke(app, ["path", "info", str(src)])
+    assert res.exit_code == 0, res.output
+    length = float(re.search(r"length\D*([0-9.]+) m", res.output).group(1))
+    assert abs(length - s[-1]) < 0.03, res.output  # the recording ends at s[-1]
+    out = tmp_path / "fitted.geojson"
+    res = runner.invoke(app, ["path", "import", str(src), "--out", str(out), "--frame", "utm"])
+    assert res.exit_code == 0 and out.exists(), res.output
+    res = runner.invoke(app, ["path", "import", str(src), "--frame", "lambert"])
+    assert res.exit_code == 2 and "--frame" in res.output
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    res = runner.invoke(app, ["path", "info", str(empty)])
+    assert res.exit_code == 2 and "empty.csv" in res.output

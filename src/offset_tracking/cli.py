@@ -1,4 +1,5 @@
-"""The command line: ``offset-tracking simulate | demo | scenario``."""
+"""The command line: ``offset-tracking simulate | demo | compare | tune | monte-carlo | sweep | reproduce |
+evaluate | replay | export-bag | path | laws | scenario``."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -435,6 +437,133 @@ def reproduce_cmd(
     console.print(f"report written in {report.seconds:.0f} s: {out / 'report.md'}")
 
 
+def _numbers(text: str, option: str, count: int) -> tuple[float, ...]:
+    """'a,b' → (a, b) for options like --implement -2.0,-0.5 (clear error otherwise)."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != count:
+        raise typer.BadParameter(f"expected {count} comma-separated numbers, got {text!r}", param_hint=option)
+    return values
+
+
+def _topics(assignments: list[str] | None) -> dict[str, str]:
+    """['pose=/gps/fix', 'heading='] → {'pose': '/gps/fix', 'heading': ''}."""
+    out = {}
+    for item in assignments or []:
+        role, sep, topic = item.partition("=")
+        if not sep:
+            raise typer.BadParameter(f"expected ROLE=TOPIC, got {item!r}", param_hint="--topic")
+        out[role.strip()] = topic.strip()
+    return out
+
+
+@app.command("evaluate")
+def evaluate_cmd(
+    log: Annotated[FilePath, typer.Argument(help="A logged run: CSV (t, x, y, heading, steering, speed — or "
+                                                 "latitude, longitude) or a rosbag2 (folder, .db3 or .mcap).")],
+    path: Annotated[FilePath, typer.Option("--path", help="The reference path file (CSV, NMEA, GeoJSON, "
+                                                          "Fields2Cover, rosbag2 nav_msgs/Path).")],
+    implement: Annotated[str, typer.Option("--implement", help="I_s,I_y (m, robot frame: I_s > 0 in front, "
+                                                               "I_y > 0 to the left), e.g. --implement=-2.0,-0.5.")],
+    out: Annotated[FilePath, typer.Option(help="Folder for the evaluated log (CSV), the figure (PNG) and the "
+                                               "metrics (JSON).")] = FilePath("out"),
+    topic: Annotated[list[str] | None, typer.Option(help="ROLE=TOPIC for a bag (roles: pose, heading, steering, "
+                                                         "speed, command; an empty TOPIC means none); repeatable.")] = None,
+    pose_offset: Annotated[str | None, typer.Option(help="a_x,a_y (m, robot frame) of the logged point when it "
+                                                         "is not the rear axle (an antenna, base_link).")] = None,
+    figure: Annotated[bool, typer.Option(help="Write the figure (PNG).")] = True,
+) -> None:
+    """Measure a logged run against a path as a simulation is measured: the exact implement error
+    e_I along the log and max / median / IQR / RMS per path segment. Writes OUT/NAME_evaluated.csv
+    (the simulator's log columns), OUT/NAME_evaluation.json and OUT/NAME_evaluation.png."""
+    from .logs import evaluate_files
+    from .vehicle import Implement
+
+    i_s, i_y = _numbers(implement, "--implement", 2)
+    offset = _numbers(pose_offset, "--pose-offset", 2) if pose_offset else None
+    try:
+        evaluation = evaluate_files(log, path, Implement(i_s, i_y), topics=_topics(topic), pose_offset=offset)
+    except (ValueError, OSError) as exc:
+        _fail(exc)
+    written = evaluation.write(out, figure=figure)
+    console.print(_metrics_table(f"{evaluation.name}: implement error per segment", {evaluation.name: evaluation}))
+    console.print(f"source: {escape(evaluation.run.source)}", highlight=False)
+    for warning in evaluation.warnings:
+        console.print(f"[yellow]warning:[/] {escape(warning)}", highlight=False)
+    console.print("wrote " + ", ".join(str(p) for p in written))
+
+
+@app.command("replay")
+def replay_cmd(
+    log: Annotated[FilePath, typer.Argument(help="A logged run (CSV or rosbag2), with the measured steering.")],
+    scenario: Annotated[str, typer.Option(help="Scenario (file or built-in name) giving the robot, the implement, "
+                                               "the law and, without --path, the path.")],
+    path: Annotated[FilePath | None, typer.Option("--path", help="The reference path file, instead of the "
+                                                                 "scenario's path.")] = None,
+    law: Annotated[str | None, typer.Option(help="Replay this law (the scenario's parameters for it, else its "
+                                                 "defaults) instead of the scenario's controller.")] = None,
+    period: Annotated[float | None, typer.Option(help="Control period (s); default: one step per logged pose.")] = None,
+    out: Annotated[FilePath, typer.Option(help="Folder for the replay's CSV.")] = FilePath("out"),
+    topic: Annotated[list[str] | None, typer.Option(help="ROLE=TOPIC for a bag; repeatable.")] = None,
+) -> None:
+    """Run a law open-loop on a logged run (what it would have commanded, step by step, and its
+    status); compares with the logged commands when the log has them. Writes OUT/NAME_replay.csv."""
+    from .logs import read_log, replay
+
+    try:
+        sc = load_scenario(scenario)
+        frame = None
+        if path is not None:
+            from .path_io import load_path
+
+            loaded = load_path(path)
+            reference, frame = loaded.path, loaded.frame
+        else:
+            reference = sc.build_path()
+        run = read_log(log, frame=frame, topics=_topics(topic))
+        controller = sc.build_controller(sc.params_for(law) if law else None)
+        result = replay(run, reference, sc.implement_point(), controller, period=period,
+                        lost_distance=sc.simulation.lost_distance, stale_after=sc.gnss_params().stale_after)
+    except (ScenarioError, ValueError, OSError) as exc:
+        _fail(exc)
+    out.mkdir(parents=True, exist_ok=True)
+    file = result.write_csv(out / f"{FilePath(log).stem}_replay.csv")
+    console.print(f"replayed {result.law} on {escape(run.source)}: {len(result.log['t'])} steps; statuses "
+                  f"{result.statuses}", highlight=False)
+    difference = result.command_difference()
+    if np.isfinite(difference):
+        console.print(f"max |replayed − logged command| = {difference:.3g} rad")
+    for warning in run.warnings:
+        console.print(f"[yellow]warning:[/] {escape(warning)}", highlight=False)
+    console.print(f"wrote {file}")
+
+
+@app.command("export-bag")
+def export_bag_cmd(
+    scenario: Annotated[str, typer.Argument(help="A scenario TOML file, or the name of a built-in scenario.")],
+    bag: Annotated[FilePath, typer.Argument(help="The rosbag2 folder to create (must not exist).")],
+    storage: Annotated[str, typer.Option(help="'sqlite3' or 'mcap'.")] = "mcap",
+    origin: Annotated[str | None, typer.Option(help="LAT,LON (degrees): also write sensor_msgs/NavSatFix, the "
+                                                    "local frame's origin there.")] = None,
+) -> None:
+    """Simulate a scenario and write the run as a ROS 2 bag for Foxglove / PlotJuggler: /odom
+    (nav_msgs/Odometry), /steering/measured and /cmd_ackermann (AckermannDriveStamped),
+    /offset_tracking/tracking_error (TrackingError), /fix with --origin; definitions embedded."""
+    from .geo import LocalFrame
+    from .rosbag_io import run_to_bag
+
+    frame = LocalFrame.around(*_numbers(origin, "--origin", 2)) if origin else None
+    try:
+        result = _run_with_progress({"run": scenario})["run"]
+        written = run_to_bag(result, bag, storage=storage, frame=frame)
+    except (ScenarioError, ValueError, OSError) as exc:
+        _fail(exc)
+    console.print(_metrics_table(f"{result.scenario.name}: implement error per segment", {"run": result}))
+    console.print(f"wrote {written} ({storage})")
+
+
 @app.command("laws")
 def laws_cmd() -> None:
     """Every steering law with its parameters: default, meaning, range (Markdown)."""
@@ -457,6 +586,80 @@ def scenario_show(name: Annotated[str, typer.Argument(help="A built-in scenario 
         typer.echo(builtin_scenario_text(name), nl=False)
     except ScenarioError as exc:
         _fail(exc)
+
+
+path_app = typer.Typer(help="Import recorded or planned paths (CSV, NMEA, GeoJSON, Fields2Cover, ROS 2 bag).",
+                       no_args_is_help=True)
+app.add_typer(path_app, name="path")
+
+
+def _load_path_file(file: FilePath, format: str | None, noise: float | None, frame: str):
+    import warnings
+
+    from .path_io import PathDataWarning, load_path
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PathDataWarning)  # printed from LoadedPath.warnings instead
+        try:
+            return load_path(file, format, noise=noise, frame_kind=frame)
+        except ValueError as exc:  # PathFormatError, PathDataError, a bad frame
+            _fail(exc)
+
+
+def _print_loaded(loaded) -> None:
+    path = loaded.path
+    curvature = path.curvature_array(np.linspace(0.0, path.length, max(2, int(path.length / 0.05))))
+    table = Table(title=f"{escape(str(loaded.source))} ({loaded.format})", title_justify="left", show_header=False)
+    table.add_column("", justify="left")
+    table.add_column("", justify="left")
+    table.add_row("length", f"{path.length:.3f} m")
+    table.add_row("points", f"{len(loaded.points)} kept")
+    table.add_row("curvature", f"{curvature.min():+.4f} … {curvature.max():+.4f} 1/m "
+                               f"(min radius {1.0 / max(np.abs(curvature).max(), 1e-12):.2f} m)")
+    table.add_row("frame", json.dumps(loaded.frame.to_dict()) if loaded.frame else "local x/y (m) as in the file")
+    for key, value in loaded.metadata.items():
+        table.add_row(key, escape(str(value)))
+    for seg in path.segments:
+        table.add_row(f"segment {seg.name}", f"{seg.start:.3f} – {seg.end:.3f} m")
+    console.print(table)
+    for message in loaded.warnings:
+        console.print(f"[yellow]warning:[/] {escape(message)}", highlight=False)
+
+
+@path_app.command("import")
+def path_import(
+    file: Annotated[FilePath, typer.Argument(help="path file, or a ROS 2 bag folder")],
+    format: Annotated[str | None, typer.Option(help="csv, nmea, geojson, fields2cover or rosbag (default: guessed)")] = None,
+    out: Annotated[FilePath | None, typer.Option(help="write the fitted path here (CSV: s, x, y, heading, "
+                                                     "curvature, lat, lon, segment; .geojson: lat/lon)")] = None,
+    noise: Annotated[float | None, typer.Option(help="position σ per axis (m); default per format "
+                                                     "(0.015 recordings, 0.005 planned paths)")] = None,
+    frame: Annotated[str, typer.Option(help="local frame of geographic input: enu or utm")] = "enu",
+) -> None:
+    """Read a path file, clean and fit it; print what was found; optionally write the fitted path."""
+    if frame not in ("enu", "utm"):
+        _fail(ValueError(f"--frame must be 'enu' or 'utm', got {frame!r}"))
+    loaded = _load_path_file(file, format, noise, frame)
+    _print_loaded(loaded)
+    if out is not None:
+        from .path_io import save_path_csv, save_path_geojson
+
+        if out.suffix.lower() in (".geojson", ".json"):
+            if loaded.frame is None:
+                _fail(ValueError(f"{file}: local x/y input has no geographic frame; write a .csv instead"))
+            save_path_geojson(loaded, out)
+        else:
+            save_path_csv(loaded, out)
+        console.print(f"wrote {out}")
+
+
+@path_app.command("info")
+def path_info(
+    file: Annotated[FilePath, typer.Argument(help="path file, or a ROS 2 bag folder")],
+    format: Annotated[str | None, typer.Option(help="csv, nmea, geojson, fields2cover or rosbag (default: guessed)")] = None,
+) -> None:
+    """Length, number of points, curvature range, segments, frame and warnings of a path file."""
+    _print_loaded(_load_path_file(file, format, None, "enu"))
 
 
 if __name__ == "__main__":  # pragma: no cover
