@@ -1,3 +1,4 @@
+import csv
 import json
 import re
 
@@ -113,9 +114,20 @@ def test_evaluate_replay_and_export_bag_commands(tmp_path):
     res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement=-2,-0.5",
                               "--topic", "pose=/nope"])
     assert res.exit_code == 2 and "no topic '/nope'" in res.output
-    res = runner.invoke(app, ["replay", str(bag), "--scenario", "path1_rear", "--out", str(tmp_path / "out")])
+    res = runner.invoke(app, ["replay", str(bag), "--scenario", "path1_rear", "--out", str(tmp_path / "out"),
+                              "--law", "optimal_preview", "--bag", str(tmp_path / "replay_bag")])
     assert res.exit_code == 0, res.output
     assert "max |replayed − logged command|" in res.output and (tmp_path / "out" / "bag_replay.csv").exists()
+    # the replay's bag carries the law's commands and the errors it saw, as its CSV does
+    from offset_tracking.logs import read_log
+
+    with (tmp_path / "out" / "bag_replay.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    back = read_log(tmp_path / "replay_bag")
+    assert len(back) == len(rows)
+    commands = np.array([float(r["steering_command"]) for r in rows])
+    assert np.allclose(back.steering_command, commands, atol=1e-6)  # float32 in AckermannDrive
+    assert not np.allclose(commands, np.array([float(r["logged_command"]) for r in rows]), atol=1e-3)
 
 
 def test_path_import_and_info_commands(tmp_path):

@@ -507,9 +507,13 @@ def replay_cmd(
     period: Annotated[float | None, typer.Option(help="Control period (s); default: one step per logged pose.")] = None,
     out: Annotated[FilePath, typer.Option(help="Folder for the replay's CSV.")] = FilePath("out"),
     topic: Annotated[list[str] | None, typer.Option(help="ROLE=TOPIC for a bag; repeatable.")] = None,
+    bag: Annotated[FilePath | None, typer.Option(help="Also write the replay as a rosbag2 folder (commands as "
+                                                      "AckermannDriveStamped, errors as TrackingError).")] = None,
+    storage: Annotated[str, typer.Option(help="Storage of --bag: 'mcap' or 'sqlite3'.")] = "mcap",
 ) -> None:
     """Run a law open-loop on a logged run (what it would have commanded, step by step, and its
-    status); compares with the logged commands when the log has them. Writes OUT/NAME_replay.csv."""
+    status); compares with the logged commands when the log has them. Writes OUT/NAME_replay.csv
+    (and, with --bag, a ROS 2 bag to view in Foxglove or PlotJuggler)."""
     from .logs import read_log, replay
 
     try:
@@ -530,6 +534,11 @@ def replay_cmd(
         _fail(exc)
     out.mkdir(parents=True, exist_ok=True)
     file = result.write_csv(out / f"{FilePath(log).stem}_replay.csv")
+    if bag is not None:
+        try:
+            file = f"{file}, {result.write_bag(bag, storage=storage)} ({storage})"
+        except (ValueError, OSError) as exc:
+            _fail(exc)
     console.print(f"replayed {result.law} on {escape(run.source)}: {len(result.log['t'])} steps; statuses "
                   f"{result.statuses}", highlight=False)
     difference = result.command_difference()

@@ -520,11 +520,28 @@ class ReplayResult:
     log: dict[str, np.ndarray]
     statuses: dict[str, int]
     law: str
+    run: LoggedRun | None = None
+    """The logged run replayed (its frame and start time go into a bag)."""
 
     def write_csv(self, file: str | FilePath) -> FilePath:
         """The replay's log as CSV, one row per control step (columns as in ``log``)."""
         write_log_csv(self.log, file, list(self.log))
         return FilePath(file)
+
+    def write_bag(self, file: str | FilePath, storage: str = "mcap") -> FilePath:
+        """The replay as a rosbag2 (:func:`~offset_tracking.rosbag_io.write_bag`), one message per
+        control step: the pose used (``/odom``, and ``/fix`` when the log was geographic), the
+        logged steering and speed (``/steering/measured``), the law's commands as
+        ``AckermannDriveStamped`` (``/cmd_ackermann``) and the errors it saw as ``TrackingError``."""
+        from .rosbag_io import write_bag
+
+        run = self.run
+        steps = LoggedRun(self.log["t"], self.log["x"], self.log["y"], self.log["heading"],
+                          steering=self.log["steering_measured"], speed=self.log["speed"],
+                          steering_command=self.log["steering_command"], status=self.log["status"],
+                          frame=run.frame if run is not None else None,
+                          source=f"replay of {self.law}", start_time=run.start_time if run is not None else 0.0)
+        return write_bag(file, steps, errors=self.log, storage=storage)
 
     def command_difference(self) -> float:
         """max |replayed − logged command| (rad) over the steps where both exist (NaN if none)."""
@@ -609,4 +626,4 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: "Contro
         log["detail"].append(cmd.detail)
     out = {k: np.array(v, dtype=object if k in ("status", "detail") else float) for k, v in log.items()}
     out["sample"] = out["sample"].astype(int)
-    return ReplayResult(out, dict(statuses), getattr(ctrl, "name", type(ctrl).__name__))
+    return ReplayResult(out, dict(statuses), getattr(ctrl, "name", type(ctrl).__name__), run)
