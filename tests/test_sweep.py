@@ -82,6 +82,47 @@ def test_cached_sweep_is_not_recomputed(field, tmp_path, monkeypatch):
     assert run_sweep(other, cache=tmp_path).computed == 1
 
 
+def test_points_sharing_a_cached_run_keep_their_own_labels(field, tmp_path):
+    # two points that resolve to the same scenario (a tag, a field set to its own value) share one
+    # cached run; each row must still carry its own point's columns
+    h = field.controller.horizon
+    points = [{"tag": "paper", "controller.horizon": h}, {"tag": "tuned", "controller.horizon": h},
+              {"tag": "plain", "controller.horizon": h, "controller.heading_gain": field.controller.heading_gain}]
+    for attempt in range(2):
+        result = run_sweep(Sweep(field, points, seeds=[0]), cache=tmp_path)
+        assert result.cached == (0 if attempt == 0 else 3)
+        rows = result.where(segment="all")
+        assert [r["tag"] for r in rows] == ["paper", "tuned", "plain"]
+        assert [r["controller.heading_gain"] for r in rows] == ["", "", field.controller.heading_gain]
+        assert len({r["max_abs"] for r in rows}) == 1
+
+
+def test_cache_sees_a_changed_points_file(tmp_path):
+    from offset_tracking.path import Path, arc, straight
+
+    def write_path(radius):
+        path = Path.from_primitives([straight(5.0), arc(radius, 10.0, "left"), straight(5.0)])
+        pts = np.array([path.position(s) for s in np.arange(0.0, path.length, 0.1)])
+        np.savetxt(tmp_path / "row.csv", pts, delimiter=",")
+
+    sc = load_scenario("path1_rear")
+    data = sc.model_dump()
+    data["path"] = {"points_file": "row.csv"}
+    sc = type(sc).from_dict(data, base_dir=str(tmp_path))
+    write_path(20.0)
+    first = run_sweep(Sweep(sc), cache=tmp_path / "c")
+    write_path(8.0)
+    second = run_sweep(Sweep(sc), cache=tmp_path / "c")
+    assert (first.computed, second.computed) == (1, 1)
+    assert second.rows[0]["max_abs"] > 1.5 * first.rows[0]["max_abs"]
+    assert run_sweep(Sweep(sc), cache=tmp_path / "c").computed == 0
+
+
+def test_the_seed_is_not_a_sweep_field(field):
+    with pytest.raises(ValueError, match="--seeds"):
+        Sweep(field, grid_of({"simulation.seed": [1, 2]}))
+
+
 def test_table_round_trip_and_summary(field, tmp_path):
     sweep = Sweep(field, zipped({"controller.horizon": [1.5, 2.5], "controller.heading_gain": [0.5, 0.7]}),
                   seeds=[0, 1, 2])
@@ -109,7 +150,6 @@ def _free_port() -> int:
 @pytest.fixture
 def dask_cluster():
     """A real dask.distributed scheduler and one worker process with 2 threads, on loopback."""
-    pytest.importorskip("distributed")  # in the 'test' extra; the skip only protects bare installs
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     cmd = [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
@@ -170,7 +210,7 @@ def test_parse_axis():
     assert parse_axis("controller.horizon=0.5:3.5:7") == ("controller.horizon", [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5])
     assert parse_axis("controller.law=backstepping,optimal_predictive") == (
         "controller.law", ["backstepping", "optimal_predictive"])
-    assert parse_axis("simulation.seed=1,2") == ("simulation.seed", [1, 2])
+    assert parse_axis("simulation.speed=1,2") == ("simulation.speed", [1, 2])
     assert parse_axis("controller.horizon=1:3") == ("controller.horizon", (1.0, 3.0))
     for bad in ("controller.horizon", "horizon=1,2", "controller.horizon=a:b", "controller.horizon=1:2:0",
                 "controller.horizon="):
@@ -207,5 +247,8 @@ def test_sweep_command(tmp_path):
     assert "0 runs computed, 3 from the cache" in res.output
     res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.horizon=1:2"])
     assert res.exit_code == 2 and "--random" in res.output
+    res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.law=backstepping,lateral_servoing",
+                                   "--no-cache", "--out", str(out), "--plot", "controller.law"])
+    assert res.exit_code == 2 and "not numbers" in res.output
     res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.bogus=1,2", "--no-cache"])
     assert res.exit_code == 2 and "bogus" in res.output

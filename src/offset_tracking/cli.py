@@ -394,6 +394,8 @@ def sweep_cmd(
 
         if plot not in keys:
             _fail(ValueError(f"--plot {plot!r} is not a swept field ({', '.join(keys) or 'none'})"))
+        if not all(isinstance(r[plot], (int, float)) and not isinstance(r[plot], bool) for r in summary):
+            _fail(ValueError(f"--plot {plot!r}: its values are not numbers; plot a numeric field"))
         written.append(plot_sweep(summary, plot, out.with_suffix(".png"), title=sc.name))
     console.print(f"{result.computed} runs computed, {result.cached} from the cache; wrote "
                   + ", ".join(str(w) for w in written))

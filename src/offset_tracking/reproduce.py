@@ -60,7 +60,7 @@ TABLE2_STEP = 0.10
 PAPER_CLAIMS = {
     "peak_optimal": ("peak |e_I| of the optimal law ≈ 0.15 m", (0.10, 0.20)),
     "peak_others": ("peak |e_I| of lateral servoing and backstepping ≈ 0.6 m", (0.40, 0.80)),
-    "reduction": ("optimal peak ≈ 75 % lower than the others'", (60.0, 90.0)),
+    "reduction": ("optimal peak ≈ 75 % lower than each of the others'", (60.0, 90.0)),
     "median_zero": ("median e_I near zero (signed median within ±2 cm, median |e_I| below 5 cm)", (0.02, 0.05)),
     "best_horizon": ("optimal horizon ≈ 2.0 m (= |I_s|)", (1.5, 2.5)),
 }
@@ -301,9 +301,11 @@ def _claims(exp1: list[dict], best: dict[str, float]) -> list[dict]:
             row("peak_optimal", where, opt, f"{opt:.3f} m")
             for m, v in others.items():
                 row("peak_others", f"{where}, {m}", v, f"{v:.3f} m")
-            mean_others = float(np.mean(list(others.values())))
-            reduction = 100.0 * (1.0 - opt / mean_others) if mean_others > 0 else math.nan
-            row("reduction", where, reduction, f"{reduction:.0f} % (vs the others' mean peak {mean_others:.3f} m)")
+            for m, v in others.items():  # against each baseline: a failing one would flatter the law
+                reduction = 100.0 * (1.0 - opt / v) if v > 0 else math.nan
+                lost = sel[m]["runs"] - sel[m]["reached_end"]
+                note = f"; {m} lost the path in {lost} of {sel[m]['runs']} runs" if lost else ""
+                row("reduction", f"{where}, vs {m}", reduction, f"{reduction:.1f} % ({opt:.3f} m vs {v:.3f} m{note})")
             med = sel["optimal_predictive"]
             ok = abs(med["median_signed"]) <= PAPER_CLAIMS["median_zero"][1][0] and \
                 med["median_abs"] <= PAPER_CLAIMS["median_zero"][1][1]

@@ -162,7 +162,9 @@ def apply_changes(scenario: Scenario, changes: Mapping[str, Any]) -> Scenario:
 # ---- running one job ---------------------------------------------------------------------------------
 
 def run_job(scenario_data: dict, base_dir: str, changes: Point, seed: int) -> list[dict]:
-    """One run: the rows of the tidy table (one per segment, ``"all"`` first). Top-level and
+    """One run: its part of the tidy table's rows (one per segment, ``"all"`` first), without the
+    point's and the seed's columns (added by :func:`run_sweep`, so that a cached run shared by two
+    points that resolve to the same scenario carries each point's own labels). Top-level and
     picklable, so that process pools and Dask workers can call it."""
     from .simulation import simulate
 
@@ -172,7 +174,7 @@ def run_job(scenario_data: dict, base_dir: str, changes: Point, seed: int) -> li
     law = scenario.controller.law
     rows = []
     for segment, stats in run.metrics.items():
-        rows.append({**changes, "seed": seed, "law": law, "termination": run.termination, "segment": segment,
+        rows.append({"law": law, "termination": run.termination, "segment": segment,
                      "steps": int(len(run.log["t"])), "saturated": int(run.statuses.get("saturated", 0)),
                      **{k: stats[k] for k in STAT_COLUMNS}})
     return rows
@@ -192,11 +194,29 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
+def _file_digest(file: FilePath) -> str:
+    """SHA-256 of a file's bytes, or of every file under a folder (a bag); "missing" if absent."""
+    digest = hashlib.sha256()
+    if file.is_dir():
+        for f in sorted(p for p in file.rglob("*") if p.is_file()):
+            digest.update(f.relative_to(file).as_posix().encode())
+            digest.update(f.read_bytes())
+    elif file.is_file():
+        digest.update(file.read_bytes())
+    else:
+        return "missing"
+    return digest.hexdigest()
+
+
 def job_key(scenario: Scenario, changes: Point, seed: int) -> str:
-    """The cache key of a job: the resolved scenario (every field, with the seed) and the code."""
+    """The cache key of a job: the resolved scenario (every field, with the seed), the contents of
+    the files it reads (``path.points_file``) and the code."""
     resolved = apply_changes(scenario, {**changes, "simulation.seed": seed})
+    files = {}
+    if resolved.path.points_file is not None:
+        files["path.points_file"] = _file_digest(FilePath(resolved.base_dir) / resolved.path.points_file)
     text = json.dumps({"scenario": resolved.model_dump(mode="json"), "base_dir": str(scenario.base_dir),
-                       "code": code_fingerprint()}, sort_keys=True)
+                       "files": files, "code": code_fingerprint()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -215,6 +235,9 @@ class Sweep:
         if len(self.seeds) == 0:
             raise ValueError("a sweep needs at least one seed")
         for point in self.points:  # validate every point now, before any work is done
+            if "simulation.seed" in point:
+                raise ValueError("'simulation.seed' cannot be a sweep field: every point runs with each of the "
+                                 "sweep's seeds (give them as seeds, or --seeds / --first-seed)")
             apply_changes(self.scenario, point)
 
     def jobs(self) -> list[tuple[Point, int]]:
@@ -307,7 +330,7 @@ def run_sweep(sweep: Sweep, workers: int = 1, cache: str | FilePath | None = Non
     else:
         for i in todo:
             finish(i, run_job(data, base_dir, *jobs[i]))
-    rows = [row for r in results for row in r]  # type: ignore[union-attr]
+    rows = [{**point, "seed": seed, **row} for (point, seed), r in zip(jobs, results) for row in r]  # type: ignore[union-attr]
     point_cols = list(dict.fromkeys(k for p in sweep.points for k in p))
     columns = [*point_cols, *RUN_COLUMNS, *STAT_COLUMNS]
     rows = [{c: r.get(c, "") for c in columns} for r in rows]
