@@ -95,3 +95,35 @@ def test_dict_round_trip_and_validation():
         LocalFrame.around(60.0, 10.0, "ecef")
     with pytest.raises(ValueError, match="finite"):
         frame.to_geographic(math.inf, 0.0)
+
+
+def test_documented_enu_scale_errors_are_pyprojs():
+    """The ENU (transverse Mercator) scale error quoted in geo's docstring and docs/real-data.md, at
+    1, 5 and 10 km east of the origin, is pyproj's (measured: 0.0122–0.0124 ppm at 1 km, 0.306–0.309
+    ppm at 5 km, 1.225–1.237 ppm at 10 km, from 60° N to the equator) to the digits shown."""
+    import re
+    from pathlib import Path
+
+    from offset_tracking import geo
+
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "real-data.md").read_text(encoding="utf-8")
+    path_files = docs.split("## Path files", 1)[1].split("\n## ", 1)[0]
+    for text in (geo.__doc__, path_files):
+        quoted = dict((int(km), ppm) for ppm, km in re.findall(r"(\d+\.\d+) ppm at (\d+) km", text))
+        assert sorted(quoted) == [1, 5, 10], quoted
+        for lat in (0.0, 45.0, 60.0):
+            frame = LocalFrame.around(lat, 10.0)
+            for km, ppm in quoted.items():
+                lon, lat2, _ = GEOD.fwd(10.0, lat, 90.0, 1000.0 * km)
+                scale = Proj(frame.crs).get_factors(lon, lat2).meridional_scale
+                decimals = len(ppm.split(".")[1])
+                assert abs((scale - 1.0) * 1e6 - float(ppm)) <= 0.5 * 10.0**-decimals, (lat, km, ppm)
+
+
+def test_first_bad_geographic_is_the_first_bad_position():
+    from offset_tracking.geo import first_bad_geographic
+
+    assert first_bad_geographic([10.0, 20.0], [0.0, 180.0]) is None
+    bad = first_bad_geographic([10.0, 20.0, math.nan], [0.0, 200.0, 0.0])
+    assert (bad.index, bad.label, bad.count, bad.reason) == (1, "longitude", 2, "longitude 200.0 outside ±180°")
+    assert first_bad_geographic([math.nan], [math.inf]).reason == "latitude nan is not finite"

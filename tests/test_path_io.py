@@ -154,12 +154,13 @@ def _dm(value, width):
     return f"{deg:0{width}d}{(abs(value) - deg) * 60.0:011.8f}"
 
 
-def nmea_log(lat, lon, headings_true):
-    """GGA + HDT + VTG at 10 Hz, valid checksums (pynmea2 renders them)."""
+def nmea_log(lat, lon, headings_true, start=36000.0, no_time=()):
+    """GGA + HDT + VTG at 10 Hz from `start` (s of the day, wrapping at midnight), valid checksums
+    (pynmea2 renders them); the GGA of the epochs in `no_time` have an empty time field."""
     lines = []
     for k, (a, b, h) in enumerate(zip(lat, lon, headings_true)):
-        t = 36000.0 + 0.1 * k
-        stamp = f"{int(t // 3600):02d}{int(t % 3600 // 60):02d}{t % 60:05.2f}"
+        t = round(start + 0.1 * k, 2) % 86400.0
+        stamp = "" if k in no_time else f"{int(t // 3600):02d}{int(t % 3600 // 60):02d}{t % 60:05.2f}"
         gga = pynmea2.GGA("GN", "GGA", (stamp, _dm(a, 2), "N" if a >= 0 else "S", _dm(b, 3),
                                         "E" if b >= 0 else "W", "4", "12", "0.7", "120.0", "M", "47.0", "M", "", ""))
         lines.append(gga.render())
@@ -196,6 +197,24 @@ def test_nmea_log_with_checksum_errors_dropped_and_garbage_lines(tmp_path):
     on_straight = loaded.heading[: n_straight - 30]  # (13 positions lost before the end of the straight)
     assert np.nanmax(np.abs(on_straight - math.radians(30.0))) < 1e-3  # HDT 60° true → 30° CCW from east
     assert loaded.time[1] - loaded.time[0] == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("start, crosses_midnight", [(50000.0, False), (86400.0 - 50.0, True)],
+                         ids=["afternoon", "midnight"])
+def test_nmea_times_with_a_missing_time_field(tmp_path, start, crosses_midnight):
+    """An empty GGA time (fix 499, 0.1 s before midnight in the second log) stays NaN and shifts
+    no later fix by a day; only a real midnight crossing (after fix 500) adds 86400 s."""
+    lat, lon = geodesic_straight_and_arc(60.0, 10.7)
+    file = tmp_path / "log.nmea"
+    file.write_text("\n".join(nmea_log(lat, lon, np.zeros(len(lat)), start=start, no_time={499})) + "\n")
+    loaded = load_path(file)
+    t = loaded.time
+    assert len(t) == len(lat) and math.isnan(t[499]) and np.all(np.isfinite(np.delete(t, 499)))
+    expected = start + 0.1 * np.arange(len(lat))
+    assert np.nanmax(np.abs(t - expected)) < 1e-6  # the day unwrapped exactly once, at midnight, or never
+    assert (t[-1] > 86400.0) == crosses_midnight
+    assert not any("without a fix" in m for m in loaded.warnings)  # no 86400 s "pause"
+    check_straight_and_arc(loaded.path)
 
 
 def test_nmea_rmc_only(tmp_path):
@@ -260,7 +279,7 @@ def test_fields2cover_swaths_and_turns_become_named_segments(tmp_path, columns):
     assert loaded.path.segment_at(mid_turn) == "turn1"
 
 
-def _write_bag(folder, storage, paths_xy, frame_id="map"):
+def _write_bag(folder, storage, paths_xy, frame_id="map", q_scale=1.0):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -278,7 +297,8 @@ def _write_bag(folder, storage, paths_xy, frame_id="map"):
             for (x, y), yaw in zip(xy, np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0]))):
                 pose = T["geometry_msgs/msg/Pose"](
                     position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
-                    orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)))
+                    orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=q_scale * math.sin(yaw / 2),
+                                                                  w=q_scale * math.cos(yaw / 2)))
                 poses.append(T["geometry_msgs/msg/PoseStamped"](header=header, pose=pose))
             msg = T["nav_msgs/msg/Path"](header=header, poses=poses)
             writer.write(conn, (k + 1) * 10**9, store.serialize_cdr(msg, "nav_msgs/msg/Path"))
@@ -300,6 +320,21 @@ def test_rosbag_nav_msgs_path_last_message(tmp_path, storage):
         load_path(bag, topic="/nope")
 
 
+def test_rosbag_pose_yaw_is_ros_nodes_yaw_even_for_non_unit_quaternions(tmp_path):
+    """The headings of a bag's poses come from ros_node.yaw_from_quaternion, right for a quaternion
+    of norm 2 too (the former copy of the formula, 1 − 2(y² + z²), gave 0.96 rad for 0.3 rad)."""
+    from offset_tracking.ros_node import yaw_from_quaternion
+
+    truth = Path.from_primitives([straight(10.0), arc(R, 15.0)], start=(5.0, -2.0, 0.3))
+    xy = np.column_stack([truth.sample(np.arange(0, truth.length + 1e-9, 0.1))[k] for k in ("x", "y")])
+    _write_bag(tmp_path / "bag", "sqlite3", [xy], q_scale=2.0)
+    loaded = load_path(tmp_path / "bag")
+    assert loaded.heading[20] == pytest.approx(0.3, abs=1e-3)
+    yaw = np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0]))
+    q = [type("Q", (), {"x": 0.0, "y": 0.0, "z": 2 * math.sin(a / 2), "w": 2 * math.cos(a / 2)}) for a in yaw]
+    assert loaded.heading == pytest.approx([yaw_from_quaternion(v) for v in q], abs=1e-12)
+
+
 def test_plain_xy_csv_and_saved_csv(tmp_path):
     truth = Path.from_primitives([straight(5.0), arc(10.0, 8.0)])
     sample = truth.sample(np.arange(0, truth.length + 1e-9, 0.1))
@@ -310,6 +345,56 @@ def test_plain_xy_csv_and_saved_csv(tmp_path):
     out = tmp_path / "out.csv"
     save_path_csv(loaded, out)
     assert out.read_text().splitlines()[0] == "s,x,y,heading,curvature,segment"
+
+
+ODD = [straight(10.03, "L1"), arc(20.0, 19.98, name="C1"), arc(15.0, 20.04, "right", "C2"), straight(7.97, "L2")]
+
+
+def _path1():
+    from offset_tracking.scenario import load_scenario
+
+    return load_scenario("path1_rear").build_path()
+
+
+@pytest.mark.parametrize("writer, frame", [
+    ("csv", None), ("csv", "enu"), ("csv", "utm"), ("geojson", "enu"), ("geojson", "utm"), ("csv-odd", "enu")])
+def test_a_path_written_by_the_package_reads_back_as_it_was(tmp_path, writer, frame):
+    """path 1 (and a variant whose boundaries and end are off the 0.1 m sample grid) → save_path_csv /
+    save_path_geojson → load_path: the same segments (±1 cm), frame and geometry (position every
+    0.5 m within 1 mm, curvature within 1e-3 1/m away from ±0.5 m of the jumps). Measured: segment
+    ends within 2e-7 m, positions within 2e-7 m, curvature within 2e-4 1/m (1.2e-3 at ±0.3 m)."""
+    truth = Path.from_primitives(ODD) if writer == "csv-odd" else _path1()
+    local = None if frame is None else LocalFrame.around(60.0, 10.7, frame)
+    file = tmp_path / ("path.geojson" if writer == "geojson" else "path.csv")
+    (save_path_geojson if writer == "geojson" else save_path_csv)(truth, file, frame=local)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = load_path(file)
+    assert (loaded.frame is None) if local is None else (loaded.frame.to_dict() == local.to_dict())
+    got = loaded.path
+    assert [g.name for g in got.segments] == [g.name for g in truth.segments] == ["L1", "C1", "C2", "L2"]
+    for a, b in zip(got.segments, truth.segments):
+        assert a.start == pytest.approx(b.start, abs=0.01) and a.end == pytest.approx(b.end, abs=0.01)
+    assert got.length == pytest.approx(truth.length, abs=1e-3)
+    s = np.arange(0.0, truth.length, 0.5)
+    a, b = got.sample(s), truth.sample(s)
+    assert np.max(np.hypot(a["x"] - b["x"], a["y"] - b["y"])) < 1e-3
+    jumps = np.array([g.end for g in truth.segments[:-1]])
+    s = np.arange(0.0, truth.length, 0.01)
+    s = s[np.all(np.abs(s[:, None] - jumps[None, :]) > 0.5, axis=1)]
+    assert np.max(np.abs(got.curvature_array(s) - truth.curvature_array(s))) < 1e-3
+
+
+def test_a_frame_given_wins_over_the_stored_one_and_an_explicit_noise_is_used(tmp_path):
+    truth = _path1()
+    stored, other = LocalFrame.around(60.0, 10.7), LocalFrame.around(60.0, 10.6999)
+    save_path_csv(truth, tmp_path / "path.csv", frame=stored)
+    loaded = load_path(tmp_path / "path.csv", frame=other)
+    assert loaded.frame is other
+    assert loaded.points[0] == pytest.approx(other.to_local(60.0, 10.7), abs=1e-6)  # 5.6 m east of the other
+    smoothed = load_path(tmp_path / "path.csv", noise=0.015)  # a second smoothing, asked for
+    s = np.arange(30.5, 49.5, 0.05)
+    assert np.max(np.abs(smoothed.path.curvature_array(s) - truth.curvature_array(s))) > 1e-3
 
 
 # --------------------------------------------------------------------------------------------
@@ -326,6 +411,18 @@ def test_plain_xy_csv_and_saved_csv(tmp_path):
     ("foo bar baz qux quux corge\n", None, "cannot tell the format"),
     ("x,y\n0,0\n1,0\n2,abc\n3,0\n", None, "line 4: column 2 \\(y\\): not a number: 'abc'"),
     ("lat,lon\n0,0\n1,200\n", None, "line 3: longitude 200.0 outside"),
+    ("lat,lon\n0,0\nnan,1\n", None, "line 3: column 1 \\(lat\\): not finite: 'nan'"),
+    ('{"type": "LineString", "coordinates": []}', None, ": 0 point\\(s\\); a path needs at least 2"),
+    ('{"type": "LineString", "coordinates": [[9.0, 0.3], [NaN, 0.3], [9.1, NaN]]}', None,
+     "the geometry position 1: longitude nan is not finite"),
+    ('{"type": "LineString", "coordinates": [[9.0, 0.3], [9.1, 91.0], [9.1, NaN]]}', None,
+     "the geometry position 1: latitude 91.0 outside ±90° \\(2 bad positions\\)"),
+    ('{"type": "LineString", "coordinates": [[true, 0.3], [9.1, 0.3]]}', None, "position 0: expected \\[lon, lat"),
+    ('# frame: {"crs": "nonsense", "origin_x": 0, "origin_y": 0}\nlat,lon\n0,0\n0,1\n', None,
+     "line 1: the stored frame is not a LocalFrame .*not a valid CRS"),
+    ('{"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[9.0, 0.3], [9.1, 0.3]]}, '
+     '"properties": {"written_by": "offset_tracking.path_io.save_path_geojson", "length_m": 1, "segments": [{}]}}',
+     None, "the feature: properties.segments\\[0\\]: expected \\{name, start_m, end_m\\}"),
     ("speed,heading\n1,2\n", None, "names neither lat/lon"),
     ("hello world\n", "nmea", "no GGA or RMC sentence with a fix"),
     ("{not json", "geojson", "line 1: not valid JSON"),

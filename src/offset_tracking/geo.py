@@ -13,8 +13,8 @@ Two kinds of frame (:meth:`LocalFrame.around`):
     meridian and latitude of origin pass through the origin, so the origin is (0, 0). It is
     conformal (angles, hence headings and curvatures, are kept locally) and exact along the
     central meridian; the scale error grows with the east–west distance d from the origin as
-    about d² / (2 R²): 0.03 ppm at 1 km (0.03 mm over 1 km), 0.3 ppm at 5 km, 1.2 ppm at 10 km
-    — negligible for a field. Grid north differs from true north by the meridian convergence
+    about d² / (2 R²): 0.012 ppm at 1 km (0.012 mm on a 1 km line there), 0.31 ppm at 5 km,
+    1.2 ppm at 10 km (pyproj ``get_factors``) — negligible for a field. Grid north differs from true north by the meridian convergence
     γ ≈ (d / R)·tan(latitude): 0 at the origin, 0.016° at 1 km east at 60° N. (A true
     topocentric ENU tangent plane would not be conformal and drops altitude differently; at
     field scale the two differ by far less than RTK noise.)
@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from functools import lru_cache
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from pyproj import CRS, Proj, Transformer
@@ -59,18 +59,48 @@ def _proj(crs: str) -> Proj:
     return Proj(CRS.from_user_input(crs))
 
 
+class GeographicProblem(NamedTuple):
+    """The first bad position found by :func:`first_bad_geographic`."""
+
+    label: str  # "latitude" or "longitude" (latitude when both are bad)
+    index: int  # flat index of the first position with a bad latitude or longitude
+    value: float
+    limit: float  # 90 or 180 (degrees)
+    count: int  # positions with a bad latitude or longitude
+
+    @property
+    def reason(self) -> str:
+        """E.g. ``"latitude nan is not finite"``, ``"longitude 200.0 outside ±180°"``."""
+        what = "is not finite" if not math.isfinite(self.value) else f"outside ±{self.limit:g}°"
+        return f"{self.label} {self.value!r} {what}"
+
+
+def first_bad_geographic(latitude, longitude) -> GeographicProblem | None:
+    """The first position whose latitude (or longitude) is not finite or beyond ±90° (±180°), or
+    None when all are valid. The arrays must have the same shape; the index is into the flattened
+    arrays. Shared by :class:`LocalFrame` and the file readers of :mod:`offset_tracking.path_io`."""
+    lat, lon = np.ravel(latitude).astype(float), np.ravel(longitude).astype(float)
+    with np.errstate(invalid="ignore"):
+        bad_lat = ~np.isfinite(lat) | (np.abs(lat) > 90.0)
+        bad_lon = ~np.isfinite(lon) | (np.abs(lon) > 180.0)
+    bad = bad_lat | bad_lon
+    if not np.any(bad):
+        return None
+    i = int(np.flatnonzero(bad)[0])
+    label, values, limit = ("latitude", lat, 90.0) if bad_lat[i] else ("longitude", lon, 180.0)
+    return GeographicProblem(label, i, float(values[i]), limit, int(bad.sum()))
+
+
 def _check_geographic(latitude, longitude) -> tuple[np.ndarray, np.ndarray]:
     lat = np.asarray(latitude, dtype=float)
     lon = np.asarray(longitude, dtype=float)
     if lat.shape != lon.shape:
         raise ValueError(f"latitude and longitude must have the same shape, got {lat.shape} and {lon.shape}")
-    for label, values, limit in (("latitude", lat, 90.0), ("longitude", lon, 180.0)):
-        bad = ~np.isfinite(values) | (np.abs(values) > limit)
-        if np.any(bad):
-            i = int(np.flatnonzero(bad.ravel())[0])
-            raise ValueError(
-                f"{label} must be finite and within [-{limit:g}, {limit:g}] degrees; "
-                f"got {values.ravel()[i]!r} at index {i} ({int(bad.sum())} bad value(s))")
+    bad = first_bad_geographic(lat, lon)
+    if bad is not None:
+        raise ValueError(
+            f"{bad.label} must be finite and within [-{bad.limit:g}, {bad.limit:g}] degrees; "
+            f"got {bad.value!r} at index {bad.index} ({bad.count} bad value(s))")
     return lat, lon
 
 

@@ -40,6 +40,10 @@ Formats (``format=`` or guessed from the extension, then the content):
 Defaults of ``noise`` (m, σ per axis, see :meth:`~.path.Path.from_points`): 0.015 (RTK GNSS) for
 recordings (csv, nmea, rosbag), 0.005 for planned paths (geojson, fields2cover), which keeps the
 fitted path within millimetres of the vertices while still smoothing their discretisation.
+
+A fitted path written by :func:`save_path_csv` or :func:`save_path_geojson` reads back as it was:
+its stored frame (unless ``frame=`` is given), its named segments, and by default no second
+smoothing or cleaning (``noise`` 0: the samples are interpolated).
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ from typing import Iterable, Literal, Sequence
 
 import numpy as np
 
-from .geo import LocalFrame
+from .geo import LocalFrame, first_bad_geographic
 from .path import Path, Segment
 
 __all__ = [
@@ -134,6 +138,11 @@ class _Raw:
     warnings: list[str] = field(default_factory=list)
     metadata: dict = field(default_factory=dict)
     types: list[str] | None = None  # per point: segment type (fields2cover)
+    labels: list[str] | None = None  # per point: the name of its segment, "" for none (our CSV)
+    segments: list[Segment] = field(default_factory=list)  # stored segments, arc length of the file's path
+    length: float | None = None  # the arc length (m) of the path the file holds, when it says
+    frame: LocalFrame | None = None  # the frame the file says its coordinates came from
+    fitted: bool = False  # a fitted path written by save_path_csv / save_path_geojson
 
 
 # --------------------------------------------------------------------------------------------
@@ -379,6 +388,13 @@ def _read_csv(file: FilePath, **_: object) -> _Raw:
         cols, geographic = {"x": 0, "y": 1}, False
     if not body:
         raise PathFormatError(f"{file}: a header but no data lines")
+    # A path written by save_path_csv: its frame comment, its segment column, s and curvature columns.
+    fitted = has_header and "s" in header and "curvature" in header
+    labels = None
+    if has_header and "segment" in header:
+        c = header.index("segment")
+        labels = [toks[c].strip() if c < len(toks) else "" for _, toks in body]
+    stored_frame = _csv_frame(file, text) if geographic else None
     values = {key: np.empty(len(body)) for key in cols}
     for r, (no, toks) in enumerate(body):
         for key, c in cols.items():
@@ -398,14 +414,35 @@ def _read_csv(file: FilePath, **_: object) -> _Raw:
     else:
         coords = np.column_stack([values["x"], values["y"]])
     extras = {("altitude" if k == "alt" else k): v for k, v in values.items() if k in ("alt", "time")}
-    return _Raw(coords, where, geographic, extras)
+    return _Raw(coords, where, geographic, extras, labels=labels, frame=stored_frame, fitted=fitted)
+
+
+def _csv_frame(file: FilePath, text: str) -> LocalFrame | None:
+    """The frame of a ``# frame: {...}`` comment line (written by :func:`save_path_csv`), if any."""
+    for no, line in enumerate(text.splitlines(), start=1):
+        comment = line.strip()
+        if not comment.startswith("#"):
+            continue
+        comment = comment[1:].strip()
+        if comment.startswith("frame:"):
+            return _frame_from(file, f"line {no}", comment[len("frame:"):].strip())
+    return None
+
+
+def _frame_from(file: FilePath, where: str, value: object) -> LocalFrame:
+    """A stored LocalFrame (a dict, or its JSON text), else a PathFormatError saying where."""
+    try:
+        return LocalFrame.from_dict(json.loads(value) if isinstance(value, str) else value)
+    except (ValueError, TypeError) as exc:  # json.JSONDecodeError is a ValueError too
+        raise PathFormatError(f"{file}: {where}: the stored frame is not a LocalFrame "
+                              f"{{crs, origin_x, origin_y}}: {exc}") from None
 
 
 def _check_lat_lon(file: FilePath, lat: np.ndarray, lon: np.ndarray, where: Sequence[str]) -> None:
-    for label, arr, limit in (("latitude", lat, 90.0), ("longitude", lon, 180.0)):
-        bad = np.flatnonzero(np.abs(arr) > limit)
-        if len(bad):
-            raise PathFormatError(f"{file}: {where[bad[0]]}: {label} {arr[bad[0]]} outside ±{limit:g}°")
+    bad = first_bad_geographic(lat, lon)
+    if bad is not None:
+        more = f" ({bad.count} bad positions)" if bad.count > 1 else ""
+        raise PathFormatError(f"{file}: {where[bad.index]}: {bad.reason}{more}")
 
 
 def _read_nmea(file: FilePath, **_: object) -> _Raw:
@@ -511,10 +548,13 @@ def _seconds(stamp) -> float:
 
 
 def _unwrap_day(t: np.ndarray) -> np.ndarray:
-    """Seconds of the day made increasing across midnight."""
+    """Seconds of the day made increasing across midnight. Missing times (NaN) stay NaN and are
+    skipped: a midnight crossing is a backward jump of more than 12 h between finite times."""
     out = t.copy()
-    jumps = np.diff(np.nan_to_num(t, nan=0.0)) < -43200.0
-    out[1:] += 86400.0 * np.cumsum(jumps)
+    ok = np.flatnonzero(np.isfinite(t))
+    if len(ok) > 1:
+        jumps = np.diff(t[ok]) < -43200.0
+        out[ok[1:]] += 86400.0 * np.cumsum(jumps)
     return out
 
 
@@ -526,43 +566,45 @@ def _read_geojson(file: FilePath, feature: int | None = None, **_: object) -> _R
     crs = doc.get("crs") if isinstance(doc, dict) else None
     if crs and "CRS84" not in json.dumps(crs) and "4326" not in json.dumps(crs):
         raise PathFormatError(f"{file}: crs {json.dumps(crs)} is not WGS84 lon/lat (RFC 7946 requires it)")
-    lines: list[tuple[str, list]] = []
+    lines: list[tuple[str, list, dict]] = []  # (label, coordinates, the feature's properties)
 
-    def collect(geom: dict, label: str) -> None:
+    def collect(geom: dict, label: str, props: object = None) -> None:
         if not isinstance(geom, dict):
             return
+        props = props if isinstance(props, dict) else {}
         kind = geom.get("type")
         if kind == "LineString":
-            lines.append((label, geom.get("coordinates")))
+            lines.append((label, geom.get("coordinates"), props))
         elif kind == "MultiLineString":
             for k, part in enumerate(geom.get("coordinates") or []):
-                lines.append((f"{label} part {k}", part))
+                lines.append((f"{label} part {k}", part, props))
         elif kind == "GeometryCollection":
             for k, sub in enumerate(geom.get("geometries") or []):
-                collect(sub, f"{label} geometry {k}")
+                collect(sub, f"{label} geometry {k}", props)
 
     if not isinstance(doc, dict) or "type" not in doc:
         raise PathFormatError(f"{file}: not a GeoJSON object (no 'type')")
     if doc["type"] == "FeatureCollection":
         for k, feat in enumerate(doc.get("features") or []):
-            collect((feat or {}).get("geometry"), f"feature {k}")
+            collect((feat or {}).get("geometry"), f"feature {k}", (feat or {}).get("properties"))
     elif doc["type"] == "Feature":
-        collect(doc.get("geometry"), "the feature")
+        collect(doc.get("geometry"), "the feature", doc.get("properties"))
     else:
         collect(doc, "the geometry")
     if not lines:
         raise PathFormatError(f"{file}: no LineString or MultiLineString in this GeoJSON ({doc['type']})")
     if feature is None and len(lines) > 1:
-        raise PathFormatError(f"{file}: {len(lines)} line strings ({', '.join(lbl for lbl, _ in lines[:6])}); "
+        raise PathFormatError(f"{file}: {len(lines)} line strings ({', '.join(ln[0] for ln in lines[:6])}); "
                               "give feature= the index of the one to use")
     if feature is not None and not 0 <= feature < len(lines):
         raise PathFormatError(f"{file}: feature={feature}, but there are {len(lines)} line string(s)")
-    label, coords = lines[feature or 0]
+    label, coords, props = lines[feature or 0]
     if not isinstance(coords, list):
         raise PathFormatError(f"{file}: {label}: 'coordinates' is not a list")
     lon, lat, alt = [], [], []
     for k, c in enumerate(coords):
-        if not (isinstance(c, list) and 2 <= len(c) <= 4 and all(isinstance(v, (int, float)) for v in c)):
+        if not (isinstance(c, list) and 2 <= len(c) <= 4
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in c)):
             raise PathFormatError(f"{file}: {label}, position {k}: expected [lon, lat(, alt)], got {c!r}")
         lon.append(float(c[0]))
         lat.append(float(c[1]))
@@ -571,7 +613,31 @@ def _read_geojson(file: FilePath, feature: int | None = None, **_: object) -> _R
     lat_a, lon_a, alt_a = np.array(lat), np.array(lon), np.array(alt)
     _check_lat_lon(file, lat_a, lon_a, where)
     extras = {} if np.all(np.isnan(alt_a)) else {"altitude": alt_a}
-    return _Raw(np.column_stack([lat_a, lon_a]).reshape(-1, 2), where, True, extras, metadata={"line": label})
+    raw = _Raw(np.column_stack([lat_a, lon_a]).reshape(-1, 2), where, True, extras, metadata={"line": label})
+    _read_geojson_properties(file, label, props, raw)
+    return raw
+
+
+def _read_geojson_properties(file: FilePath, label: str, props: dict, raw: _Raw) -> None:
+    """The frame, length and segments that :func:`save_path_geojson` stores in the properties."""
+    raw.fitted = props.get("written_by") == _GEOJSON_WRITER or {"length_m", "frame", "segments"} <= props.keys()
+    if not raw.fitted:  # another writer's properties mean what it says: not read
+        return
+    if "frame" in props:
+        raw.frame = _frame_from(file, f"{label}: properties.frame", props["frame"])
+    where = f"{file}: {label}: properties"
+    length = props.get("length_m")
+    if not (isinstance(length, (int, float)) and not isinstance(length, bool) and length > 0):
+        raise PathFormatError(f"{where}.length_m: expected the path length in m (> 0), got {length!r}")
+    raw.length = float(length)
+    stored = props.get("segments", [])
+    if not isinstance(stored, list):
+        raise PathFormatError(f"{where}.segments: expected a list, got {stored!r}")
+    for k, seg in enumerate(stored):
+        try:
+            raw.segments.append(Segment(str(seg["name"]), float(seg["start_m"]), float(seg["end_m"])))
+        except (TypeError, KeyError, ValueError):
+            raise PathFormatError(f"{where}.segments[{k}]: expected {{name, start_m, end_m}}, got {seg!r}") from None
 
 
 def _read_fields2cover(file: FilePath, densify: float = 0.25, **_: object) -> _Raw:
@@ -662,8 +728,9 @@ def _read_rosbag(file: FilePath, topic: str | None = None, **_: object) -> _Raw:
         raise PathFormatError(f"{file}: the last Path message on {last[0].topic} has no poses")
     xy = np.array([(p.pose.position.x, p.pose.position.y) for p in poses], dtype=float)
     z = np.array([p.pose.position.z for p in poses], dtype=float)
-    q = [p.pose.orientation for p in poses]
-    yaw = np.array([math.atan2(2.0 * (o.w * o.z + o.x * o.y), 1.0 - 2.0 * (o.y * o.y + o.z * o.z)) for o in q])
+    from .ros_node import yaw_from_quaternion  # ROS-free; imported here, as ros_node imports much of the package
+
+    yaw = np.array([yaw_from_quaternion(p.pose.orientation) for p in poses], dtype=float)
     meta = {"topic": last[0].topic, "frame_id": msg.header.frame_id, "stamp_ns": int(last[1]), "messages": count}
     return _Raw(xy, [f"pose {k}" for k in range(len(poses))], False,
                 {"altitude": z, "heading": yaw}, metadata=meta)
@@ -689,7 +756,7 @@ def load_path(
     segments: Iterable[Segment] = (),
     topic: str | None = None,
     feature: int | None = None,
-    clean: bool = True,
+    clean: bool | None = None,
     **clean_options: float,
 ) -> LoadedPath:
     """Read a path file, project and clean its points, and fit a :class:`~.path.Path`.
@@ -699,14 +766,24 @@ def load_path(
     file: the file (a folder for a ROS 2 bag).
     format: one of :data:`FORMATS`; guessed when None (:func:`guess_format`).
     frame: the local frame for geographic input (give the same one to several files so they share
-        an origin); default ``LocalFrame.around(first point, frame_kind)``. Ignored (a warning)
-        for local x/y input.
+        an origin); default: the frame the file stores (written by :func:`save_path_csv` /
+        :func:`save_path_geojson`), else ``LocalFrame.around(first point, frame_kind)``. Ignored
+        (a warning) for local x/y input.
     frame_kind: ``"enu"`` or ``"utm"``, for the default frame (see :mod:`offset_tracking.geo`).
-    noise: position σ per axis (m) for :meth:`Path.from_points`; default :data:`DEFAULT_NOISE`.
+    noise: position σ per axis (m) for :meth:`Path.from_points`; default :data:`DEFAULT_NOISE`, or
+        0 (interpolate the samples: no second smoothing) for a fitted path written by this package.
     spacing: length (m) of the path's pieces.
     segments: named stretches of the fitted arc length (added to those the file defines).
     topic: ROS bag: the nav_msgs/Path topic. feature: GeoJSON: which line string.
-    clean: repair the points with :func:`clean_points` (``clean_options`` passed to it).
+    clean: repair the points with :func:`clean_points` (``clean_options`` passed to it); default
+        True, except for a fitted path written by this package when no ``clean_options`` are given
+        (already clean: its samples at the segment boundaries and at the end may be closer than
+        ``min_step`` and must stay).
+
+    A file written by :func:`save_path_csv` (a header with ``s`` and ``curvature``) or
+    :func:`save_path_geojson` (the ``written_by`` property) gives back the path it holds: the
+    stored frame, the named segments (CSV: runs of one ``segment`` label; GeoJSON: the
+    ``segments`` property) and, by default, no second smoothing.
     """
     file = FilePath(file)
     if not file.exists():
@@ -716,12 +793,14 @@ def load_path(
     elif format not in FORMATS:
         raise PathFormatError(f"{file}: unknown format {format!r}; supported: {', '.join(FORMATS)}")
     raw = _READERS[format](file, topic=topic, feature=feature)
+    if len(raw.coords) < 2:
+        raise PathFormatError(f"{file}: {len(raw.coords)} point(s); a path needs at least 2")
     messages = list(raw.warnings)
     for message in raw.warnings:
         warnings.warn(message, PathDataWarning, stacklevel=2)
     if raw.geographic:
         if frame is None:
-            frame = LocalFrame.around(raw.coords[0, 0], raw.coords[0, 1], frame_kind)
+            frame = raw.frame or LocalFrame.around(raw.coords[0, 0], raw.coords[0, 1], frame_kind)
         x, y = frame.to_local(raw.coords[:, 0], raw.coords[:, 1])
         local = np.column_stack([x, y])
     else:
@@ -731,8 +810,8 @@ def load_path(
             messages.append(message)
         frame = None
         local = raw.coords
-    if len(local) < 2:
-        raise PathFormatError(f"{file}: {len(local)} point(s); a path needs at least 2")
+    if clean is None:  # options given for the cleaning ask for it
+        clean = not raw.fitted or bool(clean_options)
     if clean:
         pts, found, index = clean_points(local, raw.extras.get("time"), where=raw.where, return_index=True,
                                          **clean_options)
@@ -742,8 +821,14 @@ def load_path(
     if len(pts) < 2:
         raise PathFormatError(f"{file}: fewer than 2 distinct points after cleaning ({len(local)} read): "
                               "the recording does not move")
-    file_segments = _type_segments(raw.types, index, pts) if raw.types is not None else []
-    noise = DEFAULT_NOISE[format] if noise is None else noise
+    if raw.types is not None:
+        file_segments = _type_segments(raw.types, index)
+    elif raw.labels is not None:
+        file_segments = _type_segments(raw.labels, index, numbered=False)
+    else:
+        file_segments = []
+    if noise is None:
+        noise = 0.0 if raw.fitted else DEFAULT_NOISE[format]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # duplicates are already handled and reported
         try:
@@ -752,6 +837,10 @@ def load_path(
             raise PathFormatError(f"{file}: cannot fit a path to its {len(pts)} points: {exc}") from None
     if file_segments:
         file_segments = _locate_segments(path, pts, file_segments)
+    if raw.segments:  # stored on the arc length of the path written: scaled to the fitted length
+        scale = path.length / (raw.length or path.length)
+        file_segments += [Segment(g.name, min(g.start * scale, path.length), min(g.end * scale, path.length))
+                          for g in raw.segments]
     path = path.with_segments([*file_segments, *segments])
     extras = {k: v[index] for k, v in raw.extras.items()}
     heading = extras.pop("heading", None)
@@ -767,8 +856,10 @@ def load_path(
                       time=extras.get("time"), metadata=raw.metadata)
 
 
-def _type_segments(types: list[str], index: np.ndarray, pts: np.ndarray) -> list[tuple[str, int, int]]:
-    """Runs of one type among the kept points: (name, first kept index, last kept index + 1)."""
+def _type_segments(types: list[str], index: np.ndarray, numbered: bool = True) -> list[tuple[str, int, int]]:
+    """Runs of one type among the kept points: (name, first kept index, last kept index + 1); the
+    name is the type numbered per type (``swath1``, ``turn1``, ``swath2``) or, with
+    ``numbered=False``, the type itself (a segment name; "" for points in no segment)."""
     kept = [types[i] for i in index]
     runs: list[tuple[str, int, int]] = []
     counter: dict[str, int] = {}
@@ -776,14 +867,15 @@ def _type_segments(types: list[str], index: np.ndarray, pts: np.ndarray) -> list
     for k in range(1, len(kept) + 1):
         if k == len(kept) or kept[k] != kept[start]:
             counter[kept[start]] = counter.get(kept[start], 0) + 1
-            runs.append((f"{kept[start]}{counter[kept[start]]}", start, k))
+            name = f"{kept[start]}{counter[kept[start]]}" if numbered else kept[start]
+            runs.append((name, start, k))
             start = k
     return runs
 
 
 def _locate_segments(path: Path, pts: np.ndarray, runs: list[tuple[str, int, int]]) -> list[Segment]:
     """Segments of the fitted path from runs of points: each boundary point projected on the path
-    near its chord length scaled to the fitted length."""
+    near its chord length scaled to the fitted length. Runs named "" bound their neighbours only."""
     chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
     scale = path.length / chord[-1]
 
@@ -798,12 +890,27 @@ def _locate_segments(path: Path, pts: np.ndarray, runs: list[tuple[str, int, int
 
     bounds = [s_at(start) for _, start, _ in runs] + [path.length]
     return [Segment(name, bounds[k], bounds[k + 1]) for k, (name, _, _) in enumerate(runs)
-            if bounds[k + 1] > bounds[k]]
+            if name and bounds[k + 1] > bounds[k]]
 
 
 # --------------------------------------------------------------------------------------------
 # Writers
 # --------------------------------------------------------------------------------------------
+
+
+_GEOJSON_WRITER = "offset_tracking.path_io.save_path_geojson"  # marks a fitted path written by us
+
+
+def _sample_s(path: Path, step: float) -> np.ndarray:
+    """Arc lengths every ``step`` m, the end and every segment boundary (samples within 1 nm of a
+    boundary replaced by it), so that a re-import finds the segments and the curvature jumps at
+    their ends where they are."""
+    marks = np.unique(np.clip([v for g in path.segments for v in (g.start, g.end)] + [0.0, path.length],
+                              0.0, path.length))
+    s = np.arange(0.0, path.length, step)
+    k = np.searchsorted(marks, s)
+    gap = np.minimum(np.abs(s - marks[np.maximum(k - 1, 0)]), np.abs(s - marks[np.minimum(k, len(marks) - 1)]))
+    return np.union1d(s[gap > 1e-9], marks)
 
 
 def _path_and_frame(path: Path | LoadedPath, frame: LocalFrame | None) -> tuple[Path, LocalFrame | None]:
@@ -813,20 +920,22 @@ def _path_and_frame(path: Path | LoadedPath, frame: LocalFrame | None) -> tuple[
 
 
 def save_path_geojson(path: Path | LoadedPath, file: str | FilePath, frame: LocalFrame | None = None,
-                      step: float = 0.5) -> None:
+                      step: float = 0.1) -> None:
     """Write a path as a GeoJSON FeatureCollection (RFC 7946, [lon, lat]) sampled every ``step`` m
-    of arc length (and at the end): one LineString feature with the length, the frame and the
-    segments in its properties. ``frame`` (default: the LoadedPath's) is required."""
+    of arc length (and at the end and the segment boundaries): one LineString feature with the
+    length, the frame and the segments in its properties, and ``written_by`` marking it as a fitted
+    path, which :func:`load_path` reads back (same frame and segments, no second smoothing).
+    ``frame`` (default: the LoadedPath's) is required."""
     path, frame = _path_and_frame(path, frame)
     if frame is None:
         raise ValueError("save_path_geojson needs a LocalFrame to go back to latitude/longitude")
-    s = np.unique(np.append(np.arange(0.0, path.length, step), path.length))
+    s = _sample_s(path, step)
     samples = path.sample(s)
     lat, lon = frame.to_geographic(samples["x"], samples["y"])
     feature = {
         "type": "Feature",
-        "geometry": {"type": "LineString", "coordinates": [[round(a, 10), round(b, 10)] for a, b in zip(lon, lat)]},
-        "properties": {"length_m": path.length, "frame": frame.to_dict(),
+        "geometry": {"type": "LineString", "coordinates": [[round(a, 12), round(b, 12)] for a, b in zip(lon, lat)]},
+        "properties": {"written_by": _GEOJSON_WRITER, "length_m": path.length, "frame": frame.to_dict(),
                        "segments": [{"name": g.name, "start_m": g.start, "end_m": g.end} for g in path.segments]},
     }
     FilePath(file).write_text(json.dumps({"type": "FeatureCollection", "features": [feature]}, indent=1),
@@ -835,10 +944,12 @@ def save_path_geojson(path: Path | LoadedPath, file: str | FilePath, frame: Loca
 
 def save_path_csv(path: Path | LoadedPath, file: str | FilePath, frame: LocalFrame | None = None,
                   step: float = 0.1) -> None:
-    """Write the fitted path sampled every ``step`` m: ``s, x, y, heading, curvature, segment``
-    (m, m, m, rad CCW from +x, 1/m), plus ``lat, lon`` (degrees) when a frame is known."""
+    """Write the fitted path sampled every ``step`` m (and at the end and the segment boundaries):
+    ``s, x, y, heading, curvature, segment`` (m, m, m, rad CCW from +x, 1/m, the segment's name),
+    plus ``lat, lon`` (degrees) and a ``# frame: {...}`` first line when a frame is known.
+    :func:`load_path` reads the frame and the segments back and does not smooth it again."""
     path, frame = _path_and_frame(path, frame)
-    s = np.unique(np.append(np.arange(0.0, path.length, step), path.length))
+    s = _sample_s(path, step)
     samples = path.sample(s)
     columns = ["s", "x", "y", "heading", "curvature"]
     data = [samples[c] for c in columns]
@@ -852,5 +963,5 @@ def save_path_csv(path: Path | LoadedPath, file: str | FilePath, frame: LocalFra
         writer = csv.writer(out)
         writer.writerow([*columns, "segment"])
         for k in range(len(s)):
-            writer.writerow([f"{d[k]:.10g}" if c not in ("lat", "lon") else f"{d[k]:.10f}"
+            writer.writerow([f"{d[k]:.12g}" if c not in ("lat", "lon") else f"{d[k]:.12f}"
                              for c, d in zip(columns, data)] + [path.segment_at(float(s[k])) or ""])
