@@ -109,6 +109,15 @@ def test_evaluate_replay_and_export_bag_commands(tmp_path):
     assert "max |e_I|" in res.output and "pose /odom" in res.output
     for name in ("bag_evaluated.csv", "bag_evaluation.json", "bag_evaluation.png"):
         assert (tmp_path / "out" / name).stat().st_size > 0
+    # the evaluation's numbers are the simulation's (the path went through a CSV file and back)
+    from offset_tracking.simulation import simulate
+
+    truth = simulate(load_scenario("path1_rear")).metrics
+    evaluated = json.loads((tmp_path / "out" / "bag_evaluation.json").read_text())
+    metrics = evaluated.get("metrics_m", evaluated.get("metrics"))
+    for segment in ("all", "C1", "C2"):
+        for key in ("max_abs", "median_abs", "rms"):
+            assert abs(metrics[segment][key] - truth[segment][key]) < 1e-6, (segment, key)
     res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement", "-2.0"])
     assert res.exit_code == 2 and "2 comma-separated numbers" in res.output
     res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement=-2,-0.5",

@@ -4,10 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from pyproj import Geod
 
 from offset_tracking.geo import LocalFrame
 from offset_tracking.logs import (LoggedRun, evaluate, evaluate_files, heading_from_track, read_log, replay, resample,
-                                  speed_from_track)
+                                  speed_from_track, true_to_grid_heading, unwrap_finite)
 from offset_tracking.path import Path, arc, straight
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import LOG_COLUMNS, simulate
@@ -142,8 +143,17 @@ def test_latitude_longitude_csv_in_a_given_frame(rear_run, tmp_path):
 @pytest.mark.parametrize("text, match", [
     ("x,y\n0,0\n", r"no time column.*t, time, timestamp.*header has: x, y"),
     ("t,heading\n0,0\n", r"no position"),
-    ("t,x,y,heading\n0,0,0,0\n1,zero,0,0\n", r"row 3, column 'x': not a number: 'zero'"),
-    ("t,x,y,heading\n1,0,0,0\n0,1,0,0\n", r"time goes backwards at sample 1"),
+    ("t,x,y,heading\n0,0,0,0\n1,zero,0,0\n", r"line 3, column 'x': not a number: 'zero'"),
+    # the file's own line numbers: comment lines, a blank line and the header count
+    ("# logger v2\n# robot 7\nt,x,y,heading\n\n0,0,0,0\n1,zero,0,0\n", r"line 6, column 'x': not a number: 'zero'"),
+    ("# a comment\nt,x,y,heading\n1,0,0,0\n0,1,0,0\n", r"line 4: time goes backwards at sample 1 .*line 3"),
+    ("# a comment\nt,x,y,heading\n0,0,0,0\n,1,0,0\n", r"line 4: no time \(column 't'\)"),
+    ("t,x,y\n0,0,0\n", r"no heading logged, and a heading from the track needs at least two positions \(1 position"),
+    ("t,x,y\n0,1,1\n1,1,1\n2,1,1\n", r"no heading logged, and cannot take the heading from the track: .*never moves"),
+    ("t,lat,lon\n0,45.7,3.1\n", r"no heading logged, and a heading from the track needs at least two positions"),
+    ("t,lat,lon\n0,45.7,3.1\n1,45.7,3.1\n", r"no heading logged, and cannot take the heading from the track"),
+    ("t,lat,lon,heading\n0,45.7,3.1,0\n1,95,3.1,0\n", r"line 3: latitude, longitude \(95.0, 3.1\) is not a position"),
+    ("t,lat,lon,heading\n0,45.7,3.1,0\n1,,3.1,0\n", r"line 3: latitude, longitude \(nan, 3.1\) is not a position"),
     ("t,x,y\n", r"no data rows"),
 ])
 def test_unusable_csv_is_refused_naming_file_row_and_column(tmp_path, text, match):
@@ -151,6 +161,69 @@ def test_unusable_csv_is_refused_naming_file_row_and_column(tmp_path, text, matc
     with pytest.raises(ValueError, match=match) as info:
         read_log(tmp_path / "bad.csv")
     assert "bad.csv" in str(info.value)
+
+
+def test_semicolon_and_tab_separated_logs_with_the_path_readers_column_names(tmp_path):
+    # a spreadsheet export: ';' between columns, decimal commas, easting/northing
+    (tmp_path / "semi.csv").write_text("# field 3\ntime;easting;northing;heading;steering\n"
+                                       "0,0;10,5;20,0;1,5;0,01\n0,5;10,5;20,5;1,5;0,02\n", encoding="utf-8")
+    run = read_log(tmp_path / "semi.csv")
+    np.testing.assert_allclose(run.x, [10.5, 10.5])
+    np.testing.assert_allclose(run.y, [20.0, 20.5])
+    np.testing.assert_allclose(run.t, [0.0, 0.5])
+    np.testing.assert_allclose(run.steering, [0.01, 0.02])
+    frame = LocalFrame.around(45.77, 3.08)
+    lat, lon = frame.to_geographic(np.array([0.0, 1.0]), np.array([0.0, 0.0]))
+    (tmp_path / "tab.csv").write_text(f"t\tlat\tlong\n0\t{lat[0]:.12f}\t{lon[0]:.12f}\n1\t{lat[1]:.12f}\t{lon[1]:.12f}\n",
+                                      encoding="utf-8")
+    run = read_log(tmp_path / "tab.csv", frame=frame)
+    np.testing.assert_allclose(run.x, [0.0, 1.0], atol=1e-6)  # 12 decimals of a degree: 0.1 µm
+    np.testing.assert_allclose(run.heading, 0.0, atol=1e-6)  # from the track: due east
+    (tmp_path / "bad.csv").write_text("# c\nt;x;y;heading\n0;0;0;0\n1;0;x;0\n", encoding="utf-8")
+    with pytest.raises(ValueError, match=r"bad.csv: line 4, column 'y': not a number: 'x'"):
+        read_log(tmp_path / "bad.csv")
+
+
+def test_a_heading_beside_latitude_longitude_is_true_and_converted_to_the_utm_grid(tmp_path):
+    lat0, lon0 = 60.0, 29.9  # UTM zone 35 (central meridian 27° E), 0.1° from its eastern edge
+    frame = LocalFrame.around(lat0, lon0, "utm")
+    gamma = math.radians(frame.convergence(lat0, lon0))
+    assert math.degrees(gamma) > 1.0  # 2.51°
+    lat = lat0 + 1e-5 * np.arange(30)  # due north
+    rows = "".join(f"{0.1 * k:.1f},{lat[k]:.12f},{lon0},90\n" for k in range(30))
+    (tmp_path / "geo.csv").write_text("t,latitude,longitude,heading_deg\n" + rows, encoding="utf-8")
+    run = read_log(tmp_path / "geo.csv", frame=frame)
+    grid = heading_from_track(run.x, run.y)
+    np.testing.assert_allclose(run.heading[1:-1], grid[1:-1], atol=1e-6)
+    assert abs(run.heading[15] - math.pi / 2) > 1.0 * math.pi / 180  # uncorrected: off by γ
+    # x/y beside: taken in their own frame, not converted
+    (tmp_path / "xy.csv").write_text("t,x,y,heading_deg\n0,0,0,90\n1,0,1,90\n", encoding="utf-8")
+    np.testing.assert_allclose(read_log(tmp_path / "xy.csv").heading, math.pi / 2)
+    # LoggedRun.from_geographic(true_heading=False): already in the grid
+    same = LoggedRun.from_geographic(run.t, lat, np.full(30, lon0), np.full(30, 0.3), frame=frame, true_heading=False)
+    np.testing.assert_allclose(same.heading, 0.3)
+
+
+def test_true_to_grid_heading_matches_projected_points_and_keeps_nan():
+    frame = LocalFrame.around(60.0, 29.9, "utm")
+    lat, lon = np.array([60.0, 59.5, 61.0]), np.array([29.9, 24.2, 27.0])
+    psi = np.array([0.4, -2.0, math.nan])
+    got = true_to_grid_heading(frame, psi, lat, lon)
+    geod = Geod(ellps="WGS84")
+    for k in range(2):  # a 1 m step on the ellipsoid along the true heading (azimuth 90° − ψ), projected
+        lon1, lat1, _ = geod.fwd(lon[k], lat[k], 90.0 - math.degrees(psi[k]), 1.0)
+        x, y = frame.to_local(np.array([lat[k], lat1]), np.array([lon[k], lon1]))
+        assert got[k] == pytest.approx(math.atan2(y[1] - y[0], x[1] - x[0]), abs=1e-6)
+    assert math.isnan(got[2])
+
+
+def test_an_empty_heading_cell_only_loses_its_own_row(tmp_path):
+    (tmp_path / "a.csv").write_text("# c\nt,x,y,heading\n0,0,0,3.1\n1,1,0,\n2,2,0,-3.1\n3,3,0,-3.0\n",
+                                    encoding="utf-8")
+    run = read_log(tmp_path / "a.csv")
+    assert math.isnan(run.heading[1]) and np.isfinite(run.heading[[0, 2, 3]]).all()
+    assert any("heading: no value at line 4 (t = 1 s)" in w for w in run.warnings)
+    np.testing.assert_allclose(unwrap_finite(run.heading)[[0, 2, 3]], [3.1, 2 * math.pi - 3.1, 2 * math.pi - 3.0])
 
 
 def test_unknown_column_override_and_missing_file(tmp_path):

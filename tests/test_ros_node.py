@@ -235,6 +235,45 @@ def test_core_with_a_gnss_fix_and_a_separate_heading(rear_run):
     assert "no heading" in no_heading.step(0.0).reason
 
 
+def test_core_converts_a_true_heading_to_the_utm_grid_at_the_latest_fix():
+    frame = LocalFrame.around(60.0, 29.9, "utm")  # UTM zone 35, 0.1° from its eastern edge
+    lat, lon = frame.to_geographic(5.0, 0.1)
+    gamma = math.radians(frame.convergence(lat, lon))
+    assert math.degrees(gamma) > 1.0  # 2.51°
+    path = Path.from_primitives([straight(50.0, "L")])  # along grid east
+
+    def command(heading, true_heading):
+        core = TrackingCore(path, law(), heading_timeout=0.5, frame=frame)
+        core.on_fix(0.0, lat, lon)
+        core.on_heading(0.0, heading, true_heading)
+        core.on_steering(0.0, 0.0)
+        return core.step(0.0).steering_angle
+
+    along_grid = command(0.0, False)
+    # an IMU's yaw −γ from true east is grid east here
+    assert command(-gamma, True) == pytest.approx(along_grid, abs=1e-9)
+    assert abs(command(-gamma, False) - along_grid) > 1e-3  # uncorrected: 2.5° of heading error
+    with pytest.raises(ValueError, match="needs the core's frame"):
+        TrackingCore(path, law(), heading_timeout=0.5).on_heading(0.0, 0.0, True)
+
+
+@pytest.mark.parametrize("heading_type, true_heading", [("imu", True), ("float64", True), ("odometry", False)])
+def test_node_says_which_headings_are_from_true_east(monkeypatch, tmp_path, heading_type, true_heading):
+    np.savetxt(tmp_path / "path.csv", np.column_stack([np.arange(20.0), np.zeros(20)]), delimiter=",",
+               header="x,y", comments="")
+    params = {"path_file": str(tmp_path / "path.csv"), "scenario": "path1_rear", "pose_type": "navsatfix",
+              "pose_topic": "/fix", "heading_topic": "/heading", "heading_type": heading_type,
+              "origin_latitude": 60.0, "origin_longitude": 29.9}
+    calls = []
+    monkeypatch.setattr(TrackingCore, "on_heading", lambda self, t, heading, true=False: calls.append(true))
+    qx, qy, qz, qw = quaternion_from_yaw(0.2)
+    message = {"imu": NS(header=NS(stamp=NS(sec=1, nanosec=0)), orientation=NS(x=qx, y=qy, z=qz, w=qw)),
+               "float64": NS(data=0.2), "odometry": odometry(0.0, 0.0, 0.2, stamp=(1, 0))}[heading_type]
+    _fake_ros(monkeypatch, params, lambda node: node.subscriptions["/heading"](message))
+    ros_node.main([])
+    assert calls == [true_heading]
+
+
 def test_core_refuses_bad_settings():
     path = Path.from_primitives([straight(5.0)])
     with pytest.raises(ValueError, match="stop_steering"):

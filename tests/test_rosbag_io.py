@@ -9,10 +9,12 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from offset_tracking.geo import LocalFrame
-from offset_tracking.logs import LoggedRun, evaluate, read_log, replay
+from offset_tracking.logs import LoggedRun, evaluate, heading_from_track, read_log, replay
+from offset_tracking.path import Path, straight
 from offset_tracking.rosbag_io import (ACKERMANN_DRIVE_STAMPED, TRACKING_ERROR, read_bag, run_to_bag, typestore,
                                        write_bag)
 from offset_tracking.ros_node import quaternion_from_yaw
+from offset_tracking.vehicle import Implement
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 
@@ -68,9 +70,11 @@ def test_replaying_the_bag_reproduces_the_simulation_commands_up_to_float32(rear
     scenario, result = rear_run
     run = read_log(bag[1])
     rep = replay(run, result.path, scenario.implement_point(), scenario.build_controller())
-    # δ_m in float32 (relative 6e-8) enters the law through γ: the commands move by ~1e-9 rad
-    assert rep.command_difference() < 1e-6
-    np.testing.assert_allclose(rep.log["steering_command"], result.log["steering_command"], atol=1e-6)
+    # δ_m and the logged commands in float32 (relative 6e-8): measured 1.5e-9 rad from the
+    # simulation's commands, 4.7e-9 rad from the float32 logged ones; a float32 rounding of δ_m itself
+    # (~2e-8 rad at 0.3 rad) bounds both
+    assert rep.command_difference() < 2e-8
+    np.testing.assert_allclose(rep.log["steering_command"], result.log["steering_command"], rtol=0, atol=2e-8)
 
 
 def test_the_bag_from_the_simulation_is_read_through_the_navsatfix_too(rear_run, bag):
@@ -209,19 +213,113 @@ def test_a_command_topic_is_not_taken_for_the_measured_steering(rear_run, tmp_pa
     np.testing.assert_allclose(forced.steering, result.log["steering_command"], rtol=1e-7, atol=1e-9)
 
 
-def test_navsatfix_without_fix_is_dropped(tmp_path):
+def header(t, frame_id="map"):
     T = typestore().types
-    msgs = []
-    for k in range(20):
-        lat, lon = FRAME.to_geographic(0.5 * k, 0.0)
-        status = -1 if k == 7 else 0
-        fix = T["sensor_msgs/msg/NavSatFix"](
-            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id="gps"),
-            status=T["sensor_msgs/msg/NavSatStatus"](status=status, service=1), latitude=float(lat),
-            longitude=float(lon), altitude=0.0, position_covariance=np.zeros(9), position_covariance_type=0)
-        msgs.append(("/gps/fix", "sensor_msgs/msg/NavSatFix", float(k), fix))
+    sec, nsec = int(t), int(round((t % 1) * 1e9))
+    return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id)
+
+
+def navsatfix(t, lat, lon, status=0):
+    T = typestore().types
+    msg = T["sensor_msgs/msg/NavSatFix"](
+        header=header(t, "gps"), status=T["sensor_msgs/msg/NavSatStatus"](status=status, service=1),
+        latitude=float(lat), longitude=float(lon), altitude=0.0, position_covariance=np.zeros(9),
+        position_covariance_type=0)
+    return ("/gps/fix", "sensor_msgs/msg/NavSatFix", t, msg)
+
+
+def imu(t, yaw):
+    """An Imu message of ENU yaw ``yaw`` (rad); NaN: an unset orientation (all-zero quaternion)."""
+    T = typestore().types
+    qx, qy, qz, qw = (0.0, 0.0, 0.0, 0.0) if math.isnan(yaw) else quaternion_from_yaw(yaw)
+    vector = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+    msg = T["sensor_msgs/msg/Imu"](header=header(t, "imu"),
+                                   orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+                                   orientation_covariance=np.zeros(9), angular_velocity=vector,
+                                   angular_velocity_covariance=np.zeros(9), linear_acceleration=vector,
+                                   linear_acceleration_covariance=np.zeros(9))
+    return ("/imu/data", "sensor_msgs/msg/Imu", t, msg)
+
+
+def test_navsatfix_without_fix_is_dropped(tmp_path):
+    msgs = [navsatfix(float(k), *FRAME.to_geographic(0.5 * k, 0.0), status=-1 if k == 7 else 0) for k in range(20)]
     run = read_log(write_custom_bag(tmp_path / "b", msgs), frame=FRAME)
     assert len(run) == 19 and 7.0 not in run.t
     np.testing.assert_allclose(run.x, [0.5 * k for k in range(20) if k != 7], atol=1e-9)
     np.testing.assert_allclose(run.heading, 0.0, atol=1e-8)  # from the track: due east
     assert any("without a fix dropped" in w for w in run.warnings)
+
+
+# ---- headings: unset orientations, grid convergence, track headings ----------------------------
+
+
+def test_one_unset_orientation_leaves_only_its_own_sample_without_a_heading(tmp_path):
+    # a circle of radius 5 m at 1 rad/s: the heading crosses ±π twice, so it must be unwrapped
+    t = 0.1 * np.arange(80)
+    yaw = t + math.pi / 2
+    msgs = [("/pose", "geometry_msgs/msg/PoseStamped", 10 + tk,
+             pose_stamped(10 + tk, 5 * math.cos(tk), 5 * math.sin(tk), yk)) for tk, yk in zip(t, yaw)]
+    T = typestore().types
+    msgs[12][3].pose.orientation = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=0.0)  # unset
+    run = read_log(write_custom_bag(tmp_path / "b", msgs))
+    assert np.isnan(run.heading[12]) and np.isfinite(np.delete(run.heading, 12)).all()
+    np.testing.assert_allclose(np.delete(run.heading, 12), np.delete(yaw, 12), atol=1e-12)  # unwrapped
+    assert any("unset (all-zero) orientation" in w and "sample 12 (t = 1.2 s)" in w for w in run.warnings)
+    path = Path.from_primitives([straight(1.0, "L")])
+    ev = evaluate(run, path, Implement(-1.0))
+    assert int(np.isfinite(ev.log["implement_error"]).sum()) == 79
+    assert any("1 sample(s) without a finite pose" in w for w in ev.warnings)
+
+
+def test_an_imu_message_with_an_unset_orientation_is_interpolated_across_and_named(tmp_path):
+    fixes = [navsatfix(0.1 * k, *FRAME.to_geographic(0.1 * k, 0.0)) for k in range(20)]
+    yaws = [imu(0.1 * k + 0.05, math.nan if k == 5 else 0.01 * k) for k in range(19)]
+    run = read_log(write_custom_bag(tmp_path / "b", sorted(fixes + yaws, key=lambda m: m[2])), frame=FRAME)
+    inside = (run.t > 0.05) & (run.t < 1.85)
+    assert np.isfinite(run.heading[inside]).all()
+    gamma = math.radians(FRAME.convergence(*FRAME.to_geographic(2.0, 0.0)))  # 3e-7 rad, 2 m east of the origin
+    np.testing.assert_allclose(run.heading[inside], 0.1 * (run.t[inside] - 0.05), atol=1e-9 + abs(gamma))
+    assert any("1 message(s) of /imu/data without a heading" in w and "message 5 (t = 0.55 s)" in w
+               for w in run.warnings)
+
+
+def test_an_imu_heading_beside_navsatfix_is_converted_to_the_utm_grid(tmp_path):
+    lat0, lon0 = 60.0, 29.9  # UTM zone 35 (central meridian 27° E), 0.1° from its eastern edge
+    frame = LocalFrame.around(lat0, lon0, "utm")
+    gamma = math.radians(frame.convergence(lat0, lon0))
+    assert frame.crs == "EPSG:32635" and math.degrees(gamma) > 1.0  # 2.512°: the uncorrected heading is off
+    n = 30
+    lat = lat0 + 1e-5 * np.arange(n)  # due north, 1.1 m apart
+    fixes = [navsatfix(0.1 * k, lat[k], lon0) for k in range(n)]
+    yaws = [imu(0.1 * k, math.pi / 2) for k in range(n)]  # true north in ENU
+    poses = [("/pose", "geometry_msgs/msg/PoseStamped", 0.1 * k, pose_stamped(0.1 * k, 0.0, 0.0, math.pi / 2))
+             for k in range(n)]
+    folder = write_custom_bag(tmp_path / "b", sorted(fixes + yaws + poses, key=lambda m: m[2]))
+    run = read_log(folder, topics={"pose": "/gps/fix", "heading": "/imu/data"}, frame=frame)
+    grid = heading_from_track(run.x, run.y)  # the track's direction in the grid, from the projected fixes
+    assert abs(grid[n // 2] - (math.pi / 2 + gamma)) < 1e-6  # grid north is west of the meridian here
+    np.testing.assert_allclose(run.heading[1:-1], grid[1:-1], atol=1e-6)
+    # a heading from a pose topic is in its local frame already: not changed
+    local = read_log(folder, topics={"pose": "/gps/fix", "heading": "/pose"}, frame=frame)
+    np.testing.assert_allclose(local.heading, math.pi / 2, atol=1e-12)
+
+
+def test_a_heading_from_too_short_or_a_stationary_navsatfix_track_names_the_bag(tmp_path):
+    one = write_custom_bag(tmp_path / "one", [navsatfix(0.0, 45.7597, 3.1106)])
+    with pytest.raises(ValueError, match=r"one.*no heading logged, and .*at least two positions \(1 position"):
+        read_log(one)
+    still = write_custom_bag(tmp_path / "still", [navsatfix(0.1 * k, 45.7597, 3.1106) for k in range(5)])
+    with pytest.raises(ValueError, match=r"still.*no heading logged, and .*never moves"):
+        read_log(still)
+
+
+def test_write_bag_yaw_rate_skips_a_sample_without_heading(tmp_path):
+    t = 0.1 * np.arange(20)
+    run = LoggedRun(t, t, np.zeros(20), 3.0 + 0.2 * t)  # 0.2 rad/s, crossing π
+    run.heading[8] = math.nan
+    write_bag(tmp_path / "b", run)
+    with AnyReader([tmp_path / "b"], default_typestore=typestore()) as reader:
+        odom = [reader.deserialize(raw, conn.msgtype) for conn, _, raw in reader.messages()
+                if conn.msgtype == "nav_msgs/msg/Odometry"]
+    assert len(odom) == 19  # the sample without a heading has no pose
+    np.testing.assert_allclose([m.twist.twist.angular.z for m in odom], 0.2, rtol=1e-9)

@@ -8,18 +8,24 @@ sample, times in seconds from the first sample.
 
 Reading (:func:`read_log`)
 --------------------------
-*CSV* (``.csv``, ``.txt``): one header row (``#`` comment lines before it are skipped), columns
-found by name, case-insensitive; the first name present in each list is used:
+*CSV* (``.csv``, ``.txt``): one header row (``#`` comment lines and blank lines are skipped),
+separated by tabs, ``;`` or ``,`` (the first of them found in the header row; none: white space),
+as :func:`offset_tracking.path_io.load_path` reads a path; with ``;`` a decimal comma is read too.
+Columns are found by name, case-insensitive; the first name present in each list is used (the
+position names include the path reader's, ``path_io._COLUMNS``):
 
 ==================  ====================================================================  ======
 role                column names                                                           unit
 ==================  ====================================================================  ======
 time (required)     ``t``, ``time``, ``timestamp``, ``stamp``, ``time_s``, ``__time``       s
-x, y                ``x`` / ``east`` / ``position_x`` / ``pos_x``, same with y / north      m
-latitude/longitude  ``latitude`` / ``lat``, ``longitude`` / ``lon`` / ``lng`` (WGS84)       deg
+x, y                ``x`` / ``east`` / ``position_x`` / ``pos_x`` / ``easting`` / ``e``,     m
+                    same with y / north / northing / n
+latitude/longitude  ``latitude`` / ``lat`` / ``lat_deg``, ``longitude`` / ``lon`` / ``lng``  deg
+                    / ``long`` / ``lon_deg`` (WGS84)
 heading             ``heading``, ``yaw``, ``theta``, ``psi`` — or ``heading_deg``,          rad
                     ``yaw_deg`` in degrees (same convention: CCW from east, *not* a
-                    compass bearing)
+                    compass bearing); beside latitude/longitude: from *true* east,
+                    converted to the frame's grid (below)
 steering            ``steering_measured``, ``steering``, ``steering_angle``, ``delta``,     rad
                     ``steering_actual``
 speed               ``speed``, ``v``, ``velocity``                                          m/s
@@ -32,9 +38,15 @@ The simulator's own log (``offset-tracking simulate``) is read as is: its ``stee
 "my_x", ...}`` overrides any role. When both x/y and latitude/longitude are present, x/y are used
 unless a ``frame`` is given. Latitude/longitude are converted with ``frame`` (a
 :class:`~offset_tracking.geo.LocalFrame`; default: an ``"enu"`` frame around the first fix —
-give the path's frame to evaluate against a path). Without a heading column the heading is the
-direction of the track (:func:`heading_from_track`: forward driving assumed), without a speed the
-speed along the track; both add a warning.
+give the path's frame to evaluate against a path). A heading logged beside latitude/longitude is
+taken to be counter-clockwise from *true* east (REP 103 ENU, as an IMU or a dual-antenna receiver
+gives it) and converted to the frame's grid at each fix (:func:`true_to_grid_heading`: ψ + γ, the
+grid convergence γ reaching ~2.5° at 60° N at a UTM zone's edge); a heading beside x/y is taken
+to be in their frame already. Without a heading column the heading is the direction of the track
+(:func:`heading_from_track`: forward driving assumed), without a speed the speed along the track;
+both add a warning. Empty heading cells are NaN for their row (warned, naming the lines): those
+samples are left out of an evaluation, the others keep their heading. Error messages name the
+file and its line (1-based, counting comment lines and the header).
 
 *rosbag2* (a bag folder with ``metadata.yaml``, or a ``.db3`` / ``.mcap`` file in one): read with
 the ``rosbags`` library, see :func:`offset_tracking.rosbag_io.read_bag` for the topics and types.
@@ -59,6 +71,7 @@ import numpy as np
 from .controllers import LAWS, Controller, LawParams, default_params, make_controller
 from .metrics import segment_statistics
 from .path import Path, PathTracker, Projection
+from .path_io import _COLUMNS as _PATH_COLUMNS
 from .simulation import LOG_COLUMNS, make_observation, write_log_csv
 from .vehicle import Implement, Pose, VehicleGeometry, implement_error
 
@@ -67,16 +80,26 @@ if TYPE_CHECKING:  # pragma: no cover
     from .geo import LocalFrame
     from .simulation import RunResult
 
-__all__ = ["LoggedRun", "read_log", "heading_from_track", "speed_from_track", "resample", "Evaluation", "evaluate",
-           "evaluate_files", "ReplayResult", "replay", "CSV_COLUMNS", "BAG_SUFFIXES"]
+__all__ = ["LoggedRun", "read_log", "heading_from_track", "speed_from_track", "resample", "unwrap_finite",
+           "true_to_grid_heading", "Evaluation", "evaluate", "evaluate_files", "ReplayResult", "replay",
+           "CSV_COLUMNS", "BAG_SUFFIXES"]
 
-#: CSV column names per role, in order of preference (lower case).
+
+def _and_path_names(own: tuple[str, ...], path_role: str) -> tuple[str, ...]:
+    """``own`` names, then the path reader's names for the same column that are not among them,
+    except one-letter names (``e``, ``n``: in a log they are too often something else, an error or
+    a count, and would be taken for a position)."""
+    return own + tuple(name for name in _PATH_COLUMNS[path_role] if name not in own and len(name) > 1)
+
+
+#: CSV column names per role, in order of preference (lower case); the position names include
+#: the path reader's (:func:`offset_tracking.path_io.load_path`).
 CSV_COLUMNS: dict[str, tuple[str, ...]] = {
-    "time": ("t", "time", "timestamp", "stamp", "time_s", "__time"),
-    "x": ("x", "east", "position_x", "pos_x"),
-    "y": ("y", "north", "position_y", "pos_y"),
-    "latitude": ("latitude", "lat"),
-    "longitude": ("longitude", "lon", "lng"),
+    "time": _and_path_names(("t", "time", "timestamp", "stamp", "time_s", "__time"), "time"),
+    "x": _and_path_names(("x", "east", "position_x", "pos_x"), "x"),
+    "y": _and_path_names(("y", "north", "position_y", "pos_y"), "y"),
+    "latitude": _and_path_names(("latitude", "lat"), "lat"),
+    "longitude": _and_path_names(("longitude", "lon", "lng"), "lon"),
     "heading": ("heading", "yaw", "theta", "psi"),
     "heading_deg": ("heading_deg", "yaw_deg"),
     "steering": ("steering_measured", "steering", "steering_angle", "delta", "steering_actual"),
@@ -157,22 +180,30 @@ class LoggedRun:
     @classmethod
     def from_geographic(cls, t: Sequence[float], latitude: Sequence[float], longitude: Sequence[float],
                         heading: Sequence[float] | None = None, *, frame: "LocalFrame | None" = None,
-                        **fields: Any) -> "LoggedRun":
+                        true_heading: bool = True, **fields: Any) -> "LoggedRun":
         """A run from WGS84 latitude/longitude (degrees) of O, converted with ``frame`` (default: an
-        ``"enu"`` frame around the first fix). Without ``heading`` (rad, CCW from east in the local
-        frame), the direction of the track is used (forward driving). Other fields as the
-        constructor's."""
+        ``"enu"`` frame around the first fix). ``heading`` (rad): counter-clockwise from *true*
+        east (REP 103 ENU: an IMU's or a dual-antenna receiver's yaw), converted to the frame's
+        grid at each fix with :func:`true_to_grid_heading`; ``true_heading=False``: already in the
+        frame's grid (CCW from its +x). Without ``heading``, the direction of the track is used
+        (forward driving). Other fields as the constructor's."""
         from .geo import LocalFrame
 
         lat, lon = np.asarray(latitude, dtype=float), np.asarray(longitude, dtype=float)
+        source = fields.get("source", "log")
         if frame is None:
             frame = LocalFrame.around(float(lat[0]), float(lon[0]))
-        x, y = frame.to_local(lat, lon)
+        try:
+            x, y = frame.to_local(lat, lon)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         warnings = list(fields.pop("warnings", []))
         if heading is None:
-            heading = heading_from_track(x, y)
+            heading = _track_heading(x, y, source)
             warnings.append("heading: none logged; taken from the direction of the track (forward driving assumed)")
+        elif true_heading:
+            heading = true_to_grid_heading(frame, heading, lat, lon)
         return cls(t, x, y, heading, frame=frame, warnings=warnings, **fields)
 
     @classmethod
@@ -216,6 +247,47 @@ def heading_from_track(x: np.ndarray, y: np.ndarray, min_step: float = 0.01) -> 
         raise ValueError(f"cannot take the heading from the track: the robot never moves {min_step} m")
     idx = np.flatnonzero(moving)
     return np.interp(np.arange(x.size), idx, np.unwrap(np.arctan2(dy[idx], dx[idx])))
+
+
+def _track_heading(x: np.ndarray, y: np.ndarray, source: str) -> np.ndarray:
+    """:func:`heading_from_track`, its refusal naming ``source`` (a file, a bag)."""
+    try:
+        return heading_from_track(x, y)
+    except ValueError as exc:
+        raise ValueError(f"{source}: no heading logged, and {exc} ({np.size(x)} position(s) in the log)") from None
+
+
+def unwrap_finite(angles: np.ndarray) -> np.ndarray:
+    """``np.unwrap`` of the finite angles (rad) only, NaN left where they are: ``np.unwrap`` itself
+    turns every angle after a NaN into NaN."""
+    out = np.array(angles, dtype=float)
+    ok = np.isfinite(out)
+    out[ok] = np.unwrap(out[ok])
+    return out
+
+
+def true_to_grid_heading(frame: "LocalFrame", heading: np.ndarray, latitude: np.ndarray,
+                         longitude: np.ndarray) -> np.ndarray:
+    """Headings ψ (rad, counter-clockwise from *true* east: REP 103 ENU, as an IMU or a dual-antenna
+    receiver gives them) at (latitude, longitude) (degrees) → headings in ``frame`` (rad, CCW from
+    its grid +x): ψ + γ, γ the grid convergence at each point, with the sign of
+    :meth:`~offset_tracking.geo.LocalFrame.heading_to_local` (a true azimuth A, clockwise from
+    north, is the grid azimuth A − γ; ψ is the azimuth 90° − deg(ψ)). γ is 0 at an ``"enu"``
+    frame's origin and ~2.5° at 60° N at a UTM zone's edge. NaN headings stay NaN; the result is
+    not wrapped (an unwrapped input stays unwrapped)."""
+    psi = np.asarray(heading, dtype=float)
+    lat, lon = np.broadcast_arrays(np.asarray(latitude, dtype=float), np.asarray(longitude, dtype=float))
+    gamma = frame.heading_to_local(np.full(lat.shape, 90.0), lat, lon)  # true east → its grid heading γ
+    return psi + np.asarray(gamma, dtype=float)
+
+
+def _sample_list(what: str, indices: np.ndarray, t: np.ndarray, most: int = 5) -> str:
+    """'sample(s) 3 (t = 0.3 s), 7 (t = 0.7 s) and 4 more' for a warning; ``what`` names the
+    numbering ("sample", "line")."""
+    indices = np.asarray(indices, dtype=int)
+    shown = ", ".join(f"{int(i)} (t = {float(t[k]):.6g} s)" for k, i in enumerate(indices[:most]))
+    more = f" and {indices.size - most} more" if indices.size > most else ""
+    return f"{what}{'s' if indices.size > 1 else ''} {shown}{more}"
 
 
 def speed_from_track(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -293,16 +365,15 @@ def _read_csv(file: FilePath, frame: "LocalFrame | None", overrides: Mapping[str
     unknown = set(overrides) - set(CSV_COLUMNS)
     if unknown:
         raise ValueError(f"columns: unknown role(s) {sorted(unknown)}; roles are {', '.join(CSV_COLUMNS)}")
-    with file.open(newline="", encoding="utf-8-sig") as fh:
-        lines = [line for line in fh if line.strip() and not line.lstrip().startswith("#")]
-    rows = list(csv.reader(lines))
+    rows, decimal_comma = _csv_rows(file)
     if not rows:
         raise ValueError(f"{file}: empty CSV (no header row)")
-    header = [h.strip() for h in rows[0]]
+    header_line, header = rows[0][0], [h.strip() for h in rows[0][1]]
     index = {h.lower(): i for i, h in enumerate(header)}
-    body = rows[1:]
+    lines = np.array([no for no, _ in rows[1:]], dtype=int)  # the file's line of each sample
+    body = [row for _, row in rows[1:]]
     if not body:
-        raise ValueError(f"{file}: no data rows after the header")
+        raise ValueError(f"{file}: no data rows after the header (line {header_line})")
 
     def find(role: str) -> int | None:
         if role in overrides:
@@ -320,9 +391,9 @@ def _read_csv(file: FilePath, frame: "LocalFrame | None", overrides: Mapping[str
         for k, row in enumerate(body):
             text = row[col].strip() if col < len(row) else ""
             try:
-                out[k] = float(text) if text else math.nan
+                out[k] = float(text.replace(",", ".") if decimal_comma else text) if text else math.nan
             except ValueError:
-                raise ValueError(f"{file}: row {k + 2}, column {header[col]!r}: not a number: {text!r}") from None
+                raise ValueError(f"{file}: line {lines[k]}, column {header[col]!r}: not a number: {text!r}") from None
         return out
 
     def missing(role: str) -> str:
@@ -331,6 +402,12 @@ def _read_csv(file: FilePath, frame: "LocalFrame | None", overrides: Mapping[str
     t = numbers("time")
     if t is None:
         raise ValueError(f"{file}: no time column: expected {missing('time')}; the header has: {', '.join(header)}")
+    if not np.isfinite(t).all():
+        raise ValueError(f"{file}: line {lines[np.argmin(np.isfinite(t))]}: no time (column {header[find('time')]!r})")
+    if (back := np.flatnonzero(np.diff(t) < 0)).size:
+        k = int(back[0])
+        raise ValueError(f"{file}: line {lines[k + 1]}: time goes backwards at sample {k + 1} ({t[k]} s → "
+                         f"{t[k + 1]} s, line {lines[k]})")
     warnings: list[str] = []
     x, y = numbers("x"), numbers("y")
     lat, lon = numbers("latitude"), numbers("longitude")
@@ -338,9 +415,16 @@ def _read_csv(file: FilePath, frame: "LocalFrame | None", overrides: Mapping[str
     if not use_geo and (x is None or y is None):
         raise ValueError(f"{file}: no position: expected {missing('x')} and {missing('y')}, or "
                          f"{missing('latitude')} and {missing('longitude')}; the header has: {', '.join(header)}")
+    if use_geo and (bad := np.flatnonzero(~((np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0)))).size:
+        k = int(bad[0])
+        raise ValueError(f"{file}: line {lines[k]}: latitude, longitude ({lat[k]}, {lon[k]}) is not a position "
+                         f"(finite, within ±90°, ±180°; {bad.size} such row(s))")
     heading = numbers("heading")
     if heading is None and (deg := numbers("heading_deg")) is not None:
         heading = np.radians(deg)
+    if heading is not None and (gaps := np.flatnonzero(~np.isfinite(heading))).size:
+        warnings.append(f"heading: no value at {_sample_list('line', lines[gaps], t[gaps] - t[0])}: those samples "
+                        "have no pose (left out of an evaluation)")
     status_col = find("status")
     fields = dict(steering=numbers("steering"), speed=numbers("speed"),
                   steering_command=numbers("steering_command"),
@@ -351,7 +435,7 @@ def _read_csv(file: FilePath, frame: "LocalFrame | None", overrides: Mapping[str
         run = LoggedRun.from_geographic(t, lat, lon, heading, frame=frame, **fields)
     else:
         if heading is None:
-            heading = heading_from_track(x, y)
+            heading = _track_heading(x, y, str(file))
             warnings.append(f"heading: no column {missing('heading')}; taken from the direction of the track "
                             "(forward driving assumed)")
         run = LoggedRun(t, x, y, heading, **fields)
@@ -361,6 +445,26 @@ def _read_csv(file: FilePath, frame: "LocalFrame | None", overrides: Mapping[str
         run.speed = speed_from_track(run.t, run.x, run.y)
         run.warnings.append(f"speed: no column {missing('speed')}; taken along the track")
     return run
+
+
+def _csv_rows(file: FilePath) -> tuple[list[tuple[int, list[str]]], bool]:
+    """(line number, fields) of each row of a CSV log but comment and blank lines (line numbers
+    1-based in the file), and whether numbers have a decimal comma. The delimiter is the path
+    reader's choice: the first of tab, ``;``, ``,`` in the header row, else white space."""
+    with file.open(newline="", encoding="utf-8-sig") as fh:
+        kept = [(no, line) for no, line in enumerate(fh, 1) if line.strip() and not line.lstrip().startswith("#")]
+    if not kept:
+        return [], False
+    delimiter = next((d for d in ("\t", ";", ",") if d in kept[0][1]), None)
+    if delimiter is None:
+        return [(no, line.split()) for no, line in kept], False
+    rows, start = [], 0
+    reader = csv.reader((line for _, line in kept), delimiter=delimiter)
+    for fields in reader:  # a quoted field may span lines: a row is numbered by its first line
+        rows.append((kept[start][0], fields))
+        start = reader.line_num
+    decimal_comma = delimiter == ";" and any("," in f for _, fields in rows[1:6] for f in fields)
+    return rows, decimal_comma
 
 
 # --------------------------------------------------------------------------------------------

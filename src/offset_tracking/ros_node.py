@@ -16,7 +16,9 @@ package only documents the requirement — source a ROS 2 installation (Humble o
 ``nav_msgs``, ``sensor_msgs``, ``std_msgs`` and ``ackermann_msgs``) before running the node.
 
 Frames and units (``docs/conventions.md``): the pose is that of the rear-axle centre O in the
-path's local frame (x east, y north, m; heading rad counter-clockwise from +x, i.e. REP 103 ENU);
+path's local frame (x east, y north, m; heading rad counter-clockwise from +x, i.e. REP 103 ENU;
+with a NavSatFix pose, an Imu's or a Float64's heading is taken to be from *true* east and is
+converted to the frame's grid at the latest fix, see :meth:`TrackingCore.on_heading`);
 steering angle rad, left-positive; speed m/s at O, forward-positive. Times are seconds on the
 node's clock: a message's ``header.stamp`` when it has a non-zero one, else its arrival time
 (parameter ``stamp_source="receive"`` uses arrival times only, for publishers whose stamps are on
@@ -127,7 +129,8 @@ def pose_from_message(msg: Any) -> Pose:
 
 def heading_from_message(msg: Any) -> float:
     """Heading (rad, counter-clockwise from +x east) from a ``sensor_msgs/Imu`` (its orientation; the
-    IMU must report yaw in ENU, REP 103), any pose-carrying message, or a ``std_msgs/Float64`` /
+    IMU must report yaw in ENU, REP 103, i.e. from true east: :func:`offset_tracking.logs.true_to_grid_heading`
+    converts it to a projected frame's grid), any pose-carrying message, or a ``std_msgs/Float64`` /
     ``Float32`` holding the heading in rad in the same convention (e.g. a dual-antenna receiver's
     heading already converted)."""
     if hasattr(msg, "data"):
@@ -281,6 +284,7 @@ class TrackingCore:
         self.controller.reset()
         self._trackers = (PathTracker(self.path, self.lost_distance), PathTracker(self.path, self.lost_distance))
         self._x = self._y = self._heading = self._steering = math.nan
+        self._fix: tuple[float, float] | None = None  # the latest valid (latitude, longitude)
         self._pose_time = math.nan
         self._speed: tuple[float, float] | None = None
         self._invalid: dict[str, str] = {}
@@ -317,15 +321,26 @@ class TrackingCore:
             raise ValueError("on_fix needs the core's frame (a LocalFrame) to convert latitude/longitude")
         if math.isfinite(latitude) and math.isfinite(longitude):
             x, y = self.frame.to_local(latitude, longitude)
+            self._fix = (float(latitude), float(longitude))
         else:
             x = y = math.nan
         self.on_pose(t, float(x), float(y), None)
 
-    def on_heading(self, t: float, heading: float) -> None:
+    def on_heading(self, t: float, heading: float, true_heading: bool = False) -> None:
         """A heading (rad, counter-clockwise from +x east) at time ``t`` from a separate source
-        (only with ``heading_timeout`` set)."""
+        (only with ``heading_timeout`` set). ``true_heading``: counter-clockwise from *true* east
+        (an IMU's REP 103 ENU yaw, a dual-antenna receiver's), converted to the frame's grid at the
+        latest fix (:func:`offset_tracking.logs.true_to_grid_heading`; at the frame's origin
+        before the first fix); else already in the path's local frame (odometry)."""
         if not self.separate_heading:
             raise ValueError("on_heading needs a core built with heading_timeout (a separate heading input)")
+        if true_heading and math.isfinite(heading):
+            if self.frame is None:
+                raise ValueError("on_heading(true_heading=True) needs the core's frame (a LocalFrame)")
+            from .logs import true_to_grid_heading
+
+            lat, lon = self._fix if self._fix is not None else self.frame.to_geographic(0.0, 0.0)
+            heading = float(true_to_grid_heading(self.frame, heading, lat, lon))
         if self._accept("heading", t, (heading,), "heading"):
             self._heading = float(heading)
 
@@ -401,7 +416,7 @@ NODE_PARAMETERS: dict[str, Any] = {
     "pose_topic": "/odom",
     "pose_type": "odometry",  # 'odometry' (nav_msgs/Odometry) or 'navsatfix' (sensor_msgs/NavSatFix)
     "heading_topic": "/imu",  # with 'navsatfix': heading source
-    "heading_type": "imu",  # 'imu', 'odometry' or 'float64' (rad, CCW from east)
+    "heading_type": "imu",  # 'imu', 'odometry' or 'float64' (rad, CCW from east; imu/float64: true east)
     "steering_topic": "/steering/measured",
     "steering_type": "ackermann",  # 'ackermann' (AckermannDriveStamped) or 'float64' (rad)
     "command_topic": "/cmd_ackermann",
@@ -476,6 +491,8 @@ def main(args: list[str] | None = None) -> None:
             self.publisher = self.create_publisher(AckermannDriveStamped, params["command_topic"], 10)
             self.status = self.create_publisher(String, "~/status", 10)
             self._last_state: str | None = None
+            # an Imu's or a Float64's heading is from true east, an Odometry's in the path's frame
+            self.true_heading = params["heading_type"] != "odometry"
             if params["pose_type"] == "navsatfix":
                 self.create_subscription(NavSatFix, params["pose_topic"], self._on_fix, 10)
                 kinds = {"imu": Imu, "odometry": Odometry, "float64": Float64}
@@ -507,7 +524,7 @@ def main(args: list[str] | None = None) -> None:
                              msg.longitude if valid else math.nan)
 
         def _on_heading(self, msg: Any) -> None:
-            self.core.on_heading(self._stamp(msg), heading_from_message(msg))
+            self.core.on_heading(self._stamp(msg), heading_from_message(msg), self.true_heading)
 
         def _on_steering(self, msg: Any) -> None:
             self.core.on_steering(self._stamp(msg), steering_from_message(msg))

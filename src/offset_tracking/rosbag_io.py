@@ -21,7 +21,13 @@ Reading (:func:`read_bag`) picks one topic per role by message type; ``topics={"
 - **heading**, only with a NavSatFix pose: ``sensor_msgs/Imu`` (ENU yaw, REP 103), or a
   ``std_msgs/Float64`` / ``Float32`` named "heading" or "yaw" (rad, CCW from east); a pose type
   only when given (wheel odometry's yaw is in its own odom frame); else the direction of the
-  track (forward driving), warned.
+  track (forward driving), warned. An Imu or Float heading is taken to be from *true* east and is
+  converted to the frame's grid at each fix (:func:`offset_tracking.logs.true_to_grid_heading`:
+  + the grid convergence, ~2.5° at 60° N at a UTM zone's edge); a pose type's heading is in its
+  local frame already and is not changed, nor is an Odometry / PoseStamped pose's own heading.
+  Messages without a usable heading (an unset, all-zero orientation quaternion) are left out of
+  the heading, warned with their times: a heading topic is interpolated across them, a pose
+  topic's sample has no heading (and no e_I) but the others keep theirs.
 - **steering**: ``ackermann_msgs/AckermannDriveStamped`` / ``AckermannDrive``
   (``drive.steering_angle``), or a ``Float64`` / ``Float32`` named "steer"; never a topic with a
   command-like name ("cmd", "command", "setpoint", "target") unless given.
@@ -51,7 +57,8 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
-from .logs import LoggedRun, heading_from_track, resample, speed_from_track
+from .logs import (LoggedRun, _sample_list, _track_heading, resample, speed_from_track, true_to_grid_heading,
+                   unwrap_finite)
 from .ros_node import (ackermann_fields, heading_from_message, message_stamp_ns, pose_from_message,
                        quaternion_from_yaw, speed_from_message, steering_from_message)
 
@@ -124,6 +131,17 @@ def _header(store: "Typestore", ns: int, frame_id: str) -> Any:
                                               frame_id=frame_id)
 
 
+def _yaw_rate(t: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """rad/s: the gradient of the unwrapped finite headings over their times (0 where fewer than two
+    samples or repeated times make it undefined); a sample without a heading (NaN) is skipped, not
+    taken as 0 rad."""
+    ok = np.flatnonzero(np.isfinite(heading))
+    rate = np.zeros(t.size)
+    if ok.size > 1 and np.all(np.diff(t[ok]) > 0):
+        rate[ok] = np.gradient(unwrap_finite(heading[ok]), t[ok])
+    return rate
+
+
 def write_bag(file: str | FilePath, run: LoggedRun, *, commands: np.ndarray | None = None,
               errors: Mapping[str, np.ndarray] | None = None, frame: "LocalFrame | None" = None,
               storage: str = "sqlite3", topics: Mapping[str, str] | None = None, frame_id: str = "map",
@@ -160,8 +178,7 @@ def write_bag(file: str | FilePath, run: LoggedRun, *, commands: np.ndarray | No
         raise ValueError(f"commands has {commands.size} samples, the run {run.t.size}")
     # integer nanoseconds: an epoch time in float seconds would round to 0.24 µs
     stamps = int(round(run.start_time * 1e9)) + np.round(run.t * 1e9).astype(np.int64)
-    heading = np.unwrap(np.where(np.isfinite(run.heading), run.heading, 0.0))
-    yaw_rate = np.gradient(heading, run.t) if len(run) > 1 and np.all(np.diff(run.t) > 0) else np.zeros(len(run))
+    yaw_rate = _yaw_rate(run.t, run.heading)
     if frame is not None:
         lat, lon = frame.to_geographic(np.nan_to_num(run.x), np.nan_to_num(run.y))
         lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
@@ -413,18 +430,29 @@ def read_bag(file: str | FilePath, *, frame: "LocalFrame | None" = None, topics:
         x = np.array([p.x for p in poses])
         y = np.array([p.y for p in poses])
         heading = np.array([p.heading for p in poses])
+        lat = lon = None
     order = np.argsort(t_pose, kind="stable")
     t_pose, x, y = t_pose[order], x[order], y[order]
     heading = None if heading is None else heading[order]
     if chosen["heading"]:
         topic = chosen["heading"]
-        heading = resample(times(topic), values(topic, "heading", heading_from_message), t_pose, angle=True,
-                           max_gap=max_gap)
+        yaw, t_yaw = values(topic, "heading", heading_from_message), times(topic)
+        if (unusable := np.flatnonzero(~np.isfinite(yaw))).size:
+            notes.append(f"heading: {unusable.size} message(s) of {topic} without a heading (an unset, all-zero "
+                         f"orientation or NaN), {_sample_list('message', unusable, t_yaw[unusable])} from the first "
+                         "pose: left out, the heading interpolated across")
+        heading = resample(t_yaw, yaw, t_pose, angle=True, max_gap=max_gap)
+        if lat is not None and types[topic] not in POSE_TYPES:  # an Imu's or a Float's yaw: from true east
+            heading = true_to_grid_heading(frame, heading, lat[order], lon[order])
     elif heading is None:
-        heading = heading_from_track(x, y)
+        heading = _track_heading(x, y, source)
         notes.append("heading: no heading topic; taken from the direction of the track (forward driving assumed)")
     else:
-        heading = np.unwrap(heading)
+        if (unusable := np.flatnonzero(~np.isfinite(heading))).size:
+            notes.append(f"heading: {unusable.size} message(s) of {pose_topic} with an unset (all-zero) orientation, "
+                         f"{_sample_list('sample', unusable, t_pose[unusable] - t_pose[0])}: no heading there "
+                         "(left out of an evaluation); the other samples keep theirs")
+        heading = unwrap_finite(heading)
 
     def signal(role: str, fn, angle: bool = False) -> np.ndarray | None:
         topic = chosen[role]
