@@ -18,8 +18,8 @@ position names include the path reader's, ``path_io._COLUMNS``):
 role                column names                                                           unit
 ==================  ====================================================================  ======
 time (required)     ``t``, ``time``, ``timestamp``, ``stamp``, ``time_s``, ``__time``       s
-x, y                ``x`` / ``east`` / ``position_x`` / ``pos_x`` / ``easting`` / ``e``,     m
-                    same with y / north / northing / n
+x, y                ``x`` / ``east`` / ``position_x`` / ``pos_x`` / ``easting``,             m
+                    same with y / north / northing (not the path reader's one-letter e / n)
 latitude/longitude  ``latitude`` / ``lat`` / ``lat_deg``, ``longitude`` / ``lon`` / ``lng``  deg
                     / ``long`` / ``lon_deg`` (WGS84)
 heading             ``heading``, ``yaw``, ``theta``, ``psi`` — or ``heading_deg``,          rad
