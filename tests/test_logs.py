@@ -179,6 +179,11 @@ def test_semicolon_and_tab_separated_logs_with_the_path_readers_column_names(tmp
     run = read_log(tmp_path / "tab.csv", frame=frame)
     np.testing.assert_allclose(run.x, [0.0, 1.0], atol=1e-6)  # 12 decimals of a degree: 0.1 µm
     np.testing.assert_allclose(run.heading, 0.0, atol=1e-6)  # from the track: due east
+    # one-letter e / n columns (an error, a count) are not taken for a position
+    (tmp_path / "en.csv").write_text(f"t,lat,lon,e,n\n0,{lat[0]:.12f},{lon[0]:.12f},0.3,7\n"
+                                     f"1,{lat[1]:.12f},{lon[1]:.12f},0.2,8\n", encoding="utf-8")
+    run = read_log(tmp_path / "en.csv")  # no frame: x/y columns would win over lat/lon
+    np.testing.assert_allclose(run.x, [0.0, 1.0], atol=1e-6)
     (tmp_path / "bad.csv").write_text("# c\nt;x;y;heading\n0;0;0;0\n1;0;x;0\n", encoding="utf-8")
     with pytest.raises(ValueError, match=r"bad.csv: line 4, column 'y': not a number: 'x'"):
         read_log(tmp_path / "bad.csv")
