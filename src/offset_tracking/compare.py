@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
@@ -48,11 +47,9 @@ class Comparison:
         return out
 
     def write_csv(self, file: str | FilePath) -> None:
-        rows = self.rows()
-        with FilePath(file).open("w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        from .sweep import write_table
+
+        write_table(file, self.rows())
 
     def markdown(self, segments: bool = True) -> str:
         lines = ["| method | segment | max \\|e_I\\| (m) | median \\|e_I\\| (m) | IQR \\|e_I\\| (m) | RMS (m) | "

@@ -3,7 +3,6 @@ and the statistics of its implement error across runs."""
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
@@ -11,7 +10,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .scenario import Scenario
-from .sweep import Sweep, grid_of, run_sweep
+from .sweep import Sweep, grid_of, run_sweep, write_table
 
 __all__ = ["MonteCarlo", "monte_carlo", "run_seed"]
 
@@ -47,10 +46,7 @@ class MonteCarlo:
         return out
 
     def write_csv(self, file: str | FilePath) -> None:
-        with FilePath(file).open("w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(self.runs[0]))
-            writer.writeheader()
-            writer.writerows(self.runs)
+        write_table(file, self.runs)
 
 
 def monte_carlo(scenario: Scenario, laws: Sequence[str], runs: int = 20, seed: int = 0, workers: int = 1,

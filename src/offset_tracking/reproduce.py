@@ -29,6 +29,7 @@ its quartiles across runs).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -43,7 +44,8 @@ import numpy as np
 from .controllers import LawParams
 from .scenario import Scenario, load_scenario
 from .simulation import RunResult, simulate
-from .sweep import Sweep, SweepResult, apply_changes, code_fingerprint, read_table, run_sweep, summarise, zipped
+from .sweep import (Sweep, SweepResult, apply_changes, code_fingerprint, read_table, run_sweep, summarise,
+                    write_table, zipped)
 
 __all__ = ["ReproduceConfig", "Report", "reproduce", "PAPER_METHODS", "TABLE2", "PAPER_CLAIMS",
            "field_plant"]
@@ -141,17 +143,10 @@ def _tuned_gains(config: ReproduceConfig, progress: Progress | None) -> dict[str
     if progress:
         progress("tuning the gains (Experiment 1)", 0, len(jobs))
     workers = min(config.workers, len(jobs))
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            outcomes = []
-            for k, out in enumerate(pool.map(_tune_job, jobs)):
-                outcomes.append(out)
-                if progress:
-                    progress("tuning the gains (Experiment 1)", k + 1, len(jobs))
-    else:
-        outcomes = []
-        for k, job in enumerate(jobs):
-            outcomes.append(_tune_job(job))
+    outcomes = []
+    with ProcessPoolExecutor(max_workers=workers) if workers > 1 else contextlib.nullcontext() as pool:
+        for k, out in enumerate((pool.map if pool is not None else map)(_tune_job, jobs)):
+            outcomes.append(out)
             if progress:
                 progress("tuning the gains (Experiment 1)", k + 1, len(jobs))
     for side, law, params, start, best in outcomes:
@@ -487,16 +482,6 @@ def _write_report(out: FilePath, rep: Report, figures: dict[str, FilePath]) -> F
     return file
 
 
-def _write_csv(file: FilePath, rows: list[dict]) -> FilePath:
-    import csv
-
-    with file.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
-        writer.writeheader()
-        writer.writerows(rows)
-    return file
-
-
 def reproduce(out: str | FilePath = "out/reproduce", config: ReproduceConfig | None = None,
               progress: Progress | None = None) -> Report:
     """Run both experiments and write ``out/report.md`` with its figures and tables."""
@@ -511,7 +496,7 @@ def reproduce(out: str | FilePath = "out/reproduce", config: ReproduceConfig | N
         config.cache = out / "cache"
     tic = time.perf_counter()
     tuned = _tuned_gains(config, progress)
-    runs_file = _write_csv(out / "runs.csv", _run_experiments(config, tuned, progress))
+    runs_file = write_table(out / "runs.csv", _run_experiments(config, tuned, progress))
     table = read_table(runs_file)  # the summaries, and so the figures and the report, read the tidy table
     exp1, exp2, exp2_fine = exp1_summary(table), exp2_summary(table), exp2_summary(table, "exp2_fixed")
     runs = _figure_runs(tuned)
@@ -527,8 +512,8 @@ def reproduce(out: str | FilePath = "out/reproduce", config: ReproduceConfig | N
     best_run = simulate(apply_changes(path2, {"controller.horizon": h, "controller.convergence_rate": TABLE2[h][0],
                                               "controller.heading_gain": TABLE2[h][1]}))
     figures["exp2_path"] = plot_trajectories(best_run.path, {f"s_h = {h:.1f} m": best_run}, out / "exp2_path.png")
-    files = [runs_file, _write_csv(out / "exp1.csv", exp1), _write_csv(out / "exp2.csv", exp2),
-             _write_csv(out / "exp2_fixed_gains.csv", exp2_fine)]
+    files = [runs_file, write_table(out / "exp1.csv", exp1), write_table(out / "exp2.csv", exp2),
+             write_table(out / "exp2_fixed_gains.csv", exp2_fine)]
     report = Report(exp1, exp2, exp2_fine, tuned, claims, best, [], time.perf_counter() - tic, config)
     results = {"exp1": exp1, "exp2": exp2, "exp2_fixed_gains": exp2_fine, "tuned": tuned, "claims": claims,
                "best_horizon": best, "seeds": config.seeds, "tune_budget": config.tune_budget,

@@ -42,7 +42,7 @@ import numpy as np
 from .scenario import Scenario, ScenarioError
 
 __all__ = ["Sweep", "SweepResult", "grid", "grid_of", "zipped", "random_points", "parse_axis", "apply_changes",
-           "run_job", "run_sweep", "read_table", "summarise", "job_key"]
+           "run_job", "run_sweep", "read_table", "write_table", "summarise", "job_key"]
 
 Point = dict[str, Any]
 
@@ -259,13 +259,21 @@ class SweepResult:
         return [r for r in self.rows if all(r.get(k) == v for k, v in want.items())]
 
     def write_csv(self, file: str | FilePath) -> FilePath:
-        file = FilePath(file)
-        file.parent.mkdir(parents=True, exist_ok=True)
-        with file.open("w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.columns)
-            writer.writeheader()
-            writer.writerows(self.rows)
-        return file
+        return write_table(file, self.rows, self.columns)
+
+
+def write_table(file: str | FilePath, rows: Sequence[Mapping[str, Any]],
+                columns: Sequence[str] | None = None) -> FilePath:
+    """Write ``rows`` as CSV with a header (``columns``, default: every key of the rows in order of
+    appearance; a missing value is written empty), creating the folder; :func:`read_table` reads it."""
+    file = FilePath(file)
+    file.parent.mkdir(parents=True, exist_ok=True)
+    columns = list(columns) if columns is not None else list(dict.fromkeys(k for r in rows for k in r))
+    with file.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
+    return file
 
 
 def read_table(file: str | FilePath) -> list[dict]:
