@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from offset_tracking.controllers import LAWS, Observation, PreviewParams
-from offset_tracking.monte_carlo import monte_carlo
-from offset_tracking.path import PathTracker
+from offset_tracking.studies.monte_carlo import monte_carlo
+from offset_tracking.geometry import PathTracker
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 

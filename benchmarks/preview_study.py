@@ -19,9 +19,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from offset_tracking.compare import OPTIMUM, compare  # noqa: E402
+from offset_tracking.studies.compare import OPTIMUM, compare  # noqa: E402
 from offset_tracking.controllers import PreviewParams  # noqa: E402
-from offset_tracking.monte_carlo import monte_carlo  # noqa: E402
+from offset_tracking.studies.monte_carlo import monte_carlo  # noqa: E402
 from offset_tracking.scenario import load_scenario  # noqa: E402
 from offset_tracking.simulation import simulate  # noqa: E402
 

@@ -15,7 +15,7 @@ settings.load_profile("ci" if os.environ.get("CI") else "project")
 
 @pytest.fixture
 def path1():
-    from offset_tracking.path import Path, arc, straight
+    from offset_tracking.geometry import Path, arc, straight
 
     return Path.from_primitives([straight(10, "L1"), arc(20, 20, "left", "C1"), arc(15, 20, "right", "C2"),
                                  straight(8, "L2")])

@@ -10,10 +10,10 @@ from offset_tracking.controllers import (LAWS, BacksteppingParams, Observation, 
                                          OffsetPurePursuitParams, PurePursuit, PurePursuitParams, Stanley,
                                          StanleyParams, default_params, make_controller)
 from offset_tracking.controllers.lateral_servoing import steady_turning_offset
-from offset_tracking.path import Path, straight
+from offset_tracking.geometry import Path, straight
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
-from offset_tracking.vehicle import Implement, VehicleGeometry
+from offset_tracking.plant.vehicle import Implement, VehicleGeometry
 
 BASE = load_scenario("path1_rear")
 GEOM = VehicleGeometry(1.5, 0.6)
@@ -76,7 +76,7 @@ def test_lateral_servoing_puts_the_implement_on_a_long_circle():
     s, e = run.log["implement_s"], run.log["implement_error"]
     steady = (s > 60) & (s < 95)
     assert np.max(np.abs(e[steady])) < 0.01
-    y_d, _ = steady_turning_offset(0.05, sc.implement_point())
+    y_d, _ = steady_turning_offset(0.05, sc.implement)
     assert np.allclose(run.log["lateral_error"][steady], y_d, atol=0.01)
 
 
@@ -139,7 +139,7 @@ def test_stanley_matches_the_textbook_formula():
 def test_robot_centre_laws_bring_the_rear_axle_onto_a_straight(law):
     sc = BASE.with_changes(path={"segments": [{"type": "straight", "length": 60.0}]},
                            implement={"longitudinal": -2.0, "lateral": 0.0}, initial={"lateral_offset": 0.3})
-    run = simulate(sc, sc.build_controller(default_params(law, sc.implement_point())))
+    run = simulate(sc, sc.build_controller(default_params(law, sc.implement)))
     s, y = run.log["s"], run.log["lateral_error"]
     assert run.termination == "end" and abs(y[0]) > 0.25
     assert np.max(np.abs(y[s > 40])) < 0.01

@@ -95,7 +95,7 @@ def test_laws_reference_is_current():
 
 
 def test_evaluate_replay_and_export_bag_commands(tmp_path):
-    from offset_tracking.path_io import save_path_csv
+    from offset_tracking.io.paths import save_path_csv
     from offset_tracking.scenario import load_scenario
 
     bag = tmp_path / "bag"
@@ -128,7 +128,7 @@ def test_evaluate_replay_and_export_bag_commands(tmp_path):
     assert res.exit_code == 0, res.output
     assert "max |replayed − logged command|" in res.output and (tmp_path / "out" / "bag_replay.csv").exists()
     # the replay's bag carries the law's commands and the errors it saw, as its CSV does
-    from offset_tracking.logs import read_log
+    from offset_tracking.io.logs import read_log
 
     with (tmp_path / "out" / "bag_replay.csv").open() as fh:
         rows = list(csv.DictReader(fh))
@@ -140,7 +140,7 @@ def test_evaluate_replay_and_export_bag_commands(tmp_path):
 
 
 def test_path_import_and_info_commands(tmp_path):
-    from offset_tracking.geo import LocalFrame
+    from offset_tracking.geometry.geo import LocalFrame
     from offset_tracking.scenario import load_scenario
 
     # path 1 written as latitude/longitude near Clermont-Ferrand, read back through the CLI

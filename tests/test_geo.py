@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pyproj import Geod, Proj
 
-from offset_tracking.geo import LocalFrame, utm_epsg
+from offset_tracking.geometry.geo import LocalFrame, utm_epsg
 
 GEOD = Geod(ellps="WGS84")
 
@@ -104,7 +104,7 @@ def test_documented_enu_scale_errors_are_pyprojs():
     import re
     from pathlib import Path
 
-    from offset_tracking import geo
+    from offset_tracking.geometry import geo
 
     docs = (Path(__file__).resolve().parents[1] / "docs" / "real-data.md").read_text(encoding="utf-8")
     path_files = docs.split("## Path files", 1)[1].split("\n## ", 1)[0]
@@ -121,7 +121,7 @@ def test_documented_enu_scale_errors_are_pyprojs():
 
 
 def test_first_bad_geographic_is_the_first_bad_position():
-    from offset_tracking.geo import first_bad_geographic
+    from offset_tracking.geometry.geo import first_bad_geographic
 
     assert first_bad_geographic([10.0, 20.0], [0.0, 180.0]) is None
     bad = first_bad_geographic([10.0, 20.0, math.nan], [0.0, 200.0, 0.0])

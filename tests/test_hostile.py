@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from offset_tracking.controllers import LAWS, Observation, Status, default_params, make_controller
-from offset_tracking.path import Path, PathTracker, arc, straight
+from offset_tracking.geometry import Path, PathTracker, arc, straight
 from offset_tracking.scenario import Scenario, ScenarioError, builtin_scenario_text, load_scenario
-from offset_tracking.sensors import Fix, GNSSReceiver
+from offset_tracking.plant.sensors import Fix, GNSSReceiver
 from offset_tracking.simulation import simulate
-from offset_tracking.vehicle import Implement, Pose, VehicleGeometry
+from offset_tracking.plant.vehicle import Implement, Pose, VehicleGeometry
 
 GEOM = VehicleGeometry(1.5, 0.6)
 PATH = Path.from_primitives([straight(10), arc(15, 20, "left"), straight(10)])

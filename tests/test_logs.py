@@ -6,14 +6,18 @@ import numpy as np
 import pytest
 from pyproj import Geod
 
-from offset_tracking.geo import LocalFrame
-from offset_tracking.logs import (LoggedRun, evaluate, evaluate_files, heading_from_track, read_log, replay, resample,
-                                  speed_from_track, true_to_grid_heading, unwrap_finite)
-from offset_tracking.path import Path, arc, straight
+from offset_tracking.geometry.geo import LocalFrame
+from offset_tracking.field.evaluate import evaluate, evaluate_files
+from offset_tracking.field.replay import replay
+from offset_tracking.geometry.geo import true_to_grid_heading
+from offset_tracking.io.logs import read_log
+from offset_tracking.io.run import LoggedRun, heading_from_track, resample, speed_from_track, unwrap_finite
+from offset_tracking.geometry import Path, arc, straight
 from offset_tracking.scenario import load_scenario
-from offset_tracking.simulation import LOG_COLUMNS, simulate
-from offset_tracking.simulation import read_log as read_simulation_log
-from offset_tracking.vehicle import Implement
+from offset_tracking.io.tables import LOG_COLUMNS
+from offset_tracking.io.tables import read_log_columns as read_simulation_log
+from offset_tracking.simulation import simulate
+from offset_tracking.plant.vehicle import Implement
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +43,7 @@ def test_csv_end_to_end_gives_the_simulation_metrics(rear_run, tmp_path):
     run = read_log(tmp_path / "run.csv")
     assert np.array_equal(run.steering, result.log["steering_measured"])  # what the controller saw
     assert any("speed" in w for w in run.warnings)  # the simulator's log has no speed column
-    ev = evaluate(run, result.path, scenario.implement_point())
+    ev = evaluate(run, result.path, scenario.implement)
     assert_same_metrics(ev.metrics, result.metrics, 1e-12)
     assert ev.in_metrics.all() and not [w for w in ev.warnings if "speed" not in w]
     np.testing.assert_allclose(ev.log["implement_error"], result.log["implement_error"], atol=1e-12)
@@ -49,7 +53,7 @@ def test_csv_end_to_end_gives_the_simulation_metrics(rear_run, tmp_path):
 
 def test_evaluation_writes_a_log_both_readers_read_and_the_simulation_figure(rear_run, tmp_path):
     scenario, result = rear_run
-    ev = evaluate(LoggedRun.from_result(result), result.path, scenario.implement_point(), name="field")
+    ev = evaluate(result.logged_run(), result.path, scenario.implement, name="field")
     written = ev.write(tmp_path)
     assert [p.name for p in written] == ["field_evaluated.csv", "field_evaluation.json", "field_evaluation.png"]
     assert all(p.stat().st_size > 0 for p in written)
@@ -101,12 +105,12 @@ def test_pose_offset_moves_an_antenna_log_to_the_rear_axle(rear_run, tmp_path):
     scenario, result = rear_run
     antenna = Implement(0.7, 0.25)  # the GNSS antenna, in the robot frame
     log = result.log
-    ax, ay = zip(*(antenna.position(LoggedRun.from_result(result).pose(i)) for i in range(len(log["t"]))))
+    ax, ay = zip(*(antenna.position(result.logged_run().pose(i)) for i in range(len(log["t"]))))
     np.savetxt(tmp_path / "antenna.csv", np.column_stack([log["t"], ax, ay, log["heading"]]), delimiter=",",
                header="time,east,north,yaw", comments="")
     run = read_log(tmp_path / "antenna.csv", pose_offset=(0.7, 0.25))
     np.testing.assert_allclose(run.x, log["x"], atol=1e-9)
-    ev = evaluate(run, result.path, scenario.implement_point())
+    ev = evaluate(run, result.path, scenario.implement)
     assert_same_metrics(ev.metrics, result.metrics, 1e-9)
 
 
@@ -286,7 +290,7 @@ def test_replaying_a_simulated_log_reproduces_the_simulation_commands(name, law)
     scenario = load_scenario(name)
     controller = scenario.build_controller(scenario.params_for(law) if law else None)
     result = simulate(scenario, controller)
-    rep = replay(LoggedRun.from_result(result), result.path, scenario.implement_point(), controller)
+    rep = replay(result.logged_run(), result.path, scenario.implement, controller)
     assert len(rep.log["t"]) == len(result.log["t"])
     np.testing.assert_allclose(rep.log["steering_command"], result.log["steering_command"], rtol=0, atol=1e-9)
     assert rep.command_difference() <= 1e-9
@@ -296,14 +300,14 @@ def test_replaying_a_simulated_log_reproduces_the_simulation_commands(name, law)
 
 def test_replay_by_law_name_needs_the_geometry_and_matches_the_scenario_controller(rear_run):
     scenario, result = rear_run
-    run, implement = LoggedRun.from_result(result), scenario.implement_point()
+    run, implement = result.logged_run(), scenario.implement
     with pytest.raises(ValueError, match="needs geometry"):
         replay(run, result.path, implement, "optimal_predictive")
     with pytest.raises(ValueError, match="unknown law 'nope'"):
-        replay(run, result.path, implement, "nope", geometry=scenario.geometry())
-    rep = replay(run, result.path, implement, "optimal_predictive", geometry=scenario.geometry())
+        replay(run, result.path, implement, "nope", geometry=scenario.vehicle)
+    rep = replay(run, result.path, implement, "optimal_predictive", geometry=scenario.vehicle)
     assert rep.command_difference() <= 1e-12  # the paper's gains are the scenario's
-    slower = replay(run, result.path, implement, "optimal_predictive", geometry=scenario.geometry(),
+    slower = replay(run, result.path, implement, "optimal_predictive", geometry=scenario.vehicle,
                     params={"convergence_rate": 0.05})
     assert slower.command_difference() > 1e-3
     with pytest.raises(ValueError, match="built for"):
@@ -312,8 +316,8 @@ def test_replay_by_law_name_needs_the_geometry_and_matches_the_scenario_controll
 
 def test_replay_at_a_faster_rate_holds_the_latest_pose_and_ages_it(rear_run):
     scenario, result = rear_run
-    run = LoggedRun.from_result(result)
-    rep = replay(run, result.path, scenario.implement_point(), scenario.build_controller(), period=0.025,
+    run = result.logged_run()
+    rep = replay(run, result.path, scenario.implement, scenario.build_controller(), period=0.025,
                  stale_after=0.01)
     n = len(run)
     assert len(rep.log["t"]) == 2 * n - 1
@@ -326,7 +330,7 @@ def test_replay_at_a_faster_rate_holds_the_latest_pose_and_ages_it(rear_run):
 
 def test_replay_log_is_written_as_csv(rear_run, tmp_path):
     scenario, result = rear_run
-    rep = replay(LoggedRun.from_result(result), result.path, scenario.implement_point(), scenario.build_controller())
+    rep = replay(result.logged_run(), result.path, scenario.implement, scenario.build_controller())
     rep.write_csv(tmp_path / "replay.csv")
     back = read_log(tmp_path / "replay.csv")  # t, steering_measured, speed, steering_command, status
     np.testing.assert_array_equal(back.steering_command, rep.log["steering_command"])
@@ -350,7 +354,7 @@ def test_evaluate_files_puts_the_log_in_the_frame_of_the_path(rear_run, tmp_path
     np.savetxt(tmp_path / "log_geo.csv", np.column_stack([result.log["t"], log_lat, log_lon, result.log["heading"]]),
                delimiter=",", header="t,latitude,longitude,heading", comments="", fmt="%.12f")
     result.write_csv(tmp_path / "log_xy.csv")
-    implement = scenario.implement_point()
+    implement = scenario.implement
     # the path's own frame is around its first point, not `frame`: the log must follow it
     geo = evaluate_files(tmp_path / "log_geo.csv", tmp_path / "path_geo.csv", implement)
     xy = evaluate_files(tmp_path / "log_xy.csv", tmp_path / "path_xy.csv", implement)

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from offset_tracking.compare import OPTIMUM, compare
+from offset_tracking.studies.compare import OPTIMUM, compare
 from offset_tracking.controllers import LAWS, NMPC, CommandReplay, NMPCParams
-from offset_tracking.optimal_control import solve_offline_optimum
+from offset_tracking.studies.optimum import solve_offline_optimum
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
-from offset_tracking.tuning import evaluate, tune
+from offset_tracking.studies.tuning import evaluate, tune
 
 BASE = load_scenario("path1_rear")
 SHORT = BASE.with_changes(path={"segments": [{"type": "straight", "length": 5.0, "name": "L1"},
@@ -22,12 +22,12 @@ def test_nmpc_prediction_matches_the_simulator():
     # open loop in the simulator, must give the errors it predicted.
     sc = SHORT.with_changes(initial={"lateral_offset": 0.1, "heading_error": 0.05}, simulation={"max_time": 0.01})
     params = NMPCParams(horizon_time=2.0, step=0.05, substeps=5, max_iterations=200)
-    nmpc = NMPC(params, sc.geometry(), sc.implement_point(), sc.actuator_params())
+    nmpc = NMPC(params, sc.vehicle, sc.implement, sc.actuator)
     simulate(sc, nmpc)  # one control step: the plan from the initial state
     plan = nmpc._plan
     assert plan is not None and plan["success"]
     replay_sc = sc.with_changes(simulation={"max_time": 2.0 + 1e-6})
-    run = simulate(replay_sc, CommandReplay(plan["commands"], 0.05, sc.geometry(), sc.implement_point()))
+    run = simulate(replay_sc, CommandReplay(plan["commands"], 0.05, sc.vehicle, sc.implement))
     n = params.intervals
     simulated = run.log["implement_error"][1:n + 1]
     assert len(simulated) == n
@@ -64,7 +64,7 @@ def test_offline_optimum_replays_exactly_and_is_a_lower_bound():
 def test_offline_optimum_prediction_equals_its_replay():
     opt = solve_offline_optimum(SHORT, "squared")
     assert opt.success
-    run = simulate(SHORT, CommandReplay(opt.commands, 0.05, SHORT.geometry(), SHORT.implement_point()))
+    run = simulate(SHORT, CommandReplay(opt.commands, 0.05, SHORT.vehicle, SHORT.implement))
     n = len(run.log["t"]) - 1
     np.testing.assert_allclose(run.log["implement_error"][1:], opt.predicted_errors[:n], atol=1e-6)
     peak = solve_offline_optimum(SHORT, "peak")

@@ -11,7 +11,7 @@ from scipy.optimize import minimize_scalar
 
 from offset_tracking.controllers import (Observation, OptimalPredictive, OptimalPredictiveParams, Status,
                                          horizon_sums)
-from offset_tracking.vehicle import Implement, VehicleGeometry
+from offset_tracking.plant.vehicle import Implement, VehicleGeometry
 
 GEOM = VehicleGeometry(1.5, 0.6)
 

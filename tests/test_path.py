@@ -7,7 +7,7 @@ from hypothesis import given, strategies as st
 from scipy.optimize import minimize_scalar
 from scipy.special import fresnel
 
-from offset_tracking.path import Path, PathTracker, arc, clothoid, straight, wrap_angle
+from offset_tracking.geometry import Path, PathTracker, arc, clothoid, straight, wrap_angle
 
 
 def test_arc_points_lie_on_their_circle(path1):

@@ -10,10 +10,10 @@ import pynmea2
 import pytest
 from pyproj import Geod, Proj
 
-from offset_tracking import path as path_module
-from offset_tracking.geo import LocalFrame
-from offset_tracking.path import Path, arc, straight
-from offset_tracking.path_io import (
+from offset_tracking.geometry import path as path_module
+from offset_tracking.geometry.geo import LocalFrame
+from offset_tracking.geometry import Path, arc, straight
+from offset_tracking.io.paths import (
     PathDataError,
     PathDataWarning,
     PathFormatError,
@@ -323,7 +323,7 @@ def test_rosbag_nav_msgs_path_last_message(tmp_path, storage):
 def test_rosbag_pose_yaw_is_ros_nodes_yaw_even_for_non_unit_quaternions(tmp_path):
     """The headings of a bag's poses come from ros_node.yaw_from_quaternion, right for a quaternion
     of norm 2 too (the former copy of the formula, 1 − 2(y² + z²), gave 0.96 rad for 0.3 rad)."""
-    from offset_tracking.ros_node import yaw_from_quaternion
+    from offset_tracking.io.ros_messages import yaw_from_quaternion
 
     truth = Path.from_primitives([straight(10.0), arc(R, 15.0)], start=(5.0, -2.0, 0.3))
     xy = np.column_stack([truth.sample(np.arange(0, truth.length + 1e-9, 0.1))[k] for k in ("x", "y")])

@@ -7,10 +7,10 @@ import pytest
 
 from offset_tracking.controllers import Observation, OptimalPreview, PreviewParams
 from offset_tracking.controllers.preview import _model, preview_gains
-from offset_tracking.path import Path, straight
+from offset_tracking.geometry import Path, straight
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
-from offset_tracking.vehicle import Implement, VehicleGeometry
+from offset_tracking.plant.vehicle import Implement, VehicleGeometry
 
 GEOM = VehicleGeometry(1.5, 0.6)
 ARGS = dict(wheelbase=1.5, i_s=-2.0, i_y=-0.5, speed=1.0, tau=0.3, step=0.05)

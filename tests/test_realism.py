@@ -5,13 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from offset_tracking.actuator import ActuatorParams, SteeringActuator
+from offset_tracking.plant.actuator import ActuatorParams, SteeringActuator
 from offset_tracking.controllers import LAWS, horizon_sums
-from offset_tracking.monte_carlo import monte_carlo
+from offset_tracking.studies.monte_carlo import monte_carlo
 from offset_tracking.scenario import ScenarioError, load_scenario
-from offset_tracking.sensors import GNSSParams, GNSSReceiver
+from offset_tracking.plant.sensors import GNSSParams, GNSSReceiver
 from offset_tracking.simulation import simulate
-from offset_tracking.vehicle import Pose, SlipParams, bicycle_step
+from offset_tracking.plant.slip import SlipParams
+from offset_tracking.plant.vehicle import Pose, bicycle_step
 
 BASE = load_scenario("path1_rear")
 STRAIGHT = BASE.with_changes(path={"segments": [{"type": "straight", "length": 80.0}]})
@@ -167,8 +168,8 @@ def test_monte_carlo_is_reproducible_and_parallel_equals_serial():
 def test_presets_fill_only_what_is_not_given():
     sc = BASE.with_changes(actuator={"preset": "hydraulic_tractor", "time_constant": None, "rate_limit": None,
                                      "dead_time": 0.1})
-    p = sc.actuator_params()
+    p = sc.actuator
     assert p.dead_time == 0.1 and p.time_constant == 0.4 and p.rate_limit == 0.25
-    assert BASE.actuator_params().time_constant == 0.3
+    assert BASE.actuator.time_constant == 0.3
     with pytest.raises(ScenarioError, match="gnss.preset"):
         BASE.with_changes(gnss={"preset": "gps_from_space"})

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from offset_tracking.cli import app
 from offset_tracking.controllers import LAWS
-from offset_tracking.reproduce import PAPER_CLAIMS, TABLE2, TABLE2_STEP, field_plant
+from offset_tracking.studies.reproduce import PAPER_CLAIMS, TABLE2, TABLE2_STEP, field_plant
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 

@@ -12,18 +12,21 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from offset_tracking import ros_node
+from offset_tracking.field import ros_node
+from offset_tracking.io import ros_messages
 from offset_tracking.controllers import default_params, make_controller
 from offset_tracking.controllers.base import Observation
-from offset_tracking.geo import LocalFrame
-from offset_tracking.path import Path, straight, wrap_angle
-from offset_tracking.ros_node import (Status, TrackingCore, Watchdog, ackermann_fields, heading_from_message,
-                                      pose_from_message, quaternion_from_yaw, seconds_to_stamp, speed_from_message,
-                                      stamp_seconds, steering_from_message, yaw_from_quaternion)
-from offset_tracking.rosbag_io import typestore
+from offset_tracking.geometry.geo import LocalFrame
+from offset_tracking.geometry import Path, straight, wrap_angle
+from offset_tracking.controllers import Status
+from offset_tracking.field.ros_node import TrackingCore, Watchdog
+from offset_tracking.io.ros_messages import (ackermann_fields, heading_from_message, pose_from_message,
+                                             quaternion_from_yaw, seconds_to_stamp, speed_from_message, stamp_seconds,
+                                             steering_from_message, yaw_from_quaternion)
+from offset_tracking.io.rosbag import typestore
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
-from offset_tracking.vehicle import Implement, VehicleGeometry
+from offset_tracking.plant.vehicle import Implement, VehicleGeometry
 
 GEOMETRY = VehicleGeometry(1.5, 0.6)
 IMPLEMENT = Implement(-2.0, -0.5)
@@ -68,7 +71,7 @@ def test_an_unset_orientation_has_no_yaw():
 @given(st.integers(0, 4_000_000_000), st.integers(0, 999_999_999))
 def test_stamps_round_trip(sec, nanosec):
     ns = sec * 10**9 + nanosec
-    assert ros_node.message_stamp_ns(NS(header=NS(stamp=NS(sec=sec, nanosec=nanosec)))) == (ns or None)  # exact
+    assert ros_messages.message_stamp_ns(NS(header=NS(stamp=NS(sec=sec, nanosec=nanosec)))) == (ns or None)  # exact
     back_sec, back_nanosec = seconds_to_stamp(stamp_seconds(NS(sec=sec, nanosec=nanosec)))
     assert 0 <= back_nanosec < 10**9
     assert abs(back_sec * 10**9 + back_nanosec - ns) <= 1000  # float seconds: 0.5 µs at 4e9 s
@@ -87,8 +90,8 @@ def test_conversions_work_on_rosbags_messages_and_plain_objects():
                                              *quaternion_from_yaw(-2.0))))
     p = pose_from_message(stamped)
     assert (p.x, p.y) == (3.0, 4.0) and p.heading == pytest.approx(-2.0)
-    assert ros_node.message_stamp(stamped) == pytest.approx(1 + 5e-9)
-    assert ros_node.message_stamp(T["std_msgs/msg/Float64"](data=1.0)) is None
+    assert ros_messages.message_stamp(stamped) == pytest.approx(1 + 5e-9)
+    assert ros_messages.message_stamp(T["std_msgs/msg/Float64"](data=1.0)) is None
     drive = T["ackermann_msgs/msg/AckermannDrive"](**ackermann_fields(0.25, 1.5))
     cmd = T["ackermann_msgs/msg/AckermannDriveStamped"](header=stamped.header, drive=drive)
     assert steering_from_message(cmd) == 0.25 and speed_from_message(cmd) == 1.5

@@ -8,13 +8,16 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from offset_tracking.geo import LocalFrame
-from offset_tracking.logs import LoggedRun, evaluate, heading_from_track, read_log, replay
-from offset_tracking.path import Path, straight
-from offset_tracking.rosbag_io import (ACKERMANN_DRIVE_STAMPED, TRACKING_ERROR, read_bag, run_to_bag, typestore,
-                                       write_bag)
-from offset_tracking.ros_node import quaternion_from_yaw
-from offset_tracking.vehicle import Implement
+from offset_tracking.geometry.geo import LocalFrame
+from offset_tracking.field.evaluate import evaluate
+from offset_tracking.field.replay import replay
+from offset_tracking.io.logs import read_log
+from offset_tracking.io.run import LoggedRun, heading_from_track
+from offset_tracking.geometry import Path, straight
+from offset_tracking.io.rosbag import ACKERMANN_DRIVE_STAMPED, TRACKING_ERROR, read_bag, typestore, write_bag
+from offset_tracking.simulation import run_to_bag
+from offset_tracking.io.ros_messages import quaternion_from_yaw
+from offset_tracking.plant.vehicle import Implement
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 
@@ -58,7 +61,7 @@ def test_bag_end_to_end_gives_the_simulation_metrics(rear_run, bag):
     assert run.warnings == []
     assert run.start_time == pytest.approx(1.7e9)
     np.testing.assert_allclose(run.t, result.log["t"], atol=1e-9)
-    ev = evaluate(run, result.path, scenario.implement_point())
+    ev = evaluate(run, result.path, scenario.implement)
     assert max_metric_difference(ev.metrics, result.metrics) < 1e-9  # poses are float64 in Odometry
     # the steering and the speed went through float32 (AckermannDrive)
     np.testing.assert_allclose(run.steering, result.log["steering_measured"], rtol=1e-7, atol=1e-9)
@@ -69,7 +72,7 @@ def test_bag_end_to_end_gives_the_simulation_metrics(rear_run, bag):
 def test_replaying_the_bag_reproduces_the_simulation_commands_up_to_float32(rear_run, bag):
     scenario, result = rear_run
     run = read_log(bag[1])
-    rep = replay(run, result.path, scenario.implement_point(), scenario.build_controller())
+    rep = replay(run, result.path, scenario.implement, scenario.build_controller())
     # δ_m and the logged commands in float32 (relative 6e-8): measured 1.5e-9 rad from the
     # simulation's commands, 4.7e-9 rad from the float32 logged ones; a float32 rounding of δ_m itself
     # (~2e-8 rad at 0.3 rad) bounds both
@@ -83,10 +86,10 @@ def test_the_bag_from_the_simulation_is_read_through_the_navsatfix_too(rear_run,
     assert "heading" not in auto.source  # an Odometry's yaw is not taken unless asked for
     run = read_log(bag[1], topics={"pose": "/fix", "heading": "/odom"}, frame=FRAME)
     assert run.frame == FRAME and "heading /odom" in run.source
-    ev = evaluate(run, result.path, scenario.implement_point())
+    ev = evaluate(run, result.path, scenario.implement)
     assert max_metric_difference(ev.metrics, result.metrics, 1) < 1e-6  # pyproj's round trip: ~1e-9 m
     assert any("direction of the track" in w for w in auto.warnings)
-    ev = evaluate(auto, result.path, scenario.implement_point())
+    ev = evaluate(auto, result.path, scenario.implement)
     # the track's direction is the heading's but where the steering moves: 0.1 mm on the peak
     assert max_metric_difference(ev.metrics, result.metrics, 1) < 5e-4
 
@@ -201,7 +204,7 @@ def test_ambiguous_or_wrong_topics_are_refused_naming_them(tmp_path):
 
 def test_a_command_topic_is_not_taken_for_the_measured_steering(rear_run, tmp_path):
     _, result = rear_run
-    run = LoggedRun.from_result(result)
+    run = result.logged_run()
     run.steering = np.full(len(run), math.nan)
     run.speed = np.full(len(run), math.nan)
     write_bag(tmp_path / "b", run)  # only /odom and /cmd_ackermann

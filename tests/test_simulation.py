@@ -7,7 +7,9 @@ import pytest
 
 from offset_tracking.controllers.base import Controller, Observation, Status
 from offset_tracking.scenario import load_scenario
-from offset_tracking.simulation import LOG_COLUMNS, initial_pose, read_log, simulate
+from offset_tracking.io.tables import LOG_COLUMNS
+from offset_tracking.io.tables import read_log_columns as read_log
+from offset_tracking.simulation import simulate
 
 BASE = load_scenario("path1_rear")
 FRONT = {"convergence_rate": 0.25, "heading_gain": 0.3, "horizon": 1.5}
@@ -30,7 +32,7 @@ def test_model_derivative_of_implement_error_matches_the_simulated_exact_error(i
                            implement={"longitudinal": i_s, "lateral": i_y},
                            actuator={"time_constant": 0.0, "rate_limit": 20.0},
                            simulation={"control_period": 0.01, "integration_step": 0.01})
-    run = simulate(sc, SineSteering(sc.geometry(), sc.implement_point()))
+    run = simulate(sc, SineSteering(sc.vehicle, sc.implement))
     log = run.log
     assert run.termination == "end" and np.ptp(log["heading_error"]) > 0.2  # the robot really weaves
     s, e, th, delta = log["s"], log["implement_error"], log["heading_error"], log["steering_actual"]
@@ -85,14 +87,14 @@ def test_demo_scenarios_run_to_the_end_within_limits():
 
 def test_initial_pose_puts_the_implement_on_the_path():
     sc = BASE.with_changes(initial={"implement_s": 3.0})
-    pose = initial_pose(sc, sc.build_path())
-    assert sc.implement_point().position(pose) == pytest.approx((3.0, 0.0))
+    pose = sc.start_pose(sc.build_path())
+    assert sc.implement.position(pose) == pytest.approx((3.0, 0.0))
     assert (pose.x, pose.y) == pytest.approx((5.0, 0.5))
 
 
 def test_a_robot_that_leaves_the_path_stops_with_lost_path():
     sc = BASE.with_changes(simulation={"lost_distance": 0.5})
-    weave = SineSteering(sc.geometry(), sc.implement_point())
+    weave = SineSteering(sc.vehicle, sc.implement)
     weave.frequency = 0.3  # slow enough to drift more than 0.5 m away
     run = simulate(sc, weave)
     assert run.termination == "lost_path" and run.log["status"][-1] == "lost_path"

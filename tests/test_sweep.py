@@ -14,11 +14,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-import offset_tracking.sweep as sweep_mod
+import offset_tracking.studies.sweep as sweep_mod
 from offset_tracking.cli import app
 from offset_tracking.scenario import ScenarioError, load_scenario
 from offset_tracking.simulation import simulate
-from offset_tracking.sweep import (Sweep, apply_changes, grid_of, parse_axis, random_points, read_table, run_sweep,
+from offset_tracking.studies.sweep import (Sweep, apply_changes, grid_of, parse_axis, random_points, read_table, run_sweep,
                                    summarise, zipped)
 
 
@@ -98,7 +98,7 @@ def test_points_sharing_a_cached_run_keep_their_own_labels(field, tmp_path):
 
 
 def test_cache_sees_a_changed_points_file(tmp_path):
-    from offset_tracking.path import Path, arc, straight
+    from offset_tracking.geometry import Path, arc, straight
 
     def write_path(radius):
         path = Path.from_primitives([straight(5.0), arc(radius, 10.0, "left"), straight(5.0)])

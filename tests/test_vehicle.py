@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from offset_tracking.actuator import ActuatorParams, SteeringActuator
-from offset_tracking.path import Path, PathTracker, arc, straight
-from offset_tracking.vehicle import (Implement, Pose, VehicleGeometry, bicycle_step, curvilinear_rates,
+from offset_tracking.plant.actuator import ActuatorParams, SteeringActuator
+from offset_tracking.geometry import Path, PathTracker, arc, straight
+from offset_tracking.plant.vehicle import (Implement, Pose, VehicleGeometry, bicycle_step, curvilinear_rates,
                                      implement_error, implement_error_osculating, implement_error_straight)
 
 
@@ -72,18 +72,18 @@ def test_curvilinear_rates_match_the_kinematics():
 
 
 def test_actuator_first_order_lag_step_response():
-    act = SteeringActuator(ActuatorParams(limit=0.6, time_constant=0.3, rate_limit=100.0))
+    act = SteeringActuator(ActuatorParams(time_constant=0.3, rate_limit=20.0), limit=0.6)
     t = np.arange(1, 101) * 0.01
     angles = [act.step(0.1, 0.01) for _ in t]
     assert np.allclose(angles, 0.1 * (1 - np.exp(-t / 0.3)), atol=1e-12)
 
 
 def test_actuator_rate_limit_and_saturation():
-    act = SteeringActuator(ActuatorParams(limit=0.6, time_constant=0.0, rate_limit=0.5))
+    act = SteeringActuator(ActuatorParams(time_constant=0.0, rate_limit=0.5), limit=0.6)
     angles = np.array([act.step(1.0, 0.01) for _ in range(200)])
     assert np.allclose(np.diff(angles[:100]), 0.005)  # 0.5 rad/s
     assert angles.max() == pytest.approx(0.6)  # saturated at the limit, commanded 1.0
-    act = SteeringActuator(ActuatorParams(limit=0.6, time_constant=0.3, rate_limit=0.5))
+    act = SteeringActuator(ActuatorParams(time_constant=0.3, rate_limit=0.5), limit=0.6)
     angles = np.array([0.0] + [act.step(-0.6, 0.01) for _ in range(300)])
     assert np.all(np.abs(np.diff(angles)) <= 0.005 + 1e-12) and angles.min() >= -0.6
 

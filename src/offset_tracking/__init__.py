@@ -1,25 +1,60 @@
 """offset-tracking: path following for the implement (offset point) of agricultural robots.
 
-The pieces, each its own module: :mod:`~offset_tracking.path` (reference path Γ and the tracking
-projection), :mod:`~offset_tracking.vehicle` (geometry, kinematics, implement error),
-:mod:`~offset_tracking.actuator` (steering actuator), :mod:`~offset_tracking.controllers` (the
-steering laws), :mod:`~offset_tracking.scenario` (scenario files), :mod:`~offset_tracking.simulation`
-(closed loop), :mod:`~offset_tracking.metrics`, :mod:`~offset_tracking.plotting`, and the command
-line :mod:`~offset_tracking.cli`.
+The package is layered; each layer imports only from the layers below it (``docs/architecture.md``):
+
+=================  ==========================================================================
+``cli``            the command line
+``studies``        compare, tuning, sweeps, Monte Carlo, the paper's experiments, the offline optimum
+``simulation``     the closed loop  |  ``field``: logged runs evaluated and replayed, the ROS 2 node
+``scenario``       scenario files, built from the components' parameter models; ``Scenario.build``
+``controllers``    the steering laws and the observation they see  |  ``io``: files in and out
+``plant``          vehicle, actuator, sideslip, GNSS  |  ``metrics``  |  ``plotting``
+``geometry``       the path, the tracking projection, geographic frames
+``parameters``     the one parameter model every component uses
+=================  ==========================================================================
+
+The names below are the public API; the heavier parts (CasADi, pyproj, Matplotlib) load when
+first used.
 """
 
-from .actuator import ActuatorParams, SteeringActuator
-from .controllers import Controller, Observation, OptimalPredictive, OptimalPredictiveParams, Status, SteeringCommand
-from .path import Path, PathTracker, Projection, Segment, arc, clothoid, straight
-from .scenario import Scenario, ScenarioError, load_scenario
-from .simulation import RunResult, simulate
-from .vehicle import Implement, Pose, VehicleGeometry
+from __future__ import annotations
 
-__version__ = "0.1.0"
+from importlib import import_module
+from typing import Any
+
+from ._version import __version__
+from .controllers import (LAWS, Controller, Observation, OptimalPredictive, OptimalPredictiveParams, Status,
+                          SteeringCommand, default_params, make_controller)
+from .geometry import Path, PathTracker, Projection, Segment, arc, clothoid, straight
+from .plant import ActuatorParams, GNSSParams, Implement, Pose, SlipParams, SteeringActuator, VehicleGeometry
+from .scenario import RunParts, Scenario, ScenarioError, builtin_scenarios, load_scenario
+from .simulation import RunResult, simulate
+
+#: name → module of the exports loaded on first use
+_LAZY = {
+    "compare": "offset_tracking.studies.compare",
+    "tune": "offset_tracking.studies.tuning",
+    "monte_carlo": "offset_tracking.studies.monte_carlo",
+    "load_path": "offset_tracking.io.paths",
+    "read_log": "offset_tracking.io.logs",
+    "evaluate": "offset_tracking.field.evaluate",
+    "replay": "offset_tracking.field.replay",
+    "plot_run": "offset_tracking.plotting",
+    "LocalFrame": "offset_tracking.geometry.geo",
+}
 
 __all__ = [
-    "ActuatorParams", "SteeringActuator", "Controller", "Observation", "OptimalPredictive",
-    "OptimalPredictiveParams", "Status", "SteeringCommand", "Path", "PathTracker", "Projection", "Segment",
-    "arc", "clothoid", "straight", "Scenario", "ScenarioError", "load_scenario", "RunResult", "simulate",
-    "Implement", "Pose", "VehicleGeometry",
+    "__version__", "LAWS", "Controller", "Observation", "OptimalPredictive", "OptimalPredictiveParams", "Status",
+    "SteeringCommand", "default_params", "make_controller", "Path", "PathTracker", "Projection", "Segment", "arc",
+    "clothoid", "straight", "ActuatorParams", "GNSSParams", "Implement", "Pose", "SlipParams", "SteeringActuator",
+    "VehicleGeometry", "RunParts", "Scenario", "ScenarioError", "builtin_scenarios", "load_scenario", "RunResult",
+    "simulate", *_LAZY,
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'offset_tracking' has no attribute {name!r}")

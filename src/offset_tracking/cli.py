@@ -178,7 +178,7 @@ def _markdown_summary(results: dict[str, RunResult], comparisons: dict) -> str:
 
 
 def _run_comparison(scenario, laws: list[str], optimum: bool):
-    from .compare import compare
+    from .studies.compare import compare
 
     with Progress(TextColumn("{task.description}"), TimeElapsedColumn(), console=console, transient=True) as progress:
         task = progress.add_task(f"{scenario.name}: starting", total=None)
@@ -243,7 +243,7 @@ def tune_cmd(
 ) -> None:
     """Search a law's gains within its documented ranges (differential evolution) to minimise a
     metric of the implement error; prints the best parameters as a [controller] table."""
-    from .tuning import tune
+    from .studies.tuning import tune
 
     try:
         sc = load_scenario(scenario)
@@ -280,7 +280,7 @@ def monte_carlo_cmd(
     """Run a scenario with many seeds (its noise, bias and dropouts) for each law; prints the median
     and quartiles across runs of the peak and of the median |e_I|, writes every run's metrics and a
     box plot of the peaks."""
-    from .monte_carlo import monte_carlo
+    from .studies.monte_carlo import monte_carlo
     from .plotting import plot_peaks
 
     laws = [c.strip() for c in controllers.split(",") if c.strip()]
@@ -353,7 +353,7 @@ def sweep_cmd(
     """Run a scenario over a grid, a list or random samples of any of its fields, times many seeds,
     in parallel (or on Dask), caching finished runs; writes one tidy table and prints the median
     over seeds of each point's peak and median |e_I|."""
-    from .sweep import Sweep, grid_of, parse_axis, random_points, read_table, run_sweep, summarise, zipped
+    from .studies.sweep import Sweep, grid_of, parse_axis, random_points, read_table, run_sweep, summarise, zipped
 
     try:
         sc = load_scenario(scenario)
@@ -417,7 +417,7 @@ def reproduce_cmd(
     """Reproduce the paper's two experiments (path 1 validation, front and rear, Table 1 and tuned
     gains, ideal and field plant; path 2 prediction horizon, Table 2) and write OUT/report.md with
     its figures and tidy tables, comparing our numbers with the paper's statements."""
-    from .reproduce import ReproduceConfig, reproduce
+    from .studies.reproduce import ReproduceConfig, reproduce
 
     overrides = {k: v for k, v in (("seeds", seeds), ("tune_budget", tune_budget)) if v is not None}
     config = (ReproduceConfig.quick_mode if quick else ReproduceConfig)(workers=workers, scheduler=scheduler,
@@ -480,8 +480,8 @@ def evaluate_cmd(
     """Measure a logged run against a path as a simulation is measured: the exact implement error
     e_I along the log and max / median / IQR / RMS per path segment. Writes OUT/NAME_evaluated.csv
     (the simulator's log columns), OUT/NAME_evaluation.json and OUT/NAME_evaluation.png."""
-    from .logs import evaluate_files
-    from .vehicle import Implement
+    from .field.evaluate import evaluate_files
+    from .plant.vehicle import Implement
 
     i_s, i_y = _numbers(implement, "--implement", 2)
     offset = _numbers(pose_offset, "--pose-offset", 2) if pose_offset else None
@@ -516,7 +516,8 @@ def replay_cmd(
     """Run a law open-loop on a logged run (what it would have commanded, step by step, and its
     status); compares with the logged commands when the log has them. Writes OUT/NAME_replay.csv
     (and, with --bag, a ROS 2 bag to view in Foxglove or PlotJuggler)."""
-    from .logs import read_log, replay
+    from .field.replay import replay
+    from .io.logs import read_log
 
     try:
         sc = load_scenario(scenario)
@@ -530,8 +531,8 @@ def replay_cmd(
             reference = sc.build_path()
         run = read_log(log, frame=frame, topics=_topics(topic))
         controller = sc.build_controller(sc.params_for(law) if law else None)
-        result = replay(run, reference, sc.implement_point(), controller, period=period,
-                        lost_distance=sc.simulation.lost_distance, stale_after=sc.gnss_params().stale_after)
+        result = replay(run, reference, sc.implement, controller, period=period,
+                        lost_distance=sc.simulation.lost_distance, stale_after=sc.gnss.stale_after)
     except (ScenarioError, ValueError, OSError) as exc:
         _fail(exc)
     out.mkdir(parents=True, exist_ok=True)
@@ -562,8 +563,8 @@ def export_bag_cmd(
     """Simulate a scenario and write the run as a ROS 2 bag for Foxglove / PlotJuggler: /odom
     (nav_msgs/Odometry), /steering/measured and /cmd_ackermann (AckermannDriveStamped),
     /offset_tracking/tracking_error (TrackingError), /fix with --origin; definitions embedded."""
-    from .geo import LocalFrame
-    from .rosbag_io import run_to_bag
+    from .geometry.geo import LocalFrame
+    from .simulation import run_to_bag
 
     frame = LocalFrame.around(*_numbers(origin, "--origin", 2)) if origin else None
     try:
@@ -607,7 +608,7 @@ app.add_typer(path_app, name="path")
 def _load_path_file(file: FilePath, format: str | None, noise: float | None, frame: str):
     import warnings
 
-    from .path_io import PathDataWarning, load_path
+    from .io.paths import PathDataWarning, load_path
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PathDataWarning)  # printed from LoadedPath.warnings instead
@@ -653,7 +654,7 @@ def path_import(
     loaded = _load_path_file(file, format, noise, frame)
     _print_loaded(loaded)
     if out is not None:
-        from .path_io import save_path_csv, save_path_geojson
+        from .io.paths import save_path_csv, save_path_geojson
 
         if out.suffix.lower() in (".geojson", ".json"):
             if loaded.frame is None:

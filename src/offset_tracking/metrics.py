@@ -6,7 +6,7 @@ from typing import Iterable
 
 import numpy as np
 
-from .path import Segment
+from .geometry.path import Segment
 
 __all__ = ["error_statistics", "segment_statistics", "STATISTICS"]
 

@@ -4,7 +4,7 @@ trajectories of the rear axle and the implement over the path (plan view)."""
 from __future__ import annotations
 
 from pathlib import Path as FilePath
-from typing import Mapping, Sequence
+from typing import Mapping, Protocol, Sequence
 
 import matplotlib
 
@@ -13,8 +13,17 @@ matplotlib.use("Agg")  # files only; no screen is needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .path import Path  # noqa: E402
-from .simulation import RunResult  # noqa: E402
+from .geometry.path import Path  # noqa: E402
+
+
+class RunResult(Protocol):
+    """What the figures draw: a run of the simulator (:class:`offset_tracking.simulation.RunResult`),
+    an evaluated log (:class:`offset_tracking.field.evaluate.Evaluation`), anything with a
+    ``path``, a ``log`` of the run log's columns and ``metrics`` (per segment)."""
+
+    path: Path
+    log: Mapping[str, np.ndarray]
+    metrics: Mapping[str, Mapping[str, float]]
 
 __all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories", "plot_peaks"]
 

@@ -14,8 +14,14 @@
 | ``backstepping_slip`` | implement | backstepping with sideslip observer (named variant) |
 | ``optimal_preview`` | implement | LQ optimal preview control (beyond the paper, this project's law) |
 
+Adding a law is one entry in :data:`_LAW_CLASSES`: a :class:`~.base.Law` subclass with a ``name``
+and a ``params_type`` (a :class:`~.base.LawParams` with a ``law`` literal field). The registry
+:data:`LAWS`, the scenario files' parameter union :data:`ControllerParams` and the generated
+parameter reference (``docs/laws.md``) follow from it.
+
 :class:`~offset_tracking.controllers.delay.DelayCompensated` wraps any of them to feed it the
-state predicted over the known dead time.
+state predicted over the known dead time; :class:`~.observation.Observer` builds the observation
+every law sees.
 """
 
 from __future__ import annotations
@@ -24,71 +30,48 @@ from typing import Annotated, Union
 
 from pydantic import Field
 
-from ..actuator import ActuatorParams
-from ..vehicle import Implement, VehicleGeometry
+from ..parameters import parameter_table
+from ..plant.actuator import ActuatorParams
+from ..plant.vehicle import Implement, VehicleGeometry
 from .backstepping import Backstepping, BacksteppingParams
-from .base import Controller, Observation, Status, SteeringCommand
+from .base import Controller, Law, LawParams, Observation, Status, SteeringCommand
 from .geometric import (OffsetPurePursuit, OffsetPurePursuitParams, PurePursuit, PurePursuitParams, Stanley,
                         StanleyParams)
 from .lateral_servoing import LateralServoing, LateralServoingParams, RearAxle, RearAxleParams
 from .nmpc import NMPC, NMPCParams
+from .observation import Observer, make_observation
 from .optimal_predictive import OptimalPredictive, OptimalPredictiveParams, horizon_sums
 from .preview import OptimalPreview, PreviewParams
 from .replay import CommandReplay
 from .slip import (BacksteppingSlip, BacksteppingSlipParams, OptimalPredictiveSlip, OptimalPredictiveSlipParams,
                    SlipObserver)
-from .two_stage import LawParams
 
 __all__ = [
-    "Controller", "Observation", "Status", "SteeringCommand", "LawParams",
+    "Controller", "Law", "Observation", "Observer", "make_observation", "Status", "SteeringCommand", "LawParams",
     "OptimalPredictive", "OptimalPredictiveParams", "horizon_sums",
     "Backstepping", "BacksteppingParams", "LateralServoing", "LateralServoingParams", "RearAxle", "RearAxleParams",
     "PurePursuit", "PurePursuitParams", "OffsetPurePursuit", "OffsetPurePursuitParams", "Stanley", "StanleyParams",
     "NMPC", "NMPCParams", "CommandReplay", "SlipObserver", "OptimalPredictiveSlip", "OptimalPredictiveSlipParams",
-    "BacksteppingSlip", "BacksteppingSlipParams", "OptimalPreview", "PreviewParams", "LAWS", "ControllerParams", "make_controller", "default_params",
-    "parameter_reference",
+    "BacksteppingSlip", "BacksteppingSlipParams", "OptimalPreview", "PreviewParams", "LAWS", "ControllerParams",
+    "make_controller", "default_params", "parameter_reference",
 ]
+
+#: Every law of the registry, in the order tables list them.
+_LAW_CLASSES: tuple[type[Law], ...] = (
+    OptimalPredictive, Backstepping, LateralServoing, RearAxle, PurePursuit, OffsetPurePursuit, Stanley, NMPC,
+    OptimalPredictiveSlip, BacksteppingSlip, OptimalPreview,
+)
 
 #: law name → (parameter model, controller class)
-LAWS: dict[str, tuple[type[LawParams], type[Controller]]] = {
-    "optimal_predictive": (OptimalPredictiveParams, OptimalPredictive),
-    "backstepping": (BacksteppingParams, Backstepping),
-    "lateral_servoing": (LateralServoingParams, LateralServoing),
-    "rear_axle": (RearAxleParams, RearAxle),
-    "pure_pursuit": (PurePursuitParams, PurePursuit),
-    "pure_pursuit_offset": (OffsetPurePursuitParams, OffsetPurePursuit),
-    "stanley": (StanleyParams, Stanley),
-    "nmpc": (NMPCParams, NMPC),
-    "optimal_predictive_slip": (OptimalPredictiveSlipParams, OptimalPredictiveSlip),
-    "backstepping_slip": (BacksteppingSlipParams, BacksteppingSlip),
-    "optimal_preview": (PreviewParams, OptimalPreview),
-}
+LAWS: dict[str, tuple[type[LawParams], type[Law]]] = {cls.name: (cls.params_type, cls) for cls in _LAW_CLASSES}
 
 #: The parameters of any law, told apart by their ``law`` field (for scenario files).
-ControllerParams = Annotated[
-    Union[OptimalPredictiveParams, BacksteppingParams, LateralServoingParams, RearAxleParams, PurePursuitParams,
-          OffsetPurePursuitParams, StanleyParams, NMPCParams, OptimalPredictiveSlipParams, BacksteppingSlipParams,
-          PreviewParams],
-    Field(discriminator="law"),
-]
-
-# The paper's gains where it gives them (Table 1, and the predecessor's for backstepping), by
-# implement position; every other field keeps its model default.
-_PAPER_GAINS = {
-    ("optimal_predictive", "rear"): {"convergence_rate": 0.1, "heading_gain": 0.6, "horizon": 2.0, "horizon_step": 0.15},
-    ("optimal_predictive", "front"): {"convergence_rate": 0.25, "heading_gain": 0.3, "horizon": 1.5,
-                                      "horizon_step": 0.15},
-    ("backstepping", "rear"): {"lateral_gain": 0.2, "heading_gain": 0.6},
-    ("backstepping", "front"): {"lateral_gain": 0.1, "heading_gain": 0.5},
-}
-for (_law, _side), _gains in list(_PAPER_GAINS.items()):
-    _PAPER_GAINS[(f"{_law}_slip", _side)] = _gains
+ControllerParams = Annotated[Union[tuple(model for model, _ in LAWS.values())], Field(discriminator="law")]
 
 
 def parameter_reference() -> str:
     """Markdown reference of every law's parameters: name, default, meaning and range (generated
     from the parameter models, so it cannot go stale; ``docs/laws.md`` is this text)."""
-    bounds = {"gt": ">", "ge": "≥", "lt": "<", "le": "≤"}
     lines = ["# Parameters of the laws", "",
              "Generated by `offset-tracking laws` from the parameter models. Give them in a scenario's",
              "`[controller]` table (or an `[[alternatives]]` table) with `law = \"NAME\"`.", ""]
@@ -96,34 +79,27 @@ def parameter_reference() -> str:
         summary = (cls.__doc__ or "").strip().splitlines()[0]
         lines += [f"## `{law}`", "", summary, "", "| parameter | default | meaning | range | tuned over |",
                   "|---|---:|---|---|---|"]
-        for name, field in model.model_fields.items():
-            if name == "law":
-                continue
-            rng = [f"{sym} {getattr(c, key):g}" for c in field.metadata for key, sym in bounds.items()
-                   if getattr(c, key, None) is not None]
+        for name, default, description, rng in parameter_table(model, skip=("law",)):
             tuned = model.tuning_ranges.get(name)
-            meaning = (field.description or "").replace("|", "\\|")
-            lines.append(f"| `{name}` | {field.default!r} | {meaning} | {', '.join(rng)} | "
+            meaning = description.replace("|", "\\|")
+            lines.append(f"| `{name}` | {default!r} | {meaning} | {rng} | "
                          f"{'' if tuned is None else f'{tuned[0]:g} … {tuned[1]:g}'} |")
         lines.append("")
     return "\n".join(lines)
 
 
 def default_params(law: str, implement: Implement) -> LawParams:
-    """Default parameters of ``law`` for this implement (the paper's gains where it gives them)."""
+    """Default parameters of ``law`` for this implement: the paper's gains for its side (front or
+    rear) where it gives them, every other field the model's default."""
     if law not in LAWS:
         raise ValueError(f"unknown law {law!r}; known: {', '.join(LAWS)}")
+    model = LAWS[law][0]
     side = "rear" if implement.longitudinal < 0 else "front"
-    return LAWS[law][0](**_PAPER_GAINS.get((law, side), {}))
+    return model(**model.paper_gains.get(side, {}))
 
 
 def make_controller(params: LawParams, geometry: VehicleGeometry, implement: Implement,
-                    actuator: ActuatorParams | None = None, control_period: float = 0.05) -> Controller:
-    """Build the controller of ``params.law``; ``actuator`` (and ``control_period``) is the plant
-    model a model-based law (the NMPC, the preview law) believes."""
-    _, cls = LAWS[params.law]
-    if cls is NMPC:
-        return NMPC(params, geometry, implement, actuator)
-    if cls is OptimalPreview:
-        return OptimalPreview(params, geometry, implement, actuator, control_period)
-    return cls(params, geometry, implement)
+                    actuator: ActuatorParams | None = None, control_period: float = 0.05) -> Law:
+    """Build the law of ``params.law`` for this robot; ``actuator`` (and ``control_period``) is the
+    plant model a model-based law (the NMPC, the preview law) believes."""
+    return LAWS[params.law][1](params, geometry, implement, actuator, control_period)

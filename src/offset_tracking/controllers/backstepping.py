@@ -27,6 +27,10 @@ class BacksteppingParams(TwoStageParams):
 
     tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {"lateral_gain": (0.02, 1.5), "heading_gain": (0.1, 2.0)}
 
+    #: The predecessor paper's gains.
+    paper_gains: ClassVar[dict[str, dict[str, float]]] = {"rear": {"lateral_gain": 0.2, "heading_gain": 0.6},
+                                                          "front": {"lateral_gain": 0.1, "heading_gain": 0.5}}
+
     law: Literal["backstepping"] = "backstepping"
     lateral_gain: float = Field(0.2, gt=0.0, le=20.0, description="k_y (1/m): convergence rate of e_I")
 
@@ -35,6 +39,7 @@ class Backstepping(TwoStageLaw):
     """Backstepping on the implement point (reconstructed; see the module docstring)."""
 
     name = "backstepping"
+    params_type = BacksteppingParams
     params: BacksteppingParams
 
     def _desired_xi(self, implement_error: float, terms: StageOneTerms,

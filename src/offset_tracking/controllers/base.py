@@ -1,9 +1,14 @@
 """The interface every steering law shares: observation in, steering command out, ``reset()``.
 
 A controller sees only what a real robot measures (the errors from the projection, the curvature
-of the known path ahead, the measured steering angle, the speed); it never imports the plant.
+of the known path ahead, the measured steering angle, the speed); it never sees the true state.
 The shared :meth:`Controller.compute` does the checks every law needs (non-finite input, lost
 path, end of path, final saturation, never NaN) and calls the law's own :meth:`Controller._steer`.
+
+A law of the registry (:data:`offset_tracking.controllers.LAWS`) is a :class:`Law`: it names its
+parameter model (:class:`LawParams`) and is built uniformly as ``Law(params, geometry,
+implement, actuator, control_period)``, the last two being the plant model that a model-based law
+believes (the NMPC, the preview law) and the others ignore.
 """
 
 from __future__ import annotations
@@ -12,14 +17,14 @@ import enum
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable
+from typing import Callable, ClassVar, Mapping
 
-from ..vehicle import Implement, VehicleGeometry
+from ..geometry.path import Path
+from ..parameters import Parameters
+from ..plant.actuator import ActuatorParams
+from ..plant.vehicle import Implement, VehicleGeometry
 
-if TYPE_CHECKING:  # pragma: no cover
-    from ..path import Path
-
-__all__ = ["Status", "Observation", "SteeringCommand", "Controller"]
+__all__ = ["Status", "Observation", "SteeringCommand", "Controller", "LawParams", "Law"]
 
 
 class Status(str, enum.Enum):
@@ -81,7 +86,7 @@ class Observation:
     position_y: float = math.nan
     heading: float = math.nan
     implement_s: float = math.nan
-    path: "Path | None" = None
+    path: Path | None = None
     measurement_age: float = 0.0
     stale: bool = False
 
@@ -135,7 +140,11 @@ class Controller(ABC):
         if obs.past_end:
             self._last = 0.0
             return SteeringCommand(0.0, Status.END_OF_PATH, "past the end of the path: steering straight")
-        delta, status, detail = self._steer(obs)
+        try:
+            delta, status, detail = self._steer(obs)
+        except (ArithmeticError, ValueError) as exc:  # finite but absurd inputs (c = 1e154): overflow, domain
+            return SteeringCommand(self._last, Status.INVALID_INPUT,
+                                   f"law failed on this measurement ({type(exc).__name__}: {exc}): holding last command")
         if not math.isfinite(delta):  # a law bug must not reach the wheels
             return SteeringCommand(self._last, Status.INVALID_INPUT, f"law returned {delta}: holding last command")
         if abs(delta) > limit:
@@ -149,3 +158,43 @@ class Controller(ABC):
     @abstractmethod
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         """The law on finite inputs: (steering angle before saturation, status, detail)."""
+
+
+class LawParams(Parameters):
+    """Base of every law's parameter model: strict (unknown fields refused) and immutable.
+
+    Class attributes: ``tuning_ranges`` gives, for the fields a tuner may search, the documented
+    (low, high) range; ``paper_gains`` the paper's values by implement side (``"front"``,
+    ``"rear"``) where it gives them."""
+
+    tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
+    paper_gains: ClassVar[Mapping[str, Mapping[str, float]]] = {}
+
+
+class Law(Controller):
+    """A steering law of the registry, built from its parameters and the robot it steers.
+
+    Parameters
+    ----------
+    params : LawParams
+        The law's parameters (its ``params_type``).
+    geometry : VehicleGeometry
+        Wheelbase and steering limit.
+    implement : Implement
+        The controlled point I.
+    actuator : ActuatorParams, optional
+        The steering actuator the law believes (model-based laws); default: ``ActuatorParams()``.
+    control_period : float
+        Period (s) of the calls to :meth:`compute`, for the laws that discretise in time.
+    """
+
+    params_type: ClassVar[type[LawParams]] = LawParams
+
+    def __init__(self, params: LawParams, geometry: VehicleGeometry, implement: Implement,
+                 actuator: ActuatorParams | None = None, control_period: float = 0.05) -> None:
+        super().__init__(geometry, implement)
+        if not isinstance(params, self.params_type):
+            raise TypeError(f"{type(self).__name__} takes {self.params_type.__name__}, got {type(params).__name__}")
+        self.params = params
+        self.actuator = actuator if actuator is not None else ActuatorParams()
+        self.control_period = float(control_period)

@@ -14,10 +14,10 @@ from __future__ import annotations
 import collections
 import math
 
-from ..actuator import ActuatorParams, SteeringActuator
-from ..path import PathTracker
-from ..vehicle import Pose, bicycle_step
+from ..plant.actuator import ActuatorParams, SteeringActuator
+from ..plant.vehicle import Pose, bicycle_step
 from .base import Controller, Observation, Status
+from .observation import Observer
 
 __all__ = ["DelayCompensated"]
 
@@ -39,7 +39,7 @@ class DelayCompensated(Controller):
         super().reset()
         self.law.reset()
         self._issued: collections.deque[tuple[float, float]] = collections.deque()
-        self._trackers: tuple[PathTracker, PathTracker] | None = None
+        self._observer: Observer | None = None
 
     def predict(self, obs: Observation) -> Observation:
         """The observation predicted at now + τ_d (see the module docstring)."""
@@ -50,28 +50,20 @@ class DelayCompensated(Controller):
         n_age = int(round(min(max(obs.measurement_age, 0.0), _MAX_AGE) / _STEP))
         for _ in range(n_age):
             pose = bicycle_step(pose, v, obs.steering_measured, L, _STEP)
-        act = SteeringActuator(self.actuator.ideal_timing(), obs.steering_measured, _STEP)
+        act = SteeringActuator(self.actuator.ideal_timing(), obs.steering_measured, _STEP,
+                               limit=self.geometry.steering_limit)
         n_dead = int(round(dead / _STEP))
         # the commands still in the pipeline: issued in (now − τ_d, now], reaching the wheels in order
         for k in range(n_dead):
             t_issue = obs.time - dead + (k + 1) * _STEP
             command = self._command_at(t_issue)
             pose = bicycle_step(pose, v, act.step(command), L, _STEP)
-        path = obs.path
-        if self._trackers is None or self._trackers[0].path is not path:
-            self._trackers = (PathTracker(path, math.inf, initial_s=obs.s),
-                              PathTracker(path, math.inf, initial_s=obs.implement_s))
-        p_o = self._trackers[0].project(pose.x, pose.y, pose.heading)
-        ix, iy = self.implement.position(pose)
-        p_i = self._trackers[1].project(ix, iy, pose.heading)
-        s_o = p_o.s
-        return Observation(
-            lateral_error=p_o.lateral_error, heading_error=p_o.heading_error, curvature=p_o.curvature,
-            implement_error=p_i.lateral_error, steering_measured=act.angle, speed=v, s=s_o,
-            curvature_ahead=lambda d: path.curvature(s_o + d), lost=obs.lost, past_end=obs.past_end,
-            time=obs.time + dead, position_x=pose.x, position_y=pose.y, heading=pose.heading,
-            implement_s=p_i.s, path=path, measurement_age=0.0,
-            stale=obs.stale)
+        if self._observer is None or self._observer.path is not obs.path:
+            self._observer = Observer(obs.path, self.implement, rear_s=obs.s, implement_s=obs.implement_s)
+        predicted = self._observer.observe(pose, act.angle, v, obs.time + dead, 0.0, obs.stale)
+        # lost and past the end are the measurement's verdicts (the predicted pose is not measured)
+        predicted.lost, predicted.past_end = obs.lost, obs.past_end
+        return predicted
 
     def _command_at(self, t: float) -> float:
         """The command in force at time ``t`` (the last issued at or before it)."""

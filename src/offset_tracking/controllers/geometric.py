@@ -26,10 +26,9 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from ..path import Path, PathTracker, Projection
-from ..vehicle import Implement, VehicleGeometry
-from .base import Controller, Observation, Status
-from .two_stage import LawParams
+from ..geometry.path import Path
+from ..geometry.tracker import PathTracker, Projection
+from .base import Law, LawParams, Observation, Status
 
 __all__ = ["PurePursuitParams", "PurePursuit", "OffsetPurePursuitParams", "OffsetPurePursuit",
            "StanleyParams", "Stanley", "goal_point"]
@@ -75,12 +74,11 @@ def _to_robot_frame(gx: float, gy: float, obs: Observation) -> tuple[float, floa
     return c * dx + s * dy, -s * dx + c * dy
 
 
-class _NeedsPose(Controller):
+class _NeedsPose(Law):
     """A law that reads the measured pose and the path, and may follow a point of its own on it."""
 
-    def __init__(self, params: LawParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
         self._tracker: PathTracker | None = None
 
     def reset(self) -> None:
@@ -125,6 +123,8 @@ class PurePursuit(_NeedsPose):
     """Pure pursuit of the rear axle (the implement is ignored)."""
 
     name = "pure_pursuit"
+    params_type = PurePursuitParams
+    params: PurePursuitParams
 
     def _pursue(self, obs: Observation, px: float, py: float, s_p: float, shift: float
                 ) -> tuple[float, float, float, str]:
@@ -152,6 +152,8 @@ class OffsetPurePursuit(PurePursuit):
     """Pure pursuit of the point (I_s, 0) on the path shifted by −I_y."""
 
     name = "pure_pursuit_offset"
+    params_type = OffsetPurePursuitParams
+    params: OffsetPurePursuitParams
 
     def _steer_with_pose(self, obs: Observation) -> tuple[float, Status, str]:
         i_s = self.implement.longitudinal
@@ -181,6 +183,8 @@ class Stanley(_NeedsPose):
     """Stanley's law at the front-axle centre (the implement is ignored)."""
 
     name = "stanley"
+    params_type = StanleyParams
+    params: StanleyParams
 
     def _steer_with_pose(self, obs: Observation) -> tuple[float, Status, str]:
         L = self.geometry.wheelbase

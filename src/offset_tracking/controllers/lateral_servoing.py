@@ -23,9 +23,8 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from ..vehicle import Implement, VehicleGeometry
-from .base import Controller, Observation, Status
-from .two_stage import LawParams
+from ..plant.vehicle import Implement
+from .base import Law, LawParams, Observation, Status
 
 __all__ = ["LateralServoingParams", "LateralServoing", "RearAxleParams", "RearAxle", "steady_turning_offset"]
 
@@ -64,15 +63,16 @@ class LateralServoingParams(_ChainedParams):
     law: Literal["lateral_servoing"] = "lateral_servoing"
 
 
-class RearAxle(Controller):
+class RearAxle(Law):
     """Chained-form rear-axle law with y_d = 0 (see the module docstring)."""
 
     name = "rear_axle"
+    params_type = RearAxleParams
+    params: _ChainedParams
 
-    def __init__(self, params: _ChainedParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
-        self._cos_min = math.cos(params.max_heading_error)
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._cos_min = math.cos(self.params.max_heading_error)
 
     def _desired_offset(self, curvature: float) -> tuple[float, str]:
         return 0.0, ""
@@ -101,6 +101,7 @@ class LateralServoing(RearAxle):
     """The predecessor's lateral servoing (reconstructed; see the module docstring)."""
 
     name = "lateral_servoing"
+    params_type = LateralServoingParams
 
     def _desired_offset(self, curvature: float) -> tuple[float, str]:
         y_d, clipped = steady_turning_offset(curvature, self.implement, self.params.singularity_margin)

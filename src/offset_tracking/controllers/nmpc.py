@@ -27,10 +27,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..actuator import ActuatorParams
-from ..vehicle import Implement, VehicleGeometry
-from .base import Controller, Observation, Status
-from .two_stage import LawParams
+from .base import Law, LawParams, Observation, Status
 
 __all__ = ["NMPCParams", "NMPC"]
 
@@ -58,16 +55,15 @@ class NMPCParams(LawParams):
         return int(round(self.horizon_time / self.step))
 
 
-class NMPC(Controller):
+class NMPC(Law):
     """Numerical MPC (see the module docstring). Needs the pose and the path in the observation."""
 
     name = "nmpc"
+    params_type = NMPCParams
+    params: NMPCParams
 
-    def __init__(self, params: NMPCParams, geometry: VehicleGeometry, implement: Implement,
-                 actuator: ActuatorParams | None = None) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
-        self.actuator = actuator or ActuatorParams(geometry.steering_limit)
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
         self._problem = None
         self._key = None
         self._plan: dict | None = None
@@ -80,7 +76,7 @@ class NMPC(Controller):
         self.solve_seconds = []
 
     def _build(self, obs: Observation):
-        from ..optimal_control import PathSplines, TrackingProblem  # casadi loads only when used
+        from .optimal_control import PathSplines, TrackingProblem  # casadi loads only when an NMPC is used
 
         p = self.params
         speed = max(abs(obs.speed), 0.05)

@@ -36,7 +36,6 @@ from typing import Callable, ClassVar, Literal
 
 from pydantic import Field, model_validator
 
-from ..vehicle import Implement, VehicleGeometry
 from .two_stage import StageOneTerms, TwoStageLaw, TwoStageParams
 
 __all__ = ["OptimalPredictiveParams", "OptimalPredictive", "horizon_sums"]
@@ -47,6 +46,10 @@ class OptimalPredictiveParams(TwoStageParams):
 
     tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {
         "convergence_rate": (0.02, 1.0), "heading_gain": (0.1, 2.0), "horizon": (0.5, 5.0)}
+    #: Table 1 of the paper.
+    paper_gains: ClassVar[dict[str, dict[str, float]]] = {
+        "rear": {"convergence_rate": 0.1, "heading_gain": 0.6, "horizon": 2.0, "horizon_step": 0.15},
+        "front": {"convergence_rate": 0.25, "heading_gain": 0.3, "horizon": 1.5, "horizon_step": 0.15}}
 
     law: Literal["optimal_predictive"] = "optimal_predictive"
     convergence_rate: float = Field(0.1, ge=0.0, le=10.0, description="λ (1/m): rate of the desired exponential decay of e_I")
@@ -80,18 +83,24 @@ class OptimalPredictive(TwoStageLaw):
 
     Parameters
     ----------
-    params: :class:`OptimalPredictiveParams`.
-    geometry: wheelbase L and steering limit δ_max.
-    implement: the controlled point I = (I_s, I_y).
+    params : OptimalPredictiveParams
+        λ, k_θ, s_h, s_t and the singularity guards.
+    geometry : VehicleGeometry
+        Wheelbase L and steering limit δ_max.
+    implement : Implement
+        The controlled point I = (I_s, I_y).
+    actuator, control_period
+        Unused (the law is kinematic), accepted as by every law.
     """
 
     name = "optimal_predictive"
+    params_type = OptimalPredictiveParams
     params: OptimalPredictiveParams
 
-    def __init__(self, params: OptimalPredictiveParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(params, geometry, implement)
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
         self.n_h, self.sigma1, self.sigma2, self.sigma3, self.sigma_e = horizon_sums(
-            params.convergence_rate, params.horizon, params.horizon_step)
+            self.params.convergence_rate, self.params.horizon, self.params.horizon_step)
 
     def _desired_xi(self, implement_error: float, terms: StageOneTerms,
                     curvature_ahead: Callable[[float], float]) -> float:

@@ -44,10 +44,8 @@ import numpy as np
 from pydantic import Field
 from scipy.linalg import expm, solve_discrete_are
 
-from ..actuator import ActuatorParams
-from ..vehicle import Implement, VehicleGeometry
-from .base import Controller, Observation, Status
-from .two_stage import LawParams
+from ..plant.vehicle import Implement
+from .base import Law, LawParams, Observation, Status
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains"]
 
@@ -147,17 +145,15 @@ def preview_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: f
     return K, n0, g, const, float(np.sum(f_r)), P
 
 
-class OptimalPreview(Controller):
+class OptimalPreview(Law):
     """Optimal preview control of the implement point (see the module docstring)."""
 
     name = "optimal_preview"
+    params_type = PreviewParams
+    params: PreviewParams
 
-    def __init__(self, params: PreviewParams, geometry: VehicleGeometry, implement: Implement,
-                 actuator: ActuatorParams | None = None, control_period: float = 0.05) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
-        self.actuator = actuator or ActuatorParams(geometry.steering_limit)
-        self.control_period = control_period
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
         self._grid_key = None
         self._grid: tuple[float, np.ndarray] = (0.0, np.zeros(0))
         self._bend_step = None

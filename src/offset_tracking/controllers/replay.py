@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ..vehicle import Implement, VehicleGeometry
+from ..plant.vehicle import Implement, VehicleGeometry
 from .base import Controller, Observation, Status
 
 __all__ = ["CommandReplay"]

@@ -29,11 +29,9 @@ from typing import Literal
 
 from pydantic import Field
 
-from ..vehicle import Implement, VehicleGeometry
 from .backstepping import Backstepping, BacksteppingParams
-from .base import Observation
+from .base import LawParams, Observation
 from .optimal_predictive import OptimalPredictive, OptimalPredictiveParams
-from .two_stage import LawParams
 
 __all__ = ["SlipObserver", "OptimalPredictiveSlip", "OptimalPredictiveSlipParams", "BacksteppingSlip",
            "BacksteppingSlipParams"]
@@ -119,9 +117,10 @@ class OptimalPredictiveSlip(_SlipAware, OptimalPredictive):
     """Slip-aware optimal predictive law (a named variant; the faithful law is unchanged)."""
 
     name = "optimal_predictive_slip"
+    params_type = OptimalPredictiveSlipParams
 
-    def __init__(self, params: OptimalPredictiveSlipParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(params, geometry, implement)
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
         self._init_observer()
 
 
@@ -129,7 +128,8 @@ class BacksteppingSlip(_SlipAware, Backstepping):
     """Slip-aware backstepping on the implement (a named variant)."""
 
     name = "backstepping_slip"
+    params_type = BacksteppingSlipParams
 
-    def __init__(self, params: BacksteppingSlipParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(params, geometry, implement)
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
         self._init_observer()

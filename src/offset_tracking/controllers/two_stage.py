@@ -15,23 +15,13 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
-from typing import Callable, ClassVar
+from typing import Callable
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from ..vehicle import Implement, VehicleGeometry
-from .base import Controller, Observation, Status
+from .base import Law, LawParams, Observation, Status
 
-__all__ = ["LawParams", "TwoStageParams", "TwoStageLaw", "StageOneTerms"]
-
-
-class LawParams(BaseModel):
-    """Base of every law's parameter model: strict (unknown fields refused) and immutable.
-
-    ``tuning_ranges`` gives, for the fields a tuner may search, the documented (low, high) range."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
+__all__ = ["TwoStageParams", "TwoStageLaw", "StageOneTerms"]
 
 
 class TwoStageParams(LawParams):
@@ -54,13 +44,14 @@ class StageOneTerms:
         self.reason = reason
 
 
-class TwoStageLaw(Controller):
+class TwoStageLaw(Law):
     """Base of the two-stage offset-point laws (see the module docstring)."""
 
-    def __init__(self, params: TwoStageParams, geometry: VehicleGeometry, implement: Implement) -> None:
-        super().__init__(geometry, implement)
-        self.params = params
-        self._cos_min = math.cos(params.max_heading_error)
+    params: TwoStageParams
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._cos_min = math.cos(self.params.max_heading_error)
 
     def stage_one_terms(self, lateral_error: float, heading_error: float, curvature: float,
                         steering_measured: float, rear_slip: float = 0.0, front_slip: float = 0.0) -> StageOneTerms:

@@ -17,10 +17,10 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from .controllers import LAWS, LawParams
-from .metrics import STATISTICS
-from .scenario import Scenario
-from .simulation import simulate
+from ..controllers import LAWS, LawParams
+from ..metrics import STATISTICS
+from ..scenario import Scenario
+from ..simulation import simulate
 
 __all__ = ["TuningResult", "tune", "evaluate"]
 

@@ -26,7 +26,6 @@ Where the jobs run:
 
 from __future__ import annotations
 
-import csv
 import functools
 import hashlib
 import itertools
@@ -39,7 +38,10 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .scenario import Scenario, ScenarioError
+from .._version import __version__
+from ..io.tables import parse_number, read_table, write_table
+from ..scenario import Scenario, ScenarioError
+from ..simulation import simulate
 
 __all__ = ["Sweep", "SweepResult", "grid", "grid_of", "zipped", "random_points", "parse_axis", "apply_changes",
            "run_job", "run_sweep", "read_table", "write_table", "summarise", "job_key"]
@@ -94,17 +96,6 @@ def random_points(n: int, ranges: Mapping[str, tuple[float, float]], seed: int =
     return [{k: float(v) for k, v in zip(names, row)} for row in values]
 
 
-def _number(text: str) -> Any:
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    if text.lower() in ("true", "false"):
-        return text.lower() == "true"
-    return text
-
-
 def parse_axis(spec: str) -> tuple[str, list[Any] | tuple[float, float]]:
     """Parse a command-line axis: ``field=v1,v2,...`` (a list), ``field=lo:hi:n`` (``n`` values
     evenly spaced, ends included) or ``field=lo:hi`` (a range, for random samples)."""
@@ -125,7 +116,7 @@ def parse_axis(spec: str) -> tuple[str, list[Any] | tuple[float, float]]:
         if len(parts) == 3 and nums[2] >= 1 and nums[2] == int(nums[2]):
             return name, [float(v) for v in np.linspace(nums[0], nums[1], int(nums[2]))]
         raise ValueError(f"{spec!r}: a range is lo:hi (random) or lo:hi:n (grid of n values)")
-    items = [_number(v.strip()) for v in values.split(",") if v.strip()]
+    items = [parse_number(v.strip()) for v in values.split(",") if v.strip()]
     if not items:
         raise ValueError(f"{spec!r}: no values")
     return name, items
@@ -150,12 +141,10 @@ def apply_changes(scenario: Scenario, changes: Mapping[str, Any]) -> Scenario:
             merged.setdefault(section, {})[name] = value
         else:
             data[section] = value
-    law = merged.get("controller", {}).get("law")
-    if law is not None and law != data["controller"]["law"]:
-        # another law: start from that law's parameters for this scenario, not the current law's
-        data["controller"] = scenario.params_for(law).model_dump()
     for section, fields in merged.items():
-        data[section] = {**data[section], **fields}
+        # merged as Scenario.with_changes merges: another law starts from that law's parameters
+        # here, a preset from the preset
+        data[section] = scenario.merged_section(section, data[section], fields)
     return Scenario.from_dict(data, base_dir=scenario.base_dir, source="sweep point " + json.dumps(dict(changes)))
 
 
@@ -166,8 +155,6 @@ def run_job(scenario_data: dict, base_dir: str, changes: Point, seed: int) -> li
     point's and the seed's columns (added by :func:`run_sweep`, so that a cached run shared by two
     points that resolve to the same scenario carries each point's own labels). Top-level and
     picklable, so that process pools and Dask workers can call it."""
-    from .simulation import simulate
-
     base = Scenario.from_dict(scenario_data, base_dir=base_dir)
     scenario = apply_changes(base, {**changes, "simulation.seed": seed})
     run = simulate(scenario)
@@ -183,8 +170,6 @@ def run_job(scenario_data: dict, base_dir: str, changes: Point, seed: int) -> li
 @functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
     """SHA-256 of the package's Python sources and built-in scenarios (a cache salt)."""
-    from . import __version__
-
     digest = hashlib.sha256(__version__.encode())
     root = resources.files("offset_tracking")
     files = sorted(str(p) for p in FilePath(str(root)).rglob("*") if p.suffix in (".py", ".toml"))
@@ -260,27 +245,6 @@ class SweepResult:
 
     def write_csv(self, file: str | FilePath) -> FilePath:
         return write_table(file, self.rows, self.columns)
-
-
-def write_table(file: str | FilePath, rows: Sequence[Mapping[str, Any]],
-                columns: Sequence[str] | None = None) -> FilePath:
-    """Write ``rows`` as CSV with a header (``columns``, default: every key of the rows in order of
-    appearance; a missing value is written empty), creating the folder; :func:`read_table` reads it."""
-    file = FilePath(file)
-    file.parent.mkdir(parents=True, exist_ok=True)
-    columns = list(columns) if columns is not None else list(dict.fromkeys(k for r in rows for k in r))
-    with file.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns, restval="")
-        writer.writeheader()
-        writer.writerows(rows)
-    return file
-
-
-def read_table(file: str | FilePath) -> list[dict]:
-    """Read a table written by :meth:`SweepResult.write_csv` (numbers back as numbers)."""
-    with FilePath(file).open(newline="", encoding="utf-8") as fh:
-        return [{k: _number(v) if k not in ("law", "termination", "segment") else v for k, v in row.items()}
-                for row in csv.DictReader(fh)]
 
 
 def _cache_file(cache: FilePath, key: str) -> FilePath:

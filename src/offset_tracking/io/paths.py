@@ -49,7 +49,6 @@ smoothing or cleaning (``noise`` 0: the samples are interpolated).
 from __future__ import annotations
 
 import csv
-import io
 import json
 import math
 import warnings
@@ -59,8 +58,11 @@ from typing import Iterable, Literal, Sequence
 
 import numpy as np
 
-from .geo import LocalFrame, first_bad_geographic
-from .path import Path, Segment
+from ..geometry.geo import LocalFrame, first_bad_geographic
+from ..geometry.path import Path, Segment
+from .ros_messages import yaw_from_quaternion
+from .rosbag import open_bag
+from .tables import read_text, split_delimited
 
 __all__ = [
     "FORMATS",
@@ -73,6 +75,8 @@ __all__ = [
     "guess_format",
     "save_path_geojson",
     "save_path_csv",
+    "CSV_POSITION_COLUMNS",
+    "DEFAULT_NOISE",
 ]
 
 FORMATS = ("csv", "nmea", "geojson", "fields2cover", "rosbag")
@@ -332,20 +336,15 @@ def _all_numbers(tokens: Iterable[str]) -> bool:
 
 
 def _read_text(file: FilePath) -> str:
-    try:
-        data = file.read_bytes()
-    except OSError as exc:
-        raise PathFormatError(f"{file}: cannot read: {exc.strerror}") from None
-    if b"\x00" in data[:4096]:
-        raise PathFormatError(f"{file}: a binary file, not a text path format")
-    return data.decode("utf-8", errors="replace")
+    return read_text(file, PathFormatError)
 
 
 # --------------------------------------------------------------------------------------------
 # Readers
 # --------------------------------------------------------------------------------------------
 
-_COLUMNS = {
+#: Column names of a path CSV per role, in order of preference (lower case).
+CSV_POSITION_COLUMNS = {
     "lat": ("lat", "latitude", "lat_deg"),
     "lon": ("lon", "lng", "long", "longitude", "lon_deg"),
     "alt": ("alt", "altitude", "height", "h", "ele", "elevation", "z"),
@@ -357,21 +356,15 @@ _COLUMNS = {
 
 def _read_csv(file: FilePath, **_: object) -> _Raw:
     text = _read_text(file)
-    rows = [(k + 1, ln) for k, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not rows:
+    table = split_delimited(text)
+    split, decimal_comma = table.rows, table.decimal_comma
+    if not split:
         raise PathFormatError(f"{file}: empty (no data lines)")
-    first = rows[0][1]
-    delimiter = next((d for d in ("\t", ";", ",") if d in first), None)
-    if delimiter is None:  # whitespace-separated columns
-        split = [(no, ln.split()) for no, ln in rows]
-    else:
-        split = [(no, next(csv.reader(io.StringIO(ln), delimiter=delimiter))) for no, ln in rows]
-    decimal_comma = delimiter == ";" and any("," in tok for _, toks in split[1:6] for tok in toks)
     header = [tok.strip().lower() for tok in split[0][1]]
     has_header = not _all_numbers(tok.replace(",", ".") if decimal_comma else tok for tok in header)
     if has_header:
         found = {key: next((header.index(name) for name in names if name in header), None)
-                 for key, names in _COLUMNS.items()}
+                 for key, names in CSV_POSITION_COLUMNS.items()}
         body = split[1:]
         if found["lat"] is not None and found["lon"] is not None:
             cols, geographic = {"lat": found["lat"], "lon": found["lon"]}, True
@@ -620,7 +613,7 @@ def _read_geojson(file: FilePath, feature: int | None = None, **_: object) -> _R
 
 def _read_geojson_properties(file: FilePath, label: str, props: dict, raw: _Raw) -> None:
     """The frame, length and segments that :func:`save_path_geojson` stores in the properties."""
-    raw.fitted = props.get("written_by") == _GEOJSON_WRITER or {"length_m", "frame", "segments"} <= props.keys()
+    raw.fitted = props.get("written_by") in _GEOJSON_WRITERS or {"length_m", "frame", "segments"} <= props.keys()
     if not raw.fitted:  # another writer's properties mean what it says: not read
         return
     if "frame" in props:
@@ -691,16 +684,7 @@ def _read_fields2cover(file: FilePath, densify: float = 0.25, **_: object) -> _R
 
 
 def _read_rosbag(file: FilePath, topic: str | None = None, **_: object) -> _Raw:
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    bag = file.parent if file.is_file() and (file.parent / "metadata.yaml").exists() else file
-    try:
-        reader = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
-        reader.open()
-    except Exception as exc:  # rosbags raises its own error types per storage
-        raise PathFormatError(f"{file}: cannot open as a ROS bag: {exc}") from None
-    try:
+    with open_bag(file, PathFormatError) as reader:
         paths = [c for c in reader.connections if c.msgtype == "nav_msgs/msg/Path"]
         topics = sorted({c.topic for c in paths})
         if topic is not None:
@@ -721,15 +705,11 @@ def _read_rosbag(file: FilePath, topic: str | None = None, **_: object) -> _Raw:
         if last is None:
             raise PathFormatError(f"{file}: topic {paths[0].topic} holds no message")
         msg = reader.deserialize(last[2], last[0].msgtype)
-    finally:
-        reader.close()
     poses = msg.poses
     if not poses:
         raise PathFormatError(f"{file}: the last Path message on {last[0].topic} has no poses")
     xy = np.array([(p.pose.position.x, p.pose.position.y) for p in poses], dtype=float)
     z = np.array([p.pose.position.z for p in poses], dtype=float)
-    from .ros_node import yaw_from_quaternion  # ROS-free; imported here, as ros_node imports much of the package
-
     yaw = np.array([yaw_from_quaternion(p.pose.orientation) for p in poses], dtype=float)
     meta = {"topic": last[0].topic, "frame_id": msg.header.frame_id, "stamp_ns": int(last[1]), "messages": count}
     return _Raw(xy, [f"pose {k}" for k in range(len(poses))], False,
@@ -898,7 +878,8 @@ def _locate_segments(path: Path, pts: np.ndarray, runs: list[tuple[str, int, int
 # --------------------------------------------------------------------------------------------
 
 
-_GEOJSON_WRITER = "offset_tracking.path_io.save_path_geojson"  # marks a fitted path written by us
+_GEOJSON_WRITER = "offset_tracking.io.paths.save_path_geojson"  # marks a fitted path written by us
+_GEOJSON_WRITERS = (_GEOJSON_WRITER, "offset_tracking.path_io.save_path_geojson")  # and by version 0.1.0
 
 
 def _sample_s(path: Path, step: float) -> np.ndarray:

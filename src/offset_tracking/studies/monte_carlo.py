@@ -9,8 +9,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .scenario import Scenario
-from .sweep import Sweep, grid_of, run_sweep, write_table
+from ..io.tables import write_table
+from ..scenario import Scenario
+from .sweep import Sweep, grid_of, run_sweep
 
 __all__ = ["MonteCarlo", "monte_carlo", "run_seed"]
 

@@ -1,5 +1,6 @@
 """Optimal control of the implement point with CasADi: the model shared by the numerical MPC and
-the offline optimum (``control-laws.md`` §8).
+the offline optimum (``control-laws.md`` §8; the experiment that solves a whole run is
+:mod:`offset_tracking.studies.optimum`).
 
 The model is the simulator's, written symbolically: over each control interval T the steering
 command u is held; in each of ``substeps`` integration steps h = T / substeps the actuator's
@@ -26,11 +27,11 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from .actuator import ActuatorParams
-from .path import Path
-from .vehicle import Implement, VehicleGeometry
+from ..geometry.path import Path
+from ..plant.actuator import ActuatorParams
+from ..plant.vehicle import Implement, VehicleGeometry
 
-__all__ = ["PathSplines", "interval_function", "TrackingProblem", "OfflineOptimum", "solve_offline_optimum"]
+__all__ = ["PathSplines", "interval_function", "rate_bound", "TrackingProblem"]
 
 
 class PathSplines:
@@ -205,52 +206,3 @@ class TrackingProblem:
             "iterations": int(stats["iter_count"]),
             "seconds": elapsed,
         }
-
-
-@dataclass
-class OfflineOptimum:
-    """The offline optimum of a scenario: the command for each control step, and what it predicts."""
-
-    commands: np.ndarray
-    predicted_errors: np.ndarray
-    objective: str
-    success: bool
-    status: str
-    seconds: float
-    iterations: int
-
-
-def solve_offline_optimum(scenario, objective: Literal["peak", "squared"] = "peak",
-                          rate_weight: float = 1e-4) -> OfflineOptimum:
-    """Solve one optimal control problem over the whole run of ``scenario`` (noise-free, path known).
-
-    The problem has one interval per control step with the simulator's integration substeps, so the
-    optimal commands replayed in the simulator (:class:`~offset_tracking.controllers.CommandReplay`)
-    reproduce its trajectory. It is warm-started from a closed-loop run of the scenario's own
-    controller, whose length (in control steps, plus two) sets N.
-    """
-    from .simulation import simulate  # local: simulation imports the controllers, not the reverse
-
-    warm = simulate(scenario)
-    log = warm.log
-    n = len(log["t"]) + 2
-    sim = scenario.simulation
-    substeps = int(round(sim.control_period / sim.integration_step))
-    path = warm.path
-    speed = sim.speed
-    splines = PathSplines(path, -abs(scenario.implement.longitudinal) - 10.0, path.length + speed * n * sim.control_period + 10.0)
-    problem = TrackingProblem(splines, scenario.geometry(), scenario.implement_point(), scenario.actuator_params(),
-                              speed, sim.control_period, substeps, n, objective=objective, rate_weight=rate_weight)
-
-    def pad(a: np.ndarray, extra: int) -> np.ndarray:
-        return np.concatenate([a, np.repeat(a[-1:], extra, axis=0)])
-
-    states = np.column_stack([log["x"], log["y"], log["heading"], log["steering_actual"]])
-    # X_(k+1) of the guess is the logged state at step k+1.
-    states = pad(states[1:], n - (len(states) - 1))
-    commands = pad(log["steering_command"], n - len(log["t"]))
-    foot = pad(log["implement_s"][1:], n - (len(log["t"]) - 1))
-    x0 = np.array([log["x"][0], log["y"][0], log["heading"][0], log["steering_actual"][0]])
-    out = problem.solve(x0, 0.0, problem.initial_guess(states, commands, foot))
-    return OfflineOptimum(out["commands"], out["errors"], objective, out["success"], out["status"],
-                          out["seconds"], out["iterations"])

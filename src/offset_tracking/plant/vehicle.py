@@ -10,7 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .path import PathTracker, Projection
+from pydantic import Field
+
+from ..geometry.tracker import PathTracker, Projection
+from ..parameters import Parameters
 
 __all__ = [
     "Pose",
@@ -22,8 +25,6 @@ __all__ = [
     "implement_error_osculating",
     "implement_error_rate",
     "curvilinear_rates",
-    "SlipParams",
-    "GROUND_PRESETS",
 ]
 
 
@@ -36,24 +37,12 @@ class Pose:
     heading: float
 
 
-@dataclass(frozen=True)
-class VehicleGeometry:
-    """Bicycle-model geometry.
+class VehicleGeometry(Parameters):
+    """Bicycle-model geometry (``VehicleGeometry(wheelbase, steering_limit)``)."""
 
-    Attributes
-    ----------
-    wheelbase: L (m), rear axle to front axle.
-    steering_limit: δ_max (rad), the largest steering angle either way.
-    """
-
-    wheelbase: float = 1.5
-    steering_limit: float = 0.6
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.wheelbase) and self.wheelbase > 0):
-            raise ValueError(f"wheelbase must be > 0 m, got {self.wheelbase}")
-        if not (0 < self.steering_limit < math.pi / 2):
-            raise ValueError(f"steering_limit must be in (0, π/2) rad, got {self.steering_limit}")
+    positional = ("wheelbase", "steering_limit")
+    wheelbase: float = Field(1.5, gt=0, le=20, description="L (m), rear axle to front axle")
+    steering_limit: float = Field(0.6, gt=0, lt=1.5, description="δ_max (rad), the largest steering angle either way")
 
     @property
     def min_turning_radius(self) -> float:
@@ -66,20 +55,17 @@ class VehicleGeometry:
                 pose.y + self.wheelbase * math.sin(pose.heading))
 
 
-@dataclass(frozen=True)
-class Implement:
-    """A point rigidly attached to the robot: I = (I_s, I_y) in the robot frame (m).
+class Implement(Parameters):
+    """A point rigidly attached to the robot: I = (I_s, I_y) in the robot frame (m),
+    ``Implement(longitudinal, lateral)``.
 
     ``longitudinal`` (I_s) is positive in front of the rear axle, negative behind it; ``lateral``
     (I_y) is positive to the left.
     """
 
-    longitudinal: float
-    lateral: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.longitudinal) and math.isfinite(self.lateral)):
-            raise ValueError("implement offsets must be finite")
+    positional = ("longitudinal", "lateral")
+    longitudinal: float = Field(ge=-10, le=10, description="I_s (m), + in front of the rear axle")
+    lateral: float = Field(0.0, ge=-5, le=5, description="I_y (m), + to the left")
 
     def position(self, pose: Pose) -> tuple[float, float]:
         """World position of I: P_O + I_s (cos θ, sin θ) + I_y (−sin θ, cos θ)."""
@@ -114,61 +100,6 @@ def bicycle_step(pose: Pose, speed: float, steering: float, wheelbase: float, dt
     chord = ds * (1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half)
     mid = pose.heading + rear_slip + half
     return Pose(pose.x + chord * math.cos(mid), pose.y + chord * math.sin(mid), pose.heading + dth)
-
-
-GRAVITY = 9.81
-
-#: Sideslip per lateral acceleration (rad per m/s²) of the rear and front axles, by ground.
-GROUND_PRESETS: dict[str, dict[str, float]] = {
-    "none": {"rear_gain": 0.0, "front_gain": 0.0},
-    "dry": {"rear_gain": 0.01, "front_gain": 0.01},
-    "grass": {"rear_gain": 0.03, "front_gain": 0.04},
-    "wet": {"rear_gain": 0.06, "front_gain": 0.08},
-}
-
-
-@dataclass(frozen=True)
-class SlipParams:
-    """Wheel sideslip: β = β_0 + k (a_gravity,left − v² κ), per axle.
-
-    Attributes
-    ----------
-    rear_gain, front_gain: k_R, k_F (rad per m/s²), how much each axle slides per lateral
-        acceleration (ground presets: :data:`GROUND_PRESETS`).
-    rear_offset, front_offset: β_R0, β_F0 (rad), constant sideslip (e.g. a side draft).
-    slope: cross-slope angle of the field (rad), and ``downhill`` its downhill direction (rad,
-        world): gravity pulls the robot with g sin(slope) sin(downhill − θ) to its left.
-
-    The centripetal term makes the axles slide out of a turn (β < 0 in a left turn); the slope term
-    makes them slide downhill.
-    """
-
-    rear_gain: float = 0.0
-    front_gain: float = 0.0
-    rear_offset: float = 0.0
-    front_offset: float = 0.0
-    slope: float = 0.0
-    downhill: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("rear_gain", "front_gain"):
-            if not (0 <= getattr(self, name) <= 1):
-                raise ValueError(f"{name} must be in [0, 1] rad per m/s², got {getattr(self, name)}")
-        for name in ("rear_offset", "front_offset"):
-            if not (abs(getattr(self, name)) < 0.3):
-                raise ValueError(f"{name} must be within ±0.3 rad, got {getattr(self, name)}")
-        if not (0 <= self.slope < 0.5):
-            raise ValueError(f"slope must be in [0, 0.5) rad, got {self.slope}")
-
-    @property
-    def active(self) -> bool:
-        return any((self.rear_gain, self.front_gain, self.rear_offset, self.front_offset, self.slope))
-
-    def sideslip(self, speed: float, steering: float, heading: float, wheelbase: float) -> tuple[float, float]:
-        """(β_R, β_F) for the current motion (rad)."""
-        lateral = GRAVITY * math.sin(self.slope) * math.sin(self.downhill - heading) - speed * speed * math.tan(
-            steering) / wheelbase
-        return (self.rear_offset + self.rear_gain * lateral, self.front_offset + self.front_gain * lateral)
 
 
 def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:

@@ -41,11 +41,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers import LawParams
-from .scenario import Scenario, load_scenario
-from .simulation import RunResult, simulate
-from .sweep import (Sweep, SweepResult, apply_changes, code_fingerprint, read_table, run_sweep, summarise,
-                    write_table, zipped)
+from ..controllers import LawParams
+from ..io.tables import read_table, write_table
+from ..plotting import plot_horizon, plot_trajectories, plot_validation
+from ..scenario import Scenario, load_scenario
+from ..simulation import RunResult, simulate
+from .sweep import Sweep, SweepResult, apply_changes, code_fingerprint, run_sweep, summarise, zipped
+from .tuning import tune
 
 __all__ = ["ReproduceConfig", "Report", "reproduce", "PAPER_METHODS", "TABLE2", "PAPER_CLAIMS",
            "field_plant"]
@@ -123,8 +125,6 @@ class Report:
 # ---- tuning ----------------------------------------------------------------------------------------
 
 def _tune_job(args: tuple) -> tuple[str, str, dict, float, float]:
-    from .tuning import tune
-
     side, law, budget = args
     result = tune(load_scenario(f"path1_{side}"), law, budget=budget, seed=0)
     return side, law, result.best.model_dump(), result.start_value, result.best_value
@@ -485,8 +485,6 @@ def _write_report(out: FilePath, rep: Report, figures: dict[str, FilePath]) -> F
 def reproduce(out: str | FilePath = "out/reproduce", config: ReproduceConfig | None = None,
               progress: Progress | None = None) -> Report:
     """Run both experiments and write ``out/report.md`` with its figures and tables."""
-    from .plotting import plot_horizon, plot_trajectories, plot_validation
-
     config = config or ReproduceConfig()
     if config.seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {config.seeds}")

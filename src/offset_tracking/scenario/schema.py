@@ -1,32 +1,41 @@
 """Scenario files: one TOML file describes a whole closed-loop run, validated with clear messages.
 
+The schema is built from the components' own parameter models (the vehicle's
+:class:`~offset_tracking.plant.vehicle.VehicleGeometry`, the :class:`~offset_tracking.plant.vehicle.Implement`,
+the :class:`~offset_tracking.plant.actuator.ActuatorParams`, the :class:`~offset_tracking.plant.sensors.GNSSParams`,
+the :class:`~offset_tracking.plant.slip.SlipParams` and every law's parameters): a range is written once.
 Every field has SI units and a documented range; unknown fields are refused (a typo is named, not
 ignored). See ``docs/scenario.md`` for the full schema and ``offset-tracking scenario show NAME``
 for the built-in examples.
+
+:meth:`Scenario.build` turns a scenario into the parts of one run (:class:`RunParts`), once: the
+simulator, the studies and the ROS node take those parts.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
-from importlib import resources
+from dataclasses import dataclass
 from pathlib import Path as FilePath
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
-from .actuator import ACTUATOR_PRESETS, ActuatorParams
-from .controllers import LAWS, ControllerParams, LawParams, make_controller
-from .controllers.base import Controller
-from .path import Path, Primitive, Segment, arc, clothoid, straight
-from .sensors import GNSS_PRESETS, GNSSParams
-from .vehicle import GROUND_PRESETS, Implement, SlipParams, VehicleGeometry
+from ..controllers import LAWS, ControllerParams, Controller, LawParams, default_params, make_controller
+from ..controllers.delay import DelayCompensated
+from ..geometry.path import Path, Primitive, Segment, arc, clothoid, straight
+from ..io.paths import load_path
+from ..parameters import Parameters
+from ..plant.actuator import ActuatorParams
+from ..plant.sensors import GNSSParams
+from ..plant.slip import SlipParams
+from ..plant.vehicle import Implement, Pose, VehicleGeometry
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "builtin_scenarios", "builtin_scenario_text"]
+__all__ = ["Scenario", "ScenarioError", "RunParts", "PathSpec", "InitialSpec", "SimulationSettings"]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class _Strict(Parameters):
+    pass
 
 
 class StraightSpec(_Strict):
@@ -71,7 +80,7 @@ class SegmentSpec(_Strict):
 
 class PathSpec(_Strict):
     """Either ``segments`` (primitives chained from ``start``) or ``points_file``: a path file
-    relative to the scenario file, read by :func:`offset_tracking.path_io.load_path` — a plain CSV
+    relative to the scenario file, read by :func:`offset_tracking.io.paths.load_path` — a plain CSV
     of x,y in metres (one point per row), or any format it supports (CSV of lat/lon, NMEA,
     GeoJSON, Fields2Cover, ROS 2 bag), guessed unless ``format`` is given. Geographic points are
     projected into an ENU frame centred on the first point; the points are cleaned (stops,
@@ -97,76 +106,6 @@ class PathSpec(_Strict):
         return self
 
 
-class VehicleSpec(_Strict):
-    wheelbase: float = Field(1.5, gt=0, le=20, description="L (m)")
-    steering_limit: float = Field(0.6, gt=0, lt=1.5, description="δ_max (rad)")
-
-
-def _with_preset(spec: BaseModel, presets: dict[str, dict[str, float]], defaults: dict[str, float]) -> dict:
-    """Defaults, then the spec's preset, then the fields the spec gives (None = not given)."""
-    values = {**defaults, **presets.get(spec.preset or "", {})}
-    values.update({k: v for k, v in spec.model_dump(exclude={"preset"}).items() if v is not None})
-    return values
-
-
-class ActuatorSpec(_Strict):
-    """Steering actuator; a ``preset`` fills the fields not given (given fields win)."""
-
-    preset: Literal["ideal", "electric_robot", "hydraulic_tractor"] | None = None
-    time_constant: float | None = Field(None, ge=0, le=5, description="τ (s), first-order lag (default 0.3)")
-    rate_limit: float | None = Field(None, gt=0, le=20, description="δ̇_max (rad/s) (default 0.5)")
-    dead_time: float | None = Field(None, ge=0, le=2, description="τ_d (s), command delay (default 0)")
-    dead_band: float | None = Field(None, ge=0, le=0.1, description="rad (default 0)")
-    bias: float | None = Field(None, ge=-0.1, le=0.1, description="rad, wheels off the believed angle (default 0)")
-    encoder_noise: float | None = Field(None, ge=0, le=0.1, description="rad, σ of the measured angle (default 0)")
-
-    def values(self) -> dict[str, float]:
-        return _with_preset(self, ACTUATOR_PRESETS, {"time_constant": 0.3, "rate_limit": 0.5, "dead_time": 0.0,
-                                                     "dead_band": 0.0, "bias": 0.0, "encoder_noise": 0.0})
-
-
-class GNSSSpec(_Strict):
-    """GNSS receiver (see :mod:`offset_tracking.sensors`); a ``preset`` fills the fields not given."""
-
-    preset: Literal["ideal", "rtk_10hz", "rtk_20hz"] | None = None
-    rate: float | None = Field(None, ge=0, le=100, description="Hz; 0 = ideal (true pose every step)")
-    position_noise: float | None = Field(None, ge=0, le=1, description="m, σ per axis")
-    bias_sigma: float | None = Field(None, ge=0, le=1, description="m, σ of the Gauss–Markov bias per axis")
-    bias_time: float | None = Field(None, gt=0, le=1e4, description="s, correlation time of the bias")
-    heading_noise: float | None = Field(None, ge=0, le=0.2, description="rad, σ of the heading")
-    latency: float | None = Field(None, ge=0, le=1, description="s")
-    dropout: float | None = Field(None, ge=0, lt=1, description="probability that a fix is lost")
-    stale_after: float | None = Field(None, gt=0, le=10, description="s: an older fix is 'stale_input'")
-
-    def values(self) -> dict[str, float]:
-        return _with_preset(self, GNSS_PRESETS, {})
-
-
-class SlipSpec(_Strict):
-    """Wheel sideslip (see :class:`offset_tracking.vehicle.SlipParams`); ``ground`` fills the gains."""
-
-    ground: Literal["none", "dry", "grass", "wet"] = "none"
-    rear_gain: float | None = Field(None, ge=0, le=1, description="rad per m/s² of lateral acceleration")
-    front_gain: float | None = Field(None, ge=0, le=1, description="rad per m/s² of lateral acceleration")
-    rear_offset: float = Field(0.0, ge=-0.25, le=0.25, description="rad, constant rear sideslip")
-    front_offset: float = Field(0.0, ge=-0.25, le=0.25, description="rad, constant front sideslip")
-    slope: float = Field(0.0, ge=0, lt=0.5, description="rad, cross-slope of the field")
-    downhill: float = Field(0.0, ge=-2 * math.pi, le=2 * math.pi, description="rad, downhill direction (world)")
-
-    def params(self) -> SlipParams:
-        gains = dict(GROUND_PRESETS[self.ground])
-        for key in ("rear_gain", "front_gain"):
-            if getattr(self, key) is not None:
-                gains[key] = getattr(self, key)
-        return SlipParams(gains["rear_gain"], gains["front_gain"], self.rear_offset, self.front_offset,
-                          self.slope, self.downhill)
-
-
-class ImplementSpec(_Strict):
-    longitudinal: float = Field(ge=-10, le=10, description="I_s (m), + in front of the rear axle")
-    lateral: float = Field(ge=-5, le=5, description="I_y (m), + to the left")
-
-
 class InitialSpec(_Strict):
     """The start: the implement at arc length ``implement_s``, moved ``lateral_offset`` to the left
     of the path, with the robot's heading ``heading_error`` off the path's heading there."""
@@ -176,7 +115,9 @@ class InitialSpec(_Strict):
     heading_error: float = Field(0.0, ge=-math.pi, le=math.pi, description="rad")
 
 
-class SimulationSpec(_Strict):
+class SimulationSettings(_Strict):
+    """How the simulator runs a scenario (the ``[simulation]`` table)."""
+
     speed: float = Field(1.0, gt=0, le=20, description="v (m/s) at the rear axle")
     control_period: float = Field(0.05, gt=0, le=1.0, description="s")
     integration_step: float = Field(0.01, gt=0, le=0.1, description="s")
@@ -186,7 +127,7 @@ class SimulationSpec(_Strict):
     max_time: float | None = Field(None, gt=0, description="s; default 3 × path length / speed + 30 s")
 
     @model_validator(mode="after")
-    def _multiple(self) -> "SimulationSpec":
+    def _multiple(self) -> "SimulationSettings":
         ratio = self.control_period / self.integration_step
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(
@@ -196,21 +137,22 @@ class SimulationSpec(_Strict):
 
 
 class Scenario(_Strict):
-    """A complete closed-loop run."""
+    """A complete closed-loop run: the path, the robot (vehicle, implement, actuator, GNSS, ground),
+    the controller and how the simulator runs it."""
 
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="used in output file names")
     description: str = ""
     path: PathSpec
-    vehicle: VehicleSpec = VehicleSpec()
-    actuator: ActuatorSpec = ActuatorSpec()
-    implement: ImplementSpec
+    vehicle: VehicleGeometry = VehicleGeometry()
+    actuator: ActuatorParams = ActuatorParams()
+    implement: Implement
     controller: ControllerParams
     alternatives: list[ControllerParams] = Field(
         default_factory=list, description="parameters of other laws, for 'compare' (one per law)")
     initial: InitialSpec = InitialSpec()
-    simulation: SimulationSpec = SimulationSpec()
-    gnss: GNSSSpec = GNSSSpec()
-    slip: SlipSpec = SlipSpec()
+    simulation: SimulationSettings = SimulationSettings()
+    gnss: GNSSParams = GNSSParams()
+    slip: SlipParams = SlipParams()
     delay_compensation: bool = Field(False, description="feed the law the state predicted over the dead time "
                                                         "and the measurement's age")
     base_dir: str = Field(".", exclude=True, description="folder that relative file names refer to")
@@ -218,11 +160,11 @@ class Scenario(_Strict):
     # ---- builders ---------------------------------------------------------------------------
 
     def build_path(self) -> Path:
+        """The reference path: the primitives chained from ``path.start``, or the points file read
+        and fitted (:func:`offset_tracking.io.paths.load_path`)."""
         spec = self.path
         if spec.segments is not None:
             return Path.from_primitives([p.primitive() for p in spec.segments], spec.start, spec.spacing)
-        from .path_io import load_path  # local import: pyproj and the readers only for recorded paths
-
         file = FilePath(self.base_dir) / spec.points_file
         segs = [Segment(s.name, s.start, s.end) for s in spec.named_segments]
         try:
@@ -230,60 +172,130 @@ class Scenario(_Strict):
         except ValueError as exc:  # PathFormatError, PathDataError
             raise ScenarioError(f"path.points_file: {exc}") from None
 
-    def geometry(self) -> VehicleGeometry:
-        return VehicleGeometry(self.vehicle.wheelbase, self.vehicle.steering_limit)
-
-    def implement_point(self) -> Implement:
-        return Implement(self.implement.longitudinal, self.implement.lateral)
-
-    def actuator_params(self) -> ActuatorParams:
-        return ActuatorParams(self.vehicle.steering_limit, **self.actuator.values())
-
-    def gnss_params(self) -> GNSSParams:
-        return GNSSParams(**self.gnss.values())
-
-    def slip_params(self) -> SlipParams:
-        return self.slip.params()
-
     def build_controller(self, params: LawParams | None = None) -> Controller:
         """The scenario's controller, or one of ``params`` for this robot; wrapped in the delay
-        compensation when the scenario asks for it."""
-        actuator = self.actuator_params()
-        law = make_controller(params or self.controller, self.geometry(), self.implement_point(),
-                              actuator.ideal_timing(), self.simulation.control_period)
+        compensation when the scenario asks for it. A model-based law believes the scenario's
+        actuator (without its dead time, which the delay compensation handles)."""
+        law = make_controller(params or self.controller, self.vehicle, self.implement, self.actuator.ideal_timing(),
+                              self.simulation.control_period)
         if self.delay_compensation:
-            from .controllers.delay import DelayCompensated
-
-            return DelayCompensated(law, actuator)
+            return DelayCompensated(law, self.actuator)
         return law
+
+    def build(self, controller: Controller | LawParams | None = None, path: Path | None = None) -> "RunParts":
+        """The parts of one run, built once: the path, the plant's parameters, the controller (the
+        scenario's own, one of ``controller``'s parameters, or a given :class:`Controller`), the
+        simulator's settings and the start pose.
+
+        Parameters
+        ----------
+        controller : Controller or LawParams, optional
+            The controller to run instead of the scenario's own.
+        path : Path, optional
+            An already built path of this scenario (saves building it again).
+
+        Returns
+        -------
+        RunParts
+        """
+        path = self.build_path() if path is None else path
+        if not isinstance(controller, Controller):
+            controller = self.build_controller(controller)
+        return RunParts(self, path, controller, self.start_pose(path))
+
+    def start_pose(self, path: Path) -> Pose:
+        """The pose of O at the start: the implement at ``initial.implement_s`` moved
+        ``lateral_offset`` to the left of ``path``, the robot heading ``heading_error`` off the path's
+        heading there. With zero offsets this puts the implement on the path with zero heading
+        error (exactly so on a straight start, which is the usual case)."""
+        ini = self.initial
+        px, py, th, _ = path.pose(ini.implement_s)
+        ix = px - ini.lateral_offset * math.sin(th)
+        iy = py + ini.lateral_offset * math.cos(th)
+        return self.implement.rear_axle_from(ix, iy, th + ini.heading_error)
 
     def params_for(self, law: str) -> LawParams:
         """Parameters of ``law`` here: the scenario's controller or alternatives if they name it,
         else the law's defaults for this implement (the paper's gains where it gives them)."""
-        from .controllers import default_params
-
         for params in (self.controller, *self.alternatives):
             if params.law == law:
                 return params
-        return default_params(law, self.implement_point())
+        return default_params(law, self.implement)
 
-    def with_changes(self, **sections: dict) -> "Scenario":
-        """A copy with some fields of some sections replaced, e.g.
-        ``with_changes(implement={"longitudinal": 2.0}, name="x")``; the result is validated again."""
+    def with_changes(self, **sections: Any) -> "Scenario":
+        """A copy with some fields of some sections replaced, validated again, e.g.
+        ``with_changes(implement={"longitudinal": 2.0}, name="x")``.
+
+        A table's given fields are merged into the current ones, except that a change naming a
+        preset (``actuator={"preset": ...}``, ``gnss={"preset": ...}``, ``slip={"ground": ...}``)
+        starts that table from the preset, and a change of ``controller={"law": ...}`` to another
+        law starts from that law's parameters here (:meth:`params_for`)."""
         data = self.model_dump()
         for key, value in sections.items():
-            if isinstance(value, dict):
-                data[key] = {**data[key], **value}
-            else:
-                data[key] = value
+            data[key] = self.merged_section(key, data.get(key), value)
         return Scenario.from_dict(data, base_dir=self.base_dir)
 
+    def merged_section(self, key: str, current: Any, change: Any) -> Any:
+        """The new value of top-level field ``key`` when ``change`` is given for it (see
+        :meth:`with_changes`)."""
+        if not isinstance(change, dict) or not isinstance(current, dict):
+            return change
+        if key == "controller" and change.get("law", current["law"]) != current["law"]:
+            return {**self.params_for(change["law"]).model_dump(), **change}
+        model = type(getattr(self, key, None))
+        preset_field = getattr(model, "preset_field", None) if getattr(model, "presets", None) else None
+        if preset_field is not None and preset_field in change:
+            return dict(change)
+        return {**current, **change}
+
     @classmethod
-    def from_dict(cls, data: dict, base_dir: str = ".", source: str = "scenario") -> "Scenario":
+    def from_dict(cls, data: dict, base_dir: str | FilePath = ".", source: str = "scenario") -> "Scenario":
+        """Validate a scenario from a mapping (a parsed TOML file); ``base_dir`` is the folder
+        relative file names refer to, ``source`` names it in error messages.
+
+        Raises
+        ------
+        ScenarioError
+            Naming every offending field.
+        """
         try:
             return cls.model_validate({**data, "base_dir": str(base_dir)})
         except ValidationError as exc:
             raise ScenarioError(_format_errors(exc, source)) from None
+
+
+@dataclass(frozen=True)
+class RunParts:
+    """Everything one closed-loop run needs, built once (:meth:`Scenario.build`).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        Where the parts come from (its plant parameters, settings and names).
+    path : Path
+        The reference path.
+    controller : Controller
+        The controller that steers.
+    start : Pose
+        The pose of the rear-axle centre O at time 0.
+    """
+
+    scenario: Scenario
+    path: Path
+    controller: Controller
+    start: Pose
+
+    @property
+    def geometry(self) -> VehicleGeometry:
+        return self.scenario.vehicle
+
+    @property
+    def implement(self) -> Implement:
+        return self.scenario.implement
+
+    @property
+    def settings(self) -> SimulationSettings:
+        return self.scenario.simulation
 
 
 _UNION_TAGS = {"straight", "arc", "clothoid", *LAWS}
@@ -311,32 +323,3 @@ def _format_errors(exc: ValidationError, source: str) -> str:
         shown = "" if err["type"] in ("missing", "extra_forbidden") or isinstance(got, dict) else f" (got {got!r})"
         lines.append(f"  - {loc}: {msg}{shown}")
     return "\n".join(lines)
-
-
-def load_scenario(file: str | FilePath) -> Scenario:
-    """Read and validate a scenario TOML file (or the name of a built-in scenario)."""
-    file = FilePath(file)
-    if not file.exists() and file.suffix == "" and str(file) in builtin_scenarios():
-        return Scenario.from_dict(tomllib.loads(builtin_scenario_text(str(file))), source=str(file))
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario {file}: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{file}: not valid TOML: {exc}") from None
-    return Scenario.from_dict(data, base_dir=str(file.parent), source=str(file))
-
-
-def builtin_scenarios() -> list[str]:
-    """Names of the scenarios shipped with the package."""
-    folder = resources.files("offset_tracking") / "scenarios"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
-
-
-def builtin_scenario_text(name: str) -> str:
-    """The TOML text of a built-in scenario."""
-    if name not in builtin_scenarios():
-        raise ScenarioError(f"no built-in scenario {name!r}; there are: {', '.join(builtin_scenarios())}")
-    return (resources.files("offset_tracking") / "scenarios" / f"{name}.toml").read_text(encoding="utf-8")

@@ -1,4 +1,5 @@
-"""The reference path Γ: geometry, builders, and a projection that follows the robot.
+"""The reference path Γ: geometry and builders (the projection that follows the robot is
+:mod:`.tracker`).
 
 Conventions (``docs/conventions.md``): world frame local ENU metres (x east, y north), heading in
 rad counter-clockwise from +x, arc length ``s`` in metres from the path's start, curvature
@@ -36,8 +37,6 @@ __all__ = [
     "clothoid",
     "Segment",
     "Path",
-    "Projection",
-    "PathTracker",
     "wrap_angle",
 ]
 
@@ -506,107 +505,3 @@ def _integrate_piece(x: float, y: float, th0: float, c0: float, dc: float, u: fl
         sx += weight * math.cos(th)
         sy += weight * math.sin(th)
     return x + u * sx, y + u * sy, th0 + u * (c0 + 0.5 * dc * u)
-
-
-# --------------------------------------------------------------------------------------------
-# Tracking projection
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Projection:
-    """Where a point stands relative to the path.
-
-    Attributes
-    ----------
-    s: arc length of the foot point (m); < 0 before the start, > length past the end.
-    lateral_error: signed distance to the path (m), left-positive.
-    heading_error: wrap(heading − θ_Γ(s)) (rad), or NaN when no heading was given.
-    curvature: c(s) at the foot point (1/m).
-    lost: True when |lateral_error| exceeds the tracker's ``lost_distance``.
-    before_start, past_end: the foot point is on the straight extension of the path.
-    """
-
-    s: float
-    lateral_error: float
-    heading_error: float
-    curvature: float
-    lost: bool
-    before_start: bool
-    past_end: bool
-
-
-class PathTracker:
-    """Projects one point of the robot (rear axle, implement, front axle) onto a path, following
-    it continuously from the last foot point.
-
-    The search is restricted to ``[s_last − window_back, s_last + window_ahead]`` and takes the
-    local minimum of the distance nearest to ``s_last``, so the foot point never jumps to a parallel
-    pass or to the other branch of a crossing. A point farther than ``lost_distance`` is reported
-    ``lost`` and does not move the remembered foot point (one outlier fix does not derail it). The first call (or after :meth:`reset` with no
-    ``s``) searches the whole path for the closest point; give ``initial_s`` when the start is
-    ambiguous (a robot placed on a crossing).
-
-    Parameters
-    ----------
-    path: the reference path.
-    lost_distance: a point farther than this from the path (m) is reported ``lost``.
-    window_back, window_ahead: the search window (m) around the last foot point. ``window_ahead``
-        must exceed the distance travelled between two calls.
-    initial_s: optional arc length to start from.
-    """
-
-    def __init__(self, path: Path, lost_distance: float = 2.0, window_back: float = 0.5,
-                 window_ahead: float = 2.0, initial_s: float | None = None) -> None:
-        if not lost_distance > 0:
-            raise ValueError(f"lost_distance must be > 0 m, got {lost_distance}")
-        if not (window_back > 0 and window_ahead > 0):
-            raise ValueError("window_back and window_ahead must be > 0 m")
-        self.path = path
-        self.lost_distance = float(lost_distance)
-        self.window_back = float(window_back)
-        self.window_ahead = float(window_ahead)
-        self._s: float | None = initial_s
-
-    @property
-    def last_s(self) -> float | None:
-        return self._s
-
-    def reset(self, s: float | None = None) -> None:
-        """Forget the last foot point (or restart from ``s``)."""
-        self._s = s
-
-    def project(self, x: float, y: float, heading: float | None = None) -> Projection:
-        """Project the point (x, y) (m, world frame); ``heading`` (rad) gives the heading error."""
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"cannot project a non-finite point ({x}, {y})")
-        path = self.path
-        if self._s is None:
-            s, lat, th, c = path._project(x, y)
-        else:
-            s_hint = self._s
-            lo, hi = s_hint - self.window_back, s_hint + self.window_ahead
-            s, lat, th, c = path._project(x, y, lo, hi, s_hint)
-            # A foot point on the edge of the window means the point moved farther than the
-            # window between two calls: slide the window that way (a few times at most).
-            for _ in range(8):
-                if hi - s <= 1e-9:
-                    lo, hi = s - self.window_back, s + self.window_ahead
-                elif s - lo <= 1e-9:
-                    lo, hi = s - self.window_ahead, s + self.window_back
-                else:
-                    break
-                s, lat, th, c = path._project(x, y, lo, hi, s)
-        lost = abs(lat) > self.lost_distance
-        if not lost or self._s is None:  # a point far off the path (an outlier fix) does not move the foot
-            self._s = s
-        he = wrap_angle(heading - th) if heading is not None else math.nan
-        return Projection(
-            s=s,
-            lateral_error=lat,
-            heading_error=he,
-            curvature=c,
-            lost=lost,
-            before_start=s < 0.0,
-            past_end=s > path.length,
-        )

@@ -22,7 +22,7 @@ Reading (:func:`read_bag`) picks one topic per role by message type; ``topics={"
   ``std_msgs/Float64`` / ``Float32`` named "heading" or "yaw" (rad, CCW from east); a pose type
   only when given (wheel odometry's yaw is in its own odom frame); else the direction of the
   track (forward driving), warned. An Imu or Float heading is taken to be from *true* east and is
-  converted to the frame's grid at each fix (:func:`offset_tracking.logs.true_to_grid_heading`:
+  converted to the frame's grid at each fix (:func:`offset_tracking.geometry.geo.true_to_grid_heading`:
   + the grid convergence, ~2.5° at 60° N at a UTM zone's edge); a pose type's heading is in its
   local frame already and is not changed, nor is an Odometry / PoseStamped pose's own heading.
   Messages without a usable heading (an unset, all-zero orientation quaternion) are left out of
@@ -40,7 +40,7 @@ An empty topic (``topics={"heading": ""}``) means "none": the role is not read (
 the speed then come from the track, the steering is NaN). When several topics fit a role, one
 whose name says it is measured ("measured", "feedback", "state", "actual", "current", "sensor")
 is taken; a still ambiguous choice is an error naming the candidates. Poses are the time base; the other signals are interpolated onto the pose times
-(:func:`offset_tracking.logs.resample`: angles unwrapped, never extrapolated, not across gaps
+(:func:`offset_tracking.io.run.resample`: angles unwrapped, never extrapolated, not across gaps
 longer than ``max_gap``). Times are each topic's ``header.stamp`` when all its messages have a
 non-zero one, else the bag's receive times; if the chosen topics do not all have header stamps,
 all use the receive times (one clock), with a warning. NavSatFix messages with ``status < 0`` (no
@@ -50,25 +50,23 @@ rear-axle centre in the path's local frame (``read_log(pose_offset=...)`` moves 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 from pathlib import Path as FilePath
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Iterator, Mapping
 
 import numpy as np
 
-from .logs import (LoggedRun, _sample_list, _track_heading, resample, speed_from_track, true_to_grid_heading,
-                   unwrap_finite)
-from .ros_node import (ackermann_fields, heading_from_message, message_stamp_ns, pose_from_message,
-                       quaternion_from_yaw, speed_from_message, steering_from_message)
+from ..geometry.geo import LocalFrame, true_to_grid_heading
+from .ros_messages import (ackermann_fields, heading_from_message, message_stamp_ns, pose_from_message,
+                           quaternion_from_yaw, speed_from_message, steering_from_message)
+from .run import LoggedRun, resample, sample_list, speed_from_track, track_heading, unwrap_finite
 
 if TYPE_CHECKING:  # pragma: no cover
     from rosbags.typesys.store import Typestore
 
-    from .geo import LocalFrame
-    from .simulation import RunResult
-
-__all__ = ["typestore", "write_bag", "run_to_bag", "read_bag", "ACKERMANN_DRIVE", "ACKERMANN_DRIVE_STAMPED",
+__all__ = ["typestore", "open_bag", "write_bag", "read_bag", "ACKERMANN_DRIVE", "ACKERMANN_DRIVE_STAMPED",
            "TRACKING_ERROR", "MESSAGE_DEFINITIONS", "DEFAULT_TOPICS"]
 
 ACKERMANN_DRIVE = "ackermann_msgs/msg/AckermannDrive"
@@ -120,6 +118,38 @@ def typestore() -> "Typestore":
     return store
 
 
+def bag_folder(file: str | FilePath, error: type[Exception] = ValueError) -> FilePath:
+    """The rosbag2 folder of ``file``: the folder itself, or the folder of a ``.db3`` / ``.mcap``
+    storage file, which must hold the bag's ``metadata.yaml``."""
+    file = FilePath(file)
+    if file.is_dir():
+        if not (file / "metadata.yaml").exists():
+            raise error(f"{file}: not a rosbag2 folder (no metadata.yaml)")
+        return file
+    if (file.parent / "metadata.yaml").exists():
+        return file.parent
+    raise error(f"{file}: a rosbag2 storage file needs its folder's metadata.yaml, and {file.parent} has none "
+                "(recreate it with 'ros2 bag reindex')")
+
+
+@contextlib.contextmanager
+def open_bag(file: str | FilePath, error: type[Exception] = ValueError) -> Iterator[Any]:
+    """A ``rosbags`` reader of the bag at ``file`` (folder or storage file), with the project's
+    :func:`typestore` (Humble's types, Ackermann and TrackingError), closed on exit; a bag that
+    cannot be opened raises ``error`` naming it."""
+    rb = _rosbags()
+    folder = bag_folder(file, error)
+    try:
+        reader = rb.highlevel.AnyReader([folder], default_typestore=typestore())
+        reader.open()
+    except Exception as exc:  # rosbags raises its own error types per storage
+        raise error(f"{file}: cannot read the bag: {exc}") from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
 # --------------------------------------------------------------------------------------------
 # Writing
 # --------------------------------------------------------------------------------------------
@@ -143,7 +173,7 @@ def _yaw_rate(t: np.ndarray, heading: np.ndarray) -> np.ndarray:
 
 
 def write_bag(file: str | FilePath, run: LoggedRun, *, commands: np.ndarray | None = None,
-              errors: Mapping[str, np.ndarray] | None = None, frame: "LocalFrame | None" = None,
+              errors: Mapping[str, np.ndarray] | None = None, frame: LocalFrame | None = None,
               storage: str = "sqlite3", topics: Mapping[str, str] | None = None, frame_id: str = "map",
               child_frame_id: str = "base_link") -> FilePath:
     """Write a run as a rosbag2 folder ``file`` (which must not exist), one message per sample and
@@ -236,17 +266,6 @@ def write_bag(file: str | FilePath, run: LoggedRun, *, commands: np.ndarray | No
                                         status=str(errors["status"][i]) if "status" in errors else "")
                 put(error_conn, t, msg, TRACKING_ERROR)
     return file
-
-
-def run_to_bag(result: "RunResult", file: str | FilePath, *, storage: str = "sqlite3",
-               frame: "LocalFrame | None" = None, start_time: float = 0.0, **kwargs: Any) -> FilePath:
-    """A simulation as a rosbag2: the true pose of O (Odometry, and NavSatFix with a ``frame``), the
-    encoder's steering angle and the speed (measured AckermannDriveStamped), the commands
-    (command AckermannDriveStamped) and the true errors (TrackingError); times from
-    ``start_time`` (s)."""
-    run = LoggedRun.from_result(result)
-    run.start_time = float(start_time)
-    return write_bag(file, run, errors=result.log, frame=frame, storage=storage, **kwargs)
 
 
 # --------------------------------------------------------------------------------------------
@@ -347,32 +366,14 @@ def _choose(source: str, types: Mapping[str, str], given: Mapping[str, str]) -> 
     return chosen, notes
 
 
-def _bag_folder(file: FilePath) -> FilePath:
-    if file.is_dir():
-        if not (file / "metadata.yaml").exists():
-            raise ValueError(f"{file}: not a rosbag2 folder (no metadata.yaml)")
-        return file
-    if (file.parent / "metadata.yaml").exists():
-        return file.parent
-    raise ValueError(f"{file}: a rosbag2 storage file needs its folder's metadata.yaml, and {file.parent} has none "
-                     "(recreate it with 'ros2 bag reindex')")
-
-
-def read_bag(file: str | FilePath, *, frame: "LocalFrame | None" = None, topics: Mapping[str, str] | None = None,
+def read_bag(file: str | FilePath, *, frame: LocalFrame | None = None, topics: Mapping[str, str] | None = None,
              max_gap: float = 1.0) -> LoggedRun:
     """Read a logged run from a rosbag2 (folder, or a ``.db3`` / ``.mcap`` file in one); see the
     module docstring for the topics, the times and the frames. ``frame`` converts NavSatFix
     latitude/longitude (default: an ``"enu"`` frame around the first fix)."""
-    rb = _rosbags()
     file = FilePath(file)
-    folder = _bag_folder(file)
     source = str(file)
-    try:
-        reader = rb.highlevel.AnyReader([folder], default_typestore=typestore())
-        reader.open()
-    except rb.highlevel.AnyReaderError as exc:
-        raise ValueError(f"{source}: cannot read the bag: {exc}") from None
-    try:
+    with open_bag(file) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         chosen, notes = _choose(source, types, topics or {})
         wanted = {t for t in chosen.values() if t}
@@ -381,8 +382,6 @@ def read_bag(file: str | FilePath, *, frame: "LocalFrame | None" = None, topics:
         for conn, bag_ns, data in reader.messages(connections=connections):
             msg = reader.deserialize(data, conn.msgtype)
             raw[conn.topic].append((bag_ns, message_stamp_ns(msg), msg))
-    finally:
-        reader.close()
     for role, topic in chosen.items():
         if topic and not raw[topic]:
             raise ValueError(f"{source}: topic {topic} (the {role}) has no messages")
@@ -419,8 +418,6 @@ def read_bag(file: str | FilePath, *, frame: "LocalFrame | None" = None, topics:
             notes.append(f"pose: {dropped} NavSatFix message(s) without a fix dropped")
         t_pose, lat, lon = t_pose[good], lat[good], lon[good]
         if frame is None:
-            from .geo import LocalFrame
-
             frame = LocalFrame.around(float(lat[0]), float(lon[0]))
         x, y = (np.atleast_1d(np.asarray(v, dtype=float)) for v in frame.to_local(lat, lon))
         heading = None
@@ -439,18 +436,18 @@ def read_bag(file: str | FilePath, *, frame: "LocalFrame | None" = None, topics:
         yaw, t_yaw = values(topic, "heading", heading_from_message), times(topic)
         if (unusable := np.flatnonzero(~np.isfinite(yaw))).size:
             notes.append(f"heading: {unusable.size} message(s) of {topic} without a heading (an unset, all-zero "
-                         f"orientation or NaN), {_sample_list('message', unusable, t_yaw[unusable])} from the first "
+                         f"orientation or NaN), {sample_list('message', unusable, t_yaw[unusable])} from the first "
                          "pose: left out, the heading interpolated across")
         heading = resample(t_yaw, yaw, t_pose, angle=True, max_gap=max_gap)
         if lat is not None and types[topic] not in POSE_TYPES:  # an Imu's or a Float's yaw: from true east
             heading = true_to_grid_heading(frame, heading, lat[order], lon[order])
     elif heading is None:
-        heading = _track_heading(x, y, source)
+        heading = track_heading(x, y, source)
         notes.append("heading: no heading topic; taken from the direction of the track (forward driving assumed)")
     else:
         if (unusable := np.flatnonzero(~np.isfinite(heading))).size:
             notes.append(f"heading: {unusable.size} message(s) of {pose_topic} with an unset (all-zero) orientation, "
-                         f"{_sample_list('sample', unusable, t_pose[unusable] - t_pose[0])}: no heading there "
+                         f"{sample_list('sample', unusable, t_pose[unusable] - t_pose[0])}: no heading there "
                          "(left out of an evaluation); the other samples keep theirs")
         heading = unwrap_finite(heading)
 

@@ -16,43 +16,15 @@ from __future__ import annotations
 import collections
 import math
 from dataclasses import dataclass
+from typing import ClassVar, Literal
 
 import numpy as np
+from pydantic import Field
 
+from ..parameters import Parameters
 from .vehicle import Pose
 
 __all__ = ["GNSSParams", "GNSSReceiver", "Fix", "GNSS_PRESETS"]
-
-
-@dataclass(frozen=True)
-class GNSSParams:
-    """GNSS receiver parameters (SI units)."""
-
-    rate: float = 0.0
-    position_noise: float = 0.0
-    bias_sigma: float = 0.0
-    bias_time: float = 60.0
-    heading_noise: float = 0.0
-    latency: float = 0.0
-    dropout: float = 0.0
-    stale_after: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not (self.rate >= 0 and math.isfinite(self.rate)):
-            raise ValueError(f"rate must be >= 0 Hz, got {self.rate}")
-        for name in ("position_noise", "bias_sigma", "heading_noise", "latency"):
-            if not (getattr(self, name) >= 0):
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not (self.bias_time > 0):
-            raise ValueError(f"bias_time must be > 0 s, got {self.bias_time}")
-        if not (0 <= self.dropout < 1):
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
-        if not (self.stale_after > 0):
-            raise ValueError(f"stale_after must be > 0 s, got {self.stale_after}")
-
-    @property
-    def ideal(self) -> bool:
-        return self.rate == 0
 
 
 #: RTK GNSS as in ``control-laws.md`` §7.
@@ -63,6 +35,29 @@ GNSS_PRESETS: dict[str, dict[str, float]] = {
     "rtk_20hz": {"rate": 20.0, "position_noise": 0.015, "bias_sigma": 0.01, "bias_time": 60.0,
                  "heading_noise": math.radians(0.3), "latency": 0.03, "dropout": 0.01},
 }
+
+
+class GNSSParams(Parameters):
+    """GNSS receiver parameters (SI units); a ``preset`` (:data:`GNSS_PRESETS`) fills the fields
+    not given. ``rate = 0`` is an ideal sensor (the true pose at every control step)."""
+
+    presets: ClassVar = GNSS_PRESETS
+
+    preset: Literal["ideal", "rtk_10hz", "rtk_20hz"] | None = Field(None, description="typical values for the "
+                                                                                       "fields not given")
+    rate: float = Field(0.0, ge=0, le=100, description="Hz; 0 = ideal (true pose every step)")
+    position_noise: float = Field(0.0, ge=0, le=1, description="m, σ per axis")
+    bias_sigma: float = Field(0.0, ge=0, le=1, description="m, σ of the Gauss–Markov bias per axis")
+    bias_time: float = Field(60.0, gt=0, le=1e4, description="s, correlation time of the bias")
+    heading_noise: float = Field(0.0, ge=0, le=0.2, description="rad, σ of the heading")
+    latency: float = Field(0.0, ge=0, le=1, description="s, from taking a fix to delivering it")
+    dropout: float = Field(0.0, ge=0, lt=1, description="probability that a fix is lost")
+    stale_after: float = Field(0.5, gt=0, le=10, description="s: an older fix makes the step 'stale_input'")
+
+    @property
+    def ideal(self) -> bool:
+        """Whether this is the ideal sensor (rate 0)."""
+        return self.rate == 0
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,10 +2,8 @@
 
 Everything that decides lives here in plain Python and is tested without ROS:
 
-- message conversions (:func:`yaw_from_quaternion`, :func:`quaternion_from_yaw`,
-  :func:`pose_from_message`, :func:`steering_from_message`, :func:`speed_from_message`,
-  :func:`heading_from_message`, :func:`stamp_seconds`, :func:`ackermann_fields`) work on any object
-  with the right attributes: rclpy messages, rosbags' message dataclasses, ``SimpleNamespace``;
+- message conversions (:mod:`offset_tracking.io.ros_messages`) work on any object with the right
+  attributes: rclpy messages, rosbags' message dataclasses, ``SimpleNamespace``;
 - :class:`Watchdog`: when each input was last received, its timeout, and why the robot must stop;
 - :class:`TrackingCore`: inputs as plain values → projections → :class:`Observation` (built exactly
   as the simulator builds it) → controller → :class:`DriveCommand`.
@@ -40,139 +38,20 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from .controllers.base import Controller, Status
-from .path import Path, PathTracker
-from .simulation import make_observation
-from .vehicle import Pose, implement_error
+from ..controllers import Controller, Observer, Status, default_params, make_controller
+from ..geometry.geo import LocalFrame, true_to_grid_heading
+from ..geometry.path import Path
+from ..io.paths import load_path
+from ..io.ros_messages import (ackermann_fields, heading_from_message, message_stamp, pose_from_message,
+                               speed_from_message, steering_from_message)
+from ..plant.vehicle import Implement, Pose, VehicleGeometry
+from ..scenario import load_scenario
 
-__all__ = [
-    "yaw_from_quaternion", "quaternion_from_yaw", "stamp_seconds", "seconds_to_stamp", "message_stamp",
-    "message_stamp_ns",
-    "pose_from_message", "heading_from_message", "steering_from_message", "speed_from_message",
-    "ackermann_fields", "Watchdog", "DriveCommand", "TrackingCore", "STOP_STATUSES", "main",
-]
+__all__ = ["Watchdog", "DriveCommand", "TrackingCore", "STOP_STATUSES", "NODE_PARAMETERS", "core_from_parameters",
+           "main"]
 
 #: Controller statuses on which the core stops the robot.
 STOP_STATUSES = frozenset({Status.LOST_PATH, Status.INVALID_INPUT, Status.STALE_INPUT, Status.END_OF_PATH})
-
-
-# --------------------------------------------------------------------------------------------
-# Message conversions (duck-typed)
-# --------------------------------------------------------------------------------------------
-
-
-def yaw_from_quaternion(q: Any) -> float:
-    """Yaw (rad, counter-clockwise about z, in (−π, π]) of a quaternion with attributes x, y, z, w
-    (``geometry_msgs/Quaternion``); the rotation about z of a ZYX (yaw-pitch-roll) decomposition,
-    so a robot on a slope keeps its heading. A non-normalised quaternion gives the same yaw."""
-    x, y, z, w = (float(q.x), float(q.y), float(q.z), float(q.w))
-    if x == y == z == w == 0.0:
-        return math.nan  # an unset orientation
-    # w² + x² − y² − z² is 1 − 2(y² + z²) for a unit quaternion, and scales as the first argument
-    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
-
-
-def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
-    """The quaternion (x, y, z, w) of a pure rotation by ``yaw`` (rad) about z."""
-    half = 0.5 * float(yaw)
-    return (0.0, 0.0, math.sin(half), math.cos(half))
-
-
-def stamp_seconds(stamp: Any) -> float:
-    """A ``builtin_interfaces/Time`` (attributes ``sec``, ``nanosec``) in seconds."""
-    return int(stamp.sec) + int(stamp.nanosec) * 1e-9
-
-
-def seconds_to_stamp(t: float) -> tuple[int, int]:
-    """Seconds → (sec, nanosec) with 0 ≤ nanosec < 10⁹ (rounded to the nanosecond)."""
-    ns = int(round(float(t) * 1e9))
-    return ns // 1_000_000_000, ns % 1_000_000_000
-
-
-def message_stamp_ns(msg: Any) -> int | None:
-    """``msg.header.stamp`` in integer nanoseconds (exact), or None when the message has no header
-    or a zero stamp (unset)."""
-    stamp = getattr(getattr(msg, "header", None), "stamp", None)
-    if stamp is None:
-        return None
-    ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-    return ns if ns != 0 else None
-
-
-def message_stamp(msg: Any) -> float | None:
-    """``msg.header.stamp`` in seconds, or None when the message has no header or a zero stamp
-    (unset)."""
-    ns = message_stamp_ns(msg)
-    return None if ns is None else ns * 1e-9
-
-
-def _pose_part(msg: Any) -> Any:
-    """The object with ``position`` and ``orientation`` inside a pose-carrying message:
-    ``Odometry.pose.pose``, ``PoseWithCovarianceStamped.pose.pose``, ``PoseStamped.pose``, ``Pose``."""
-    obj = msg
-    for _ in range(3):
-        if hasattr(obj, "position") and hasattr(obj, "orientation"):
-            return obj
-        obj = getattr(obj, "pose", None)
-        if obj is None:
-            break
-    raise ValueError(f"{type(msg).__name__} carries no pose (position and orientation)")
-
-
-def pose_from_message(msg: Any) -> Pose:
-    """(x, y, heading) of a ``nav_msgs/Odometry``, ``geometry_msgs/PoseStamped``,
-    ``PoseWithCovarianceStamped`` or ``Pose`` (m, m, rad; in the message's frame, assumed to be the
-    path's local frame)."""
-    part = _pose_part(msg)
-    return Pose(float(part.position.x), float(part.position.y), yaw_from_quaternion(part.orientation))
-
-
-def heading_from_message(msg: Any) -> float:
-    """Heading (rad, counter-clockwise from +x east) from a ``sensor_msgs/Imu`` (its orientation; the
-    IMU must report yaw in ENU, REP 103, i.e. from true east: :func:`offset_tracking.logs.true_to_grid_heading`
-    converts it to a projected frame's grid), any pose-carrying message, or a ``std_msgs/Float64`` /
-    ``Float32`` holding the heading in rad in the same convention (e.g. a dual-antenna receiver's
-    heading already converted)."""
-    if hasattr(msg, "data"):
-        return float(msg.data)
-    if hasattr(msg, "orientation"):
-        return yaw_from_quaternion(msg.orientation)
-    return pose_from_message(msg).heading
-
-
-def steering_from_message(msg: Any) -> float:
-    """Steering angle (rad, left-positive) from an ``ackermann_msgs/AckermannDriveStamped``
-    (``drive.steering_angle``), an ``AckermannDrive`` or a ``std_msgs/Float64`` / ``Float32``."""
-    drive = getattr(msg, "drive", msg)
-    if hasattr(drive, "steering_angle"):
-        return float(drive.steering_angle)
-    if hasattr(msg, "data"):
-        return float(msg.data)
-    raise ValueError(f"{type(msg).__name__} carries no steering angle (drive.steering_angle or data)")
-
-
-def speed_from_message(msg: Any) -> float:
-    """Forward speed (m/s) from an ``AckermannDriveStamped`` / ``AckermannDrive`` (``speed``), a
-    ``nav_msgs/Odometry`` (``twist.twist.linear.x``, body frame), a ``geometry_msgs/TwistStamped``
-    (``twist.linear.x``) or a ``std_msgs/Float64`` / ``Float32``."""
-    drive = getattr(msg, "drive", msg)
-    if hasattr(drive, "speed"):
-        return float(drive.speed)
-    twist = getattr(msg, "twist", None)
-    if twist is not None:
-        twist = getattr(twist, "twist", twist)
-        return float(twist.linear.x)
-    if hasattr(msg, "data"):
-        return float(msg.data)
-    raise ValueError(f"{type(msg).__name__} carries no speed (drive.speed, twist or data)")
-
-
-def ackermann_fields(steering_angle: float, speed: float) -> dict[str, float]:
-    """The fields of ``ackermann_msgs/AckermannDrive`` for a command: steering angle (rad) and speed
-    (m/s); the rates and higher derivatives are 0 ("as fast as you can", per the message's
-    definition)."""
-    return {"steering_angle": float(steering_angle), "steering_angle_velocity": 0.0, "speed": float(speed),
-            "acceleration": 0.0, "jerk": 0.0}
 
 
 # --------------------------------------------------------------------------------------------
@@ -282,7 +161,7 @@ class TrackingCore:
     def reset(self) -> None:
         """Forget every input and the controller's state (e.g. when a new path is loaded)."""
         self.controller.reset()
-        self._trackers = (PathTracker(self.path, self.lost_distance), PathTracker(self.path, self.lost_distance))
+        self._observer = Observer(self.path, self.implement, self.lost_distance)
         self._x = self._y = self._heading = self._steering = math.nan
         self._fix: tuple[float, float] | None = None  # the latest valid (latitude, longitude)
         self._pose_time = math.nan
@@ -330,15 +209,13 @@ class TrackingCore:
         """A heading (rad, counter-clockwise from +x east) at time ``t`` from a separate source
         (only with ``heading_timeout`` set). ``true_heading``: counter-clockwise from *true* east
         (an IMU's REP 103 ENU yaw, a dual-antenna receiver's), converted to the frame's grid at the
-        latest fix (:func:`offset_tracking.logs.true_to_grid_heading`; at the frame's origin
+        latest fix (:func:`offset_tracking.geometry.geo.true_to_grid_heading`; at the frame's origin
         before the first fix); else already in the path's local frame (odometry)."""
         if not self.separate_heading:
             raise ValueError("on_heading needs a core built with heading_timeout (a separate heading input)")
         if true_heading and math.isfinite(heading):
             if self.frame is None:
                 raise ValueError("on_heading(true_heading=True) needs the core's frame (a LocalFrame)")
-            from .logs import true_to_grid_heading
-
             lat, lon = self._fix if self._fix is not None else self.frame.to_geographic(0.0, 0.0)
             heading = float(true_to_grid_heading(self.frame, heading, lat, lon))
         if self._accept("heading", t, (heading,), "heading"):
@@ -376,11 +253,7 @@ class TrackingCore:
         speed = self.cruise_speed
         if self._speed is not None and now - self._speed[0] <= self.watchdog.timeouts["pose"]:
             speed = self._speed[1]
-        tracker_o, tracker_i = self._trackers
-        rear = tracker_o.project(pose.x, pose.y, pose.heading)
-        point = implement_error(tracker_i, pose, self.implement)
-        obs = make_observation(self.path, rear, point, pose, self._steering, speed, now - self._start,
-                               now - self._pose_time)
+        obs = self._observer.observe(pose, self._steering, speed, now - self._start, now - self._pose_time)
         cmd = self.controller.compute(obs)
         if cmd.status in STOP_STATUSES:
             return self._stop(cmd.status.value, cmd.detail or cmd.status.value)
@@ -427,10 +300,6 @@ NODE_PARAMETERS: dict[str, Any] = {
 
 
 def _controller_from(params: Mapping[str, Any]) -> Controller:
-    from .controllers import default_params, make_controller
-    from .scenario import load_scenario
-    from .vehicle import Implement, VehicleGeometry
-
     if params["scenario"]:
         return load_scenario(params["scenario"]).build_controller()
     implement = Implement(float(params["implement_longitudinal"]), float(params["implement_lateral"]))
@@ -441,9 +310,7 @@ def _controller_from(params: Mapping[str, Any]) -> Controller:
 
 def core_from_parameters(params: Mapping[str, Any]) -> TrackingCore:
     """The :class:`TrackingCore` the node runs for these parameters (:data:`NODE_PARAMETERS`): loads
-    the path file with :func:`offset_tracking.path_io.load_path`."""
-    from .path_io import load_path
-
+    the path file with :func:`offset_tracking.io.paths.load_path`."""
     params = {**NODE_PARAMETERS, **params}
     if not params["path_file"]:
         raise ValueError("parameter 'path_file' is required (the path to follow)")
@@ -455,8 +322,6 @@ def core_from_parameters(params: Mapping[str, Any]) -> TrackingCore:
         if not (math.isfinite(lat) and math.isfinite(lon)):
             raise ValueError(f"pose_type 'navsatfix' needs a geographic frame: {params['path_file']} has none "
                              "(x/y file); set origin_latitude and origin_longitude")
-        from .geo import LocalFrame
-
         frame = LocalFrame.around(lat, lon)
     return TrackingCore(loaded.path, _controller_from(params), cruise_speed=float(params["cruise_speed"]),
                         pose_timeout=float(params["pose_timeout"]),

@@ -43,7 +43,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 from pyproj import CRS, Proj, Transformer
 
-__all__ = ["LocalFrame", "utm_epsg"]
+__all__ = ["LocalFrame", "utm_epsg", "first_bad_geographic", "true_to_grid_heading"]
 
 _WGS84 = "EPSG:4326"
 
@@ -236,3 +236,18 @@ class LocalFrame:
         if missing or extra:
             raise ValueError(f"LocalFrame dict: missing {sorted(missing)}, unknown {sorted(extra)}")
         return cls(str(d["crs"]), float(d["origin_x"]), float(d["origin_y"]))
+
+
+def true_to_grid_heading(frame: LocalFrame, heading: np.ndarray, latitude: np.ndarray,
+                         longitude: np.ndarray) -> np.ndarray:
+    """Headings ψ (rad, counter-clockwise from *true* east: REP 103 ENU, as an IMU or a dual-antenna
+    receiver gives them) at (latitude, longitude) (degrees) → headings in ``frame`` (rad, CCW from
+    its grid +x): ψ + γ, γ the grid convergence at each point, with the sign of
+    :meth:`LocalFrame.heading_to_local` (a true azimuth A, clockwise from
+    north, is the grid azimuth A − γ; ψ is the azimuth 90° − deg(ψ)). γ is 0 at an ``"enu"``
+    frame's origin and ~2.5° at 60° N at a UTM zone's edge. NaN headings stay NaN; the result is
+    not wrapped (an unwrapped input stays unwrapped)."""
+    psi = np.asarray(heading, dtype=float)
+    lat, lon = np.broadcast_arrays(np.asarray(latitude, dtype=float), np.asarray(longitude, dtype=float))
+    gamma = frame.heading_to_local(np.full(lat.shape, 90.0), lat, lon)  # true east → its grid heading γ
+    return psi + np.asarray(gamma, dtype=float)

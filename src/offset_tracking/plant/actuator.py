@@ -18,53 +18,14 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass, replace
+from typing import ClassVar, Literal
 
 import numpy as np
+from pydantic import Field
+
+from ..parameters import Parameters
 
 __all__ = ["ActuatorParams", "SteeringActuator", "ACTUATOR_PRESETS"]
-
-
-@dataclass(frozen=True)
-class ActuatorParams:
-    """Steering actuator parameters (rad, s).
-
-    Attributes
-    ----------
-    limit: δ_max (rad), saturation of the command and of the angle.
-    time_constant: τ (s) of the first-order lag; 0 for none.
-    rate_limit: δ̇_max (rad/s); ``math.inf`` for none.
-    dead_time: τ_d (s), delay between a command and its effect.
-    dead_band: rad; a target this close to the current angle does not move it.
-    bias: rad, constant offset of the wheels from the believed angle (left-positive).
-    encoder_noise: rad, standard deviation of the white noise on the measured angle.
-    """
-
-    limit: float = 0.6
-    time_constant: float = 0.3
-    rate_limit: float = 0.5
-    dead_time: float = 0.0
-    dead_band: float = 0.0
-    bias: float = 0.0
-    encoder_noise: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not (0 < self.limit < math.pi / 2):
-            raise ValueError(f"actuator limit must be in (0, π/2) rad, got {self.limit}")
-        if not (self.time_constant >= 0 and math.isfinite(self.time_constant)):
-            raise ValueError(f"time_constant must be >= 0 s, got {self.time_constant}")
-        if not (self.rate_limit > 0):
-            raise ValueError(f"rate_limit must be > 0 rad/s, got {self.rate_limit}")
-        for name in ("dead_time", "dead_band", "encoder_noise"):
-            value = getattr(self, name)
-            if not (value >= 0 and math.isfinite(value)):
-                raise ValueError(f"{name} must be >= 0, got {value}")
-        if not (abs(self.bias) < 0.2):
-            raise ValueError(f"bias must be within ±0.2 rad, got {self.bias}")
-
-    def ideal_timing(self) -> "ActuatorParams":
-        """The same actuator without dead time (for a model that compensates it separately)."""
-        return replace(self, dead_time=0.0)
 
 
 #: Typical actuators (``control-laws.md`` §7): a small electric robot and a hydraulic tractor.
@@ -77,16 +38,54 @@ ACTUATOR_PRESETS: dict[str, dict[str, float]] = {
 }
 
 
+class ActuatorParams(Parameters):
+    """Steering actuator parameters (rad, s); a ``preset`` (:data:`ACTUATOR_PRESETS`) fills the
+    fields not given. The saturation ±δ_max is the vehicle's steering limit
+    (:class:`~offset_tracking.plant.vehicle.VehicleGeometry`), given to :class:`SteeringActuator`."""
+
+    presets: ClassVar = ACTUATOR_PRESETS
+
+    preset: Literal["ideal", "electric_robot", "hydraulic_tractor"] | None = Field(
+        None, description="typical values for the fields not given")
+    time_constant: float = Field(0.3, ge=0, le=5, description="τ (s), first-order lag; 0 for none")
+    rate_limit: float = Field(0.5, gt=0, le=20, description="δ̇_max (rad/s)")
+    dead_time: float = Field(0.0, ge=0, le=2, description="τ_d (s), delay between a command and its effect")
+    dead_band: float = Field(0.0, ge=0, le=0.1, description="rad: a target this close to the current angle does "
+                                                            "not move it")
+    bias: float = Field(0.0, ge=-0.1, le=0.1, description="rad, the wheels off the believed angle (left-positive)")
+    encoder_noise: float = Field(0.0, ge=0, le=0.1, description="rad, σ of the white noise on the measured angle")
+
+    def ideal_timing(self) -> "ActuatorParams":
+        """The same actuator without dead time (for a model that compensates it separately)."""
+        return self.replace(dead_time=0.0)
+
+
 class SteeringActuator:
     """Stateful steering actuator.
 
     ``angle`` is the actuator's angle (what a perfect encoder reads); the wheels point at
     ``angle + bias`` (:attr:`wheel_angle`). :meth:`measure` returns the noisy encoder reading.
+
+    Parameters
+    ----------
+    params : ActuatorParams
+        The actuator's parameters.
+    initial_angle : float
+        Angle (rad) at the start; the dead-time pipeline is filled with it.
+    dt : float
+        Integration step (s) the dead-time FIFO counts in.
+    rng : numpy.random.Generator, optional
+        Source of the encoder noise.
+    limit : float
+        δ_max (rad), the saturation of the command and of the angle (the vehicle's steering limit).
     """
 
     def __init__(self, params: ActuatorParams, initial_angle: float = 0.0, dt: float = 0.01,
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None, *, limit: float = 0.6) -> None:
+        if not 0 < limit < math.pi / 2:
+            raise ValueError(f"steering limit must be in (0, π/2) rad, got {limit}")
         self.params = params
+        self.limit = float(limit)
         self.dt = float(dt)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._delay_steps = int(round(params.dead_time / self.dt))
@@ -114,11 +113,12 @@ class SteeringActuator:
         bounds the change to δ̇_max dt.
         """
         p = self.params
+        limit = self.limit
         dt = self.dt if dt is None else dt
         if self._delay_steps:
             self._fifo.append(command)
             command = self._fifo.popleft()
-        target = min(max(command, -p.limit), p.limit)
+        target = min(max(command, -limit), limit)
         if abs(target - self.angle) <= p.dead_band:
             target = self.angle
         if p.time_constant > 0:
@@ -127,5 +127,5 @@ class SteeringActuator:
             new = target
         max_change = p.rate_limit * dt
         change = min(max(new - self.angle, -max_change), max_change)
-        self.angle = min(max(self.angle + change, -p.limit), p.limit)
+        self.angle = min(max(self.angle + change, -limit), limit)
         return self.wheel_angle

@@ -8,9 +8,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .controllers import LAWS, CommandReplay
-from .scenario import Scenario
-from .simulation import RunResult, simulate
+from ..controllers import LAWS, CommandReplay
+from ..io.tables import write_table
+from ..scenario import Scenario
+from ..simulation import RunResult, simulate
+from .optimum import solve_offline_optimum
 
 __all__ = ["OPTIMUM", "Comparison", "compare"]
 
@@ -47,8 +49,6 @@ class Comparison:
         return out
 
     def write_csv(self, file: str | FilePath) -> None:
-        from .sweep import write_table
-
         write_table(file, self.rows())
 
     def markdown(self, segments: bool = True) -> str:
@@ -80,13 +80,11 @@ def compare(scenario: Scenario, laws: Sequence[str], optimum: bool = True,
             progress(law)
         comparison.results[law] = simulate(scenario, scenario.build_controller(scenario.params_for(law)))
     if optimum:
-        from .optimal_control import solve_offline_optimum  # casadi loads only when used
-
         if progress:
             progress(OPTIMUM)
         best = solve_offline_optimum(scenario, "peak")
-        replay = CommandReplay(best.commands, scenario.simulation.control_period, scenario.geometry(),
-                               scenario.implement_point(), name=OPTIMUM)
+        replay = CommandReplay(best.commands, scenario.simulation.control_period, scenario.vehicle,
+                               scenario.implement, name=OPTIMUM)
         comparison.results[OPTIMUM] = simulate(scenario, replay)
         comparison.optimum_seconds = best.seconds
     return comparison

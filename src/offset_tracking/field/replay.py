@@ -1,0 +1,147 @@
+"""Replay a law open-loop on a logged run: what it would have commanded, observation by
+observation, built exactly as the simulator builds it (:class:`~offset_tracking.controllers.Observer`).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..controllers import LAWS, Controller, LawParams, Observer, default_params, make_controller
+from ..geometry.path import Path
+from ..io.rosbag import write_bag
+from ..io.run import LoggedRun
+from ..io.tables import write_log_csv
+from ..plant.actuator import ActuatorParams
+from ..plant.vehicle import Implement, VehicleGeometry
+from .evaluate import track
+
+__all__ = ["ReplayResult", "replay"]
+
+
+@dataclass
+class ReplayResult:
+    """What a law would have commanded on a logged run (open loop: the robot did what it did).
+
+    ``log`` has one row per control step (steps without a finite pose are left out): ``t`` (s),
+    ``sample`` (index of the logged pose used), ``x``, ``y``, ``heading`` (that pose),
+    ``steering_command`` (rad, the law's), ``status``, ``detail``, the errors the law saw
+    (``lateral_error``, ``heading_error``, ``implement_error``, ``s``, ``implement_s``), its inputs
+    (``steering_measured``, ``speed``, ``measurement_age``), and ``logged_command`` (the run's own
+    command at that sample, NaN if none).
+    """
+
+    log: dict[str, np.ndarray]
+    statuses: dict[str, int]
+    law: str
+    run: LoggedRun | None = None
+    """The logged run replayed (its frame and start time go into a bag)."""
+
+    def write_csv(self, file: str | FilePath) -> FilePath:
+        """The replay's log as CSV, one row per control step (columns as in ``log``)."""
+        write_log_csv(self.log, file, list(self.log))
+        return FilePath(file)
+
+    def write_bag(self, file: str | FilePath, storage: str = "mcap") -> FilePath:
+        """The replay as a rosbag2 (:func:`~offset_tracking.io.rosbag.write_bag`), one message per
+        control step: the pose used (``/odom``, and ``/fix`` when the log was geographic), the
+        logged steering and speed (``/steering/measured``), the law's commands as
+        ``AckermannDriveStamped`` (``/cmd_ackermann``) and the errors it saw as ``TrackingError``."""
+        run = self.run
+        steps = LoggedRun(self.log["t"], self.log["x"], self.log["y"], self.log["heading"],
+                          steering=self.log["steering_measured"], speed=self.log["speed"],
+                          steering_command=self.log["steering_command"], status=self.log["status"],
+                          frame=run.frame if run is not None else None,
+                          source=f"replay of {self.law}", start_time=run.start_time if run is not None else 0.0)
+        return write_bag(file, steps, errors=self.log, storage=storage)
+
+    def command_difference(self) -> float:
+        """max |replayed − logged command| (rad) over the steps where both exist (NaN if none)."""
+        d = np.abs(self.log["steering_command"] - self.log["logged_command"])
+        d = d[np.isfinite(d)]
+        return float(d.max()) if d.size else math.nan
+
+
+def _controller_for(controller: Controller | str | LawParams, implement: Implement,
+                    geometry: VehicleGeometry | None, params: Mapping[str, Any] | None,
+                    actuator: ActuatorParams | None, control_period: float) -> Controller:
+    if isinstance(controller, Controller):
+        if controller.implement != implement:
+            raise ValueError(f"the controller was built for {controller.implement}, the replay is for {implement}")
+        return controller
+    if isinstance(controller, str):
+        if controller not in LAWS:
+            raise ValueError(f"unknown law {controller!r}; known: {', '.join(LAWS)}")
+        law_params = default_params(controller, implement)
+    else:
+        law_params = controller
+    if params:
+        law_params = type(law_params).model_validate({**law_params.model_dump(), **params})
+    if geometry is None:
+        raise ValueError("replaying a law by name or parameters needs geometry=VehicleGeometry(wheelbase, "
+                         "steering_limit)")
+    return make_controller(law_params, geometry, implement, actuator, control_period)
+
+
+def replay(run: LoggedRun, path: Path, implement: Implement, controller: Controller | str | LawParams, *,
+           geometry: VehicleGeometry | None = None, params: Mapping[str, Any] | None = None,
+           actuator: ActuatorParams | None = None, period: float | None = None, lost_distance: float = 2.0,
+           stale_after: float = math.inf) -> ReplayResult:
+    """Run a law open-loop on a logged run: at each control step build the :class:`Observation`
+    exactly as :func:`~offset_tracking.simulation.simulate` does (the logged pose projected by
+    trackers that follow it, the logged steering angle as δ_m, the logged speed) and record what
+    the law commands and its status.
+
+    Parameters
+    ----------
+    controller: a :class:`Controller` (reset first; built for ``implement``), a law name (with its
+        default parameters for this implement, updated by ``params``), or a law's parameters.
+    geometry, actuator: the robot a law built here is for (``geometry`` required then; ``actuator``
+        is the plant a model-based law believes).
+    period: control period (s). None: one step per logged sample, the pose fresh (age 0); a
+        number: steps at t_0 + k·period on the latest logged sample at or before each step
+        (zero-order hold, as the simulator's latest fix), ``measurement_age`` = step time − sample time.
+    lost_distance: m from the path beyond which the law is told it is lost.
+    stale_after: s; an older pose is flagged stale to the law.
+
+    A simulated run logged without sensor effects, replayed with the same controller, reproduces the
+    simulation's commands: the simulator's controller sees the pose and the encoder at the start of
+    each control period, which is what its log records.
+    """
+    steps = np.median(np.diff(run.t)) if len(run) > 1 else 0.05
+    ctrl = _controller_for(controller, implement, geometry, params, actuator, float(period or steps or 0.05))
+    ctrl.reset()
+    if period is None:
+        times = run.t
+        indices = np.arange(len(run))
+    else:
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be > 0 s, got {period}")
+        times = run.t[0] + period * np.arange(int(math.floor((run.t[-1] - run.t[0]) / period + 1e-9)) + 1)
+        indices = np.searchsorted(run.t, times + 1e-12, side="right") - 1
+    keys = ("t", "sample", "x", "y", "heading", "steering_command", "lateral_error", "heading_error",
+            "implement_error", "s", "implement_s", "steering_measured", "speed", "measurement_age", "logged_command")
+    log: dict[str, list] = {k: [] for k in (*keys, "status", "detail")}
+    statuses: collections.Counter[str] = collections.Counter()
+    observer = Observer(path, implement, lost_distance)
+    for step, i, pose, rear, point in track(run, path, implement, lost_distance, indices, observer):
+        t = float(times[step])
+        age = t - float(run.t[i])
+        obs = observer.observation(rear, point, pose, float(run.steering[i]), float(run.speed[i]), t, age,
+                                   age > stale_after)
+        cmd = ctrl.compute(obs)
+        statuses[cmd.status.value] += 1
+        for key, value in zip(keys, (t, i, pose.x, pose.y, pose.heading, cmd.steering_angle, rear.lateral_error, rear.heading_error,
+                                     point.lateral_error, rear.s, point.s, run.steering[i], run.speed[i], age,
+                                     run.steering_command[i])):
+            log[key].append(value)
+        log["status"].append(cmd.status.value)
+        log["detail"].append(cmd.detail)
+    out = {k: np.array(v, dtype=object if k in ("status", "detail") else float) for k, v in log.items()}
+    out["sample"] = out["sample"].astype(int)
+    return ReplayResult(out, dict(statuses), getattr(ctrl, "name", type(ctrl).__name__), run)

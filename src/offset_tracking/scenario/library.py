@@ -1,0 +1,50 @@
+"""Scenario files on disk and the built-in library (``offset-tracking scenario list``)."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path as FilePath
+
+from .schema import Scenario, ScenarioError
+
+__all__ = ["load_scenario", "builtin_scenarios", "builtin_scenario_text"]
+
+
+def _library():
+    return resources.files("offset_tracking.scenario") / "library"
+
+
+def load_scenario(file: str | FilePath) -> Scenario:
+    """Read and validate a scenario TOML file, or the name of a built-in scenario.
+
+    Raises
+    ------
+    ScenarioError
+        When the file cannot be read, is not TOML, or names bad fields (each one named).
+    """
+    file = FilePath(file)
+    if not file.exists() and str(file) in builtin_scenarios():  # a name (which may hold dots: "uturn_v0.5")
+        folder = FilePath(str(_library()))
+        return Scenario.from_dict(tomllib.loads(builtin_scenario_text(str(file))), base_dir=folder, source=str(file))
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario {file}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{file}: not valid TOML: {exc}") from None
+    return Scenario.from_dict(data, base_dir=str(file.parent), source=str(file))
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.name[:-5] for p in _library().iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_scenario_text(name: str) -> str:
+    """The TOML text of a built-in scenario."""
+    if name not in builtin_scenarios():
+        raise ScenarioError(f"no built-in scenario {name!r}; there are: {', '.join(builtin_scenarios())}")
+    return (_library() / f"{name}.toml").read_text(encoding="utf-8")
