@@ -23,7 +23,8 @@ def test_builtin_scenarios_load():
     for name in builtin_scenarios():
         sc = load_scenario(name)
         assert sc.name == name
-        assert sc.build_path().length == pytest.approx(58.0 if name.startswith("path1") else 72.0)
+        if name.startswith(("path1", "path2")):  # the library's scenarios: tests/test_library.py
+            assert sc.build_path().length == pytest.approx(58.0 if name.startswith("path1") else 72.0)
 
 
 def test_table1_parameters_are_the_papers():
