@@ -385,6 +385,26 @@ def test_a_path_written_by_the_package_reads_back_as_it_was(tmp_path, writer, fr
     assert np.max(np.abs(got.curvature_array(s) - truth.curvature_array(s))) < 1e-3
 
 
+def test_a_geojson_path_written_by_version_0_1_0_still_reads_back_as_it_was(tmp_path):
+    """Before the layered layout the writer signed its files 'offset_tracking.path_io.save_path_geojson':
+    such a file is still a fitted path (no second smoothing, its segments and frame)."""
+    truth, local = _path1(), LocalFrame.around(60.0, 10.7)
+    file = tmp_path / "path.geojson"
+    save_path_geojson(truth, file, frame=local)
+    text = file.read_text(encoding="utf-8")
+    assert "offset_tracking.io.paths.save_path_geojson" in text
+    file.write_text(text.replace("offset_tracking.io.paths.save_path_geojson",
+                                 "offset_tracking.path_io.save_path_geojson"), encoding="utf-8")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = load_path(file)
+    assert loaded.frame.to_dict() == local.to_dict()
+    assert [g.name for g in loaded.path.segments] == ["L1", "C1", "C2", "L2"]
+    s = np.arange(0.0, truth.length, 0.5)
+    a, b = loaded.path.sample(s), truth.sample(s)
+    assert np.max(np.hypot(a["x"] - b["x"], a["y"] - b["y"])) < 1e-3
+
+
 def test_a_frame_given_wins_over_the_stored_one_and_an_explicit_noise_is_used(tmp_path):
     truth = _path1()
     stored, other = LocalFrame.around(60.0, 10.7), LocalFrame.around(60.0, 10.6999)

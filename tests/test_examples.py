@@ -1,0 +1,37 @@
+"""The runnable examples in examples/ run, and do what they say."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.py"))
+#: files each example writes into the folder it is given
+WRITES = {"quickstart": ("quickstart_log.csv", "quickstart.png")}
+
+
+@pytest.mark.parametrize("example", EXAMPLES, ids=[e.stem for e in EXAMPLES])
+def test_example_runs(example, tmp_path):
+    out = subprocess.run([sys.executable, str(example), str(tmp_path)], capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "MPLBACKEND": "Agg"}, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip()
+    for name in WRITES.get(example.stem, ()):
+        assert (tmp_path / name).stat().st_size > 1000, name
+
+
+def test_the_readme_python_quick_start_runs(tmp_path):
+    """The README's Python quick start, as written, runs and writes what it says."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Python quick start", 1)[1]
+    code = section.split("```python", 1)[1].split("```", 1)[0]
+    (tmp_path / "out").mkdir()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MPLBACKEND": "Agg"}, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("end ")
+    assert (tmp_path / "out" / "run.csv").exists() and (tmp_path / "out" / "run.png").exists()
