@@ -164,3 +164,25 @@ def test_path_import_and_info_commands(tmp_path):
     empty.write_text("")
     res = runner.invoke(app, ["path", "info", str(empty)])
     assert res.exit_code == 2 and "empty.csv" in res.output
+
+
+def test_replay_against_a_path_file(tmp_path):
+    """replay --path reads the path from a file (any format) instead of the scenario's; the paper's law
+    replayed on its own simulated log commands what it commanded."""
+    from offset_tracking.io.paths import save_path_csv
+    from offset_tracking.scenario import load_scenario
+    from offset_tracking.simulation import simulate
+
+    sc = load_scenario("path1_rear")
+    run = simulate(sc)
+    run.write_csv(tmp_path / "log.csv")
+    save_path_csv(run.path, tmp_path / "path.csv")
+    res = runner.invoke(app, ["replay", str(tmp_path / "log.csv"), "--scenario", "path1_rear", "--path",
+                              str(tmp_path / "path.csv"), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    with (tmp_path / "out" / "log_replay.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    diff = np.array([abs(float(r["steering_command"]) - float(r["logged_command"])) for r in rows])
+    # the path went through a CSV file and was fitted again: equal but at the curvature jumps, which the
+    # law reads s_h ahead (0.08 rad for a step or two there)
+    assert len(rows) == len(run.log["t"]) and np.percentile(diff, 95) < 1e-3, np.percentile(diff, [50, 95, 100])

@@ -523,7 +523,7 @@ def replay_cmd(
         sc = load_scenario(scenario)
         frame = None
         if path is not None:
-            from .path_io import load_path
+            from .io.paths import load_path
 
             loaded = load_path(path)
             reference, frame = loaded.path, loaded.frame

@@ -62,7 +62,25 @@ def plot_run(result: RunResult, file: str | FilePath, title: str | None = None, 
     """One run: e_I against the implement's arc length with segments shaded (top), and the plan view
     of the path with the rear axle's and the implement's tracks (bottom). ``label`` names the tracks
     (default: the scenario's law). Anything with ``path``, ``log`` (the run log's columns) and
-    ``metrics`` can be drawn, e.g. the evaluation of a logged run, given ``title`` and ``label``."""
+    ``metrics`` can be drawn, e.g. the evaluation of a logged run, given ``title`` and ``label``.
+
+    Parameters
+    ----------
+    result : RunResult
+        The run: a simulation's :class:`~offset_tracking.simulation.RunResult`, or anything with
+        ``path``, ``log`` and ``metrics`` (then also give ``title`` and ``label``).
+    file : str or pathlib.Path
+        The image file written.
+    title : str, optional
+        The figure's title; default the scenario's name with max and median |e_I| (m).
+    label : str, optional
+        Names the tracks; default the scenario's law.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
     fig, (ax_e, ax_p) = plt.subplots(2, 1, figsize=(9, 9), gridspec_kw={"height_ratios": [1, 1.4]})
     shade_segments(ax_e, result.path)
     ax_e.axhline(0, color="k", lw=0.6)

@@ -44,7 +44,7 @@ __all__ = ["RunResult", "simulate", "run_to_bag"]
 class RunResult:
     """The outcome of one run.
 
-    Attributes
+    Parameters
     ----------
     scenario : Scenario
         The scenario run.
@@ -56,10 +56,10 @@ class RunResult:
         ``"end"``, ``"lost_path"`` or ``"timeout"``.
     statuses : dict
         Controller status → number of steps.
-    metrics : dict
+    metrics : dict, default {}
         Statistics of e_I (m) per path segment and ``"all"``
         (:func:`~offset_tracking.metrics.segment_statistics`).
-    controller_seconds : numpy.ndarray
+    controller_seconds : numpy.ndarray, default empty
         Wall time (s) of each ``controller.compute`` call.
     """
 
@@ -72,12 +72,24 @@ class RunResult:
     controller_seconds: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def write_csv(self, file: str | FilePath) -> None:
-        """Write the log as CSV (one row per control step; columns and units in ``LOG_COLUMNS``)."""
+        """Write the log as CSV (one row per control step; columns and units in ``LOG_COLUMNS``).
+
+        Parameters
+        ----------
+        file : str or pathlib.Path
+            The CSV file written.
+        """
         write_log_csv(self.log, file)
 
     def logged_run(self) -> LoggedRun:
         """The run a simulation would have logged on a robot: its true pose, the encoder's steering
-        angle, the scenario's (constant) speed, and the commands and statuses."""
+        angle, the scenario's (constant) speed, and the commands and statuses.
+
+        Returns
+        -------
+        LoggedRun
+            One row per control step, in the path's frame, its source naming the scenario.
+        """
         log = self.log
         n = len(log["t"])
         return LoggedRun(log["t"], log["x"], log["y"], log["heading"], steering=log["steering_measured"],
@@ -112,6 +124,13 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     Returns
     -------
     RunResult
+        The log (the true errors beside what the controller saw), how the run ended (``"end"``,
+        ``"lost_path"``, ``"timeout"``), the statuses and the metrics of e_I per segment.
+
+    Raises
+    ------
+    TypeError
+        When ``run`` is neither a Scenario nor RunParts.
     """
     if isinstance(run, Scenario):
         parts = run.build(controller)

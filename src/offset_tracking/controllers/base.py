@@ -28,7 +28,28 @@ __all__ = ["Status", "Observation", "SteeringCommand", "Controller", "LawParams"
 
 
 class Status(str, enum.Enum):
-    """Health of one control step."""
+    """Health of one control step: the ``status`` of a :class:`SteeringCommand` (its value is the
+    text the logs record).
+
+    Attributes
+    ----------
+    OK
+        ``"ok"``: nothing to report.
+    SATURATED
+        ``"saturated"``: the law asked for more than the steering limit; clipped.
+    SINGULAR
+        ``"singular"``: singular geometry (α → 0, 1 − γ I_y → 0, |θ̃| → π/2); inputs clipped.
+    INVALID_INPUT
+        ``"invalid_input"``: a NaN or infinite measurement; last command held.
+    LOST_PATH
+        ``"lost_path"``: the robot is farther from the path than the tracker allows; held.
+    STALE_INPUT
+        ``"stale_input"``: the pose measurement is too old; last command held.
+    SOLVER_FAILED
+        ``"solver_failed"``: a numerical optimiser did not converge; the previous plan is used.
+    END_OF_PATH
+        ``"end_of_path"``: the controlled point is past the end of the path; steering straight.
+    """
 
     OK = "ok"
     SATURATED = "saturated"  # the law asked for more than the steering limit; clipped
@@ -48,27 +69,44 @@ def _zero_curvature(distance: float) -> float:
 class Observation:
     """What the robot measures at one control step (SI units, conventions of ``docs/conventions.md``).
 
-    Attributes
+    Parameters
     ----------
-    lateral_error: y (m), signed distance of the rear-axle centre O to the path, left-positive.
-    heading_error: θ̃ (rad), wrap(θ − θ_Γ(s)).
-    curvature: c(s) (1/m) at O's foot point s.
-    implement_error: e_I (m), signed distance of the implement to the path at its own foot point.
-    steering_measured: δ_m (rad), the measured steering angle.
-    speed: v (m/s) at O.
-    s: arc length (m) of O's foot point.
-    curvature_ahead: function of a distance Δ (m) giving c(s + Δ), the known path ahead.
-    lost: the projection says the robot is lost.
-    past_end: the controlled point (the implement) is past the end of the path. The rear axle
-        may be past it earlier (rear implement): the law then acts on the straight extension.
-    time: s since the start.
-    position_x, position_y, heading: measured pose of O in the world frame (m, m, rad), for the laws
-        that work in the world or the robot frame (pure pursuit, Stanley, NMPC).
-    implement_s: arc length (m) of the implement's foot point.
-    measurement_age: s since the pose measurement was taken (GNSS latency and rate).
-    stale: the pose measurement is older than the sensor allows.
-    path: the known reference path (the robot carries it), for laws that need more of it than
-        the curvature ahead.
+    lateral_error : float
+        y (m), signed distance of the rear-axle centre O to the path, left-positive.
+    heading_error : float
+        θ̃ (rad), wrap(θ − θ_Γ(s)).
+    curvature : float
+        c(s) (1/m, left-positive) at O's foot point s.
+    implement_error : float
+        e_I (m), signed distance of the implement to the path at its own foot point, left-positive.
+    steering_measured : float
+        δ_m (rad, left-positive), the measured steering angle.
+    speed : float, default 1.0
+        v (m/s) at O.
+    s : float, default 0.0
+        Arc length (m) of O's foot point.
+    curvature_ahead : callable, optional
+        Function of a distance Δ (m) giving c(s + Δ) (1/m), the known path ahead; default 0 for
+        every Δ.
+    lost : bool, default False
+        The projection says the robot is lost.
+    past_end : bool, default False
+        The controlled point (the implement) is past the end of the path. The rear axle may be
+        past it earlier (rear implement): the law then acts on the straight extension.
+    time : float, default 0.0
+        s since the start.
+    position_x, position_y, heading : float, default NaN
+        Measured pose of O in the world frame (m east, m north, rad counter-clockwise from +x),
+        for the laws that work in the world or the robot frame (pure pursuit, Stanley, NMPC).
+    implement_s : float, default NaN
+        Arc length (m) of the implement's foot point.
+    path : Path, optional
+        The known reference path (the robot carries it), for laws that need more of it than the
+        curvature ahead.
+    measurement_age : float, default 0.0
+        s since the pose measurement was taken (GNSS latency and rate).
+    stale : bool, default False
+        The pose measurement is older than the sensor allows.
     """
 
     lateral_error: float
@@ -93,7 +131,18 @@ class Observation:
 
 @dataclass(frozen=True, slots=True)
 class SteeringCommand:
-    """A steering angle (rad, left-positive, within the steering limit) and why it is what it is."""
+    """A steering angle (rad, left-positive, within the steering limit) and why it is what it is.
+
+    Parameters
+    ----------
+    steering_angle : float
+        δ (rad, left-positive), within ±``geometry.steering_limit`` when :meth:`Controller.compute`
+        returns it.
+    status : Status, default Status.OK
+        The health of the step.
+    detail : str, default ""
+        Why, in words (e.g. the angle asked and the limit); empty when there is nothing to say.
+    """
 
     steering_angle: float
     status: Status = Status.OK
@@ -105,6 +154,14 @@ class Controller(ABC):
 
     Subclasses implement :meth:`_steer` (the law itself, on finite inputs) and may extend
     :meth:`reset`. ``geometry`` and ``implement`` describe the robot the law is tuned for.
+
+    Parameters
+    ----------
+    geometry : VehicleGeometry
+        Wheelbase L (m) and steering limit δ_max (rad).
+    implement : Implement
+        The controlled point I = (I_s, I_y) (m, robot frame; I_s > 0 in front of the rear axle,
+        I_y > 0 to the left).
     """
 
     name: str = "controller"
@@ -120,7 +177,25 @@ class Controller(ABC):
 
     def compute(self, obs: Observation) -> SteeringCommand:
         """One control step: the steering command for this observation. Never NaN, always within
-        ±``geometry.steering_limit``."""
+        ±``geometry.steering_limit``.
+
+        In this order: a lost path holds the last command (``LOST_PATH``); a non-finite measurement,
+        a negative or non-finite speed holds it (``INVALID_INPUT``); a stale pose holds it
+        (``STALE_INPUT``); past the end of the path the command is 0 (``END_OF_PATH``). Otherwise
+        the law's angle, clipped to the limit (``SATURATED`` unless the law reported another
+        status); a law that fails on the inputs or returns a non-finite angle holds the last command
+        (``INVALID_INPUT``).
+
+        Parameters
+        ----------
+        obs : Observation
+            What the robot measures at this step.
+
+        Returns
+        -------
+        SteeringCommand
+            The steering angle (rad, left-positive), its status and the detail.
+        """
         limit = self.geometry.steering_limit
         if obs.lost:
             return SteeringCommand(self._last, Status.LOST_PATH,

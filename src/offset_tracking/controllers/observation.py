@@ -46,6 +46,9 @@ def make_observation(path: Path, rear: Projection, implement: Projection, pose: 
     Returns
     -------
     Observation
+        The errors of O (y, θ̃, c at its foot point s), e_I, δ_m, v, the curvature ahead of s on
+        ``path``, ``lost`` (either projection lost), ``past_end`` (the implement's), the time, the
+        measured pose and the implement's foot point.
     """
     s_o = rear.s
     return Observation(
@@ -95,18 +98,76 @@ class Observer:
 
     def project(self, pose: Pose) -> tuple[Projection, Projection]:
         """(projection of O, projection of I) for the pose of O; the latter's ``lateral_error`` is
-        the exact e_I and its ``s`` the implement's foot point."""
+        the exact e_I and its ``s`` the implement's foot point.
+
+        Parameters
+        ----------
+        pose : Pose
+            The (measured) pose of the rear-axle centre O: x, y (m, world frame), heading (rad).
+
+        Returns
+        -------
+        rear : Projection
+            O projected by its tracker (``heading_error`` from ``pose.heading``).
+        implement : Projection
+            I projected at its own foot point by the implement's tracker.
+        """
         return (self.rear_tracker.project(pose.x, pose.y, pose.heading),
                 implement_error(self.implement_tracker, pose, self.implement))
 
     def observation(self, rear: Projection, implement: Projection, pose: Pose, steering_measured: float,
                     speed: float, time: float, measurement_age: float = 0.0, stale: bool = False) -> Observation:
-        """:func:`make_observation` on this observer's path."""
+        """:func:`make_observation` on this observer's path.
+
+        Parameters
+        ----------
+        rear, implement : Projection
+            The projections of O and I (from :meth:`project`).
+        pose : Pose
+            The measured pose of O (m, m, rad; world frame).
+        steering_measured : float
+            δ_m (rad).
+        speed : float
+            m/s at O.
+        time : float
+            s since the start.
+        measurement_age : float
+            s since the pose measurement was taken.
+        stale : bool
+            The pose measurement is too old to act on.
+
+        Returns
+        -------
+        Observation
+            What the controller sees at this step.
+        """
         return make_observation(self.path, rear, implement, pose, steering_measured, speed, time,
                                 measurement_age, stale)
 
     def observe(self, pose: Pose, steering_measured: float, speed: float, time: float,
                 measurement_age: float = 0.0, stale: bool = False) -> Observation:
-        """Project ``pose`` and build the observation in one call."""
+        """Project ``pose`` and build the observation in one call (:meth:`project`, then
+        :meth:`observation`).
+
+        Parameters
+        ----------
+        pose : Pose
+            The measured pose of O (m, m, rad; world frame).
+        steering_measured : float
+            δ_m (rad).
+        speed : float
+            m/s at O.
+        time : float
+            s since the start.
+        measurement_age : float
+            s since the pose measurement was taken.
+        stale : bool
+            The pose measurement is too old to act on.
+
+        Returns
+        -------
+        Observation
+            What the controller sees at this step.
+        """
         rear, implement = self.project(pose)
         return self.observation(rear, implement, pose, steering_measured, speed, time, measurement_age, stale)

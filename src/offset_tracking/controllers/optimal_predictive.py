@@ -42,7 +42,27 @@ __all__ = ["OptimalPredictiveParams", "OptimalPredictive", "horizon_sums"]
 
 
 class OptimalPredictiveParams(TwoStageParams):
-    """Parameters of the optimal predictive law (paper symbols in brackets; distances in metres)."""
+    """Parameters of the optimal predictive law (paper symbols first; distances in metres).
+
+    The defaults are the paper's rear-implement gains (Table 1); :attr:`paper_gains` has both sides.
+
+    Parameters
+    ----------
+    heading_gain : float, default 0.6
+        k_θ (1/m): convergence rate of θ̃ to θ̃_d; in (0, 20].
+    singularity_margin : float, default 0.1
+        Lower clip of α = 1 − c y and of 1 − γ I_y; in (0, 1).
+    max_heading_error : float, default 1.4
+        |θ̃| clip (rad) inside cos/tan; in (0, π/2).
+    law : {"optimal_predictive"}
+        The law's name (the tag of a scenario's ``[controller]`` table).
+    convergence_rate : float, default 0.1
+        λ (1/m): rate of the desired exponential decay of e_I; in [0, 10].
+    horizon : float, default 2.0
+        s_h (m): prediction horizon in distance; in (0, 50].
+    horizon_step : float, default 0.15
+        s_t (m): spacing of the horizon points; in (0, 50], with round(s_h / s_t) ≥ 1.
+    """
 
     tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {
         "convergence_rate": (0.02, 1.0), "heading_gain": (0.1, 2.0), "horizon": (0.5, 5.0)}
@@ -89,7 +109,9 @@ class OptimalPredictive(TwoStageLaw):
         Wheelbase L and steering limit δ_max.
     implement : Implement
         The controlled point I = (I_s, I_y).
-    actuator, control_period
+    actuator : ActuatorParams, optional
+        Unused (the law is kinematic), accepted as by every law.
+    control_period : float, default 0.05
         Unused (the law is kinematic), accepted as by every law.
     """
 

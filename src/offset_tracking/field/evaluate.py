@@ -107,7 +107,29 @@ def evaluate(run: LoggedRun, path: Path, implement: Implement, *, name: str = "l
     it, as in the simulator) and the simulator's metrics per segment over the implement's foot
     point arc length. Samples whose implement foot point is before the start or past the end of the
     path (by more than ``tolerance``, m) stay in the log but not in the metrics. ``lost_distance``
-    (m): a pose farther from the path does not move the trackers' foot points (default: never)."""
+    (m): a pose farther from the path does not move the trackers' foot points (default: never).
+
+    Parameters
+    ----------
+    run : LoggedRun
+        The logged run, in ``path``'s frame (pose of the rear-axle centre O).
+    path : Path
+        The reference path.
+    implement : Implement
+        The implement point I = (I_s, I_y) (m, robot frame).
+    name : str, default "log"
+        A label for tables and figures.
+    lost_distance : float, default inf
+        m from the path beyond which a pose does not move the trackers' foot points.
+    tolerance : float, default 1e-6
+        m beyond the start and the end of the path that still count as on it.
+
+    Returns
+    -------
+    Evaluation
+        The log in the simulator's columns (NaN where the log does not say), the metrics per
+        segment, which samples they use, and the warnings.
+    """
     n = len(run)
     log = {c: np.full(n, math.nan) for c in LOG_COLUMNS if c != "status"}
     log["status"] = run.status.copy()

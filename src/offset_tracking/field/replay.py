@@ -99,16 +99,46 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: Control
 
     Parameters
     ----------
-    controller: a :class:`Controller` (reset first; built for ``implement``), a law name (with its
-        default parameters for this implement, updated by ``params``), or a law's parameters.
-    geometry, actuator: the robot a law built here is for (``geometry`` required then; ``actuator``
-        is the plant a model-based law believes).
-    period: control period (s). None: one step per logged sample, the pose fresh (age 0); a
-        number: steps at t_0 + k·period on the latest logged sample at or before each step
-        (zero-order hold, as the simulator's latest fix), ``measurement_age`` = step time − sample time.
-    lost_distance: m from the path beyond which the law is told it is lost.
-    stale_after: s; an older pose is flagged stale to the law.
+    run : LoggedRun
+        The logged run, in ``path``'s frame (pose of the rear-axle centre O, steering, speed).
+    path : Path
+        The reference path.
+    implement : Implement
+        The implement point I = (I_s, I_y) (m, robot frame).
+    controller : Controller or str or LawParams
+        A :class:`Controller` (reset first; built for ``implement``), a law name (with its default
+        parameters for this implement, updated by ``params``), or a law's parameters (updated by
+        ``params`` too).
+    geometry : VehicleGeometry, optional
+        The robot a law built here is for; required then (unused with a :class:`Controller`).
+    params : mapping, optional
+        Parameter name → value, changing the parameters of a law built here.
+    actuator : ActuatorParams, optional
+        The plant a model-based law built here believes.
+    period : float, optional
+        Control period (s). None: one step per logged sample, the pose fresh (age 0); a number:
+        steps at t_0 + k·period on the latest logged sample at or before each step (zero-order
+        hold, as the simulator's latest fix), ``measurement_age`` = step time − sample time. A law
+        built here gets it as its control period (None: the median interval of the samples).
+    lost_distance : float, default 2.0
+        m from the path beyond which the law is told it is lost.
+    stale_after : float, default inf
+        s; an older pose is flagged stale to the law.
 
+    Returns
+    -------
+    ReplayResult
+        One row per control step (the pose used, the law's command and status, the errors and
+        inputs it saw, the logged command), the statuses, the law's name and the run.
+
+    Raises
+    ------
+    ValueError
+        A controller built for another implement, an unknown law, a law to build without
+        ``geometry``, or a period not > 0.
+
+    Notes
+    -----
     A simulated run logged without sensor effects, replayed with the same controller, reproduces the
     simulation's commands: the simulator's controller sees the pose and the encoder at the start of
     each control period, which is what its log records.

@@ -131,7 +131,7 @@ class TrackingCore:
     lost_distance: m from the path beyond which the robot is lost (the controller then reports
         ``lost_path`` and the core stops).
     stop_steering: ``"hold"`` (default) or ``"zero"``, the steering angle sent while stopped.
-    frame: a :class:`~offset_tracking.geo.LocalFrame` for :meth:`on_fix` (latitude/longitude).
+    frame: a :class:`~offset_tracking.geometry.geo.LocalFrame` for :meth:`on_fix` (latitude/longitude).
 
     The measured speed (:meth:`on_speed`) feeds the controller when it is fresher than
     ``pose_timeout``; otherwise the law is told the cruise speed.
@@ -271,7 +271,7 @@ _NEEDS_ROS = ("offset_tracking.ros_node needs ROS 2 Python packages (rclpy, nav_
 
 #: The node's parameters and their defaults (ROS parameters, ``--ros-args -p name:=value``).
 NODE_PARAMETERS: dict[str, Any] = {
-    "path_file": "",  # the path (any format path_io.load_path reads)
+    "path_file": "",  # the path (any format io.paths.load_path reads)
     "path_format": "",  # '' = from the file name
     "scenario": "",  # optional scenario TOML/name: vehicle, implement and controller from it
     "law": "optimal_predictive",  # without a scenario: this law with its default parameters

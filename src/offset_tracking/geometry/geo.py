@@ -78,7 +78,7 @@ class GeographicProblem(NamedTuple):
 def first_bad_geographic(latitude, longitude) -> GeographicProblem | None:
     """The first position whose latitude (or longitude) is not finite or beyond ±90° (±180°), or
     None when all are valid. The arrays must have the same shape; the index is into the flattened
-    arrays. Shared by :class:`LocalFrame` and the file readers of :mod:`offset_tracking.path_io`."""
+    arrays. Shared by :class:`LocalFrame` and the file readers of :mod:`offset_tracking.io.paths`."""
     lat, lon = np.ravel(latitude).astype(float), np.ravel(longitude).astype(float)
     with np.errstate(invalid="ignore"):
         bad_lat = ~np.isfinite(lat) | (np.abs(lat) > 90.0)
@@ -139,12 +139,20 @@ class LocalFrame:
     """A local metric frame: x east, y north (m) from an origin; keeps the CRS so results go back
     to lat/lon.
 
-    Attributes
+    Parameters
     ----------
-    crs: projected CRS as a PROJ/EPSG string, e.g. ``"EPSG:32631"`` (UTM) or a ``"+proj=tmerc ..."``
+    crs : str
+        Projected CRS as a PROJ/EPSG string, e.g. ``"EPSG:32631"`` (UTM) or a ``"+proj=tmerc ..."``
         definition centred on the origin (see the module docstring).
-    origin_x, origin_y: the CRS coordinates (m) of the local origin, subtracted from projected
-        values (0, 0 for an ``"enu"`` frame, whose projection is centred on the origin).
+    origin_x, origin_y : float, default 0.0
+        The CRS coordinates (m) of the local origin, subtracted from projected values (0, 0 for an
+        ``"enu"`` frame, whose projection is centred on the origin).
+
+    Raises
+    ------
+    ValueError
+        When ``crs`` is empty, not a valid CRS or not projected (metres), or the origin is not
+        finite.
     """
 
     crs: str
@@ -168,7 +176,26 @@ class LocalFrame:
         """A frame whose origin (0, 0) is at (latitude, longitude) (degrees, WGS84).
 
         ``kind="enu"``: transverse Mercator centred on the origin; ``kind="utm"``: the origin's UTM
-        zone, its UTM coordinates subtracted (see the module docstring for both)."""
+        zone, its UTM coordinates subtracted (see the module docstring for both).
+
+        Parameters
+        ----------
+        latitude, longitude : float
+            The origin (degrees, WGS84), finite and within ±90° / ±180°.
+        kind : {"enu", "utm"}, default "enu"
+            The projection.
+
+        Returns
+        -------
+        LocalFrame
+            The frame, x east and y north (m) from that origin.
+
+        Raises
+        ------
+        ValueError
+            An invalid position, a latitude outside UTM's −80..84° with ``kind="utm"``, or another
+            ``kind``.
+        """
         lat, lon = (float(v) for v in _check_geographic(latitude, longitude))
         if kind == "enu":
             crs = (f"+proj=tmerc +lat_0={lat!r} +lon_0={lon!r} +k=1 +x_0=0 +y_0=0 "
@@ -182,14 +209,50 @@ class LocalFrame:
 
     def to_local(self, latitude, longitude) -> tuple[np.ndarray, np.ndarray]:
         """Latitude, longitude (degrees, WGS84; scalars or arrays) → x east, y north (m) in this
-        frame. Floats in, floats out."""
+        frame. Floats in, floats out.
+
+        Parameters
+        ----------
+        latitude, longitude : float or array_like
+            Positions (degrees, WGS84), of the same shape, finite and within ±90° / ±180°.
+
+        Returns
+        -------
+        x : float or numpy.ndarray
+            x east (m) in this frame: a float for scalar input, else an array of its shape.
+        y : float or numpy.ndarray
+            y north (m) in this frame, likewise.
+
+        Raises
+        ------
+        ValueError
+            Shapes that differ, or a position not finite or out of range (the first one named).
+        """
         scalar = np.ndim(latitude) == 0 and np.ndim(longitude) == 0
         lat, lon = _check_geographic(latitude, longitude)
         x, y = _transformer(self.crs).transform(lon, lat)
         return _out(np.asarray(x) - self.origin_x, scalar), _out(np.asarray(y) - self.origin_y, scalar)
 
     def to_geographic(self, x, y) -> tuple[np.ndarray, np.ndarray]:
-        """x east, y north (m) in this frame → latitude, longitude (degrees, WGS84)."""
+        """x east, y north (m) in this frame → latitude, longitude (degrees, WGS84).
+
+        Parameters
+        ----------
+        x, y : float or array_like
+            x east, y north (m) in this frame, of the same shape, finite.
+
+        Returns
+        -------
+        latitude : float or numpy.ndarray
+            Degrees, WGS84: a float for scalar input, else an array of its shape.
+        longitude : float or numpy.ndarray
+            Degrees, WGS84, likewise.
+
+        Raises
+        ------
+        ValueError
+            Shapes that differ, or a value not finite (the first one named).
+        """
         scalar = np.ndim(x) == 0 and np.ndim(y) == 0
         xa, ya = _check_local(x, y)
         lon, lat = _transformer(self.crs).transform(xa + self.origin_x, ya + self.origin_y,
@@ -198,8 +261,20 @@ class LocalFrame:
 
     def convergence(self, latitude, longitude):
         """Meridian (grid) convergence γ (degrees) at (latitude, longitude): the angle from true
-        north to grid north, positive when grid north lies east of true north (east of the central meridian in the northern hemisphere), as reported by
-        pyproj's ``get_factors``; a true azimuth A maps to the grid azimuth A − γ."""
+        north to grid north, positive when grid north lies east of true north (east of the central
+        meridian in the northern hemisphere), as reported by pyproj's ``get_factors``; a true
+        azimuth A maps to the grid azimuth A − γ.
+
+        Parameters
+        ----------
+        latitude, longitude : float or array_like
+            Positions (degrees, WGS84), of the same shape, finite and within ±90° / ±180°.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            γ (degrees): a float for scalar input, else an array of its shape.
+        """
         scalar = np.ndim(latitude) == 0 and np.ndim(longitude) == 0
         lat, lon = _check_geographic(latitude, longitude)
         factors = _proj(self.crs).get_factors(lon, lat)
@@ -209,7 +284,26 @@ class LocalFrame:
         """A true heading (degrees clockwise from true north, as NMEA HDT / VTG / RMC give it) →
         the project's heading (rad, counter-clockwise from +x east) in this frame, corrected for
         the grid convergence at (latitude, longitude) (default: the frame's origin, where an
-        ``"enu"`` frame has none). The result is wrapped to (−π, π]."""
+        ``"enu"`` frame has none). The result is wrapped to (−π, π].
+
+        Parameters
+        ----------
+        true_heading_deg : float or array_like
+            Heading (degrees clockwise from true north), finite.
+        latitude, longitude : float or array_like, optional
+            Where (degrees, WGS84) the convergence is taken; default the frame's origin.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            Heading (rad, counter-clockwise from the +x axis, east, of this frame's grid) in
+            (−π, π]: a float for scalar input, else an array.
+
+        Raises
+        ------
+        ValueError
+            When a heading is not finite, or a position is invalid.
+        """
         heading = np.asarray(true_heading_deg, dtype=float)
         scalar = heading.ndim == 0 and np.ndim(latitude) == 0 and np.ndim(longitude) == 0
         if not np.all(np.isfinite(heading)):
@@ -222,12 +316,35 @@ class LocalFrame:
         return _out(wrapped, scalar)
 
     def to_dict(self) -> dict:
-        """``{"crs", "origin_x", "origin_y"}`` (JSON/TOML-ready)."""
+        """``{"crs", "origin_x", "origin_y"}`` (JSON/TOML-ready).
+
+        Returns
+        -------
+        dict
+            ``crs`` (str), ``origin_x`` and ``origin_y`` (float, m).
+        """
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "LocalFrame":
-        """The inverse of :meth:`to_dict`; missing or unknown keys are refused by name."""
+        """The inverse of :meth:`to_dict`; missing or unknown keys are refused by name.
+
+        Parameters
+        ----------
+        d : dict
+            Exactly the keys ``crs``, ``origin_x`` and ``origin_y``.
+
+        Returns
+        -------
+        LocalFrame
+            The frame those values describe.
+
+        Raises
+        ------
+        ValueError
+            When ``d`` is not a mapping, lacks a key or has another (each named), or its values do
+            not make a valid frame.
+        """
         if not isinstance(d, dict):
             raise ValueError(f"a LocalFrame dict must be a mapping, got {type(d).__name__}")
         needed = {"crs", "origin_x", "origin_y"}

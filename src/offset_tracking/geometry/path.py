@@ -78,12 +78,47 @@ class Primitive:
 
 
 def straight(length: float, name: str | None = None) -> Primitive:
-    """A straight line of ``length`` metres."""
+    """A straight line of ``length`` metres.
+
+    Parameters
+    ----------
+    length : float
+        Length (m), > 0.
+    name : str, optional
+        Name of the stretch; a named primitive becomes a :class:`Segment` of the path.
+
+    Returns
+    -------
+    Primitive
+        Zero curvature over ``length``.
+    """
     return Primitive(length, 0.0, 0.0, name, "straight")
 
 
 def arc(radius: float, length: float, direction: str = "left", name: str | None = None) -> Primitive:
-    """A circular arc of ``radius`` metres followed for ``length`` metres, turning ``left`` or ``right``."""
+    """A circular arc of ``radius`` metres followed for ``length`` metres, turning ``left`` or ``right``.
+
+    Parameters
+    ----------
+    radius : float
+        Radius (m), > 0.
+    length : float
+        Arc length followed (m), > 0.
+    direction : {"left", "right"}, default "left"
+        The turn's direction: curvature +1/radius to the left, −1/radius to the right.
+    name : str, optional
+        Name of the stretch; a named primitive becomes a :class:`Segment` of the path.
+
+    Returns
+    -------
+    Primitive
+        Constant curvature ±1/``radius`` (1/m) over ``length``.
+
+    Raises
+    ------
+    ValueError
+        When ``radius`` is not a finite positive number or ``direction`` is neither of the two.
+    """
     if not (math.isfinite(radius) and radius > 0.0):
         raise ValueError(f"arc {name or ''}: radius must be > 0 m, got {radius}")
     if direction not in ("left", "right"):
@@ -93,19 +128,54 @@ def arc(radius: float, length: float, direction: str = "left", name: str | None 
 
 
 def clothoid(length: float, curvature_start: float, curvature_end: float, name: str | None = None) -> Primitive:
-    """A clothoid (Euler spiral): curvature linear from ``curvature_start`` to ``curvature_end`` (1/m)."""
+    """A clothoid (Euler spiral): curvature linear from ``curvature_start`` to ``curvature_end`` (1/m).
+
+    Parameters
+    ----------
+    length : float
+        Length (m), > 0.
+    curvature_start, curvature_end : float
+        Curvature (1/m, left-positive) at the start and at the end, finite.
+    name : str, optional
+        Name of the stretch; a named primitive becomes a :class:`Segment` of the path.
+
+    Returns
+    -------
+    Primitive
+        Curvature linear in arc length over ``length``.
+    """
     return Primitive(length, curvature_start, curvature_end, name, "clothoid")
 
 
 @dataclass(frozen=True)
 class Segment:
-    """A named stretch ``[start, end)`` of arc length, for statistics per segment (L1, C1, ...)."""
+    """A named stretch ``[start, end)`` of arc length, for statistics per segment (L1, C1, ...).
+
+    Parameters
+    ----------
+    name : str
+        The segment's name (``"L1"``, ``"C1"``, ...).
+    start, end : float
+        Arc lengths (m) where it starts (included) and ends (excluded).
+    """
 
     name: str
     start: float
     end: float
 
     def contains(self, s: float | np.ndarray) -> bool | np.ndarray:
+        """Whether arc length ``s`` lies in ``[start, end)``.
+
+        Parameters
+        ----------
+        s : float or numpy.ndarray
+            Arc length(s) (m).
+
+        Returns
+        -------
+        bool or numpy.ndarray
+            One answer per arc length (an array of bool for an array).
+        """
         return (s >= self.start) & (s < self.end)
 
 
@@ -117,16 +187,24 @@ class Segment:
 class Path:
     """An immutable reference path made of clothoid pieces (see the module docstring).
 
+    Use the builders :meth:`from_primitives` and :meth:`from_points` rather than this constructor.
+
     Parameters
     ----------
-    knots_s, knots_x, knots_y, knots_heading:
-        Arc length (m), position (m) and heading (rad, unwrapped) at the ``N + 1`` knots.
-    curvature_start, curvature_slope:
-        For each of the ``N`` pieces, its curvature at the start knot (1/m) and dc/ds (1/m²).
-    segments:
+    knots_s, knots_x, knots_y, knots_heading : sequence of float
+        Arc length (m; strictly increasing, from 0), position (m, world frame: x east, y north) and
+        heading (rad, counter-clockwise from +x, unwrapped) at the ``N + 1`` knots.
+    curvature_start, curvature_slope : sequence of float
+        For each of the ``N`` pieces, its curvature at the start knot (1/m, left-positive) and
+        dc/ds (1/m²).
+    segments : iterable of Segment, optional
         Named stretches of arc length, in order; they need not cover the whole path.
 
-    Use the builders :meth:`from_primitives` and :meth:`from_points` rather than this constructor.
+    Raises
+    ------
+    ValueError
+        Fewer than two knots, arc lengths not strictly increasing from 0, arrays of the wrong size,
+        or NaN / infinite values.
     """
 
     def __init__(
@@ -187,7 +265,22 @@ class Path:
         """Chain primitives (:func:`straight`, :func:`arc`, :func:`clothoid`) from ``start`` =
         (x, y, heading). Each primitive with a ``name`` becomes a :class:`Segment`. Pieces are at
         most ``spacing`` metres long (the geometry is exact whatever the spacing; a finer spacing
-        only makes the projection's coarse search finer)."""
+        only makes the projection's coarse search finer).
+
+        Parameters
+        ----------
+        primitives : sequence of Primitive
+            The pieces of path, in order of travel; at least one.
+        start : tuple of float, default (0, 0, 0)
+            x (m, east), y (m, north) and heading (rad, counter-clockwise from +x) at s = 0.
+        spacing : float, default 0.1
+            Largest length (m) of a clothoid piece, > 0.
+
+        Returns
+        -------
+        Path
+            The chained path, exact, with a segment per named primitive.
+        """
         if not primitives:
             raise ValueError("a path needs at least one primitive")
         if not (spacing > 0.0):
@@ -228,9 +321,9 @@ class Path:
 
         Parameters
         ----------
-        points:
-            Array of shape (n, 2), at least ``degree + 1`` distinct points.
-        noise:
+        points : array_like, shape (n, 2)
+            The points (m, world frame), at least ``degree + 1`` distinct points.
+        noise : float, default 0.0
             Standard deviation (m) of the position noise per axis; 0.015 suits RTK GNSS. 0
             interpolates the points exactly (scipy ``splprep``, ``s = 0``, of ``degree``). A noise
             > 0 fits x(u) and y(u) (u: chord length, m) with a cubic smoothing spline (scipy
@@ -244,18 +337,33 @@ class Path:
             corners by ~1 cm, and with a noise stated 2× too small it fitted the noise, curvature
             errors of ~1 1/m.) Curvature comes from the spline's derivatives, so noisy points with
             ``noise = 0`` give a wildly oscillating curvature.
-        spacing:
+        spacing : float, default 0.1
             Length (m) of the clothoid pieces after resampling.
-        segments:
+        segments : iterable of Segment, optional
             Named stretches of the fitted arc length.
-        degree:
-            Spline degree (5, 3 or 1); 5 gives a curvature with a continuous derivative.
+        degree : {5, 3, 1}, default 5
+            Spline degree; 5 gives a curvature with a continuous derivative.
 
+        Returns
+        -------
+        Path
+            The fitted path, resampled into pieces of at most ``spacing`` metres.
+
+        Raises
+        ------
+        ValueError
+            Points not of shape (n, 2) or not finite, a degree other than 5, 3 or 1, a negative
+            noise, fewer than 2 distinct points, a fitted spline more than 3 times longer than the
+            points' polyline (points that reverse, or noisier than ``noise``), or more than 2 000 000
+            pieces.
+
+        Notes
+        -----
         Consecutive duplicate points are dropped with a warning naming how many. Two points give a
         straight line; fewer points than ``degree + 1`` lower the degree (3, or straight pieces for
         three points, with a warning). ``degree = 1``, or fewer than 5 points, keep ``splprep`` with
         ``s = 2 n noise²`` even when ``noise > 0``. For recordings with stops, reversals and gaps,
-        clean the points first (:func:`offset_tracking.path_io.clean_points`).
+        clean the points first (:func:`offset_tracking.io.paths.clean_points`).
         """
         from scipy import interpolate  # local import: scipy is only needed here
 
@@ -266,7 +374,7 @@ class Path:
             bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
             raise ValueError(f"points contain NaN or infinite values at rows {bad[:10].tolist()}")
         if degree not in (1, 3, 5):
-            raise ValueError(f"degree must be 3 or 5, got {degree}")
+            raise ValueError(f"degree must be 1, 3 or 5, got {degree}")
         if not (noise >= 0.0):
             raise ValueError(f"noise must be >= 0 m, got {noise}")
         step = np.hypot(*np.diff(pts, axis=0).T)
@@ -330,7 +438,18 @@ class Path:
         return cls(s_knots, x, y, heading, curv[:-1], slope, segments)
 
     def with_segments(self, segments: Iterable[Segment]) -> "Path":
-        """The same geometry with other named segments."""
+        """The same geometry with other named segments.
+
+        Parameters
+        ----------
+        segments : iterable of Segment
+            The new named stretches (they replace the current ones).
+
+        Returns
+        -------
+        Path
+            A new path; this one is unchanged.
+        """
         return Path(self._s, self._x, self._y, self._th, self._c0, self._dc, segments)
 
     # ---- geometry ---------------------------------------------------------------------------
@@ -345,7 +464,27 @@ class Path:
         return 0 if k < 0 else (self._n - 1 if k >= self._n else k)
 
     def pose(self, s: float) -> tuple[float, float, float, float]:
-        """(x, y, heading, curvature) at arc length ``s`` (scalar fast path)."""
+        """(x, y, heading, curvature) at arc length ``s`` (scalar fast path).
+
+        Before the start (s < 0) and past the end (s > length) the path continues straight along
+        its end tangent, with curvature 0.
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m).
+
+        Returns
+        -------
+        x : float
+            Position east (m, world frame).
+        y : float
+            Position north (m, world frame).
+        heading : float
+            θ_Γ(s) (rad, counter-clockwise from +x, unwrapped along the path).
+        curvature : float
+            c(s) (1/m, left-positive).
+        """
         if s < 0.0:
             th = self._th_list[0]
             return self._x_list[0] + s * math.cos(th), self._y_list[0] + s * math.sin(th), th, 0.0
@@ -362,46 +501,140 @@ class Path:
         return x, y, th, c0 + dc * u
 
     def curvature(self, s: float) -> float:
-        """Curvature c(s) (1/m, left-positive); 0 on the straight extensions."""
+        """Curvature c(s) (1/m, left-positive); 0 on the straight extensions.
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m).
+
+        Returns
+        -------
+        float
+            c(s) (1/m), right-continuous at a knot where it jumps.
+        """
         if s < 0.0 or s > self._s_list[-1]:
             return 0.0
         k = self._piece(s)
         return self._c0_list[k] + self._dc_list[k] * (s - self._s_list[k])
 
     def curvature_array(self, s: np.ndarray) -> np.ndarray:
-        """c at many arc lengths at once (vectorised :meth:`curvature`; 0 on the extensions)."""
+        """c at many arc lengths at once (vectorised :meth:`curvature`; 0 on the extensions).
+
+        Parameters
+        ----------
+        s : array_like
+            Arc lengths (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            c (1/m) at each, of the shape of ``s``.
+        """
         s = np.asarray(s, dtype=float)
         k = np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, self._n - 1)
         c = self._c0[k] + self._dc[k] * (s - self._s[k])
         return np.where((s < 0.0) | (s > self._s_list[-1]), 0.0, c)
 
     def curvature_ahead(self, s: float, distance: float) -> float:
-        """Curvature ``distance`` metres ahead of ``s``: c(s + distance)."""
+        """Curvature ``distance`` metres ahead of ``s``: c(s + distance).
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m).
+        distance : float
+            How far ahead (m); negative is behind.
+
+        Returns
+        -------
+        float
+            c(s + distance) (1/m, left-positive).
+        """
         return self.curvature(s + distance)
 
     def curvature_derivative(self, s: float) -> float:
         """dc/ds (1/m²) inside a piece; jumps of curvature at knots are not included (they are
-        steps, not slopes). 0 on the straight extensions."""
+        steps, not slopes). 0 on the straight extensions.
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m).
+
+        Returns
+        -------
+        float
+            dc/ds (1/m²).
+        """
         if s < 0.0 or s > self._s_list[-1]:
             return 0.0
         return self._dc_list[self._piece(s)]
 
     def heading(self, s: float) -> float:
-        """Heading θ_Γ(s) (rad, unwrapped along the path)."""
+        """Heading θ_Γ(s) (rad, unwrapped along the path).
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m).
+
+        Returns
+        -------
+        float
+            θ_Γ(s) (rad, counter-clockwise from +x).
+        """
         return self.pose(s)[2]
 
     def position(self, s: float) -> tuple[float, float]:
+        """Position at arc length ``s`` (the first two values of :meth:`pose`).
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m).
+
+        Returns
+        -------
+        x : float
+            Position east (m, world frame).
+        y : float
+            Position north (m, world frame).
+        """
         x, y, _, _ = self.pose(s)
         return x, y
 
     def sample(self, s: np.ndarray | Sequence[float]) -> dict[str, np.ndarray]:
-        """Vectorised evaluation at many arc lengths: dict with ``s, x, y, heading, curvature``."""
+        """Vectorised evaluation at many arc lengths: dict with ``s, x, y, heading, curvature``.
+
+        Parameters
+        ----------
+        s : array_like
+            Arc lengths (m); a scalar is one.
+
+        Returns
+        -------
+        dict of numpy.ndarray
+            ``s`` (m), ``x``, ``y`` (m), ``heading`` (rad) and ``curvature`` (1/m), one value per
+            arc length (as :meth:`pose`).
+        """
         s = np.atleast_1d(np.asarray(s, dtype=float))
         out = np.array([self.pose(v) for v in s.tolist()]).reshape(-1, 4)
         return {"s": s, "x": out[:, 0], "y": out[:, 1], "heading": out[:, 2], "curvature": out[:, 3]}
 
     def segment_at(self, s: float) -> str | None:
-        """Name of the segment containing ``s``, or None."""
+        """Name of the segment containing ``s``, or None.
+
+        Parameters
+        ----------
+        s : float
+            Arc length (m).
+
+        Returns
+        -------
+        str or None
+            The name of the first segment with ``start <= s < end``; None when none has.
+        """
         for seg in self.segments:
             if seg.start <= s < seg.end:
                 return seg.name
@@ -412,7 +645,34 @@ class Path:
     def project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
                 s_hint: float | None = None) -> tuple[float, float]:
         """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
-        ``(s, signed lateral distance)``. See :meth:`_project` for how the foot is chosen."""
+        ``(s, signed lateral distance)``. See :meth:`_project` for how the foot is chosen.
+
+        Among the local minima of the distance in that window, the one closest in arc length to
+        ``s_hint`` is taken (the globally closest when no hint is given, searched within 5 m of
+        straight extension at each end). To follow a robot, use a :class:`PathTracker`, which keeps
+        the hint and the window.
+
+        Parameters
+        ----------
+        x, y : float
+            The point (m, world frame).
+        s_min, s_max : float, default −inf, +inf
+            The window of arc length (m) searched; finite when ``s_hint`` is given.
+        s_hint : float, optional
+            Arc length (m) the foot point should be closest to.
+
+        Returns
+        -------
+        s : float
+            Arc length (m) of the foot point.
+        lateral : float
+            Signed distance (m) of the point to the path, left-positive.
+
+        Raises
+        ------
+        ValueError
+            When ``s_hint`` is given with an infinite window.
+        """
         s, lateral, _, _ = self._project(x, y, s_min, s_max, s_hint)
         return s, lateral
 

@@ -20,14 +20,21 @@ __all__ = ["Projection", "PathTracker"]
 class Projection:
     """Where a point stands relative to the path.
 
-    Attributes
+    Parameters
     ----------
-    s: arc length of the foot point (m); < 0 before the start, > length past the end.
-    lateral_error: signed distance to the path (m), left-positive.
-    heading_error: wrap(heading − θ_Γ(s)) (rad), or NaN when no heading was given.
-    curvature: c(s) at the foot point (1/m).
-    lost: True when |lateral_error| exceeds the tracker's ``lost_distance``.
-    before_start, past_end: the foot point is on the straight extension of the path.
+    s : float
+        Arc length of the foot point (m); < 0 before the start, > length past the end.
+    lateral_error : float
+        Signed distance to the path (m), left-positive.
+    heading_error : float
+        wrap(heading − θ_Γ(s)) (rad), or NaN when no heading was given.
+    curvature : float
+        c(s) at the foot point (1/m, left-positive).
+    lost : bool
+        True when |lateral_error| exceeds the tracker's ``lost_distance``.
+    before_start, past_end : bool
+        The foot point is on the straight extension of the path before its start (s < 0) or past
+        its end (s > length).
     """
 
     s: float
@@ -46,17 +53,26 @@ class PathTracker:
     The search is restricted to ``[s_last − window_back, s_last + window_ahead]`` and takes the
     local minimum of the distance nearest to ``s_last``, so the foot point never jumps to a parallel
     pass or to the other branch of a crossing. A point farther than ``lost_distance`` is reported
-    ``lost`` and does not move the remembered foot point (one outlier fix does not derail it). The first call (or after :meth:`reset` with no
-    ``s``) searches the whole path for the closest point; give ``initial_s`` when the start is
-    ambiguous (a robot placed on a crossing).
+    ``lost`` and does not move the remembered foot point (one outlier fix does not derail it). The
+    first call (or after :meth:`reset` with no ``s``) searches the whole path for the closest point;
+    give ``initial_s`` when the start is ambiguous (a robot placed on a crossing).
 
     Parameters
     ----------
-    path: the reference path.
-    lost_distance: a point farther than this from the path (m) is reported ``lost``.
-    window_back, window_ahead: the search window (m) around the last foot point. ``window_ahead``
+    path : Path
+        The reference path.
+    lost_distance : float, default 2.0
+        A point farther than this from the path (m) is reported ``lost``; > 0.
+    window_back, window_ahead : float, default 0.5, 2.0
+        The search window (m) around the last foot point, behind and ahead; > 0. ``window_ahead``
         must exceed the distance travelled between two calls.
-    initial_s: optional arc length to start from.
+    initial_s : float, optional
+        Arc length (m) to start from.
+
+    Raises
+    ------
+    ValueError
+        When ``lost_distance``, ``window_back`` or ``window_ahead`` is not > 0.
     """
 
     def __init__(self, path: Path, lost_distance: float = 2.0, window_back: float = 0.5,
@@ -73,14 +89,41 @@ class PathTracker:
 
     @property
     def last_s(self) -> float | None:
+        """The remembered foot point's arc length (m) (``initial_s`` before the first projection), or
+        None when the next call searches the whole path."""
         return self._s
 
     def reset(self, s: float | None = None) -> None:
-        """Forget the last foot point (or restart from ``s``)."""
+        """Forget the last foot point (or restart from ``s``).
+
+        Parameters
+        ----------
+        s : float, optional
+            Arc length (m) to restart from; None: the next call searches the whole path.
+        """
         self._s = s
 
     def project(self, x: float, y: float, heading: float | None = None) -> Projection:
-        """Project the point (x, y) (m, world frame); ``heading`` (rad) gives the heading error."""
+        """Project the point (x, y) (m, world frame); ``heading`` (rad) gives the heading error.
+
+        Parameters
+        ----------
+        x, y : float
+            The point (m, world frame), finite.
+        heading : float, optional
+            The robot's heading (rad, counter-clockwise from +x); None: the heading error is NaN.
+
+        Returns
+        -------
+        Projection
+            The foot point's arc length, the signed lateral error, heading error and curvature there,
+            and the ``lost``, ``before_start`` and ``past_end`` flags.
+
+        Raises
+        ------
+        ValueError
+            When the point is not finite.
+        """
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"cannot project a non-finite point ({x}, {y})")
         path = self.path

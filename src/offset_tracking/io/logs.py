@@ -11,9 +11,9 @@ Reading (:func:`read_log`)
 --------------------------
 *CSV* (``.csv``, ``.txt``): one header row (``#`` comment lines and blank lines are skipped),
 separated by tabs, ``;`` or ``,`` (the first of them found in the header row; none: white space),
-as :func:`offset_tracking.path_io.load_path` reads a path; with ``;`` a decimal comma is read too.
+as :func:`offset_tracking.io.paths.load_path` reads a path; with ``;`` a decimal comma is read too.
 Columns are found by name, case-insensitive; the first name present in each list is used (the
-position names include the path reader's, ``path_io._COLUMNS``):
+position names include the path reader's, ``io.paths.CSV_POSITION_COLUMNS``):
 
 ==================  ====================================================================  ======
 role                column names                                                           unit
@@ -38,7 +38,7 @@ The simulator's own log (``offset-tracking simulate``) is read as is: its ``stee
 (what the controller saw) is the steering, its ``x, y, heading`` the pose. ``columns={"x":
 "my_x", ...}`` overrides any role. When both x/y and latitude/longitude are present, x/y are used
 unless a ``frame`` is given. Latitude/longitude are converted with ``frame`` (a
-:class:`~offset_tracking.geo.LocalFrame`; default: an ``"enu"`` frame around the first fix —
+:class:`~offset_tracking.geometry.geo.LocalFrame`; default: an ``"enu"`` frame around the first fix —
 give the path's frame to evaluate against a path). A heading logged beside latitude/longitude is
 taken to be counter-clockwise from *true* east (REP 103 ENU, as an IMU or a dual-antenna receiver
 gives it) and converted to the frame's grid at each fix (:func:`true_to_grid_heading`: ψ + γ, the
@@ -50,7 +50,7 @@ samples are left out of an evaluation, the others keep their heading. Error mess
 file and its line (1-based, counting comment lines and the header).
 
 *rosbag2* (a bag folder with ``metadata.yaml``, or a ``.db3`` / ``.mcap`` file in one): read with
-the ``rosbags`` library, see :func:`offset_tracking.rosbag_io.read_bag` for the topics and types.
+the ``rosbags`` library, see :func:`offset_tracking.io.rosbag.read_bag` for the topics and types.
 
 ``pose_offset=(a_x, a_y)`` says the logged position is that of a point other than O, at
 (a_x, a_y) in the robot frame (m) — a GNSS antenna, a ``base_link`` at the robot's centre — and
@@ -82,7 +82,7 @@ def _and_path_names(own: tuple[str, ...], path_role: str) -> tuple[str, ...]:
 
 
 #: CSV column names per role, in order of preference (lower case); the position names include
-#: the path reader's (:func:`offset_tracking.path_io.load_path`).
+#: the path reader's (:func:`offset_tracking.io.paths.load_path`).
 CSV_COLUMNS: dict[str, tuple[str, ...]] = {
     "time": _and_path_names(("t", "time", "timestamp", "stamp", "time_s", "__time"), "time"),
     "x": _and_path_names(("x", "east", "position_x", "pos_x"), "x"),
@@ -113,13 +113,34 @@ def read_log(file: str | FilePath, *, frame: LocalFrame | None = None, topics: M
 
     Parameters
     ----------
-    file: a ``.csv`` file, a rosbag2 folder, or a ``.db3`` / ``.mcap`` file of one.
-    frame: the local frame latitude/longitude are converted with (give the path's).
-    topics: for a bag, role → topic (roles ``pose``, ``heading``, ``steering``, ``speed``,
+    file : str or pathlib.Path
+        A ``.csv`` file, a rosbag2 folder, or a ``.db3`` / ``.mcap`` file of one.
+    frame : LocalFrame, optional
+        The local frame latitude/longitude are converted with (give the path's).
+    topics : mapping of str to str, optional
+        For a bag, role → topic (roles ``pose``, ``heading``, ``steering``, ``speed``,
         ``command``) instead of the automatic choice.
-    columns: for a CSV, role → column name (roles of :data:`CSV_COLUMNS`).
-    pose_offset: (a_x, a_y) (m, robot frame) of the logged point, moved to the rear axle.
-    max_gap: s; a signal merged onto the pose times is not interpolated over longer gaps.
+    columns : mapping of str to str, optional
+        For a CSV, role → column name (roles of :data:`CSV_COLUMNS`).
+    pose_offset : tuple of float, optional
+        (a_x, a_y) (m, robot frame: a_x forward, a_y left) of the logged point, moved to the rear
+        axle.
+    max_gap : float, default 1.0
+        s; a signal merged onto the pose times is not interpolated over longer gaps (for a bag).
+
+    Returns
+    -------
+    LoggedRun
+        The pose of O (local frame: x east, y north, m; heading rad counter-clockwise from +x), the
+        steering angle (rad), the speed (m/s), and the logged commands and statuses when present.
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``file`` does not exist.
+    ValueError
+        When the log cannot be used (an unknown role, column or topic, no time or position, a value
+        that is not a number, time going backwards, ...; the message says where).
     """
     file = FilePath(file)
     if not file.exists():

@@ -743,23 +743,53 @@ def load_path(
 
     Parameters
     ----------
-    file: the file (a folder for a ROS 2 bag).
-    format: one of :data:`FORMATS`; guessed when None (:func:`guess_format`).
-    frame: the local frame for geographic input (give the same one to several files so they share
-        an origin); default: the frame the file stores (written by :func:`save_path_csv` /
-        :func:`save_path_geojson`), else ``LocalFrame.around(first point, frame_kind)``. Ignored
-        (a warning) for local x/y input.
-    frame_kind: ``"enu"`` or ``"utm"``, for the default frame (see :mod:`offset_tracking.geo`).
-    noise: position σ per axis (m) for :meth:`Path.from_points`; default :data:`DEFAULT_NOISE`, or
-        0 (interpolate the samples: no second smoothing) for a fitted path written by this package.
-    spacing: length (m) of the path's pieces.
-    segments: named stretches of the fitted arc length (added to those the file defines).
-    topic: ROS bag: the nav_msgs/Path topic. feature: GeoJSON: which line string.
-    clean: repair the points with :func:`clean_points` (``clean_options`` passed to it); default
-        True, except for a fitted path written by this package when no ``clean_options`` are given
+    file : str or pathlib.Path
+        The file (a folder for a ROS 2 bag).
+    format : str, optional
+        One of :data:`FORMATS`; guessed when None (:func:`guess_format`).
+    frame : LocalFrame, optional
+        The local frame for geographic input (give the same one to several files so they share an
+        origin); default: the frame the file stores (written by :func:`save_path_csv` /
+        :func:`save_path_geojson`), else ``LocalFrame.around(first point, frame_kind)``. Ignored (a
+        warning) for local x/y input.
+    frame_kind : {"enu", "utm"}, default "enu"
+        For the default frame (see :mod:`offset_tracking.geometry.geo`).
+    noise : float, optional
+        Position σ per axis (m) for :meth:`Path.from_points`; default :data:`DEFAULT_NOISE`, or 0
+        (interpolate the samples: no second smoothing) for a fitted path written by this package.
+    spacing : float, default 0.1
+        Length (m) of the path's pieces.
+    segments : iterable of Segment, optional
+        Named stretches of the fitted arc length (added to those the file defines).
+    topic : str, optional
+        ROS bag: the nav_msgs/Path topic.
+    feature : int, optional
+        GeoJSON: which line string.
+    clean : bool, optional
+        Repair the points with :func:`clean_points` (``clean_options`` passed to it); default True,
+        except for a fitted path written by this package when no ``clean_options`` are given
         (already clean: its samples at the segment boundaries and at the end may be closer than
         ``min_step`` and must stay).
+    **clean_options : float
+        Keyword arguments of :func:`clean_points` (``min_step``, ``reversal_angle``,
+        ``max_reversal``, ``gap_factor``, ``min_gap``, ``max_gap``).
 
+    Returns
+    -------
+    LoadedPath
+        The fitted path, its frame, the cleaned points, every warning, and the per-point altitude,
+        heading (rad in the local frame), speed and time when the file has them.
+
+    Raises
+    ------
+    PathFormatError
+        A file that is missing, of an unknown format, unreadable as that format, with fewer than 2
+        points (before or after cleaning), or whose points cannot be fitted.
+    PathDataError
+        Points that :func:`clean_points` cannot repair (a gap longer than its ``max_gap``).
+
+    Notes
+    -----
     A file written by :func:`save_path_csv` (a header with ``s`` and ``curvature``) or
     :func:`save_path_geojson` (the ``written_by`` property) gives back the path it holds: the
     stored frame, the named segments (CSV: runs of one ``segment`` label; GeoJSON: the

@@ -36,7 +36,7 @@ class LoggedRun:
     speed: forward speed at O (m/s).
     steering_command: the steering command logged beside (rad), for comparing with a replay.
     status: the logged controller status per sample (text), when the log has one.
-    frame: the :class:`~offset_tracking.geo.LocalFrame` that latitude/longitude were converted
+    frame: the :class:`~offset_tracking.geometry.geo.LocalFrame` that latitude/longitude were converted
         with, or None when the log was in local metres.
     source: where the run was read from (for messages).
     warnings: what the reader had to guess or drop.

@@ -41,7 +41,25 @@ ACTUATOR_PRESETS: dict[str, dict[str, float]] = {
 class ActuatorParams(Parameters):
     """Steering actuator parameters (rad, s); a ``preset`` (:data:`ACTUATOR_PRESETS`) fills the
     fields not given. The saturation ±δ_max is the vehicle's steering limit
-    (:class:`~offset_tracking.plant.vehicle.VehicleGeometry`), given to :class:`SteeringActuator`."""
+    (:class:`~offset_tracking.plant.vehicle.VehicleGeometry`), given to :class:`SteeringActuator`.
+
+    Parameters
+    ----------
+    preset : {"ideal", "electric_robot", "hydraulic_tractor"}, optional
+        Typical values for the fields not given.
+    time_constant : float, default 0.3
+        τ (s), first-order lag; 0 for none; in [0, 5].
+    rate_limit : float, default 0.5
+        δ̇_max (rad/s); in (0, 20].
+    dead_time : float, default 0.0
+        τ_d (s), delay between a command and its effect; in [0, 2].
+    dead_band : float, default 0.0
+        rad: a target this close to the current angle does not move it; in [0, 0.1].
+    bias : float, default 0.0
+        rad, the wheels off the believed angle (left-positive); in [−0.1, 0.1].
+    encoder_noise : float, default 0.0
+        rad, σ of the white noise on the measured angle; in [0, 0.1].
+    """
 
     presets: ClassVar = ACTUATOR_PRESETS
 
@@ -56,7 +74,13 @@ class ActuatorParams(Parameters):
     encoder_noise: float = Field(0.0, ge=0, le=0.1, description="rad, σ of the white noise on the measured angle")
 
     def ideal_timing(self) -> "ActuatorParams":
-        """The same actuator without dead time (for a model that compensates it separately)."""
+        """The same actuator without dead time (for a model that compensates it separately).
+
+        Returns
+        -------
+        ActuatorParams
+            A copy with ``dead_time = 0``.
+        """
         return self.replace(dead_time=0.0)
 
 
@@ -92,6 +116,13 @@ class SteeringActuator:
         self.reset(initial_angle)
 
     def reset(self, angle: float = 0.0) -> None:
+        """Put the actuator at ``angle`` and fill the dead-time pipeline with it.
+
+        Parameters
+        ----------
+        angle : float, default 0.0
+            The actuator's angle (rad, left-positive); the wheels point at ``angle + bias``.
+        """
         self.angle = float(angle)
         self._fifo: collections.deque[float] = collections.deque([self.angle] * self._delay_steps)
 
@@ -101,7 +132,14 @@ class SteeringActuator:
         return self.angle + self.params.bias
 
     def measure(self) -> float:
-        """The encoder's reading δ_m (rad)."""
+        """The encoder's reading δ_m (rad).
+
+        Returns
+        -------
+        float
+            The actuator's angle plus the encoder's white noise (σ ``encoder_noise``); the bias is
+            not seen.
+        """
         sigma = self.params.encoder_noise
         return self.angle + (float(self.rng.normal(0.0, sigma)) if sigma > 0 else 0.0)
 
@@ -111,6 +149,18 @@ class SteeringActuator:
         ``dt`` defaults to the step the actuator was built for (the dead-time FIFO counts in those
         steps). The lag is integrated exactly (δ → δ_c + (δ − δ_c) e^(−dt/τ)); the rate limit then
         bounds the change to δ̇_max dt.
+
+        Parameters
+        ----------
+        command : float
+            The steering command (rad, left-positive), held over the step.
+        dt : float, optional
+            The step (s); default the actuator's ``dt``.
+
+        Returns
+        -------
+        float
+            The new wheel angle (rad): the actuator's angle plus the bias.
         """
         p = self.params
         limit = self.limit

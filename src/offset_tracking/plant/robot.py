@@ -63,15 +63,41 @@ class Robot:
         self.gnss.update(0.0, pose)
 
     def fix(self) -> Fix:
-        """The latest GNSS fix delivered."""
+        """The latest GNSS fix delivered.
+
+        Returns
+        -------
+        Fix
+            The time (s) it was taken and the measured pose of O (with ``rate = 0``: the true pose,
+            now).
+        """
         return self.gnss.latest()
 
     def encoder(self) -> float:
-        """The steering encoder's reading δ_m (rad)."""
+        """The steering encoder's reading δ_m (rad).
+
+        Returns
+        -------
+        float
+            δ_m (rad, left-positive): the actuator's angle plus the encoder noise (not the bias).
+        """
         return self.actuator.measure()
 
     def advance(self, command: float, start_time: float, steps: int) -> None:
-        """Hold ``command`` (rad) for ``steps`` integration steps from ``start_time`` (s)."""
+        """Hold ``command`` (rad) for ``steps`` integration steps from ``start_time`` (s).
+
+        Each step moves the actuator, the sideslip and the true pose, and gives the GNSS receiver
+        the new pose at its time.
+
+        Parameters
+        ----------
+        command : float
+            The steering command (rad, left-positive).
+        start_time : float
+            Time (s) at the start of the first step; step ``j`` ends at ``start_time + (j + 1) dt``.
+        steps : int
+            Number of integration steps of ``dt``.
+        """
         actuator, slip, gnss = self.actuator, self.slip, self.gnss
         v, dt, wheelbase = self.speed, self.dt, self.geometry.wheelbase
         pose, beta_r, beta_f = self.pose, self.rear_slip, self.front_slip

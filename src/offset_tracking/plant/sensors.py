@@ -39,7 +39,29 @@ GNSS_PRESETS: dict[str, dict[str, float]] = {
 
 class GNSSParams(Parameters):
     """GNSS receiver parameters (SI units); a ``preset`` (:data:`GNSS_PRESETS`) fills the fields
-    not given. ``rate = 0`` is an ideal sensor (the true pose at every control step)."""
+    not given. ``rate = 0`` is an ideal sensor (the true pose at every control step).
+
+    Parameters
+    ----------
+    preset : {"ideal", "rtk_10hz", "rtk_20hz"}, optional
+        Typical values for the fields not given.
+    rate : float, default 0.0
+        Hz, fixes per second; 0 = ideal (true pose every step); in [0, 100].
+    position_noise : float, default 0.0
+        m, σ of the white noise per axis; in [0, 1].
+    bias_sigma : float, default 0.0
+        m, σ of the Gauss–Markov bias per axis; in [0, 1].
+    bias_time : float, default 60.0
+        s, correlation time of the bias; in (0, 1e4].
+    heading_noise : float, default 0.0
+        rad, σ of the heading; in [0, 0.2].
+    latency : float, default 0.0
+        s, from taking a fix to delivering it; in [0, 1].
+    dropout : float, default 0.0
+        Probability that a fix is lost; in [0, 1).
+    stale_after : float, default 0.5
+        s: an older fix makes the step ``stale_input``; in (0, 10].
+    """
 
     presets: ClassVar = GNSS_PRESETS
 

@@ -32,6 +32,21 @@ class SlipParams(Parameters):
 
     ``ground`` fills ``rear_gain`` and ``front_gain`` (:data:`GROUND_PRESETS`) when they are not
     given. Gravity pulls the robot with g sin(slope) sin(downhill − θ) to its left.
+
+    Parameters
+    ----------
+    ground : {"none", "dry", "grass", "wet"}, default "none"
+        Fills the gains not given.
+    rear_gain, front_gain : float, default 0.0
+        k_R, k_F (rad per m/s² of lateral acceleration); in [0, 1].
+    rear_offset : float, default 0.0
+        β_R0 (rad), constant rear sideslip (a side draft); in [−0.25, 0.25].
+    front_offset : float, default 0.0
+        β_F0 (rad), constant front sideslip; in [−0.25, 0.25].
+    slope : float, default 0.0
+        rad, cross-slope of the field; in [0, 0.5).
+    downhill : float, default 0.0
+        rad, downhill direction (world, counter-clockwise from +x); in [−2π, 2π].
     """
 
     presets: ClassVar = GROUND_PRESETS
@@ -52,7 +67,29 @@ class SlipParams(Parameters):
 
     def sideslip(self, speed: float, steering: float, heading: float, wheelbase: float) -> tuple[float, float]:
         """(β_R, β_F) (rad) for the current motion: speed (m/s), steering angle (rad), heading (rad),
-        wheelbase (m)."""
+        wheelbase (m).
+
+        The lateral acceleration is a = g sin(slope) sin(downhill − θ) − v² tan δ / L (m/s², to the
+        robot's left), and β = β_0 + k a per axle.
+
+        Parameters
+        ----------
+        speed : float
+            v (m/s) at the rear axle.
+        steering : float
+            δ (rad, left-positive), the wheels' angle.
+        heading : float
+            θ (rad, counter-clockwise from +x).
+        wheelbase : float
+            L (m).
+
+        Returns
+        -------
+        rear : float
+            β_R (rad, left-positive), the sideslip angle of the rear axle.
+        front : float
+            β_F (rad, left-positive), the sideslip angle of the front axle.
+        """
         lateral = GRAVITY * math.sin(self.slope) * math.sin(self.downhill - heading) - speed * speed * math.tan(
             steering) / wheelbase
         return (self.rear_offset + self.rear_gain * lateral, self.front_offset + self.front_gain * lateral)

@@ -30,7 +30,15 @@ __all__ = [
 
 @dataclass(frozen=True, slots=True)
 class Pose:
-    """Pose of the rear-axle centre O: position (m, world) and heading θ (rad)."""
+    """Pose of the rear-axle centre O: position (m, world) and heading θ (rad).
+
+    Parameters
+    ----------
+    x, y : float
+        Position of O (m, world frame: x east, y north).
+    heading : float
+        θ (rad, counter-clockwise from +x), the robot's forward direction.
+    """
 
     x: float
     y: float
@@ -38,7 +46,16 @@ class Pose:
 
 
 class VehicleGeometry(Parameters):
-    """Bicycle-model geometry (``VehicleGeometry(wheelbase, steering_limit)``)."""
+    """Bicycle-model geometry (``VehicleGeometry(wheelbase, steering_limit)``: the two fields may
+    be given by position).
+
+    Parameters
+    ----------
+    wheelbase : float, default 1.5
+        L (m), rear axle to front axle; in (0, 20].
+    steering_limit : float, default 0.6
+        δ_max (rad), the largest steering angle either way; in (0, 1.5).
+    """
 
     positional = ("wheelbase", "steering_limit")
     wheelbase: float = Field(1.5, gt=0, le=20, description="L (m), rear axle to front axle")
@@ -50,7 +67,20 @@ class VehicleGeometry(Parameters):
         return self.wheelbase / math.tan(self.steering_limit)
 
     def front_axle(self, pose: Pose) -> tuple[float, float]:
-        """World position of the front-axle centre."""
+        """World position of the front-axle centre.
+
+        Parameters
+        ----------
+        pose : Pose
+            The pose of the rear-axle centre O.
+
+        Returns
+        -------
+        x : float
+            x (m, world frame, east) of the front-axle centre, ``wheelbase`` ahead of O along the heading.
+        y : float
+            y (m, world frame, north) of the front-axle centre.
+        """
         return (pose.x + self.wheelbase * math.cos(pose.heading),
                 pose.y + self.wheelbase * math.sin(pose.heading))
 
@@ -60,7 +90,14 @@ class Implement(Parameters):
     ``Implement(longitudinal, lateral)``.
 
     ``longitudinal`` (I_s) is positive in front of the rear axle, negative behind it; ``lateral``
-    (I_y) is positive to the left.
+    (I_y) is positive to the left. The two fields may be given by position.
+
+    Parameters
+    ----------
+    longitudinal : float
+        I_s (m), + in front of the rear axle; in [−10, 10]. Required.
+    lateral : float, default 0.0
+        I_y (m), + to the left; in [−5, 5].
     """
 
     positional = ("longitudinal", "lateral")
@@ -68,13 +105,39 @@ class Implement(Parameters):
     lateral: float = Field(0.0, ge=-5, le=5, description="I_y (m), + to the left")
 
     def position(self, pose: Pose) -> tuple[float, float]:
-        """World position of I: P_O + I_s (cos θ, sin θ) + I_y (−sin θ, cos θ)."""
+        """World position of I: P_O + I_s (cos θ, sin θ) + I_y (−sin θ, cos θ).
+
+        Parameters
+        ----------
+        pose : Pose
+            The pose of the rear-axle centre O.
+
+        Returns
+        -------
+        x : float
+            x (m, world frame, east) of I.
+        y : float
+            y (m, world frame, north) of I.
+        """
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         return (pose.x + self.longitudinal * c - self.lateral * s,
                 pose.y + self.longitudinal * s + self.lateral * c)
 
     def rear_axle_from(self, x: float, y: float, heading: float) -> Pose:
-        """The pose of O that puts I at (x, y) with the robot heading ``heading``."""
+        """The pose of O that puts I at (x, y) with the robot heading ``heading``.
+
+        Parameters
+        ----------
+        x, y : float
+            Where I is (m, world frame).
+        heading : float
+            The robot's heading θ (rad, counter-clockwise from +x).
+
+        Returns
+        -------
+        Pose
+            The pose of the rear-axle centre O (the inverse of :meth:`position`).
+        """
         c, s = math.cos(heading), math.sin(heading)
         return Pose(x - self.longitudinal * c + self.lateral * s,
                     y - self.longitudinal * s - self.lateral * c, heading)

@@ -18,6 +18,17 @@ def _library():
 def load_scenario(file: str | FilePath) -> Scenario:
     """Read and validate a scenario TOML file, or the name of a built-in scenario.
 
+    Parameters
+    ----------
+    file : str or pathlib.Path
+        A TOML file; a name of :func:`builtin_scenarios` when no such file exists.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario; its relative file names refer to the file's folder (the library's
+        for a built-in one).
+
     Raises
     ------
     ScenarioError
@@ -39,7 +50,13 @@ def load_scenario(file: str | FilePath) -> Scenario:
 
 
 def builtin_scenarios() -> list[str]:
-    """Names of the scenarios shipped with the package."""
+    """Names of the scenarios shipped with the package.
+
+    Returns
+    -------
+    list of str
+        The names, sorted (each usable with :func:`load_scenario`).
+    """
     return sorted(p.name[:-5] for p in _library().iterdir() if p.name.endswith(".toml"))
 
 

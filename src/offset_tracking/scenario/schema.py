@@ -138,7 +138,44 @@ class SimulationSettings(_Strict):
 
 class Scenario(_Strict):
     """A complete closed-loop run: the path, the robot (vehicle, implement, actuator, GNSS, ground),
-    the controller and how the simulator runs it."""
+    the controller and how the simulator runs it.
+
+    Each field is a table (or a key) of the scenario file; :meth:`from_dict` and
+    :func:`~offset_tracking.scenario.load_scenario` validate one.
+
+    Parameters
+    ----------
+    name : str
+        Used in output file names (letters, digits, ``_``, ``.``, ``-``). Required.
+    description : str, default ""
+        Free text.
+    path : PathSpec
+        The reference path (``[path]``): primitives or a points file. Required.
+    vehicle : VehicleGeometry, default VehicleGeometry()
+        Wheelbase (m) and steering limit (rad).
+    actuator : ActuatorParams, default ActuatorParams()
+        The steering actuator (s, rad).
+    implement : Implement
+        The controlled point I = (I_s, I_y) (m, robot frame). Required.
+    controller : LawParams
+        The law and its parameters (``[controller]``, its ``law`` naming the law of
+        :data:`~offset_tracking.controllers.LAWS`). Required.
+    alternatives : list of LawParams, default []
+        Parameters of other laws, for ``compare`` (one per law).
+    initial : InitialSpec, default InitialSpec()
+        The start: the implement's arc length (m), lateral offset (m, left-positive) and heading
+        error (rad).
+    simulation : SimulationSettings, default SimulationSettings()
+        How the simulator runs it (speed, periods, lost distance and timeout, seed, max time).
+    gnss : GNSSParams, default GNSSParams()
+        The GNSS receiver (default ideal: the true pose at every step).
+    slip : SlipParams, default SlipParams()
+        The ground's sideslip (default none).
+    delay_compensation : bool, default False
+        Feed the law the state predicted over the dead time and the measurement's age.
+    base_dir : str, default "."
+        Folder that relative file names refer to (not written out with the scenario).
+    """
 
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="used in output file names")
     description: str = ""
@@ -161,7 +198,18 @@ class Scenario(_Strict):
 
     def build_path(self) -> Path:
         """The reference path: the primitives chained from ``path.start``, or the points file read
-        and fitted (:func:`offset_tracking.io.paths.load_path`)."""
+        and fitted (:func:`offset_tracking.io.paths.load_path`).
+
+        Returns
+        -------
+        Path
+            The path, with the named segments (the named primitives, or ``path.named_segments``).
+
+        Raises
+        ------
+        ScenarioError
+            When the points file cannot be read or fitted.
+        """
         spec = self.path
         if spec.segments is not None:
             return Path.from_primitives([p.primitive() for p in spec.segments], spec.start, spec.spacing)
@@ -175,7 +223,19 @@ class Scenario(_Strict):
     def build_controller(self, params: LawParams | None = None) -> Controller:
         """The scenario's controller, or one of ``params`` for this robot; wrapped in the delay
         compensation when the scenario asks for it. A model-based law believes the scenario's
-        actuator (without its dead time, which the delay compensation handles)."""
+        actuator (without its dead time, which the delay compensation handles).
+
+        Parameters
+        ----------
+        params : LawParams, optional
+            A law's parameters; default the scenario's ``controller``.
+
+        Returns
+        -------
+        Controller
+            The law, or a :class:`~offset_tracking.controllers.delay.DelayCompensated` around it when
+            ``delay_compensation`` is set.
+        """
         law = make_controller(params or self.controller, self.vehicle, self.implement, self.actuator.ideal_timing(),
                               self.simulation.control_period)
         if self.delay_compensation:
@@ -192,11 +252,13 @@ class Scenario(_Strict):
         controller : Controller or LawParams, optional
             The controller to run instead of the scenario's own.
         path : Path, optional
-            An already built path of this scenario (saves building it again).
+            The path to follow instead of the scenario's own ``[path]`` (or the scenario's path
+            already built, to save building it again).
 
         Returns
         -------
         RunParts
+            The scenario, the path, the controller and the start pose of O.
         """
         path = self.build_path() if path is None else path
         if not isinstance(controller, Controller):
@@ -207,7 +269,18 @@ class Scenario(_Strict):
         """The pose of O at the start: the implement at ``initial.implement_s`` moved
         ``lateral_offset`` to the left of ``path``, the robot heading ``heading_error`` off the path's
         heading there. With zero offsets this puts the implement on the path with zero heading
-        error (exactly so on a straight start, which is the usual case)."""
+        error (exactly so on a straight start, which is the usual case).
+
+        Parameters
+        ----------
+        path : Path
+            The scenario's reference path (:meth:`build_path`).
+
+        Returns
+        -------
+        Pose
+            The pose of the rear-axle centre O at time 0.
+        """
         ini = self.initial
         px, py, th, _ = path.pose(ini.implement_s)
         ix = px - ini.lateral_offset * math.sin(th)
@@ -216,7 +289,19 @@ class Scenario(_Strict):
 
     def params_for(self, law: str) -> LawParams:
         """Parameters of ``law`` here: the scenario's controller or alternatives if they name it,
-        else the law's defaults for this implement (the paper's gains where it gives them)."""
+        else the law's defaults for this implement (the paper's gains where it gives them).
+
+        Parameters
+        ----------
+        law : str
+            A law name of :data:`~offset_tracking.controllers.LAWS`.
+
+        Returns
+        -------
+        LawParams
+            The law's parameters (:func:`~offset_tracking.controllers.default_params` when the
+            scenario does not name the law).
+        """
         for params in (self.controller, *self.alternatives):
             if params.law == law:
                 return params
@@ -229,7 +314,23 @@ class Scenario(_Strict):
         A table's given fields are merged into the current ones, except that a change naming a
         preset (``actuator={"preset": ...}``, ``gnss={"preset": ...}``, ``slip={"ground": ...}``)
         starts that table from the preset, and a change of ``controller={"law": ...}`` to another
-        law starts from that law's parameters here (:meth:`params_for`)."""
+        law starts from that law's parameters here (:meth:`params_for`).
+
+        Parameters
+        ----------
+        **sections : dict or value
+            Top-level field name → the fields to change (a table) or the new value (a key).
+
+        Returns
+        -------
+        Scenario
+            The changed copy; this scenario is unchanged.
+
+        Raises
+        ------
+        ScenarioError
+            When the changed scenario is not valid (every offending field named).
+        """
         data = self.model_dump()
         for key, value in sections.items():
             data[key] = self.merged_section(key, data.get(key), value)
@@ -237,7 +338,24 @@ class Scenario(_Strict):
 
     def merged_section(self, key: str, current: Any, change: Any) -> Any:
         """The new value of top-level field ``key`` when ``change`` is given for it (see
-        :meth:`with_changes`)."""
+        :meth:`with_changes`).
+
+        Parameters
+        ----------
+        key : str
+            The top-level field.
+        current : Any
+            Its current value, as dumped (a dict for a table).
+        change : Any
+            The change given for it.
+
+        Returns
+        -------
+        Any
+            ``change`` itself unless both are tables; else ``current`` updated by ``change``, or
+            ``change`` alone when it names a preset, or the new law's parameters (:meth:`params_for`)
+            updated by ``change`` when it names another law.
+        """
         if not isinstance(change, dict) or not isinstance(current, dict):
             return change
         if key == "controller" and change.get("law", current["law"]) != current["law"]:
@@ -252,6 +370,20 @@ class Scenario(_Strict):
     def from_dict(cls, data: dict, base_dir: str | FilePath = ".", source: str = "scenario") -> "Scenario":
         """Validate a scenario from a mapping (a parsed TOML file); ``base_dir`` is the folder
         relative file names refer to, ``source`` names it in error messages.
+
+        Parameters
+        ----------
+        data : dict
+            The scenario's tables and keys.
+        base_dir : str or pathlib.Path, default "."
+            The folder relative file names refer to.
+        source : str, default "scenario"
+            Names the scenario in error messages (e.g. its file).
+
+        Returns
+        -------
+        Scenario
+            The validated scenario.
 
         Raises
         ------
@@ -268,7 +400,7 @@ class Scenario(_Strict):
 class RunParts:
     """Everything one closed-loop run needs, built once (:meth:`Scenario.build`).
 
-    Attributes
+    Parameters
     ----------
     scenario : Scenario
         Where the parts come from (its plant parameters, settings and names).
@@ -287,14 +419,17 @@ class RunParts:
 
     @property
     def geometry(self) -> VehicleGeometry:
+        """The vehicle's geometry (the scenario's ``vehicle``)."""
         return self.scenario.vehicle
 
     @property
     def implement(self) -> Implement:
+        """The implement point I (the scenario's ``implement``)."""
         return self.scenario.implement
 
     @property
     def settings(self) -> SimulationSettings:
+        """The simulator's settings (the scenario's ``simulation``)."""
         return self.scenario.simulation
 
 

@@ -70,7 +70,29 @@ def compare(scenario: Scenario, laws: Sequence[str], optimum: bool = True,
             progress: Callable[[str], None] | None = None) -> Comparison:
     """Run each law of ``laws`` on ``scenario`` with :meth:`Scenario.params_for` (the scenario's
     own parameters for it, else the paper's or the law's defaults), then, with ``optimum``, the
-    offline optimum (minimum peak |e_I|) replayed in the same simulator."""
+    offline optimum (minimum peak |e_I|) replayed in the same simulator.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario every method runs.
+    laws : sequence of str
+        Law names of :data:`~offset_tracking.controllers.LAWS`, in the order the results keep.
+    optimum : bool, default True
+        Also compute the offline optimum (its commands replayed), under :data:`OPTIMUM`.
+    progress : callable, optional
+        Called with each method's name (a law, or :data:`OPTIMUM`) before it runs.
+
+    Returns
+    -------
+    Comparison
+        The runs by method, and the time (s) the optimum took to compute.
+
+    Raises
+    ------
+    ValueError
+        When a law is unknown.
+    """
     unknown = [law for law in laws if law not in LAWS]
     if unknown:
         raise ValueError(f"unknown law(s) {', '.join(unknown)}; known: {', '.join(LAWS)}")

@@ -54,9 +54,40 @@ def monte_carlo(scenario: Scenario, laws: Sequence[str], runs: int = 20, seed: i
                 progress: Callable[[int, int], None] | None = None, cache: str | FilePath | None = None,
                 scheduler: str | None = None) -> MonteCarlo:
     """Run each law with seeds ``seed .. seed + runs − 1`` (the same seeds for every law, so they
-    meet the same noise): a :mod:`~offset_tracking.sweep` over ``controller.law`` × seeds, so
-    ``workers`` > 1 runs them in that many processes, ``cache`` keeps finished runs and
-    ``scheduler`` sends them to a Dask cluster."""
+    meet the same noise): a :mod:`~offset_tracking.studies.sweep` over ``controller.law`` × seeds,
+    so ``workers`` > 1 runs them in that many processes, ``cache`` keeps finished runs and
+    ``scheduler`` sends them to a Dask cluster.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario run.
+    laws : sequence of str
+        Law names of :data:`~offset_tracking.controllers.LAWS`.
+    runs : int, default 20
+        Seeds per law, ≥ 1.
+    seed : int, default 0
+        The first seed (``simulation.seed``).
+    workers : int, default 1
+        Local processes running the simulations.
+    progress : callable, optional
+        Called with (runs done, runs in all) as they finish.
+    cache : str or pathlib.Path, optional
+        Folder keeping finished runs (they are not run again); None caches nothing.
+    scheduler : str, optional
+        A Dask scheduler address to run them on instead of local processes.
+
+    Returns
+    -------
+    MonteCarlo
+        One row per run: law, seed, termination, its whole-run ``max_abs``, ``median_abs`` and
+        ``rms`` of e_I (m), and its number of ``saturated`` steps and of control ``steps``.
+
+    Raises
+    ------
+    ValueError
+        When ``runs`` < 1.
+    """
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
     sweep = Sweep(scenario, grid_of({"controller.law": list(laws)}), range(seed, seed + runs))

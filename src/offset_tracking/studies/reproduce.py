@@ -18,7 +18,7 @@ the horizon from the retuned gains, a finer grid of s_h with the s_h = 2.0 m gai
 
 The figures, the tables (Markdown in the report, tidy CSV beside it) and ``results.json`` are
 all made from the same numbers, and the report compares them with the paper's statements,
-saying plainly where our simulation disagrees. Runs go through :mod:`~offset_tracking.sweep`:
+saying plainly where our simulation disagrees. Runs go through :mod:`~offset_tracking.studies.sweep`:
 in parallel, cached (a second ``reproduce`` only rebuilds the report), optionally on Dask.
 
 Statistics: for one run, the median and quartiles are those of |e_I| over the run's samples
@@ -215,7 +215,7 @@ def _run_experiments(config: ReproduceConfig, tuned: dict, progress: Progress | 
 
 def exp1_summary(table: list[dict]) -> list[dict]:
     """Experiment 1 per side, gains (paper/tuned), plant (ideal/field) and method, from the tidy
-    table: the statistics of :func:`~offset_tracking.sweep.summarise` and the signed median."""
+    table: the statistics of :func:`~offset_tracking.studies.sweep.summarise` and the signed median."""
     rows = []
     sel = [r for r in table if r["experiment"] == "exp1"]
     for s in summarise(sel, by=["side", "plant", "tag"]):
@@ -415,7 +415,7 @@ def _write_report(out: FilePath, rep: Report, figures: dict[str, FilePath]) -> F
         f"fingerprint `{code_fingerprint()[:12]}`) in {rep.seconds:.0f} s: {cfg.seeds} seeds per field-plant point, "
         f"a tuning budget of {cfg.tune_budget} simulations per law and implement. Every number below is in "
         "the tidy tables beside this file (`runs.csv`: every run and segment; `exp1.csv`, `exp2.csv`, `exp2_fixed_gains.csv`, `results.json`); "
-        "the statistics are defined in the module docstring of `offset_tracking.reproduce`.",
+        "the statistics are defined in the module docstring of `offset_tracking.studies.reproduce`.",
         "",
         "Plants: *ideal* = the kinematic bicycle with a first-order steering lag (τ 0.3 s) and rate limit "
         "(0.5 rad/s), exact measurements; *field* = the built-in `path1_rear_field` plant (hydraulic steering "

@@ -59,7 +59,39 @@ def evaluate(scenario: Scenario, params: LawParams, metric: str = "max_abs", seg
 def tune(scenario: Scenario, law: str, metric: str = "max_abs", segment: str = "all", budget: int = 200,
          seed: int = 0, ranges: dict[str, tuple[float, float]] | None = None,
          progress: Callable[[int, float], None] | None = None) -> TuningResult:
-    """Tune ``law`` on ``scenario``; ``budget`` bounds the number of simulations (about)."""
+    """Tune ``law`` on ``scenario``; ``budget`` bounds the number of simulations (about).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario the law is tuned on.
+    law : str
+        A law name of :data:`~offset_tracking.controllers.LAWS`; the search starts from its
+        parameters here (:meth:`Scenario.params_for`).
+    metric : str, default "max_abs"
+        The statistic of e_I (m) minimised, one of :data:`~offset_tracking.metrics.STATISTICS`.
+    segment : str, default "all"
+        The path segment it is taken over (``"all"``: the whole path).
+    budget : int, default 200
+        About how many simulations the search may run.
+    seed : int, default 0
+        Seed of the search (its initial population and differential evolution).
+    ranges : dict, optional
+        Parameter name → (low, high) searched; default the law's ``tuning_ranges``.
+    progress : callable, optional
+        Called after each simulation with the number run so far and the best value so far (m).
+
+    Returns
+    -------
+    TuningResult
+        The best parameters and their value, the starting value, the number of simulations and
+        their history; never worse than the start.
+
+    Raises
+    ------
+    ValueError
+        An unknown law, metric or segment, or a law without tunable parameters.
+    """
     if law not in LAWS:
         raise ValueError(f"unknown law {law!r}; known: {', '.join(LAWS)}")
     if metric not in STATISTICS:
