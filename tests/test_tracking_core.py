@@ -1,9 +1,9 @@
-"""The ROS 2 adapter without ROS: conversions, the watchdog, the tracking core, and the node's
-wiring on a stand-in for rclpy."""
+"""The ROS 2 nodes' logic without ROS: message conversions, the watchdog, the tracking core and its
+estimator seam, picking a path up mid-run, the simulated robot's plant against the simulator, and
+the nodes' parameters. The nodes themselves run in a live ROS 2 graph in test_ros_live.py."""
 
 import math
 import sys
-import types
 from types import SimpleNamespace as NS
 
 import numpy as np
@@ -12,17 +12,23 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from offset_tracking.field import ros_node
-from offset_tracking.io import ros_messages
-from offset_tracking.controllers import default_params, make_controller
+from offset_tracking.controllers import Observer, Status, default_params, make_controller
 from offset_tracking.controllers.base import Observation
+from offset_tracking.field import commands
+from offset_tracking.field.node_params import (SIM_ROBOT_PARAMETERS, TRACKING_NODE_PARAMETERS, ParameterProblem,
+                                               path_from_points, tracking_setup, unknown_parameters)
+from offset_tracking.field.sim_plant import PlantRunner, PoseSample
+from offset_tracking.field.tracking_core import Estimate, LatestInputs, TrackingCore, Watchdog
+from offset_tracking.geometry import Path, arc, straight, wrap_angle
 from offset_tracking.geometry.geo import LocalFrame
-from offset_tracking.geometry import Path, straight, wrap_angle
-from offset_tracking.controllers import Status
-from offset_tracking.field.ros_node import TrackingCore, Watchdog
-from offset_tracking.io.ros_messages import (ackermann_fields, heading_from_message, pose_from_message,
-                                             quaternion_from_yaw, seconds_to_stamp, speed_from_message, stamp_seconds,
-                                             steering_from_message, yaw_from_quaternion)
+from offset_tracking.geometry.tracker import PathTracker
+from offset_tracking.io import ros_messages
+from offset_tracking.io.ros_messages import (ackermann_fields, euler_from_quaternion, heading_from_message,
+                                             joint_position, path_points_from_message, pose_from_message,
+                                             quaternion_from_euler, quaternion_from_yaw, seconds_to_stamp,
+                                             speed_from_message, stamp_seconds, steering_from_message,
+                                             steering_from_twist, twist_fields, yaw_from_quaternion)
+from offset_tracking.plant.vehicle import Pose, terrain_attitude
 from offset_tracking.io.rosbag import typestore
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
@@ -260,23 +266,6 @@ def test_core_converts_a_true_heading_to_the_utm_grid_at_the_latest_fix():
         TrackingCore(path, law(), heading_timeout=0.5).on_heading(0.0, 0.0, True)
 
 
-@pytest.mark.parametrize("heading_type, true_heading", [("imu", True), ("float64", True), ("odometry", False)])
-def test_node_says_which_headings_are_from_true_east(monkeypatch, tmp_path, heading_type, true_heading):
-    np.savetxt(tmp_path / "path.csv", np.column_stack([np.arange(20.0), np.zeros(20)]), delimiter=",",
-               header="x,y", comments="")
-    params = {"path_file": str(tmp_path / "path.csv"), "scenario": "path1_rear", "pose_type": "navsatfix",
-              "pose_topic": "/fix", "heading_topic": "/heading", "heading_type": heading_type,
-              "origin_latitude": 60.0, "origin_longitude": 29.9}
-    calls = []
-    monkeypatch.setattr(TrackingCore, "on_heading", lambda self, t, heading, true=False: calls.append(true))
-    qx, qy, qz, qw = quaternion_from_yaw(0.2)
-    message = {"imu": NS(header=NS(stamp=NS(sec=1, nanosec=0)), orientation=NS(x=qx, y=qy, z=qz, w=qw)),
-               "float64": NS(data=0.2), "odometry": odometry(0.0, 0.0, 0.2, stamp=(1, 0))}[heading_type]
-    _fake_ros(monkeypatch, params, lambda node: node.subscriptions["/heading"](message))
-    ros_node.main([])
-    assert calls == [true_heading]
-
-
 def test_core_refuses_bad_settings():
     path = Path.from_primitives([straight(5.0)])
     with pytest.raises(ValueError, match="stop_steering"):
@@ -287,116 +276,259 @@ def test_core_refuses_bad_settings():
         TrackingCore(path, law()).on_fix(0.0, 45.0, 3.0)
 
 
-# ---- the node, on a stand-in for rclpy --------------------------------------------------------
 
 
-def test_importing_needs_no_ros_and_main_says_what_is_missing(monkeypatch):
-    assert "rclpy" not in sys.modules
-    monkeypatch.setitem(sys.modules, "rclpy", None)  # as on a machine without ROS
-    with pytest.raises(SystemExit, match="rclpy.*not on PyPI"):
-        ros_node.main([])
+# ---- more conversions --------------------------------------------------------------------------
 
 
-class _Message:
-    def __init__(self, **fields):
-        self.header = NS(stamp=NS(sec=0, nanosec=0), frame_id="")
-        self.drive = NS(steering_angle=0.0, steering_angle_velocity=0.0, speed=0.0, acceleration=0.0, jerk=0.0)
-        self.__dict__.update(fields)
+@given(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-math.pi, math.pi), st.floats(0.1, 10.0))
+def test_euler_angles_round_trip_and_are_scipys_zyx(roll, pitch, yaw, scale):
+    q = quaternion_from_euler(roll, pitch, yaw)
+    ref = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()  # x, y, z, w
+    assert np.allclose(q, ref, atol=1e-12) or np.allclose(q, -ref, atol=1e-12)
+    r, p, y = euler_from_quaternion(NS(**dict(zip("xyzw", (scale * c for c in q)))))
+    assert (abs(r - roll), abs(p - pitch), abs(wrap_angle(y - yaw))) < (1e-9, 1e-9, 1e-9)
+    assert all(math.isnan(a) for a in euler_from_quaternion(NS(x=0.0, y=0.0, z=0.0, w=0.0)))
 
 
-def _fake_ros(monkeypatch, params, script):
-    """Install stand-ins for rclpy and the message packages; ``script(node)`` plays the role of
-    ``rclpy.spin``."""
-
-    class Node:
-        def __init__(self, name):
-            self.name, self.subscriptions, self.publishers, self.timers, self.warnings = name, {}, {}, [], []
-            self.now_ns = 0
-
-        def declare_parameter(self, name, default):
-            return NS(value=params.get(name, default))
-
-        def create_publisher(self, kind, topic, qos):
-            self.publishers[topic] = NS(sent=[], publish=None)
-            self.publishers[topic].publish = self.publishers[topic].sent.append
-            return self.publishers[topic]
-
-        def create_subscription(self, kind, topic, callback, qos):
-            self.subscriptions[topic] = callback
-
-        def create_timer(self, period, callback):
-            self.timers.append((period, callback))
-
-        def get_clock(self):
-            ns = self.now_ns
-            return NS(now=lambda: NS(nanoseconds=ns, to_msg=lambda: NS(sec=ns // 10**9, nanosec=ns % 10**9)))
-
-        def get_logger(self):
-            return NS(warning=self.warnings.append)
-
-        def destroy_node(self):
-            self.destroyed = True
-
-    rclpy = types.ModuleType("rclpy")
-    rclpy.init = lambda args=None: None
-    rclpy.spin = script
-    rclpy.ok = lambda: True
-    rclpy.shutdown = lambda: None
-    node_module = types.ModuleType("rclpy.node")
-    node_module.Node = Node
-    modules = {"rclpy": rclpy, "rclpy.node": node_module}
-    for package, names in {"ackermann_msgs.msg": ["AckermannDriveStamped"], "nav_msgs.msg": ["Odometry"],
-                           "sensor_msgs.msg": ["Imu", "NavSatFix"], "std_msgs.msg": ["Float64", "String"]}.items():
-        module = types.ModuleType(package)
-        for name in names:
-            setattr(module, name, type(name, (_Message,), {}))
-        modules[package] = module
-    for name, module in modules.items():
-        monkeypatch.setitem(sys.modules, name, module)
+@given(st.floats(0.05, 10.0), st.floats(-0.7, 0.7), st.floats(0.5, 5.0))
+def test_a_twist_for_ros2_control_gives_the_steering_angle_back(speed, steering, wheelbase):
+    linear, angular = twist_fields(speed, steering, wheelbase)
+    assert linear == speed and angular == pytest.approx(speed * math.tan(steering) / wheelbase)
+    assert steering_from_twist(linear, angular, wheelbase) == pytest.approx(steering, abs=1e-12)
 
 
-def test_node_wiring_publishes_the_cores_commands_and_stops_on_silence(monkeypatch, tmp_path, rear_run):
-    scenario, result = rear_run
-    s = np.arange(0.0, result.path.length, 0.1)
-    pts = result.path.sample(s)
-    np.savetxt(tmp_path / "path.csv", np.column_stack([pts["x"], pts["y"]]), delimiter=",", header="x,y",
-               comments="")
-    params = {"path_file": str(tmp_path / "path.csv"), "scenario": "path1_rear", "rate": 20.0,
-              "steering_timeout": 0.2, "pose_timeout": 0.2}
-    reference = ros_node.core_from_parameters(params)
-    log, played = result.log, {}
+def test_a_stopped_twist_carries_no_steering_angle():
+    assert twist_fields(0.0, 0.3, 1.5) == (0.0, 0.0)
+    assert steering_from_twist(0.0, 0.0, 1.5) is None and steering_from_twist(math.nan, 0.1, 1.5) is None
 
-    def script(node):
-        assert node.timers[0][0] == pytest.approx(0.05)
-        odom, steering, timer = node.subscriptions["/odom"], node.subscriptions["/steering/measured"], node.timers[0][1]
-        expected = []
-        for k in range(200):
-            t = float(log["t"][k])
-            sec, nsec = seconds_to_stamp(t + 100.0)
-            node.now_ns = sec * 10**9 + nsec
-            pose = odometry(log["x"][k], log["y"][k], log["heading"][k], stamp=(sec, nsec))
-            steer = NS(header=NS(stamp=NS(sec=sec, nanosec=nsec)), drive=NS(steering_angle=log["steering_measured"][k],
-                                                                           speed=1.0))
-            odom(pose)
-            steering(steer)
-            timer()
-            p = pose_from_message(pose)
-            reference.on_pose(t + 100.0, p.x, p.y, p.heading)
-            reference.on_speed(t + 100.0, 1.0)
-            reference.on_steering(t + 100.0, log["steering_measured"][k])
-            expected.append(reference.step(node.now_ns * 1e-9).steering_angle)
-        node.now_ns += 500_000_000  # half a second of silence
-        timer()
-        played["node"], played["expected"] = node, expected
 
-    _fake_ros(monkeypatch, params, script)
-    ros_node.main([])
-    node = played["node"]
-    sent = node.publishers["/cmd_ackermann"].sent
-    assert len(sent) == 201
-    np.testing.assert_allclose([m.drive.steering_angle for m in sent[:200]], played["expected"], atol=1e-12)
-    assert all(m.drive.speed == 1.0 for m in sent[:200])
-    assert sent[-1].drive.speed == 0.0 and sent[-1].drive.steering_angle == sent[-2].drive.steering_angle
-    statuses = [m.data for m in node.publishers["~/status"].sent]
-    assert statuses[0] == "ok: driving" and statuses[-1].startswith("stale_input: pose: stale")
-    assert node.warnings and "stopped" in node.warnings[-1] and node.destroyed
+def test_joint_state_and_path_messages():
+    joints = NS(name=["wheel", "steering_joint"], position=[3.0, 0.12])
+    assert joint_position(joints, "steering_joint") == 0.12
+    assert math.isnan(joint_position(joints, "other")) and math.isnan(joint_position(NS(name=["a"], position=[]), "a"))
+    poses = [NS(pose=NS(position=NS(x=float(k), y=2.0 * k))) for k in range(3)]
+    assert path_points_from_message(NS(poses=poses)).tolist() == [[0.0, 0.0], [1.0, 2.0], [2.0, 4.0]]
+    assert path_points_from_message(NS(poses=[])).shape == (0, 2)
+
+
+def test_terrain_attitude_on_a_slope_falling_to_the_right():
+    assert terrain_attitude(0.0, 1.0, 2.0) == (0.0, 0.0)
+    roll, pitch = terrain_attitude(0.1, -math.pi / 2, 0.0)  # heading east, downhill south: right side down
+    assert roll == pytest.approx(0.1) and pitch == pytest.approx(0.0, abs=1e-12)
+    roll, pitch = terrain_attitude(0.1, 0.0, 0.0)  # downhill ahead: nose down
+    assert roll == pytest.approx(0.0, abs=1e-12) and pitch == pytest.approx(0.1)
+
+
+# ---- picking the path up ----------------------------------------------------------------------
+
+
+def _hairpin():
+    """20 m east, a half turn of radius 0.5 m, 20 m back west 1 m to the north."""
+    return Path.from_primitives([straight(20.0, "out"), arc(0.5, 0.5 * math.pi, "left", "turn"),
+                                 straight(20.0, "back")])
+
+
+def test_locate_takes_the_pass_the_robot_drives_along_not_the_nearest():
+    path = _hairpin()
+    tracker = PathTracker(path)
+    # 0.6 m north of the outbound pass, 0.4 m from the return one, heading east: the outbound pass
+    assert tracker.locate(10.0, 0.6, 0.0) == pytest.approx(10.0, abs=1e-9)
+    assert PathTracker(path).project(10.0, 0.6, 0.0).s == pytest.approx(31.57, abs=0.01)  # the nearest: wrong
+    assert tracker.locate(10.0, 0.6, math.pi) == pytest.approx(path.length - 10.0, abs=1e-9)
+    assert tracker.project(10.05, 0.6, math.pi).s == pytest.approx(path.length - 10.05, abs=1e-9)  # follows it
+    assert tracker.locate(-3.0, 0.0, 0.0) == pytest.approx(-3.0, abs=1e-9)  # before the start
+    with pytest.raises(ValueError, match="non-finite"):
+        tracker.locate(math.nan, 0.0, 0.0)
+
+
+def test_observer_picks_the_implement_up_behind_the_rear_axle():
+    path = _hairpin()
+    observer = Observer(path, IMPLEMENT)
+    pose = Pose(12.0, 1.1, math.pi)  # on the return pass, heading west, 0.1 m to its right
+    rear_s, implement_s = observer.pick_up(pose)
+    assert rear_s == pytest.approx(20.0 + 0.5 * math.pi + 8.0, abs=1e-9)
+    assert implement_s == pytest.approx(rear_s - 2.0)
+    rear, implement = observer.project(pose)
+    assert rear.s == pytest.approx(rear_s, abs=1e-9) and rear.lateral_error == pytest.approx(-0.1, abs=1e-9)
+    assert implement.s == pytest.approx(rear_s - 2.0, abs=1e-9) and implement.lateral_error == pytest.approx(-0.6)
+
+
+def test_core_picks_the_path_up_where_the_robot_is_after_a_restart():
+    path = _hairpin()
+    core = TrackingCore(path, law())
+    core.on_pose(0.0, 12.0, 1.05, math.pi)  # on the return pass, heading west
+    core.on_steering(0.0, 0.1)
+    cmd = core.step(0.0)
+    assert core.picked_up[0] == pytest.approx(path.length - 12.0, abs=1e-6)
+    assert cmd.s == pytest.approx(path.length - 12.0, abs=1e-6) and abs(cmd.lateral_error) < 0.1
+
+
+# ---- the core's seams -------------------------------------------------------------------------
+
+
+def test_core_holds_the_measured_angle_before_it_has_sent_a_command():
+    path = Path.from_primitives([straight(50.0, "L")])
+    core = TrackingCore(path, law(), steering_timeout=0.3)
+    core.on_steering(0.0, 0.07)  # the wheels are turned; no pose yet
+    cmd = core.step(0.0)
+    assert cmd.stopped and cmd.steering_angle == 0.07 and cmd.speed == 0.0
+
+
+def test_the_law_is_told_the_cruise_speed_and_the_estimator_the_measured_one():
+    path = Path.from_primitives([straight(50.0, "L")])
+    seen = []
+
+    class Spy(type(law())):
+        def _steer(self, obs):
+            seen.append(obs.speed)
+            return super()._steer(obs)
+
+    controller = Spy(law().params, law().geometry, IMPLEMENT)
+    core = TrackingCore(path, controller, cruise_speed=0.8)
+    core.on_pose(0.0, 5.0, 0.1, 0.0)
+    core.on_steering(0.0, 0.0)
+    core.on_speed(0.0, 0.0)  # standing: a law told 0 m/s could not start it again
+    core.on_attitude(0.0, 0.05, -0.01)
+    cmd = core.step(0.0)
+    assert not cmd.stopped and cmd.speed == 0.8 and seen == [0.8]
+    est = core.estimator
+    assert est.last_speed == (0.0, 0.0) and est.last_attitude == (0.0, 0.05, -0.01)
+    assert est.last_command == (0.0, cmd.steering_angle)
+
+
+def test_an_estimator_plugged_into_the_core_decides_what_the_law_sees():
+    path = Path.from_primitives([straight(50.0, "L")])
+
+    class Shifted(LatestInputs):
+        """A stand-in estimator: the pose measured, moved 0.2 m to the left."""
+
+        def estimate(self, now):
+            est = super().estimate(now)
+            return None if est is None else Estimate(Pose(est.pose.x, est.pose.y + 0.2, est.pose.heading),
+                                                     est.pose_time, est.steering)
+
+    plain, shifted = TrackingCore(path, law()), TrackingCore(path, law(), estimator=Shifted())
+    for core in (plain, shifted):
+        core.on_pose(0.0, 5.0, 0.0, 0.0)
+        core.on_steering(0.0, 0.0)
+    a, b = plain.step(0.0), shifted.step(0.0)
+    assert b.lateral_error == pytest.approx(a.lateral_error + 0.2) and b.steering_angle < a.steering_angle
+
+
+# ---- the simulated robot's plant ---------------------------------------------------------------
+
+
+def _run_with_core(name):
+    """The simulated robot's plant and the tracking core in one process: the DDS loop of
+    test_ros_live.py without the transport."""
+    scenario = load_scenario(name)
+    parts = scenario.build()
+    runner = PlantRunner(parts)
+    core = TrackingCore(parts.path, scenario.build_controller(), cruise_speed=scenario.simulation.speed)
+
+    def feed(samples):
+        for smp in samples:
+            if isinstance(smp, PoseSample):
+                core.on_pose(smp.stamp, smp.x, smp.y, smp.heading)
+                core.on_speed(smp.stamp, smp.speed)
+            else:
+                core.on_steering(smp.stamp, smp.angle)
+
+    while True:
+        samples = runner.begin_tick()
+        if runner.termination is not None:
+            return runner, simulate(scenario)
+        feed(samples)
+        cmd = core.step(runner.time)
+        for _, delivered in runner.end_tick(cmd.steering_angle, cmd.speed, "stopped" if cmd.stopped else "driving"):
+            feed(delivered)
+
+
+@pytest.mark.parametrize("name", ["path1_rear", "path1_rear_field"])
+def test_the_simulated_robots_plant_driven_by_the_core_is_the_simulator(name):
+    """Same random draws in the same order, fixes delivered late and stamped when taken: the plant
+    of the simulated robot and the core reproduce ``simulate`` to float round-off."""
+    runner, ref = _run_with_core(name)
+    log = runner.arrays()
+    assert runner.termination == ref.termination == "end" and len(log["t"]) == len(ref.log["t"])
+    for column in ("x", "y", "implement_error", "steering_command", "steering_measured", "measurement_age"):
+        np.testing.assert_allclose(log[column], ref.log[column], rtol=0, atol=1e-12, err_msg=column)
+    assert runner.metrics()["all"]["max_abs"] == pytest.approx(ref.metrics["all"]["max_abs"], abs=1e-12)
+
+
+def test_the_plant_publishes_fixes_when_delivered_stamped_when_taken():
+    scenario = load_scenario("path1_rear_field")  # RTK 10 Hz, 50 ms latency
+    runner = PlantRunner(scenario.build())
+    first = runner.begin_tick()
+    assert [type(s).__name__ for s in first] == ["PoseSample", "SteeringSample"] and first[0].stamp == 0.0
+    assert first[0].roll == pytest.approx(0.1, abs=1e-3)  # the 0.1 rad cross-slope, downhill to the right
+    fixes = []
+    for _ in range(40):  # 2 s: 20 fixes, of which about 1 % lost
+        for t, delivered in runner.end_tick(0.0, 1.0, "driving"):
+            fixes += [(t, s.stamp) for s in delivered]
+        runner.begin_tick()
+    assert len(fixes) >= 17
+    assert all(t - stamp == pytest.approx(0.05) for t, stamp in fixes)
+
+
+# ---- the nodes' parameters --------------------------------------------------------------------
+
+
+def test_parameter_tables_are_consistent():
+    for table in (TRACKING_NODE_PARAMETERS, SIM_ROBOT_PARAMETERS):
+        names = [p.name for p in table]
+        assert len(names) == len(set(names))
+        for p in table:
+            assert p.problem(p.default) is None, p.name
+            if p.low is not None:
+                assert isinstance(p.default, (int, float)) and p.low <= p.default <= p.high, p.name
+    assert unknown_parameters(["wheelbsae", "use_sim_time", "zzz"], TRACKING_NODE_PARAMETERS, ["use_sim_time"]) == [
+        "unknown parameter 'wheelbsae' (did you mean 'wheelbase'?)", "unknown parameter 'zzz'"]
+
+
+def test_the_tracking_setup_takes_the_scenarios_values_and_refuses_what_cannot_work(tmp_path):
+    setup = tracking_setup({"scenario": "path1_rear", "path_source": "scenario"})
+    assert (setup.rate, setup.cruise_speed, setup.lost_distance) == (20.0, 1.0, 2.0)
+    assert setup.controller.name == "optimal_predictive" and setup.path.length == pytest.approx(58.0)
+    other = tracking_setup({"scenario": "path1_rear", "path_source": "scenario", "law": "optimal_preview",
+                            "rate": 10.0, "cruise_speed": 0.5})
+    assert other.controller.name == "optimal_preview" and other.controller.control_period == pytest.approx(0.1)
+    bare = tracking_setup({"path_source": "topic", "implement_longitudinal": 1.5})
+    assert bare.path is None and bare.rate == 20.0 and bare.controller.implement.longitudinal == 1.5
+    assert bare.core(Path.from_primitives([straight(5.0)])).cruise_speed == 1.0
+    for values, message in [
+        ({"path_source": "file"}, "path_source 'file' needs path_file"),
+        ({"path_source": "scenario"}, "needs scenario"),
+        ({"path_source": "topic", "stop_steering": "brake"}, "'stop_steering' is 'brake'"),
+        ({"path_source": "topic", "pose_type": "navsatfix"}, "needs a geographic frame"),
+        ({"path_source": "topic", "origin_latitude": 45.0}, "must be both NaN"),
+        ({"path_source": "file", "path_file": str(tmp_path / "none.csv")}, "no such file"),
+        ({"path_source": "topic", "scenario": "no_such_scenario"}, "no_such_scenario"),
+    ]:
+        with pytest.raises(ParameterProblem, match=message):
+            tracking_setup(values)
+    with_origin = tracking_setup({"path_source": "topic", "pose_type": "navsatfix", "origin_latitude": 45.0,
+                                  "origin_longitude": 3.0})
+    assert with_origin.frame is not None
+
+
+def test_a_topic_path_is_cleaned_and_fitted():
+    s = np.arange(0.0, 20.0, 0.1)
+    points = np.column_stack([s, np.zeros_like(s)])
+    path, repairs = path_from_points(np.vstack([points, points[-1:]]))  # a repeated last point
+    assert path.length == pytest.approx(19.9, abs=1e-6) and "repeat" in repairs[0]
+    with pytest.raises(ValueError, match="2 distinct points"):
+        path_from_points(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="non-finite"):
+        path_from_points(np.array([[0.0, 0.0], [math.nan, 1.0]]))
+
+
+def test_the_console_scripts_say_what_to_install_without_ros(monkeypatch):
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # as on a machine without the wheels
+    for name in ("offset_tracking.field.ros_node", "offset_tracking.field.sim_robot",
+                 "offset_tracking.field.ros_support"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    for script in (commands.tracking_node, commands.sim_robot):
+        with pytest.raises(SystemExit, match=r"offset-tracking\[ros\]"):
+            script()

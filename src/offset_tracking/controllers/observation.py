@@ -96,6 +96,27 @@ class Observer:
         self.rear_tracker = PathTracker(path, lost_distance, initial_s=rear_s)
         self.implement_tracker = PathTracker(path, lost_distance, initial_s=implement_s)
 
+    def pick_up(self, pose: Pose) -> tuple[float, float]:
+        """Forget where the robot was and find it on the path again from ``pose`` alone (a node
+        restarted mid-run): O by :meth:`PathTracker.locate` (the nearest foot point in the robot's
+        direction, never a parallel pass running the other way), I from there (its tracker starts
+        at s_O + I_s and follows).
+
+        Parameters
+        ----------
+        pose : Pose
+            The measured pose of O (m, m, rad; world frame), finite.
+
+        Returns
+        -------
+        rear_s, implement_s : float
+            The arc lengths (m) the two trackers now start from.
+        """
+        rear_s = self.rear_tracker.locate(pose.x, pose.y, pose.heading)
+        implement_s = rear_s + self.implement.longitudinal
+        self.implement_tracker.reset(implement_s)
+        return rear_s, implement_s
+
     def project(self, pose: Pose) -> tuple[Projection, Projection]:
         """(projection of O, projection of I) for the pose of O; the latter's ``lateral_error`` is
         the exact e_I and its ``s`` the implement's foot point.

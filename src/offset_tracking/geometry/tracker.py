@@ -15,6 +15,8 @@ from .path import Path, wrap_angle
 
 __all__ = ["Projection", "PathTracker"]
 
+_END_MARGIN = 5.0  # m of straight extension searched beyond each end when locating a point
+
 
 @dataclass(frozen=True, slots=True)
 class Projection:
@@ -102,6 +104,47 @@ class PathTracker:
             Arc length (m) to restart from; None: the next call searches the whole path.
         """
         self._s = s
+
+    def locate(self, x: float, y: float, heading: float) -> float:
+        """Find the foot point again from nothing (a restarted node, a robot put down mid-run): the
+        nearest local minimum of the distance over the whole path whose direction agrees with
+        ``heading`` (within ±90°), so that a robot between two passes, or at a crossing, picks up
+        its own pass in its own direction; the nearest of all when none agrees. The tracker then
+        follows from there.
+
+        Parameters
+        ----------
+        x, y : float
+            The point (m, world frame), finite.
+        heading : float
+            The robot's heading (rad, counter-clockwise from +x), finite.
+
+        Returns
+        -------
+        float
+            The foot point's arc length (m), now remembered.
+
+        Raises
+        ------
+        ValueError
+            When the point or the heading is not finite.
+        """
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(heading)):
+            raise ValueError(f"cannot locate a non-finite pose ({x}, {y}, {heading})")
+        path = self.path
+        s = path._s_list
+        d2 = [(px - x) ** 2 + (py - y) ** 2 for px, py in zip(path._x_list, path._y_list, strict=True)]
+        n = len(d2)
+        minima = [i for i in range(n) if (i == 0 or d2[i] <= d2[i - 1]) and (i == n - 1 or d2[i] <= d2[i + 1])]
+        agree = [i for i in minima if abs(wrap_angle(heading - path._th_list[i])) < 0.5 * math.pi]
+        best = min(agree or minima, key=lambda i: d2[i])
+        lo, hi = s[max(best - 1, 0)], s[min(best + 1, n - 1)]
+        if best == 0:  # on the straight extensions, as far as the global search goes
+            lo = -_END_MARGIN
+        if best == n - 1:
+            hi = path.length + _END_MARGIN
+        self._s = path._project(x, y, lo, hi, s[best])[0]
+        return self._s
 
     def project(self, x: float, y: float, heading: float | None = None) -> Projection:
         """Project the point (x, y) (m, world frame); ``heading`` (rad) gives the heading error.

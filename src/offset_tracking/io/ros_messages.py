@@ -11,11 +11,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from ..plant.vehicle import Pose
 
-__all__ = ["yaw_from_quaternion", "quaternion_from_yaw", "stamp_seconds", "seconds_to_stamp", "message_stamp",
-           "message_stamp_ns", "pose_from_message", "heading_from_message", "steering_from_message",
-           "speed_from_message", "ackermann_fields"]
+__all__ = ["yaw_from_quaternion", "quaternion_from_yaw", "euler_from_quaternion", "quaternion_from_euler",
+           "stamp_seconds", "seconds_to_stamp", "message_stamp", "message_stamp_ns", "pose_from_message",
+           "heading_from_message", "steering_from_message", "joint_position", "speed_from_message",
+           "ackermann_fields", "twist_fields", "steering_from_twist", "path_points_from_message"]
 
 
 def yaw_from_quaternion(q: Any) -> float:
@@ -33,6 +36,28 @@ def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
     """The quaternion (x, y, z, w) of a pure rotation by ``yaw`` (rad) about z."""
     half = 0.5 * float(yaw)
     return (0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def euler_from_quaternion(q: Any) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) (rad) of a quaternion with attributes x, y, z, w: the ZYX (yaw, then
+    pitch, then roll) decomposition of REP 103 (roll > 0: right side down; pitch > 0: nose down).
+    The yaw is :func:`yaw_from_quaternion`'s; an unset (all-zero) orientation gives NaN for all three."""
+    x, y, z, w = (float(q.x), float(q.y), float(q.z), float(q.w))
+    n2 = x * x + y * y + z * z + w * w
+    if n2 == 0.0:
+        return math.nan, math.nan, math.nan
+    roll = math.atan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)
+    pitch = math.asin(min(max(2.0 * (w * y - z * x) / n2, -1.0), 1.0))
+    return roll, pitch, yaw_from_quaternion(q)
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) of the ZYX rotation yaw, pitch, roll (rad; REP 103)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -108,6 +133,18 @@ def steering_from_message(msg: Any) -> float:
     raise ValueError(f"{type(msg).__name__} carries no steering angle (drive.steering_angle or data)")
 
 
+def joint_position(msg: Any, name: str) -> float:
+    """The position of joint ``name`` in a ``sensor_msgs/JointState`` (rad for a revolute steering
+    joint, as ros2_control's joint state broadcaster publishes it); NaN when the message does not
+    name it or has no position for it."""
+    names = list(msg.name)
+    if name not in names:
+        return math.nan
+    k = names.index(name)
+    positions = msg.position
+    return float(positions[k]) if k < len(positions) else math.nan
+
+
 def speed_from_message(msg: Any) -> float:
     """Forward speed (m/s) from an ``AckermannDriveStamped`` / ``AckermannDrive`` (``speed``), a
     ``nav_msgs/Odometry`` (``twist.twist.linear.x``, body frame), a ``geometry_msgs/TwistStamped``
@@ -130,3 +167,30 @@ def ackermann_fields(steering_angle: float, speed: float) -> dict[str, float]:
     definition)."""
     return {"steering_angle": float(steering_angle), "steering_angle_velocity": 0.0, "speed": float(speed),
             "acceleration": 0.0, "jerk": 0.0}
+
+
+def twist_fields(speed: float, steering_angle: float, wheelbase: float) -> tuple[float, float]:
+    """(``twist.linear.x``, ``twist.angular.z``) of a ``geometry_msgs/TwistStamped`` for a bicycle
+    at ``speed`` (m/s) with the steering angle ``steering_angle`` (rad): the body twist that
+    ros2_control's steering controllers take, ω = v tan δ / L (rad/s; L the wheelbase, m). At v = 0
+    it is (0, 0): a twist cannot carry a steering angle at rest (those controllers centre the
+    wheels); see :func:`steering_from_twist`."""
+    v = float(speed)
+    return v, v * math.tan(float(steering_angle)) / float(wheelbase)
+
+
+def steering_from_twist(linear_x: float, angular_z: float, wheelbase: float) -> float | None:
+    """The steering angle (rad) a bicycle needs for the body twist (v, ω): atan(ω L / v), as
+    ros2_control's steering controllers compute it; None at v = 0, where it is undefined (those
+    controllers give 0 for ω = 0 and ±π/2 otherwise)."""
+    v, w = float(linear_x), float(angular_z)
+    if v == 0.0 or not (math.isfinite(v) and math.isfinite(w)):
+        return None
+    return math.atan(w * float(wheelbase) / v)
+
+
+def path_points_from_message(msg: Any) -> np.ndarray:
+    """The (x, y) positions (m) of a ``nav_msgs/Path``'s poses, in order, as an (n, 2) array (in
+    the message's ``header.frame_id``)."""
+    return np.array([(float(p.pose.position.x), float(p.pose.position.y)) for p in msg.poses],
+                    dtype=float).reshape(-1, 2)

@@ -21,6 +21,7 @@ __all__ = [
     "Implement",
     "bicycle_step",
     "implement_error",
+    "terrain_attitude",
     "implement_error_straight",
     "implement_error_osculating",
     "implement_error_rate",
@@ -163,6 +164,21 @@ def bicycle_step(pose: Pose, speed: float, steering: float, wheelbase: float, dt
     chord = ds * (1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half)
     mid = pose.heading + rear_slip + half
     return Pose(pose.x + chord * math.cos(mid), pose.y + chord * math.sin(mid), pose.heading + dth)
+
+
+def terrain_attitude(slope: float, downhill: float, heading: float) -> tuple[float, float]:
+    """(roll, pitch) (rad) of a robot standing on a plane of slope ``slope`` (rad) falling towards
+    ``downhill`` (rad, world, counter-clockwise from +x), heading ``heading`` (rad): the ZYX
+    (yaw–pitch–roll) angles with REP 103 signs, roll > 0 the right side down, pitch > 0 the nose
+    down. The body's vertical axis is the plane's normal: in the yaw frame,
+    (cos φ sin p, −sin φ, cos φ cos p) = (sin σ cos(ψ_d − θ), sin σ sin(ψ_d − θ), cos σ)."""
+    if slope == 0.0:
+        return 0.0, 0.0
+    s = math.sin(slope)
+    rel = downhill - heading
+    roll = math.asin(-s * math.sin(rel))
+    pitch = math.asin(min(max(s * math.cos(rel) / math.cos(roll), -1.0), 1.0))
+    return roll, pitch
 
 
 def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:

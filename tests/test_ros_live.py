@@ -1,0 +1,477 @@
+"""The tracking node and the simulated robot in a live ROS 2 graph: two processes on loopback, a
+private ROS domain verified empty, logs in tmp; every wait bounded, every process stopped at the
+end whatever happened (its process group, and it dies with this process: PR_SET_PDEATHSIG).
+
+The robot lock-steps the clock (docs/ros2.md), so a run over DDS is the simulator's, step for
+step: the numbers are compared with the in-process ``simulate`` of the same scenario.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path as FilePath
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="the ROS 2 Python wheels (the 'ros' extra, Linux x86_64 only) "
+                                            "are not installed")
+
+from offset_tracking.field.commands import LOCKSTEP_PROFILE  # noqa: E402
+from offset_tracking.field.ros_support import PARENT_PID_VARIABLE  # noqa: E402
+from offset_tracking.io.paths import save_path_csv  # noqa: E402
+from offset_tracking.scenario import load_scenario  # noqa: E402
+from offset_tracking.simulation import simulate  # noqa: E402
+
+START = 1000.0  # s: the robot's sim time at the start (a whole number of control periods)
+ORIGIN = (45.76, 3.11)  # the robot's local frame, for NavSatFix
+STARTUP = 20.0  # s: the longest a node may take to be ready (it takes about 1 s)
+
+
+# ---- processes ------------------------------------------------------------------------------
+
+
+def _domain_is_empty(domain: int, listen: float = 0.5) -> bool:
+    """Join ``domain`` in this process for ``listen`` s and see whether anybody is there."""
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = Node("domain_probe", context=ctx)
+        end = time.monotonic() + listen
+        others = []
+        while time.monotonic() < end and not others:
+            time.sleep(0.05)
+            others = [n for n, _ in node.get_node_names_and_namespaces() if n != "domain_probe"]
+        node.destroy_node()
+        return not others
+    finally:
+        ctx.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def ros_domain():
+    """A ROS domain id in 1..100 nobody on this machine uses (checked), for this module's tests;
+    this process's own participants (the probe, the listener) on loopback only."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # read when a participant is created
+        rng = random.Random()
+        for _ in range(8):
+            domain = rng.randint(1, 100)
+            if _domain_is_empty(domain):
+                yield domain
+                return
+        pytest.fail("no empty ROS domain in 8 tries")
+
+
+class Listener:
+    """A node in this process (its own context, on the test's domain, spun by a thread) that keeps
+    every message of some topics."""
+
+    def __init__(self, domain: int, topics: dict) -> None:
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node("listener", context=self.ctx)
+        self.messages: dict[str, list] = {topic: [] for topic in topics}
+        for topic, (kind, qos) in topics.items():
+            self.node.create_subscription(kind, topic, self.messages[topic].append, qos)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self._running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self.ctx.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_matched(self, timeout: float) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if all(self.node.count_publishers(topic) > 0 for topic in self.messages):
+                return
+            time.sleep(0.05)
+        raise AssertionError(f"listener: no publisher on {[t for t in self.messages if not self.node.count_publishers(t)]}")
+
+    def close(self) -> None:
+        self._running = False
+        self.thread.join(5)
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+
+
+class Proc:
+    """A node process in its own process group: its JSON event lines collected by a thread, its
+    stderr in a log file."""
+
+    def __init__(self, name: str, command: list[str], env: dict[str, str], folder: FilePath) -> None:
+        self.name = name
+        self.log = folder / f"{name}.log"
+        self._err = open(self.log, "w")
+        self.p = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=self._err, text=True,
+                                  start_new_session=True)
+        self.events: list[dict] = []
+        self._cond = threading.Condition()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.p.stdout:
+            with contextlib.suppress(json.JSONDecodeError):
+                event = json.loads(line)
+                with self._cond:
+                    self.events.append(event)
+                    self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def tail(self) -> str:
+        return f"{self.name} (exit {self.p.poll()}), log:\n" + self.log.read_text()[-3000:]
+
+    def wait_event(self, name: str, timeout: float, where=lambda e: True) -> dict:
+        """The first event ``name`` for which ``where`` holds, waiting at most ``timeout`` s."""
+        end = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                found = next((e for e in self.events if e.get("event") == name and where(e)), None)
+                if found is not None:
+                    return found
+                left = end - time.monotonic()
+                if left <= 0 or (self.p.poll() is not None and not self._cond.wait(0.2)):
+                    raise AssertionError(f"no {name!r} event from {self.tail()}")
+                self._cond.wait(min(left, 0.5))
+
+    def named(self, name: str) -> list[dict]:
+        with self._cond:
+            return [e for e in self.events if e.get("event") == name]
+
+    def wait_exit(self, timeout: float) -> int:
+        try:
+            return self.p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{self.name} did not exit within {timeout} s; {self.tail()}") from None
+
+    def stop(self, sig: int = signal.SIGINT, grace: float = 5.0) -> int | None:
+        """``sig`` to the group, SIGKILL after ``grace`` s; the exit status (None if it was killed)."""
+        killed = False
+        if self.p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.p.pid, sig)
+            try:
+                self.p.wait(grace)
+            except subprocess.TimeoutExpired:
+                killed = True
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(self.p.pid, signal.SIGKILL)
+                self.p.wait(grace)
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.p.pid, signal.SIGKILL)  # anything the group still holds
+        self._err.close()
+        return None if killed else self.p.returncode
+
+
+def _script(name: str, module: str) -> list[str]:
+    script = FilePath(sys.executable).with_name(name)
+    return [str(script)] if script.exists() else [sys.executable, "-m", f"offset_tracking.field.{module}"]
+
+
+def _params(**values) -> list[str]:
+    out = []
+    for k, v in values.items():
+        out += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+    return out
+
+
+def _clean_shared_memory(since: float) -> None:
+    """Remove the Fast DDS shared-memory files created since ``since`` that no live process maps
+    (what a killed participant leaves behind)."""
+    shm = FilePath("/dev/shm")
+    mine = [f for f in shm.glob("fastdds_*") if f.stat().st_mtime >= since]
+    if not mine:
+        return
+    mapped = set()
+    for maps in FilePath("/proc").glob("[0-9]*/maps"):
+        with contextlib.suppress(OSError):
+            mapped.update(line.rsplit(" ", 1)[-1].strip() for line in maps.read_text().splitlines() if "/dev/shm/" in line)
+    for f in mine:
+        if str(f) not in mapped:
+            with contextlib.suppress(OSError):
+                f.unlink()
+
+
+class Graph:
+    """Starts the tracking node and the simulated robot on the test's domain; stops them all."""
+
+    def __init__(self, domain: int, folder: FilePath) -> None:
+        self.folder = folder
+        self.env = dict(os.environ)
+        for name in ("RMW_IMPLEMENTATION", "ROS_LOCALHOST_ONLY", "ROS_STATIC_PEERS"):
+            self.env.pop(name, None)  # the wheels carry Fast DDS only; another RMW makes rclpy.init exit(102)
+        self.env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                        ROS_LOG_DIR=str(folder / "ros_log"), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0",
+                        FASTDDS_DEFAULT_PROFILES_FILE=str(LOCKSTEP_PROFILE), **{PARENT_PID_VARIABLE: str(os.getpid())})
+        self.procs: list[Proc] = []
+        self.started = time.time()
+
+    def node(self, name: str = "node", ready: bool = True, **params) -> Proc:
+        params = {"use_sim_time": True, "print_events": True, "pose_reliability": "reliable",
+                  "heading_reliability": "reliable", "steering_reliability": "reliable", "markers_period": 5.0,
+                  **params}
+        proc = Proc(name, _script("offset-tracking-ros-node", "ros_node") + ["--ros-args", *_params(**params)],
+                    self.env, self.folder)
+        self.procs.append(proc)
+        if ready:
+            proc.wait_event("ready", STARTUP)
+        return proc
+
+    def robot(self, **params) -> Proc:
+        params = {"print_events": True, "start_time": START, "origin_latitude": ORIGIN[0],
+                  "origin_longitude": ORIGIN[1], "log_file": str(self.folder / "robot.csv"), **params}
+        proc = Proc("robot", _script("offset-tracking-sim-robot", "sim_robot") + ["--ros-args", *_params(**params)],
+                    self.env, self.folder)
+        self.procs.append(proc)
+        return proc
+
+    def result(self, robot: Proc, timeout: float) -> dict:
+        result = robot.wait_event("result", timeout)
+        assert robot.wait_exit(10) == 0, robot.tail()
+        return result
+
+    def log(self) -> dict[str, np.ndarray]:
+        with open(self.folder / "robot.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        return {k: np.array([r[k] for r in rows], dtype=object if k == "status" else float) for k in rows[0]}
+
+    def close(self) -> None:
+        killed = [p.stop() is None for p in reversed(self.procs)]
+        if any(killed):
+            _clean_shared_memory(self.started)
+
+
+@pytest.fixture
+def graph(ros_domain, tmp_path):
+    g = Graph(ros_domain, tmp_path)
+    yield g
+    g.close()
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The in-process simulation of a scenario (cached)."""
+    cache = {}
+
+    def get(name: str):
+        if name not in cache:
+            cache[name] = simulate(load_scenario(name))
+        return cache[name]
+    return get
+
+
+def _report(label: str, dds: dict, ref) -> tuple[float, float]:
+    peak = abs(dds["max_abs"] - ref.metrics["all"]["max_abs"])
+    median = abs(dds["median_abs"] - ref.metrics["all"]["median_abs"])
+    print(f"\n{label}: peak / median |e_I| over DDS {dds['max_abs']:.6f} / {dds['median_abs']:.6f} m, in process "
+          f"{ref.metrics['all']['max_abs']:.6f} / {ref.metrics['all']['median_abs']:.6f} m (differences "
+          f"{peak:.2e} / {median:.2e} m); {dds['ticks']} ticks, {dds['sim_time']:.1f} s of sim time in "
+          f"{dds['wall_time']:.1f} s ({dds['speed_up']:.1f}x), {dds['missing_commands']} command(s) missing")
+    return peak, median
+
+
+# ---- the tests ------------------------------------------------------------------------------
+
+
+def test_closed_loop_over_dds_is_the_simulation_on_the_ideal_plant(graph, reference):
+    """path1_rear, Odometry and JointState in, TwistStamped out, the path from the scenario: the
+    implement error's peak and median equal the in-process simulation's (within 2 mm; in fact to
+    float round-off), the node waits for the first /clock and its first tick is the robot's start."""
+    node = graph.node(scenario="path1_rear", path_source="scenario")
+    result = graph.result(graph.robot(scenario="path1_rear"), 120)
+    ref = reference("path1_rear")
+    peak, median = _report("path1_rear (ideal plant)", result, ref)
+    assert result["termination"] == "end" and result["ticks"] == len(ref.log["t"])
+    assert peak < 2e-3 and median < 2e-3
+    assert result["missing_commands"] == 0
+    first = node.wait_event("drive", 5)
+    assert first["t"] == START  # no tick at now() = 0 before the first /clock, none with a 1000 s gap
+    assert node.wait_event("pickup", 5)["s"] == pytest.approx(2.0, abs=1e-9)  # O 2 m ahead of the implement
+
+
+def test_closed_loop_over_dds_on_the_field_plant_with_navsatfix_and_imu(graph, reference):
+    """path1_rear_field (hydraulic steering with dead time, RTK GNSS 10 Hz with latency and
+    dropouts, grass on a slope), NavSatFix + Imu in, the path from the robot's nav_msgs/Path topic
+    (transient local): peak and median within 1 cm of the in-process simulation."""
+    graph.node(scenario="path1_rear_field", path_source="topic", pose_type="navsatfix",
+               origin_latitude=ORIGIN[0], origin_longitude=ORIGIN[1])
+    result = graph.result(graph.robot(scenario="path1_rear_field"), 120)
+    ref = reference("path1_rear_field")
+    peak, median = _report("path1_rear_field (field plant, NavSatFix + Imu)", result, ref)
+    assert result["termination"] == "end"
+    assert peak < 0.01 and median < 0.01
+
+
+def test_the_tracking_nodes_outputs(graph, ros_domain):
+    """What the node publishes, read by a listener: the steering angle (Float64) and the twist of
+    every tick, the tracking error (Vector3Stamped: e_I, e_O, heading error; equal to the robot's
+    true errors on the ideal plant), diagnostics, status and the RViz markers."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped
+    from std_msgs.msg import Float64, String
+    from visualization_msgs.msg import MarkerArray
+
+    from offset_tracking.field.ros_support import LATCHED, RELIABLE
+
+    topics = {"/offset_tracking/tracking_error": (Vector3Stamped, RELIABLE), "/steering/command": (Float64, RELIABLE),
+              "/cmd_vel": (TwistStamped, RELIABLE), "/diagnostics": (DiagnosticArray, RELIABLE),
+              "/offset_tracking/status": (String, RELIABLE), "/offset_tracking/markers": (MarkerArray, LATCHED)}
+    listener = Listener(ros_domain, topics)
+    try:
+        graph.node(scenario="path1_rear", path_source="scenario", markers_period=1.0)
+        listener.wait_matched(STARTUP)
+        result = graph.result(graph.robot(scenario="path1_rear", max_time=6.0), 60)
+        time.sleep(0.5)  # the last messages on their way
+    finally:
+        listener.close()
+    got, log = listener.messages, graph.log()
+    ticks = result["ticks"]
+    errors = {m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - START: m for m in got["/offset_tracking/tracking_error"]}
+    assert len(errors) >= ticks
+    for k in range(ticks):  # ideal sensors: what the node saw is the truth
+        err = errors[min(errors, key=lambda t: abs(t - log["t"][k]))]
+        assert err.header.frame_id == "map"
+        assert err.vector.x == pytest.approx(log["implement_error"][k], abs=1e-12)
+        assert err.vector.y == pytest.approx(log["lateral_error"][k], abs=1e-12)
+        assert err.vector.z == pytest.approx(log["heading_error"][k], abs=1e-12)
+    steering = [m.data for m in got["/steering/command"]]
+    assert steering[:ticks] == pytest.approx(list(log["steering_command"]), abs=1e-15)
+    twists = got["/cmd_vel"][:ticks]
+    assert all(m.twist.linear.x == 1.0 and m.header.frame_id == "base_link" for m in twists)
+    assert [m.twist.angular.z for m in twists] == pytest.approx([math.tan(d) / 1.5 for d in steering[:ticks]])
+    assert got["/offset_tracking/status"][0].data == "ok: driving"
+    diagnostics = got["/diagnostics"]
+    assert len(diagnostics) >= 6  # 1 Hz of sim time, and the first tick
+    last = diagnostics[-1].status[0]
+    values = {kv.key: kv.value for kv in last.values}
+    assert last.level == DiagnosticStatus.OK and last.name == "offset_tracking: path following"
+    assert values["status"] == "ok" and values["stopped"] == "False" and values["law"] == "optimal_predictive"
+    assert float(values["pose_rate_hz"]) == pytest.approx(20.0, abs=1.5) and float(values["pose_age_s"]) < 0.051
+    markers = {m.ns: m for m in got["/offset_tracking/markers"][-1].markers}
+    assert set(markers) == {"path", "implement_track", "implement"}
+    path, track = markers["path"], markers["implement_track"]
+    assert len(path.points) == 582 and path.header.frame_id == "map"  # every 0.1 m of 58 m, and the end
+    assert path.pose.orientation.w == 1.0 and path.color.a == 1.0 and path.scale.x > 0
+    assert len(track.points) >= 90  # 5 m or more of the implement's track, every 5 cm
+
+
+def test_watchdog_stops_on_silence_holds_the_steering_and_resumes(graph, tmp_path):
+    """The pose goes silent for 1.5 s: the robot is stopped within 0.5 s (zero speed, the steering
+    angle held on the Float64 output) and drives again when the pose comes back; a NaN pose is
+    refused (one tick stopped) and the node keeps running. The path comes from a file parameter."""
+    scenario = load_scenario("path1_rear")
+    save_path_csv(scenario.build_path(), tmp_path / "path1.csv")
+    node = graph.node(scenario="path1_rear", path_file=str(tmp_path / "path1.csv"))
+    outage, length, nan_at = 4.0, 1.5, 9.0
+    graph.result(graph.robot(scenario="path1_rear", max_time=12.0, pose_outage_start=outage,
+                             pose_outage_duration=length, nonfinite_pose_at=nan_at), 120)
+    log = graph.log()
+    t, speed, steer = log["t"], log["speed_command"], log["steering_command"]
+    stopped = speed == 0.0
+    first_stop = t[np.argmax(stopped)]
+    assert not stopped[t < outage].any() and outage < first_stop <= outage + 0.5 + 1e-9
+    in_stop = (t >= first_stop) & (t < outage + length)
+    assert stopped[in_stop].all()
+    last_driving = steer[t < first_stop][-1]
+    assert np.all(steer[in_stop] == last_driving)  # held, not centred (the Float64 steering command)
+    assert np.ptp(log["x"][in_stop]) == 0.0 and np.ptp(log["y"][in_stop]) == 0.0  # the robot stands
+    resumed = t[(t >= outage + length) & ~stopped][0]
+    assert resumed <= outage + length + 0.05 + 1e-9
+    nan_stops = t[(t >= nan_at) & stopped]
+    assert len(nan_stops) == 1 and nan_stops[0] == pytest.approx(nan_at)  # one tick, then it drives
+    assert not stopped[(t > nan_at + 0.01)].any()
+    stops = node.named("stop")
+    assert [e["status"] for e in stops] == ["stale_input", "invalid_input"]
+    assert "pose: stale" in stops[0]["reason"] and "non-finite pose" in stops[1]["reason"]
+    assert stops[0]["steering"] == pytest.approx(last_driving, abs=1e-12)
+    assert node.p.poll() is None  # still running
+    assert node.stop(signal.SIGINT) == 0, node.tail()  # SIGINT ends it cleanly
+
+
+def test_a_restarted_tracking_node_picks_the_path_up_where_the_robot_is(graph, reference):
+    """uturn_rear: the node is stopped (SIGTERM) on the return row, 10 m from the outbound one, and
+    a new one started; it gets the path from the latched topic, picks it up at the robot's own
+    foot point (not on the parallel pass, not at the start), and the run ends as it should."""
+    node = graph.node(scenario="uturn_rear", path_source="topic")
+    robot = graph.robot(scenario="uturn_rear")
+    robot.wait_event("progress", 120, where=lambda e: e["t"] >= 35.0)
+    assert node.stop(signal.SIGTERM) == 0, node.tail()  # SIGTERM ends it cleanly too
+    again = graph.node("node_again", scenario="uturn_rear", path_source="topic")
+    pickup = again.wait_event("pickup", 30)
+    result = graph.result(robot, 120)
+    log = graph.log()
+    k = int(np.argmin(np.abs(log["t"] - (pickup["t"] - START))))
+    print(f"\nrestart: picked up at s = {pickup['s']:.3f} m (robot at {log['s'][k]:.3f} m), implement at "
+          f"{pickup['implement_s']:.3f} m (robot's {log['implement_s'][k]:.3f} m); peak |e_I| {result['max_abs']:.4f} m "
+          f"(without a restart {reference('uturn_rear').metrics['all']['max_abs']:.4f} m)")
+    assert pickup["s"] > 34.7  # the return row (the outbound one ends at 15 m)
+    assert pickup["s"] == pytest.approx(log["s"][k], abs=0.05)
+    assert pickup["implement_s"] == pytest.approx(log["implement_s"][k], abs=0.05)
+    assert result["termination"] == "end"
+    assert result["max_abs"] < reference("uturn_rear").metrics["all"]["max_abs"] + 0.02
+    assert again.stop(signal.SIGINT) == 0, again.tail()
+
+
+def test_pose_to_command_latency_at_real_time(graph):
+    """A benchmark figure, printed, not asserted: odometry published → the command stamped with
+    its time received, in the robot's process, with the clock at real time (10 s)."""
+    graph.node(scenario="path1_rear", path_source="scenario", pose_reliability="best_effort",
+               steering_reliability="best_effort")
+    result = graph.result(graph.robot(scenario="path1_rear", mode="realtime", max_time=10.0), 60)
+    print(f"\npose -> command latency at 1x: median {result['latency_ms_median']:.2f} ms, p99 "
+          f"{result['latency_ms_p99']:.2f} ms ({result['latency_samples']} samples)")
+    assert result["latency_samples"] > 150
+
+
+def test_parameters_come_from_a_yaml_file_and_mistakes_are_refused(graph, tmp_path):
+    """A YAML parameter file is loaded; a typo, a value out of range, an integer for a double and a
+    file for another node name are refused with status 2, each named."""
+    files = {
+        "good": "offset_tracking:\n  ros__parameters:\n    scenario: path1_rear\n    path_source: scenario\n"
+                "    cruise_speed: 0.8\n",
+        "typo": "offset_tracking:\n  ros__parameters:\n    path_source: scenario\n    scenario: path1_rear\n"
+                "    cruise_sped: 0.8\n",
+        "range": "/**:\n  ros__parameters:\n    path_source: scenario\n    scenario: path1_rear\n    wheelbase: 25.0\n",
+        "integer": "offset_tracking:\n  ros__parameters:\n    path_source: scenario\n    scenario: path1_rear\n"
+                   "    wheelbase: 2\n",
+        "other": "tracker:\n  ros__parameters:\n    path_source: scenario\n",
+    }
+    procs = {}
+    for name, text in files.items():
+        (tmp_path / f"{name}.yaml").write_text(text)
+        procs[name] = Proc(name, _script("offset-tracking-ros-node", "ros_node")
+                           + ["--ros-args", "-p", "print_events:=true", "--params-file", str(tmp_path / f"{name}.yaml")],
+                           graph.env, tmp_path)
+        graph.procs.append(procs[name])
+    assert procs["good"].wait_event("ready", STARTUP)["path_source"] == "scenario"
+    expected = {"typo": "unknown parameter 'cruise_sped' (did you mean 'cruise_speed'?)",
+                "range": "wheelbase out of range", "integer": "a double needs a decimal point",
+                "other": "no parameters for node /offset_tracking"}
+    for name, text in expected.items():
+        assert procs[name].wait_exit(STARTUP) == 2, procs[name].tail()
+        assert text in procs[name].log.read_text(), procs[name].tail()
+    assert procs["good"].stop(signal.SIGTERM) == 0
