@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import json
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
+import textwrap
 import threading
 import time
 from pathlib import Path as FilePath
@@ -27,8 +26,8 @@ import pytest
 rclpy = pytest.importorskip("rclpy", reason="the ROS 2 Python wheels (the 'ros' extra, Linux x86_64 only) "
                                             "are not installed")
 
-from offset_tracking.field.commands import LOCKSTEP_PROFILE  # noqa: E402
-from offset_tracking.field.ros_support import PARENT_PID_VARIABLE  # noqa: E402
+from offset_tracking.field.ros_pair import (PARENT_PID_VARIABLE, NodeProcess, clean_shared_memory,  # noqa: E402
+                                            free_domain, node_command, ros_environment)
 from offset_tracking.io.paths import save_path_csv  # noqa: E402
 from offset_tracking.scenario import load_scenario  # noqa: E402
 from offset_tracking.simulation import simulate  # noqa: E402
@@ -41,40 +40,13 @@ STARTUP = 20.0  # s: the longest a node may take to be ready (it takes about 1 s
 # ---- processes ------------------------------------------------------------------------------
 
 
-def _domain_is_empty(domain: int, listen: float = 0.5) -> bool:
-    """Join ``domain`` in this process for ``listen`` s and see whether anybody is there."""
-    from rclpy.context import Context
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = Node("domain_probe", context=ctx)
-        end = time.monotonic() + listen
-        others = []
-        while time.monotonic() < end and not others:
-            time.sleep(0.05)
-            others = [n for n, _ in node.get_node_names_and_namespaces() if n != "domain_probe"]
-        node.destroy_node()
-        return not others
-    finally:
-        ctx.try_shutdown()
-
-
 @pytest.fixture(scope="module")
 def ros_domain():
-    """A ROS domain id in 1..100 nobody on this machine uses (checked), for this module's tests;
-    this process's own participants (the probe, the listener) on loopback only."""
+    """A ROS domain id nobody on this machine uses (checked), for this module's tests; this
+    process's own participants (the listener) on loopback only."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # read when a participant is created
-        rng = random.Random()
-        for _ in range(8):
-            domain = rng.randint(1, 100)
-            if _domain_is_empty(domain):
-                yield domain
-                return
-        pytest.fail("no empty ROS domain in 8 tries")
+        yield free_domain()
 
 
 class Listener:
@@ -109,7 +81,8 @@ class Listener:
             if all(self.node.count_publishers(topic) > 0 for topic in self.messages):
                 return
             time.sleep(0.05)
-        raise AssertionError(f"listener: no publisher on {[t for t in self.messages if not self.node.count_publishers(t)]}")
+        missing = [t for t in self.messages if not self.node.count_publishers(t)]
+        raise AssertionError(f"listener: no publisher on {missing}")
 
     def close(self) -> None:
         self._running = False
@@ -118,138 +91,33 @@ class Listener:
         self.ctx.try_shutdown()
 
 
-class Proc:
-    """A node process in its own process group: its JSON event lines collected by a thread, its
-    stderr in a log file."""
-
-    def __init__(self, name: str, command: list[str], env: dict[str, str], folder: FilePath) -> None:
-        self.name = name
-        self.log = folder / f"{name}.log"
-        self._err = open(self.log, "w")
-        self.p = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=self._err, text=True,
-                                  start_new_session=True)
-        self.events: list[dict] = []
-        self._cond = threading.Condition()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.p.stdout:
-            with contextlib.suppress(json.JSONDecodeError):
-                event = json.loads(line)
-                with self._cond:
-                    self.events.append(event)
-                    self._cond.notify_all()
-        with self._cond:
-            self._cond.notify_all()
-
-    def tail(self) -> str:
-        return f"{self.name} (exit {self.p.poll()}), log:\n" + self.log.read_text()[-3000:]
-
-    def wait_event(self, name: str, timeout: float, where=lambda e: True) -> dict:
-        """The first event ``name`` for which ``where`` holds, waiting at most ``timeout`` s."""
-        end = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                found = next((e for e in self.events if e.get("event") == name and where(e)), None)
-                if found is not None:
-                    return found
-                left = end - time.monotonic()
-                if left <= 0 or (self.p.poll() is not None and not self._cond.wait(0.2)):
-                    raise AssertionError(f"no {name!r} event from {self.tail()}")
-                self._cond.wait(min(left, 0.5))
-
-    def named(self, name: str) -> list[dict]:
-        with self._cond:
-            return [e for e in self.events if e.get("event") == name]
-
-    def wait_exit(self, timeout: float) -> int:
-        try:
-            return self.p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"{self.name} did not exit within {timeout} s; {self.tail()}") from None
-
-    def stop(self, sig: int = signal.SIGINT, grace: float = 5.0) -> int | None:
-        """``sig`` to the group, SIGKILL after ``grace`` s; the exit status (None if it was killed)."""
-        killed = False
-        if self.p.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.p.pid, sig)
-            try:
-                self.p.wait(grace)
-            except subprocess.TimeoutExpired:
-                killed = True
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(self.p.pid, signal.SIGKILL)
-                self.p.wait(grace)
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.p.pid, signal.SIGKILL)  # anything the group still holds
-        self._err.close()
-        return None if killed else self.p.returncode
-
-
-def _script(name: str, module: str) -> list[str]:
-    script = FilePath(sys.executable).with_name(name)
-    return [str(script)] if script.exists() else [sys.executable, "-m", f"offset_tracking.field.{module}"]
-
-
-def _params(**values) -> list[str]:
-    out = []
-    for k, v in values.items():
-        out += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
-    return out
-
-
-def _clean_shared_memory(since: float) -> None:
-    """Remove the Fast DDS shared-memory files created since ``since`` that no live process maps
-    (what a killed participant leaves behind)."""
-    shm = FilePath("/dev/shm")
-    mine = [f for f in shm.glob("fastdds_*") if f.stat().st_mtime >= since]
-    if not mine:
-        return
-    mapped = set()
-    for maps in FilePath("/proc").glob("[0-9]*/maps"):
-        with contextlib.suppress(OSError):
-            mapped.update(line.rsplit(" ", 1)[-1].strip() for line in maps.read_text().splitlines() if "/dev/shm/" in line)
-    for f in mine:
-        if str(f) not in mapped:
-            with contextlib.suppress(OSError):
-                f.unlink()
-
-
 class Graph:
     """Starts the tracking node and the simulated robot on the test's domain; stops them all."""
 
     def __init__(self, domain: int, folder: FilePath) -> None:
         self.folder = folder
-        self.env = dict(os.environ)
-        for name in ("RMW_IMPLEMENTATION", "ROS_LOCALHOST_ONLY", "ROS_STATIC_PEERS"):
-            self.env.pop(name, None)  # the wheels carry Fast DDS only; another RMW makes rclpy.init exit(102)
-        self.env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                        ROS_LOG_DIR=str(folder / "ros_log"), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0",
-                        FASTDDS_DEFAULT_PROFILES_FILE=str(LOCKSTEP_PROFILE), **{PARENT_PID_VARIABLE: str(os.getpid())})
-        self.procs: list[Proc] = []
+        self.env = ros_environment(domain, folder / "ros_log")
+        self.procs: list[NodeProcess] = []
         self.started = time.time()
 
-    def node(self, name: str = "node", ready: bool = True, **params) -> Proc:
+    def node(self, name: str = "node", ready: bool = True, **params) -> NodeProcess:
         params = {"use_sim_time": True, "print_events": True, "pose_reliability": "reliable",
                   "heading_reliability": "reliable", "steering_reliability": "reliable", "markers_period": 5.0,
                   **params}
-        proc = Proc(name, _script("offset-tracking-ros-node", "ros_node") + ["--ros-args", *_params(**params)],
-                    self.env, self.folder)
+        proc = NodeProcess(name, node_command("tracking", **params), self.env, self.folder)
         self.procs.append(proc)
         if ready:
             proc.wait_event("ready", STARTUP)
         return proc
 
-    def robot(self, **params) -> Proc:
+    def robot(self, **params) -> NodeProcess:
         params = {"print_events": True, "start_time": START, "origin_latitude": ORIGIN[0],
                   "origin_longitude": ORIGIN[1], "log_file": str(self.folder / "robot.csv"), **params}
-        proc = Proc("robot", _script("offset-tracking-sim-robot", "sim_robot") + ["--ros-args", *_params(**params)],
-                    self.env, self.folder)
+        proc = NodeProcess("robot", node_command("robot", **params), self.env, self.folder)
         self.procs.append(proc)
         return proc
 
-    def result(self, robot: Proc, timeout: float) -> dict:
+    def result(self, robot: NodeProcess, timeout: float) -> dict:
         result = robot.wait_event("result", timeout)
         assert robot.wait_exit(10) == 0, robot.tail()
         return result
@@ -262,7 +130,7 @@ class Graph:
     def close(self) -> None:
         killed = [p.stop() is None for p in reversed(self.procs)]
         if any(killed):
-            _clean_shared_memory(self.started)
+            clean_shared_memory(self.started)
 
 
 @pytest.fixture
@@ -350,7 +218,8 @@ def test_the_tracking_nodes_outputs(graph, ros_domain):
         listener.close()
     got, log = listener.messages, graph.log()
     ticks = result["ticks"]
-    errors = {m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - START: m for m in got["/offset_tracking/tracking_error"]}
+    errors = {m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - START: m
+              for m in got["/offset_tracking/tracking_error"]}
     assert len(errors) >= ticks
     for k in range(ticks):  # ideal sensors: what the node saw is the truth
         err = errors[min(errors, key=lambda t: abs(t - log["t"][k]))]
@@ -426,7 +295,8 @@ def test_a_restarted_tracking_node_picks_the_path_up_where_the_robot_is(graph, r
     log = graph.log()
     k = int(np.argmin(np.abs(log["t"] - (pickup["t"] - START))))
     print(f"\nrestart: picked up at s = {pickup['s']:.3f} m (robot at {log['s'][k]:.3f} m), implement at "
-          f"{pickup['implement_s']:.3f} m (robot's {log['implement_s'][k]:.3f} m); peak |e_I| {result['max_abs']:.4f} m "
+          f"{pickup['implement_s']:.3f} m (robot's {log['implement_s'][k]:.3f} m); peak |e_I| "
+          f"{result['max_abs']:.4f} m "
           f"(without a restart {reference('uturn_rear').metrics['all']['max_abs']:.4f} m)")
     assert pickup["s"] > 34.7  # the return row (the outbound one ends at 15 m)
     assert pickup["s"] == pytest.approx(log["s"][k], abs=0.05)
@@ -463,9 +333,8 @@ def test_parameters_come_from_a_yaml_file_and_mistakes_are_refused(graph, tmp_pa
     procs = {}
     for name, text in files.items():
         (tmp_path / f"{name}.yaml").write_text(text)
-        procs[name] = Proc(name, _script("offset-tracking-ros-node", "ros_node")
-                           + ["--ros-args", "-p", "print_events:=true", "--params-file", str(tmp_path / f"{name}.yaml")],
-                           graph.env, tmp_path)
+        command = node_command("tracking", print_events=True) + ["--params-file", str(tmp_path / f"{name}.yaml")]
+        procs[name] = NodeProcess(name, command, graph.env, tmp_path)
         graph.procs.append(procs[name])
     assert procs["good"].wait_event("ready", STARTUP)["path_source"] == "scenario"
     expected = {"typo": "unknown parameter 'cruise_sped' (did you mean 'cruise_speed'?)",
@@ -475,3 +344,34 @@ def test_parameters_come_from_a_yaml_file_and_mistakes_are_refused(graph, tmp_pa
         assert procs[name].wait_exit(STARTUP) == 2, procs[name].tail()
         assert text in procs[name].log.read_text(), procs[name].tail()
     assert procs["good"].stop(signal.SIGTERM) == 0
+
+
+def test_a_node_dies_with_the_process_that_started_it(graph, tmp_path):
+    """A test runner killed hard (SIGKILL: no clean-up of its own) leaves no node behind: the node
+    asked for SIGTERM at its parent's death (PR_SET_PDEATHSIG) and ends cleanly on it."""
+    out = tmp_path / "orphan.out"
+    command = node_command("tracking", scenario="path1_rear", path_source="scenario", print_events=True)
+    launcher = textwrap.dedent(f"""
+        import os, subprocess, sys, time
+        env = dict(os.environ, {PARENT_PID_VARIABLE}=str(os.getpid()))
+        child = subprocess.Popen({command!r}, env=env, stdout=open({str(out)!r}, "w"), stderr=subprocess.STDOUT)
+        print(child.pid, flush=True)
+        time.sleep(120)
+    """)
+    parent = subprocess.Popen([sys.executable, "-c", launcher], env=graph.env, stdout=subprocess.PIPE, text=True,
+                              start_new_session=True)
+    try:
+        child = int(parent.stdout.readline())
+        end = time.monotonic() + STARTUP
+        while '"ready"' not in (out.read_text() if out.exists() else "") and time.monotonic() < end:
+            time.sleep(0.1)
+        assert '"ready"' in out.read_text(), out.read_text()[-2000:]
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(5)
+        end = time.monotonic() + 10
+        while FilePath(f"/proc/{child}").exists() and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not FilePath(f"/proc/{child}").exists(), "the node outlived its parent"
+    finally:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(parent.pid, signal.SIGKILL)

@@ -32,13 +32,9 @@ from ..io.ros_messages import (ackermann_fields, euler_from_quaternion, heading_
                                steering_from_message, twist_fields)
 from .commands import LOCKSTEP_PROFILE
 from .node_params import TRACKING_NODE_PARAMETERS, ParameterProblem, path_from_points, tracking_setup
-from .ros_support import LATCHED, RELIABLE, Events, declare_parameters, event_callbacks, run_node, sensor_qos, stamp_msg
+from .ros_support import (LATCHED, RELIABLE, AckermannDriveStamped, Events, declare_parameters, drive_command_type,
+                          event_callbacks, run_node, sensor_qos, stamp_msg)
 from .tracking_core import DriveCommand
-
-try:  # not among the PyPI wheels: with a ROS installation that has it
-    from ackermann_msgs.msg import AckermannDriveStamped
-except ImportError:  # pragma: no cover - depends on the installation
-    AckermannDriveStamped = None
 
 __all__ = ["TrackingNode", "main"]
 
@@ -53,7 +49,8 @@ def _level(cmd: DriveCommand) -> bytes:
     if cmd.stopped:
         if cmd.status == Status.END_OF_PATH.value:
             return _LEVELS["ok"]
-        return _LEVELS["error"] if cmd.status in (Status.INVALID_INPUT.value, Status.LOST_PATH.value) else _LEVELS["warn"]
+        serious = cmd.status in (Status.INVALID_INPUT.value, Status.LOST_PATH.value)
+        return _LEVELS["error"] if serious else _LEVELS["warn"]
     return _LEVELS["ok"] if cmd.status == Status.OK.value else _LEVELS["warn"]
 
 
@@ -84,12 +81,7 @@ class TrackingNode(Node):
         self.frame_id = v["frame_id"]
         self.header_stamps = v["stamp_source"] == "header"
         self.wheelbase = self.setup.controller.geometry.wheelbase
-        command_type = v["command_type"]
-        if command_type == "auto":
-            command_type = "ackermann" if AckermannDriveStamped is not None else "twist"
-        if command_type == "ackermann" and AckermannDriveStamped is None:
-            raise ParameterProblem("command_type 'ackermann' needs ackermann_msgs, which is not installed "
-                                   "(not among the PyPI wheels): use 'twist' or install it with ROS")
+        command_type = drive_command_type(v["command_type"])
         if v["steering_type"] == "ackermann" and AckermannDriveStamped is None:
             raise ParameterProblem("steering_type 'ackermann' needs ackermann_msgs, which is not installed")
         self.command_type = command_type

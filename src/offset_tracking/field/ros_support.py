@@ -25,14 +25,15 @@ from rclpy.parameter import parameter_dict_from_yaml_file
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .node_params import Param, ParameterProblem, check_values, unknown_parameters
+from .ros_pair import PARENT_PID_VARIABLE
 
-__all__ = ["declare_parameters", "sensor_qos", "RELIABLE", "LATCHED", "CLOCK_QOS", "stamp_msg", "stamp_ns",
-           "event_callbacks", "Events", "run_node", "PARENT_PID_VARIABLE"]
+try:  # not among the PyPI wheels: with a ROS installation that has it
+    from ackermann_msgs.msg import AckermannDriveStamped
+except ImportError:  # pragma: no cover - depends on the installation
+    AckermannDriveStamped = None
 
-#: With this variable set to a process id, a node dies when that process does (SIGTERM through
-#: PR_SET_PDEATHSIG) and exits at once if it is not its parent: a test runner killed hard leaves no
-#: node behind.
-PARENT_PID_VARIABLE = "OFFSET_TRACKING_PARENT_PID"
+__all__ = ["AckermannDriveStamped", "drive_command_type", "declare_parameters", "sensor_qos", "RELIABLE", "LATCHED",
+           "CLOCK_QOS", "stamp_msg", "stamp_ns", "event_callbacks", "Events", "run_node"]
 
 #: Commands, errors, diagnostics: reliable, keep last 10, volatile (a best-effort reader matches too).
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -61,6 +62,17 @@ def stamp_msg(ns: int) -> Time:
 def stamp_ns(stamp: Any) -> int:
     """A ``builtin_interfaces/Time`` in integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def drive_command_type(choice: str) -> str:
+    """``"ackermann"`` or ``"twist"`` for a ``command_type`` parameter (``"auto"``: Ackermann when
+    ackermann_msgs is installed); Ackermann without the package is refused."""
+    if choice == "auto":
+        return "ackermann" if AckermannDriveStamped is not None else "twist"
+    if choice == "ackermann" and AckermannDriveStamped is None:
+        raise ParameterProblem("command_type 'ackermann' needs ackermann_msgs, which is not installed (not among "
+                               "the PyPI wheels): use 'twist', or install it with ROS")
+    return choice
 
 
 def _descriptor(param: Param) -> ParameterDescriptor:
@@ -98,8 +110,8 @@ def declare_parameters(node: Node, table: Sequence[Param], args: Sequence[str]) 
         try:
             values[param.name] = node.declare_parameter(param.name, param.default, _descriptor(param)).value
         except ParameterException as exc:
-            hint = " (a double needs a decimal point in YAML: 2.0, not 2)" if "expecting type 'DOUBLE'" in str(exc) else ""
-            problems.append(f"{exc}{hint}")
+            double = "expecting type 'DOUBLE'" in str(exc)
+            problems.append(f"{exc}" + (" (a double needs a decimal point in YAML: 2.0, not 2)" if double else ""))
     overrides = getattr(node, "_parameter_overrides", {})  # given but not declared: rclpy ignores them
     problems += unknown_parameters(overrides, table, known=node._parameters)
     problems += check_values(values, [param for param in table if param.name in values])

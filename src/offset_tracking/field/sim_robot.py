@@ -47,13 +47,9 @@ from ..plant.slip import GRAVITY
 from ..scenario import load_scenario
 from .node_params import SIM_ROBOT_PARAMETERS, ParameterProblem
 from .commands import LOCKSTEP_PROFILE
-from .ros_support import CLOCK_QOS, LATCHED, RELIABLE, Events, declare_parameters, run_node, stamp_msg, stamp_ns
+from .ros_support import (CLOCK_QOS, LATCHED, RELIABLE, AckermannDriveStamped, Events, declare_parameters,
+                          drive_command_type, run_node, stamp_msg, stamp_ns)
 from .sim_plant import RUN_LOG_COLUMNS, PlantRunner, PoseSample, SteeringSample
-
-try:  # not among the PyPI wheels
-    from ackermann_msgs.msg import AckermannDriveStamped
-except ImportError:  # pragma: no cover - depends on the installation
-    AckermannDriveStamped = None
 
 __all__ = ["SimRobotNode", "main"]
 
@@ -94,11 +90,7 @@ class SimRobotNode(Node):
         period_ns = int(round(self.runner.period * 1e9))
         start = v["start_time"] or time.time()
         self.t0_ns = int(start * 1e9) // period_ns * period_ns  # a whole number of control periods
-        command_type = v["command_type"]
-        if command_type == "auto":
-            command_type = "ackermann" if AckermannDriveStamped is not None else "twist"
-        if command_type == "ackermann" and AckermannDriveStamped is None:
-            raise ParameterProblem("command_type 'ackermann' needs ackermann_msgs, which is not installed")
+        command_type = drive_command_type(v["command_type"])
         self.command_type = command_type
         self.command_topic = v["command_topic"] or ("/cmd_ackermann" if command_type == "ackermann" else "/cmd_vel")
 

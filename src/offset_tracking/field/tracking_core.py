@@ -22,8 +22,9 @@ input is not finite, or when the controller reports ``lost_path``, ``invalid_inp
 ``stale_input`` or ``end_of_path``. While stopped the steering angle is *held* at the last command
 sent while driving (``stop_steering="hold"``, the default: a stopped robot has no reason to swing
 its wheels, and a hydraulic axle returning to centre under load moves the implement; before any
-command was sent, e.g. by a node restarted mid-run, the measured angle) or set to 0 (``"zero"``). It drives again as soon as every input is fresh and the law is back to a driving
-status; every command says why it is what it is.
+command was sent, e.g. by a node restarted mid-run, the measured angle) or set to 0 (``"zero"``).
+It drives again as soon as every input is fresh and the law is back to a driving status; every
+command says why it is what it is.
 
 **Picking the path up.** The first pose after a (re)start or a new path is placed on the path by
 :meth:`Observer.pick_up`: the nearest foot point in the robot's own direction, so a node restarted
