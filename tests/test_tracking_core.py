@@ -4,6 +4,7 @@ the nodes' parameters. The nodes themselves run in a live ROS 2 graph in test_ro
 
 import math
 import sys
+from pathlib import Path as FilePath
 from types import SimpleNamespace as NS
 
 import numpy as np
@@ -16,7 +17,7 @@ from offset_tracking.controllers import Observer, Status, default_params, make_c
 from offset_tracking.controllers.base import Observation
 from offset_tracking.field import commands
 from offset_tracking.field.node_params import (SIM_ROBOT_PARAMETERS, TRACKING_NODE_PARAMETERS, ParameterProblem,
-                                               path_from_points, tracking_setup, unknown_parameters)
+                                               markdown_table, path_from_points, tracking_setup, unknown_parameters)
 from offset_tracking.field.sim_plant import PlantRunner, PoseSample
 from offset_tracking.field.tracking_core import Estimate, LatestInputs, TrackingCore, Watchdog
 from offset_tracking.geometry import Path, arc, straight, wrap_angle
@@ -485,6 +486,12 @@ def test_parameter_tables_are_consistent():
                 assert isinstance(p.default, (int, float)) and p.low <= p.default <= p.high, p.name
     assert unknown_parameters(["wheelbsae", "use_sim_time", "zzz"], TRACKING_NODE_PARAMETERS, ["use_sim_time"]) == [
         "unknown parameter 'wheelbsae' (did you mean 'wheelbase'?)", "unknown parameter 'zzz'"]
+
+
+def test_docs_ros2_lists_every_parameter_as_the_nodes_declare_it():
+    doc = (FilePath(__file__).parents[1] / "docs" / "ros2.md").read_text(encoding="utf-8")
+    for table in (TRACKING_NODE_PARAMETERS, SIM_ROBOT_PARAMETERS):
+        assert markdown_table(table) in doc  # regenerate with node_params.markdown_table
 
 
 def test_the_tracking_setup_takes_the_scenarios_values_and_refuses_what_cannot_work(tmp_path):

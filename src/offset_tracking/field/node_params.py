@@ -28,6 +28,7 @@ from ..scenario import Scenario, load_scenario
 from .tracking_core import TrackingCore
 
 __all__ = ["Param", "TRACKING_NODE_PARAMETERS", "SIM_ROBOT_PARAMETERS", "ParameterProblem", "check_values",
+           "markdown_table",
            "unknown_parameters", "TrackingSetup", "tracking_setup", "path_from_points"]
 
 _RELIABILITY = ("best_effort", "reliable")
@@ -174,9 +175,23 @@ SIM_ROBOT_PARAMETERS: tuple[Param, ...] = (
     Param("nonfinite_pose_at", -1.0, "publish one pose with NaN coordinates at this time since the start "
           "(negative = never)", "s", -1.0, 1e6),
     Param("log_file", "", "write the run's log (the true errors, the commands) to this CSV at the end"),
-    Param("exit_at_end", True, "exit when the run ends (else keep the clock and the sensors going, stopped)"),
     Param("print_events", False, "print one JSON line per event on stdout (ready, result), for scripts and tests"),
 )
+
+
+def markdown_table(table: Sequence[Param]) -> str:
+    """The parameters as a Markdown table (name, type, default, unit and range, what it is): the
+    tables of ``docs/ros2.md``."""
+    kinds = {bool: "bool", int: "integer", float: "double", str: "string"}
+    rows = ["| parameter | type | default | unit, range | what it is |", "| --- | --- | --- | --- | --- |"]
+    for p in table:
+        default = repr(p.default) if isinstance(p.default, str) else str(p.default).lower()
+        bounds = f"{p.low:g} to {p.high:g}" if p.low is not None else ""
+        unit = ", ".join(x for x in (p.unit, bounds) if x)
+        what = p.description + ("; one of: " + ", ".join(f"`{c}`" if c else "`''`" for c in p.choices)
+                                if p.choices else "")
+        rows.append(f"| `{p.name}` | {kinds[type(p.default)]} | `{default}` | {unit} | {what.replace('|', '/')} |")
+    return "\n".join(rows)
 
 
 class ParameterProblem(ValueError):
