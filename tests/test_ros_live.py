@@ -26,8 +26,9 @@ import pytest
 rclpy = pytest.importorskip("rclpy", reason="the ROS 2 Python wheels (the 'ros' extra, Linux x86_64 only) "
                                             "are not installed")
 
-from offset_tracking.field.ros_pair import (PARENT_PID_VARIABLE, NodeProcess, clean_shared_memory,  # noqa: E402
-                                            free_domain, node_command, ros_environment)
+from offset_tracking.field.ros_pair import (IN_PROCESS_ARGS, PARENT_PID_VARIABLE, NodeProcess,  # noqa: E402
+                                            clean_shared_memory, free_domain, node_command, ros_environment)
+from offset_tracking.field.node_params import path_from_points  # noqa: E402
 from offset_tracking.io.paths import save_path_csv  # noqa: E402
 from offset_tracking.scenario import load_scenario  # noqa: E402
 from offset_tracking.simulation import simulate  # noqa: E402
@@ -60,7 +61,8 @@ class Listener:
         from rclpy.signals import SignalHandlerOptions
 
         self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=IN_PROCESS_ARGS, context=self.ctx, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("listener", context=self.ctx)
         self.messages: dict[str, list] = {topic: [] for topic in topics}
         for topic, (kind, qos) in topics.items():
@@ -189,9 +191,15 @@ def test_closed_loop_over_dds_on_the_field_plant_with_navsatfix_and_imu(graph, r
                origin_latitude=ORIGIN[0], origin_longitude=ORIGIN[1])
     result = graph.result(graph.robot(scenario="path1_rear_field"), 120)
     ref = reference("path1_rear_field")
-    peak, median = _report("path1_rear_field (field plant, NavSatFix + Imu)", result, ref)
+    peak, median = _report("path1_rear_field (field plant, NavSatFix + Imu, path from the topic)", result, ref)
     assert result["termination"] == "end"
     assert peak < 0.01 and median < 0.01
+    scenario = load_scenario("path1_rear_field")  # in process on the path the node had: the robot's poses, refitted
+    path = scenario.build_path()
+    samples = path.sample(np.append(np.arange(0.0, path.length, 0.1), path.length))
+    refit, _ = path_from_points(np.column_stack([samples["x"], samples["y"]]))
+    same_path = simulate(scenario.build(path=refit))
+    _report("  ... in process on the node's refitted path", result, same_path)
 
 
 def test_the_tracking_nodes_outputs(graph, ros_domain):
@@ -374,4 +382,5 @@ def test_a_node_dies_with_the_process_that_started_it(graph, tmp_path):
         assert not FilePath(f"/proc/{child}").exists(), "the node outlived its parent"
     finally:
         with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(parent.pid, signal.SIGKILL)
+            os.killpg(parent.pid, signal.SIGKILL)  # the node too, if it outlived its parent
+        clean_shared_memory(graph.started)

@@ -26,12 +26,16 @@ from typing import Any, Callable, Mapping
 
 from .commands import LOCKSTEP_PROFILE
 
-__all__ = ["PARENT_PID_VARIABLE", "ros_environment", "free_domain", "NodeProcess", "node_command", "ros_args",
+__all__ = ["PARENT_PID_VARIABLE", "IN_PROCESS_ARGS", "ros_environment", "free_domain", "NodeProcess", "node_command", "ros_args",
            "clean_shared_memory", "run_pair", "main"]
 
 #: With this variable set to a process id, a node dies when that process does (SIGTERM through
 #: PR_SET_PDEATHSIG) and exits at once if it is not its parent.
 PARENT_PID_VARIABLE = "OFFSET_TRACKING_PARENT_PID"
+
+#: ``rclpy.init`` arguments for a participant inside a process that is not a node (a probe, a test's
+#: listener): no log file in ``~/.ros/log`` for it.
+IN_PROCESS_ARGS = ["offset_tracking", "--ros-args", "--disable-external-lib-logs"]
 
 #: Variables that would break the wheels' rclpy (another RMW makes ``rclpy.init`` exit with 102) or
 #: leave loopback.
@@ -57,7 +61,7 @@ def _domain_is_empty(domain: int, listen: float) -> bool:
     from rclpy.signals import SignalHandlerOptions
 
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=IN_PROCESS_ARGS, context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = Node("domain_probe", context=ctx)
         end = time.monotonic() + listen
