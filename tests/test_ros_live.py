@@ -226,23 +226,30 @@ def test_the_tracking_nodes_outputs(graph, ros_domain):
         listener.close()
     got, log = listener.messages, graph.log()
     ticks = result["ticks"]
-    errors = {m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - START: m
-              for m in got["/offset_tracking/tracking_error"]}
-    assert len(errors) >= ticks
-    for k in range(ticks):  # ideal sensors: what the node saw is the truth
-        err = errors[min(errors, key=lambda t: abs(t - log["t"][k]))]
+    # the listener may have missed the first messages (its publishers matched before the node's
+    # writers matched it); reliable and in order from then on
+    enough = ticks - 40
+    tick_of = {round(t * 20): k for k, t in enumerate(log["t"])}
+    errors = got["/offset_tracking/tracking_error"]
+    assert len(errors) >= enough
+    for err in errors:  # ideal sensors: what the node saw is the truth
+        k = tick_of[round((err.header.stamp.sec - START + err.header.stamp.nanosec * 1e-9) * 20)]
         assert err.header.frame_id == "map"
         assert err.vector.x == pytest.approx(log["implement_error"][k], abs=1e-12)
         assert err.vector.y == pytest.approx(log["lateral_error"][k], abs=1e-12)
         assert err.vector.z == pytest.approx(log["heading_error"][k], abs=1e-12)
     steering = [m.data for m in got["/steering/command"]]
-    assert steering[:ticks] == pytest.approx(list(log["steering_command"]), abs=1e-15)
-    twists = got["/cmd_vel"][:ticks]
-    assert all(m.twist.linear.x == 1.0 and m.header.frame_id == "base_link" for m in twists)
-    assert [m.twist.angular.z for m in twists] == pytest.approx([math.tan(d) / 1.5 for d in steering[:ticks]])
+    assert enough <= len(steering) <= ticks
+    assert steering == pytest.approx(list(log["steering_command"][ticks - len(steering):]), abs=1e-15)
+    twists = got["/cmd_vel"]
+    assert len(twists) >= enough
+    for m in twists:  # ros2_control's body twist: ω = v tan δ / L
+        k = tick_of[round((m.header.stamp.sec - START + m.header.stamp.nanosec * 1e-9) * 20)]
+        assert m.twist.linear.x == 1.0 and m.header.frame_id == "base_link"
+        assert m.twist.angular.z == pytest.approx(math.tan(log["steering_command"][k]) / 1.5, rel=1e-12)
     assert got["/offset_tracking/status"][0].data == "ok: driving"
     diagnostics = got["/diagnostics"]
-    assert len(diagnostics) >= 6  # 1 Hz of sim time, and the first tick
+    assert len(diagnostics) >= 4  # 1 Hz of sim time
     last = diagnostics[-1].status[0]
     values = {kv.key: kv.value for kv in last.values}
     assert last.level == DiagnosticStatus.OK and last.name == "offset_tracking: path following"
@@ -322,7 +329,7 @@ def test_pose_to_command_latency_at_real_time(graph):
     result = graph.result(graph.robot(scenario="path1_rear", mode="realtime", max_time=10.0), 60)
     print(f"\npose -> command latency at 1x: median {result['latency_ms_median']:.2f} ms, p99 "
           f"{result['latency_ms_p99']:.2f} ms ({result['latency_samples']} samples)")
-    assert result["latency_samples"] > 150
+    assert result["latency_samples"] > 100  # of 200 ticks: the first ones may come before discovery
 
 
 def test_parameters_come_from_a_yaml_file_and_mistakes_are_refused(graph, tmp_path):
