@@ -35,3 +35,19 @@ def test_the_readme_python_quick_start_runs(tmp_path):
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("end ")
     assert (tmp_path / "out" / "run.csv").exists() and (tmp_path / "out" / "run.png").exists()
+
+
+def test_the_readme_error_example_is_what_the_command_prints(monkeypatch):
+    """The README's example of a refused scenario is the output of the command it names."""
+    from typer.testing import CliRunner
+
+    from offset_tracking.cli import app
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    command = readme.split("e.g. `offset-tracking", 1)[1].split("`", 1)[0].split()
+    shown = readme.split("```text\nerror: examples/broken.toml", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(root)
+    result = CliRunner().invoke(app, command)
+    assert result.exit_code == 2
+    assert result.output.strip() == ("error: examples/broken.toml" + shown).strip()

@@ -71,6 +71,52 @@ def test_out_of_range_field_is_named(tmp_path, old, new, field):
     assert f"- {field}" in str(info.value)
 
 
+@pytest.mark.parametrize("old, new, line", [
+    ("horizon = 2.0", "horizon = nan", "controller.horizon: must be finite (got nan)"),
+    ("speed = 1.0", "speed = inf", "simulation.speed: must be finite (got inf)"),
+    ("wheelbase = 1.5", "wheelbase = true", "vehicle.wheelbase: must be a number, not a boolean (got true)"),
+    ("speed = 1.0", 'speed = "1.0"', "simulation.speed: must be a number, not text (got '1.0')"),
+    ("lost_distance = 2.0", "lost_distance = 2.0\nseed = 1.5", "simulation.seed: must be a whole number (got 1.5)"),
+    ("lost_distance = 2.0", "lost_distance = 2.0\nseed = false",
+     "simulation.seed: must be a whole number, not a boolean (got false)"),
+    ('name = "path1_rear"', 'name = "path1_rear"\ndelay_compensation = "yes"',
+     "delay_compensation: must be true or false, not text (got 'yes')"),
+    ('name = "path1_rear"', 'name = "path1_rear"\ndelay_compensation = 1',
+     "delay_compensation: must be true or false (got 1)"),
+    ("start = [0.0, 0.0, 0.0]", "start = [0.0, true, 0.0]",
+     "path.start[1]: must be a number, not a boolean (got true)"),
+    ("start = [0.0, 0.0, 0.0]", "start = [0.0, nan, 0.0]", "path.start[1]: must be finite (got nan)"),
+    ("wheelbase = 1.5", "wheelbase = -1.5", "vehicle.wheelbase: must be > 0 (got -1.5)"),
+    ("steering_limit = 0.6", "steering_limit = 3.0", "vehicle.steering_limit: must be < 1.5 (got 3.0)"),
+    ("[actuator]", '[actuator]\npreset = "diesel"',
+     "actuator.preset: must be 'ideal', 'electric_robot' or 'hydraulic_tractor' (got 'diesel')"),
+    ('law = "optimal_predictive"', 'law = "magic"', "controller.law: unknown law 'magic'; one of 'optimal_predictive'"),
+    ('name = "path1_rear"', 'name = "path1_rear"\nslip = 3', "slip: must be a table (got 3)"),
+])
+def test_each_class_of_bad_value_has_its_message(tmp_path, old, new, line):
+    """Non-finite, wrongly typed (a boolean or text for a number, text or a number for a boolean) and
+    out-of-range values are refused with the field, the reason and the value."""
+    text = builtin_scenario_text("path1_rear")
+    assert old in text
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, text.replace(old, new, 1)))
+    assert f"s.toml: " in str(info.value) and f"  - {line}" in str(info.value), str(info.value)
+
+
+def test_parameter_models_phrase_their_problems_too():
+    """Built in code, a parameter model refuses the same values with the same words."""
+    from pydantic import ValidationError
+
+    from offset_tracking.plant.vehicle import Implement, VehicleGeometry
+
+    with pytest.raises(ValidationError, match="must be finite"):
+        Implement(math.nan, 0.0)
+    with pytest.raises(ValidationError, match="must be a number, not a boolean"):
+        VehicleGeometry(True)
+    with pytest.raises(ValidationError, match="must be > 0"):
+        VehicleGeometry(-1.0)
+
+
 def test_unknown_field_is_named(tmp_path):
     text = builtin_scenario_text("path1_rear").replace("wheelbase = 1.5", "wheelbase = 1.5\nwheel_base = 1.5")
     with pytest.raises(ScenarioError, match=r"vehicle\.wheel_base: unknown field"):

@@ -6,16 +6,18 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path as FilePath
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import numpy as np
 import typer
+from pydantic import ValidationError
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from .scenario import ScenarioError, builtin_scenario_text, builtin_scenarios, load_scenario
+from .parameters import problem_lines
+from .scenario import Scenario, ScenarioError, builtin_scenario_text, builtin_scenarios, load_scenario
 from .simulation import RunResult, simulate
 
 app = typer.Typer(
@@ -33,16 +35,13 @@ DEMO_SCENARIOS = {"front": "path1_front", "rear": "path1_rear"}
 PAPER_METHODS = ("lateral_servoing", "backstepping", "optimal_predictive", "optimal_preview", "nmpc")
 
 
-def _run_with_progress(names_or_files: dict[str, str]) -> dict[str, RunResult]:
-    results = {}
+def _run_with_progress(scenario: Scenario) -> RunResult:
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
                   TimeElapsedColumn(), console=console, transient=True) as progress:
-        for label, source in names_or_files.items():
-            scenario = load_scenario(source)
-            task = progress.add_task(f"simulating {scenario.name}", total=1.0)
-            results[label] = simulate(scenario, progress=lambda f, task=task: progress.update(task, completed=f))
-            progress.update(task, completed=1.0)
-    return results
+        task = progress.add_task(f"simulating {scenario.name}", total=1.0)
+        result = simulate(scenario, progress=lambda f: progress.update(task, completed=f))
+        progress.update(task, completed=1.0)
+    return result
 
 
 def _metrics_table(title: str, results: dict[str, RunResult]) -> Table:
@@ -74,8 +73,15 @@ def _summary(result: RunResult) -> dict:
     }
 
 
-def _fail(exc: Exception) -> None:
-    console.print(f"[bold red]error:[/] {exc}", highlight=False)
+def _fail(exc: Exception | str, where: str = "") -> NoReturn:
+    """Print ``error: ...`` (a parameter model's errors one per line, prefixed by ``where``) and exit 2."""
+    if isinstance(exc, ValidationError):
+        lines = problem_lines(exc)
+        text = f"{where}{lines[0]}" if len(lines) == 1 else "\n".join([f"{where.rstrip(': ')}: {len(lines)} problem(s)",
+                                                                       *(f"  - {line}" for line in lines)])
+    else:
+        text = f"{where}{exc}"
+    console.print(f"[bold red]error:[/] {escape(text)}", highlight=False)
     raise typer.Exit(code=2)
 
 
@@ -89,10 +95,9 @@ def simulate_cmd(
     """Run one scenario in closed loop: writes OUT/NAME.csv, OUT/NAME.png, OUT/NAME.json and prints
     max / median / IQR / RMS of the implement error per path segment."""
     try:
-        results = _run_with_progress({"run": scenario})
+        result = _run_with_progress(load_scenario(scenario))
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
-    result = results["run"]
     name = result.scenario.name
     out.mkdir(parents=True, exist_ok=True)
     result.write_csv(out / f"{name}.csv")
@@ -486,7 +491,11 @@ def evaluate_cmd(
     i_s, i_y = _numbers(implement, "--implement", 2)
     offset = _numbers(pose_offset, "--pose-offset", 2) if pose_offset else None
     try:
-        evaluation = evaluate_files(log, path, Implement(i_s, i_y), topics=_topics(topic), pose_offset=offset)
+        point = Implement(i_s, i_y)
+    except ValidationError as exc:
+        _fail(exc, "--implement: ")
+    try:
+        evaluation = evaluate_files(log, path, point, topics=_topics(topic), pose_offset=offset)
     except (ValueError, OSError) as exc:
         _fail(exc)
     written = evaluation.write(out, figure=figure)
@@ -568,7 +577,7 @@ def export_bag_cmd(
 
     frame = LocalFrame.around(*_numbers(origin, "--origin", 2)) if origin else None
     try:
-        result = _run_with_progress({"run": scenario})["run"]
+        result = _run_with_progress(load_scenario(scenario))
         written = run_to_bag(result, bag, storage=storage, frame=frame)
     except (ScenarioError, ValueError, OSError) as exc:
         _fail(exc)

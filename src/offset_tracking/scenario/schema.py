@@ -25,7 +25,7 @@ from ..controllers import LAWS, ControllerParams, Controller, LawParams, default
 from ..controllers.delay import DelayCompensated
 from ..geometry.path import Path, Primitive, Segment, arc, clothoid, straight
 from ..io.paths import load_path
-from ..parameters import Parameters
+from ..parameters import Parameters, problem_lines
 from ..plant.actuator import ActuatorParams
 from ..plant.sensors import GNSSParams
 from ..plant.slip import SlipParams
@@ -86,7 +86,8 @@ class PathSpec(_Strict):
     projected into an ENU frame centred on the first point; the points are cleaned (stops,
     reversals, gaps) with warnings."""
 
-    start: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="x (m), y (m), heading (rad)")
+    start: tuple[float, float, float] = Field((0.0, 0.0, 0.0), strict=False,  # a TOML list
+                                              description="x (m), y (m), heading (rad)")
     segments: list[PrimitiveSpec] | None = None
     points_file: str | None = None
     format: Literal["csv", "nmea", "geojson", "fields2cover", "rosbag"] | None = Field(
@@ -441,20 +442,5 @@ class ScenarioError(ValueError):
 
 
 def _format_errors(exc: ValidationError, source: str) -> str:
-    lines = [f"{source}: {exc.error_count()} problem(s)"]
-    for err in exc.errors():
-        # pydantic names the member of a tagged union (controller.optimal_predictive.horizon): drop the tag
-        parts = [part for part in err["loc"] if part not in _UNION_TAGS]
-        loc = "".join(f"[{part}]" if isinstance(part, int) else f".{part}" for part in parts).lstrip(".")
-        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
-            loc += "." + str(err.get("ctx", {}).get("discriminator", "")).strip("'")
-        loc = loc or "(top level)"
-        msg = err["msg"]
-        if err["type"] == "missing":
-            msg = "missing required field"
-        elif err["type"] == "extra_forbidden":
-            msg = "unknown field (check its spelling)"
-        got = err.get("input")
-        shown = "" if err["type"] in ("missing", "extra_forbidden") or isinstance(got, dict) else f" (got {got!r})"
-        lines.append(f"  - {loc}: {msg}{shown}")
-    return "\n".join(lines)
+    lines = problem_lines(exc, skip=tuple(_UNION_TAGS))
+    return "\n".join([f"{source}: {len(lines)} problem(s)", *(f"  - {line}" for line in lines)])
