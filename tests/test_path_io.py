@@ -592,3 +592,32 @@ def test_scenario_points_file_in_any_format(tmp_path):
     data["path"] = {"points_file": "row.txt", "format": "nmea"}
     with pytest.raises(ScenarioError, match="path.points_file: .*row.txt: no GGA or RMC"):
         Scenario.from_dict(data, base_dir=str(tmp_path)).build_path()
+
+
+def test_a_recording_in_a_scenario_is_smoothed_as_path_info_smooths_it(tmp_path):
+    """Without path.noise, a scenario's points_file is fitted with the format's default noise (as
+    `path info` and load_path do), not interpolated: an RTK recording of a straight and an R 15 m
+    turn gives a clean curvature and a run that reaches the end; noise = 0 interpolates the noise."""
+    import tomllib
+
+    from offset_tracking.scenario import Scenario, builtin_scenario_text
+    from offset_tracking.simulation import simulate
+
+    truth = Path.from_primitives([straight(20.0), arc(R, 15.0), straight(10.0)])
+    s = np.arange(0.0, truth.length, 0.1)
+    xy = np.column_stack([truth.sample(s)[k] for k in ("x", "y")])
+    xy += np.random.default_rng(1).normal(0.0, 0.015, xy.shape)
+    np.savetxt(tmp_path / "row.csv", xy, delimiter=",", header="x,y", comments="")
+    data = tomllib.loads(builtin_scenario_text("path1_rear"))
+    data["path"] = {"points_file": "row.csv"}
+    scenario = Scenario.from_dict(data, base_dir=str(tmp_path))
+    assert scenario.path.noise is None
+    fitted = scenario.build_path()
+    shown = load_path(tmp_path / "row.csv").path  # what `offset-tracking path info row.csv` shows
+    assert np.array_equal(fitted.curvature_array(s), shown.curvature_array(s))
+    assert np.max(np.abs(fitted.curvature_array(np.linspace(2.0, 18.0, 100)))) < 0.02
+    run = simulate(scenario)
+    assert run.termination == "end" and run.metrics["all"]["max_abs"] < 0.3
+    data["path"]["noise"] = 0.0  # asked for: the points interpolated, noise and all
+    raw = Scenario.from_dict(data, base_dir=str(tmp_path)).build_path()
+    assert np.max(np.abs(raw.curvature_array(np.linspace(2.0, 18.0, 100)))) > 1.0

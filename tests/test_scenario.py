@@ -135,7 +135,9 @@ def test_path_from_points_file(tmp_path):
     np.savetxt(tmp_path / "pts.csv", np.column_stack([10 * np.sin(t), 10 * (1 - np.cos(t))]), delimiter=",",
                header="x,y")
     data = tomllib.loads(builtin_scenario_text("path1_rear"))
-    data["path"] = {"points_file": "pts.csv", "named_segments": [{"name": "arc", "start": 0.0, "end": 31.4}]}
+    # exact points of a semicircle: noise 0 interpolates them (the default would smooth a recording's noise)
+    data["path"] = {"points_file": "pts.csv", "noise": 0.0,
+                    "named_segments": [{"name": "arc", "start": 0.0, "end": 31.4}]}
     (tmp_path / "p.toml").write_text("", encoding="utf-8")
     sc = Scenario.from_dict(data, base_dir=str(tmp_path))
     path = sc.build_path()

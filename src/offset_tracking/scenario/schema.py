@@ -84,7 +84,8 @@ class PathSpec(_Strict):
     of x,y in metres (one point per row), or any format it supports (CSV of lat/lon, NMEA,
     GeoJSON, Fields2Cover, ROS 2 bag), guessed unless ``format`` is given. Geographic points are
     projected into an ENU frame centred on the first point; the points are cleaned (stops,
-    reversals, gaps) with warnings."""
+    reversals, gaps) with warnings, and fitted with the smoothing of ``noise`` (default: the
+    format's, exactly as ``offset-tracking path info`` reads the file)."""
 
     start: tuple[float, float, float] = Field((0.0, 0.0, 0.0), strict=False,  # a TOML list
                                               description="x (m), y (m), heading (rad)")
@@ -92,7 +93,11 @@ class PathSpec(_Strict):
     points_file: str | None = None
     format: Literal["csv", "nmea", "geojson", "fields2cover", "rosbag"] | None = Field(
         None, description="format of points_file; guessed from its name and content when not given")
-    noise: float = Field(0.0, ge=0, le=1.0, description="m, position noise of the recorded points")
+    noise: float | None = Field(
+        None, ge=0, le=1.0, description="m, position noise (σ per axis) of the points, which sets the smoothing; "
+        "default the format's, as offset_tracking.io.paths.load_path (and 'offset-tracking path info') uses: 0.015 "
+        "for recordings (csv, nmea, rosbag), 0.005 for planned paths (geojson, fields2cover), 0 (interpolated) for "
+        "a path written by this package; 0 interpolates the points as they are")
     spacing: float = Field(0.1, gt=0, le=5.0, description="m, length of the path's pieces")
     named_segments: list[SegmentSpec] = Field(default_factory=list, description="for points_file paths")
 
