@@ -106,6 +106,40 @@ def test_projection_refuses_a_non_finite_point_and_survives_an_outlier():
     assert ahead.s == pytest.approx(8.3) and not ahead.lost
 
 
+def _doubling_back_path():
+    """30 m east, then back west at 179° (a recording that turns back on itself), fitted as is."""
+    s = np.linspace(0.0, 30.0, 151)
+    pts = np.vstack([np.column_stack([s, 0 * s]),
+                     np.column_stack([30.0 - s[1:] * math.cos(math.radians(1)), s[1:] * math.sin(math.radians(1))])])
+    pts += np.random.default_rng(0).normal(0.0, 0.015, pts.shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return Path.from_points(pts, noise=0.015)
+
+
+def test_a_point_past_a_cusp_or_beyond_the_window_is_lost_not_on_the_path():
+    """The nearest point the tracker can reach is not always a foot point: past the cusp of a path
+    that doubles back, or after a jump beyond what the window slides, the point is reported lost
+    (not perpendicular), never as a small lateral error."""
+    path = _doubling_back_path()
+    cusp = 29.5
+    tracker = PathTracker(path, lost_distance=2.0, initial_s=cusp - 1.0)
+    for x in (31.0, 60.0, 160.0):  # driving on east, past the cusp
+        p = tracker.project(x, 0.3, 0.0)
+        assert p.lost and not p.perpendicular, (x, p)
+    tracker = PathTracker(PATH, lost_distance=2.0, initial_s=1.0)
+    p = tracker.project(*PATH.position(35.0))  # a 34 m jump along the path: farther than the window slides
+    assert p.lost and not p.perpendicular
+    assert not tracker.project(*PATH.position(3.0)).lost  # a true foot point is not lost
+
+
+def test_a_run_past_a_cusp_stops_lost_instead_of_reporting_a_tiny_error():
+    """Before: every step 'ok', 0.16 m peak error and the robot 180 m past the cusp at the timeout."""
+    run = simulate(load_scenario("path1_rear").build(path=_doubling_back_path()))
+    assert run.termination == "lost_path" and run.statuses.get("lost_path", 0) > 0
+    assert run.log["x"][-1] < 35.0  # stopped at the cusp, not driving away
+
+
 @given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=0, max_size=12))
 def test_any_point_list_gives_a_path_or_a_clear_error(points):
     with warnings.catch_warnings():

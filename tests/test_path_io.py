@@ -279,6 +279,26 @@ def test_fields2cover_swaths_and_turns_become_named_segments(tmp_path, columns):
     assert loaded.path.segment_at(mid_turn) == "turn1"
 
 
+def test_a_recording_that_doubles_back_and_a_fields2cover_reverse_are_refused(tmp_path):
+    """A ≈170° corner that never comes forward again, or a Fields2Cover state driven backward, would
+    be fitted with a cusp: refused, naming the line."""
+    s = np.linspace(0.0, 30.0, 151)
+    back = np.vstack([np.column_stack([s, 0 * s]),
+                      np.column_stack([30.0 - s[1:] * math.cos(0.17), s[1:] * math.sin(0.17)])])
+    (tmp_path / "pass.csv").write_text("x,y\n" + "".join(f"{x:.4f},{y:.4f}\n" for x, y in back))
+    with pytest.raises(PathDataError, match=r"pass.csv: the path doubles back at line 152 \(30.000, 0.000\): a turn "
+                                            r"of 170°"):
+        load_path(tmp_path / "pass.csv")
+    text = fields2cover_text().splitlines()
+    fields = text[40].split()
+    fields[6] = "-1"  # this state driven backward
+    text[40] = " ".join(fields)
+    (tmp_path / "plan.txt").write_text("\n".join(text) + "\n")
+    with pytest.raises(PathFormatError, match=r"plan.txt: line 41: a state driven backward \(dir -1; 1 such "
+                                              r"state\(s\)\): a reference path is followed forward only"):
+        load_path(tmp_path / "plan.txt")
+
+
 def _write_bag(folder, storage, paths_xy, frame_id="map", q_scale=1.0):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -501,11 +521,15 @@ def test_duplicates_stops_reversal_and_gap_are_reported_where_and_repaired(tmp_p
     assert loaded.path.length == pytest.approx(39.9, abs=0.05)
 
 
-def test_sharp_corner_is_kept_and_a_huge_gap_is_refused():
-    corner = np.array([(0, 0), (10, 0), (20, 0), (30, 0), (21, 3), (11, 6), (1, 9)], float)
-    with pytest.warns(PathDataWarning, match="sharp turn of 162° at index 3 .*kept"):
+def test_sharp_corner_is_kept_a_path_that_doubles_back_and_a_huge_gap_are_refused():
+    corner = np.array([(0, 0), (10, 0), (20, 0), (30, 0), (25, 8.66), (20, 17.32), (15, 25.98)], float)
+    with pytest.warns(PathDataWarning, match="sharp turn of 120° at index 3 .*kept"):
         cleaned, _ = clean_points(corner)
     assert len(cleaned) == len(corner)
+    back = np.array([(0, 0), (10, 0), (20, 0), (30, 0), (21, 3), (11, 6), (1, 9)], float)
+    with pytest.raises(PathDataError, match=r"the path doubles back at index 3 \(30.000, 0.000\): a turn of 162° "
+                                            r"\(more than 150°\).*split the points into their forward passes"):
+        clean_points(back)
     with pytest.raises(PathDataError, match="gap of 1000.0 m between index 3"):
         clean_points(np.array([(0, 0), (1, 0), (2, 0), (3, 0), (1003, 0), (1004, 0)], float))
 

@@ -673,13 +673,15 @@ class Path:
         ValueError
             When ``s_hint`` is given with an infinite window.
         """
-        s, lateral, _, _ = self._project(x, y, s_min, s_max, s_hint)
+        s, lateral, _, _, _ = self._project(x, y, s_min, s_max, s_hint)
         return s, lateral
 
     def _project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
-                 s_hint: float | None = None) -> tuple[float, float, float, float]:
+                 s_hint: float | None = None) -> tuple[float, float, float, float, float]:
         """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
-        ``(s, signed lateral distance, heading and curvature at s)``.
+        ``(s, signed lateral distance, heading and curvature at s, along)``, ``along`` being the
+        point's offset along the tangent at s (m): 0 at a true foot point, not where the nearest
+        point is a cusp or the end of the window.
 
         Among the local minima of the distance in that window, the one closest in arc length to
         ``s_hint`` is taken (the globally closest when no hint is given). This is what keeps a
@@ -721,9 +723,10 @@ class Path:
         b = cand_s[min(best + 1, n - 1)]
         return self._refine(x, y, cand_s[best], a, b)
 
-    def _refine(self, x: float, y: float, s0: float, a: float, b: float) -> tuple[float, float, float, float]:
+    def _refine(self, x: float, y: float, s0: float, a: float, b: float
+                ) -> tuple[float, float, float, float, float]:
         """Newton iterations on f(s) = (P − p(s))·t(s) = 0, kept inside the bracket [a, b]:
-        (s, signed lateral distance, heading and curvature at s)."""
+        (s, signed lateral distance, heading and curvature at s, f(s))."""
         s = s0
         for _ in range(12):
             px, py, th, c = self.pose(s)
@@ -739,12 +742,13 @@ class Path:
             s_new = min(max(s + step, a), b)
             if abs(s_new - s) < 1e-11:
                 if s_new == s:
-                    return s, lateral, th, c
+                    return s, lateral, th, c, f
                 s = s_new  # (evaluated once more: at a curvature jump the last step may cross it)
                 break
             s = s_new
         px, py, th, c = self.pose(s)
-        return s, -(x - px) * math.sin(th) + (y - py) * math.cos(th), th, c
+        ct, st = math.cos(th), math.sin(th)
+        return s, -(x - px) * st + (y - py) * ct, th, c, (x - px) * ct + (y - py) * st
 
 
 def _integrate_piece(x: float, y: float, th0: float, c0: float, dc: float, u: float) -> tuple[float, float, float]:

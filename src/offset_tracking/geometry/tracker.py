@@ -13,7 +13,11 @@ from dataclasses import dataclass
 
 from .path import Path, wrap_angle
 
-__all__ = ["Projection", "PathTracker"]
+__all__ = ["Projection", "PathTracker", "FOOT_TOLERANCE"]
+
+#: m: a foot point whose tangent is off the point by more than this along the path is not a foot
+#: point (the point is past a cusp, or beyond the reach of the search window): reported lost.
+FOOT_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,10 +35,17 @@ class Projection:
     curvature : float
         c(s) at the foot point (1/m, left-positive).
     lost : bool
-        True when |lateral_error| exceeds the tracker's ``lost_distance``.
+        True when |lateral_error| exceeds the tracker's ``lost_distance``, or when the foot point
+        is not perpendicular (``perpendicular`` False).
     before_start, past_end : bool
         The foot point is on the straight extension of the path before its start (s < 0) or past
         its end (s > length).
+    perpendicular : bool, default True
+        The point is square to the path at the foot point (within :data:`FOOT_TOLERANCE`). False
+        when the nearest point the tracker can reach is not a foot point: a cusp of a path that
+        doubles back (the point went on past it), or the edge of the search window (the point
+        jumped farther than the window slides); then ``lateral_error`` is not the distance to the
+        path, and the point is ``lost``.
     """
 
     s: float
@@ -44,6 +55,7 @@ class Projection:
     lost: bool
     before_start: bool
     past_end: bool
+    perpendicular: bool = True
 
 
 class PathTracker:
@@ -53,7 +65,9 @@ class PathTracker:
     The search is restricted to ``[s_last − window_back, s_last + window_ahead]`` and takes the
     local minimum of the distance nearest to ``s_last``, so the foot point never jumps to a parallel
     pass or to the other branch of a crossing. A point farther than ``lost_distance`` is reported
-    ``lost`` and does not move the remembered foot point (one outlier fix does not derail it). The
+    ``lost`` and does not move the remembered foot point (one outlier fix does not derail it). A
+    point whose nearest reachable point on the path is not a foot point (past a cusp, or beyond the
+    window's reach) is reported ``lost`` too, never as a small error. The
     first call (or after :meth:`reset` with no ``s``) searches the whole path for the closest point;
     give ``initial_s`` when the start is ambiguous (a robot placed on a crossing).
 
@@ -128,11 +142,11 @@ class PathTracker:
             raise ValueError(f"cannot project a non-finite point ({x}, {y})")
         path = self.path
         if self._s is None:
-            s, lat, th, c = path._project(x, y)
+            s, lat, th, c, along = path._project(x, y)
         else:
             s_hint = self._s
             lo, hi = s_hint - self.window_back, s_hint + self.window_ahead
-            s, lat, th, c = path._project(x, y, lo, hi, s_hint)
+            s, lat, th, c, along = path._project(x, y, lo, hi, s_hint)
             # A foot point on the edge of the window means the point moved farther than the
             # window between two calls: slide the window that way (a few times at most).
             for _ in range(8):
@@ -142,17 +156,19 @@ class PathTracker:
                     lo, hi = s - self.window_ahead, s + self.window_back
                 else:
                     break
-                s, lat, th, c = path._project(x, y, lo, hi, s)
-        lost = abs(lat) > self.lost_distance
-        if not lost or self._s is None:  # a point far off the path (an outlier fix) does not move the foot
+                s, lat, th, c, along = path._project(x, y, lo, hi, s)
+        far = abs(lat) > self.lost_distance
+        if not far or self._s is None:  # a point far off the path (an outlier fix) does not move the foot
             self._s = s
+        perpendicular = abs(along) <= FOOT_TOLERANCE
         he = wrap_angle(heading - th) if heading is not None else math.nan
         return Projection(
             s=s,
             lateral_error=lat,
             heading_error=he,
             curvature=c,
-            lost=lost,
+            lost=far or not perpendicular,
             before_start=s < 0.0,
             past_end=s > path.length,
+            perpendicular=perpendicular,
         )

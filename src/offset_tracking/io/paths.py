@@ -29,7 +29,8 @@ Formats (``format=`` or guessed from the extension, then the content):
 ``fields2cover``
     Fields2Cover's ``Path::saveToFile`` text: one state per line ``x y z angle velocity len dir
     type`` (x, y, z in m, local; angle rad; velocity m/s; len m travelled from this state's point
-    along ``angle``; dir 1 forward / −1 backward; type 1 swath, 2 turn, 3 headland swath), or the
+    along ``angle``; dir 1 forward / −1 backward, which is refused: a reference path is followed
+    forward only; type 1 swath, 2 turn, 3 headland swath), or the
     older 7-column ``x y angle velocity duration dir type``. Each state is densified along its
     straight ``len``; runs of one type become named segments ``swath1``, ``turn1``, ``headland1``...
 ``rosbag``
@@ -162,6 +163,7 @@ def clean_points(
     min_step: float = 0.05,
     reversal_angle: float = 120.0,
     max_reversal: float = 10.0,
+    max_turn: float = 150.0,
     gap_factor: float = 10.0,
     min_gap: float = 2.0,
     max_gap: float = 500.0,
@@ -178,7 +180,12 @@ def clean_points(
       come forward past the point where it started backing up (by ``min_step`` along the old
       direction): the path keeps the forward pass over that ground. When it does not come forward
       again within ``max_reversal`` m of backing up, the points are kept (a sharp corner of a
-      drawn polyline, or a path that really turns back) and a warning says so.
+      drawn polyline) and a warning says so — unless the turn exceeds ``max_turn`` (degrees):
+      then the path doubles back on itself (a fitted path would have a cusp there, which no
+      forward path follower can follow) and :class:`PathDataError` is raised, naming the point.
+      *Choice*: such a path is refused rather than split into its forward passes, because a
+      run follows one forward path (reversing is ``invalid_input`` for every law); split the
+      file into its passes (the message says where) and run each.
     - **Gaps**: a step longer than ``gap_factor`` × the median step and than ``min_gap`` (m) is
       reported (the spline bridges it); one longer than ``max_gap`` raises :class:`PathDataError`.
     - With ``times`` (s), a pause between fixes longer than ``gap_factor`` × the median interval
@@ -255,6 +262,11 @@ def clean_points(
                 i = j
                 continue
             turn = math.degrees(math.acos(max(-1.0, min(1.0, float(v @ direction) / dist))))
+            if turn > max_turn:
+                raise PathDataError(
+                    f"the path doubles back at {at(keep[-1])}: a turn of {turn:.0f}° (more than {max_turn:g}°) that "
+                    f"does not come forward again within {max_reversal:g} m; a path is followed forward only: split "
+                    f"the points into their forward passes there ({_where(where, i)} starts the next one)")
             messages["corner"].append(
                 f"sharp turn of {turn:.0f}° at {at(keep[-1])}: kept (the points do not come back forward "
                 f"within {max_reversal} m, so this is not a reversal); the fitted path rounds it")
@@ -658,8 +670,12 @@ def _read_fields2cover(file: FilePath, densify: float = 0.25, **_: object) -> _R
         states.append((no, x, y, ang, length, int(direction), int(kind)))
     if not states:
         raise PathFormatError(f"{file}: empty (no states)")
-    pts, where, types = [], [], []
     backward = [s[0] for s in states if s[5] < 0]
+    if backward:  # a reversing manoeuvre: the positions double back (see clean_points' max_turn)
+        raise PathFormatError(f"{file}: line {backward[0]}: a state driven backward (dir -1; {len(backward)} such "
+                              "state(s)): a reference path is followed forward only; split the plan into its forward "
+                              "passes")
+    pts, where, types = [], [], []
     for no, x, y, ang, length, direction, kind in states:
         name = _F2C_TYPES.get(kind, f"type{kind}")
         m = max(1, math.ceil(length / densify)) if length > 0 else 1
@@ -675,11 +691,7 @@ def _read_fields2cover(file: FilePath, densify: float = 0.25, **_: object) -> _R
         pts.append((x + d * math.cos(ang), y + d * math.sin(ang)))
         where.append(f"line {no} (end)")
         types.append(_F2C_TYPES.get(kind, f"type{kind}"))
-    notes = []
-    if backward:
-        notes.append(f"{file}: {len(backward)} state(s) driven backward (first at line {backward[0]}): "
-                     "a forward-only reference path cannot hold them; see the reversal warnings")
-    return _Raw(np.array(pts, dtype=float), where, False, warnings=notes, types=types,
+    return _Raw(np.array(pts, dtype=float), where, False, types=types,
                 metadata={"states": len(states)})
 
 
@@ -772,7 +784,7 @@ def load_path(
         ``min_step`` and must stay).
     **clean_options : float
         Keyword arguments of :func:`clean_points` (``min_step``, ``reversal_angle``,
-        ``max_reversal``, ``gap_factor``, ``min_gap``, ``max_gap``).
+        ``max_reversal``, ``max_turn``, ``gap_factor``, ``min_gap``, ``max_gap``).
 
     Returns
     -------
@@ -786,7 +798,8 @@ def load_path(
         A file that is missing, of an unknown format, unreadable as that format, with fewer than 2
         points (before or after cleaning), or whose points cannot be fitted.
     PathDataError
-        Points that :func:`clean_points` cannot repair (a gap longer than its ``max_gap``).
+        Points that :func:`clean_points` cannot repair (a gap longer than its ``max_gap``, a path
+        that doubles back by more than its ``max_turn``), naming the file.
 
     Notes
     -----
@@ -823,8 +836,11 @@ def load_path(
     if clean is None:  # options given for the cleaning ask for it
         clean = not raw.fitted or bool(clean_options)
     if clean:
-        pts, found, index = clean_points(local, raw.extras.get("time"), where=raw.where, return_index=True,
-                                         **clean_options)
+        try:
+            pts, found, index = clean_points(local, raw.extras.get("time"), where=raw.where, return_index=True,
+                                             **clean_options)
+        except PathDataError as exc:
+            raise PathDataError(f"{file}: {exc}") from None
         messages.extend(found)
     else:
         pts, index = local, np.arange(len(local))
