@@ -146,3 +146,59 @@ def test_path_from_points_file(tmp_path):
     data["path"] = {"points_file": "pts.csv", "segments": [{"type": "straight", "length": 1.0}]}
     with pytest.raises(ScenarioError, match="exactly one of 'segments' or 'points_file'"):
         Scenario.from_dict(data)
+
+
+@pytest.mark.parametrize("changes, line", [
+    ({"implement": {"lateral": -2.5}}, "implement.lateral: the implement is 2.5 m to the side of the rear axle, at "
+                                       "least simulation.lost_distance (2 m)"),
+    ({"initial": {"lateral_offset": 3.0}}, "initial.lateral_offset: the run starts 3 m off the path, at least "
+                                           "simulation.lost_distance (2 m)"),
+    ({"initial": {"implement_s": 80.0}}, "initial.implement_s: 80 m is not on the path (0 … 58 m)"),
+    ({"initial": {"implement_s": -1.0}}, "initial.implement_s: -1 m is not on the path (0 … 58 m)"),
+    ({"path": {"segments": [{"type": "straight", "length": 5.0},
+                            {"type": "arc", "radius": 2.5, "length": 3.0, "direction": "right", "name": "hairpin"}]}},
+     "path: curvature -0.4 1/m (radius 2.5 m) at s = 5.00 m (segment hairpin): with the implement on it at (-2, -0.5) m "
+     "the rear axle would turn on a radius of 2 m, tighter than the vehicle can steer (2.193 m"),
+    ({"path": {"segments": [{"type": "straight", "length": 5.0},
+                            {"type": "arc", "radius": 1.5, "length": 3.0, "direction": "left"}]}},
+     "path: curvature +0.6667 1/m (radius 1.5 m) at s = 5.00 m: the implement, 2 m along the robot from the rear axle, "
+     "cannot stay on so tight a circle (|c I_s| ≥ 1)"),
+    ({"simulation": {"speed": 1e-4}}, "simulation.speed: at 0.0001 m/s the time limit (3 × 58 m / speed + 30 s) is "
+                                      "1.74003e+06 s, which makes 3.48e+07 control steps of 0.05 s, more than 500000"),
+    ({"simulation": {"max_time": 1e6}}, "simulation.max_time: 1e+06 s makes 2e+07 control steps of 0.05 s, more than "
+                                        "500000"),
+    ({"simulation": {"integration_step": 0.0001, "control_period": 0.01, "max_time": 2000.0}},
+     "simulation.integration_step: 0.0001 s makes 2e+07 integration steps over the run's 2000 s, more than 10000000"),
+    ({"path": {"spacing": 1e-5}}, "path.spacing: 1e-05 m cuts the 58 m path into 5800000 pieces, more than 1000000"),
+    ({"controller": {"horizon_step": 1e-9}}, "controller.horizon_step: 1e-09 m gives round(horizon / horizon_step) = "
+                                             "2000000000 horizon points, more than 1000: give a larger horizon_step"),
+    ({"controller": {"horizon_step": 5.0}}, "controller.horizon_step: 5 m gives round(horizon / horizon_step) = "
+                                            "round(2 / 5) = 0 horizon points"),
+    ({"controller": {"law": "nmpc", "step": 1e-6}}, "controller.step: 1e-06 s gives round(horizon_time / step) = "
+                                                    "8000000 intervals, more than 300"),
+    ({"simulation": {"integration_step": 1e-9}}, "simulation.integration_step: must be ≥ 0.0001 (got 1e-09)"),
+])
+def test_an_inconsistent_or_unbounded_scenario_is_refused_before_it_runs(changes, line):
+    """An implement or a start beyond lost_distance, a start beyond the path, a curve tighter than the
+    vehicle can steer with the implement on it, a run of too many steps, too many path pieces or
+    horizon points: refused, naming the field, before a step is simulated."""
+    from offset_tracking.simulation import simulate
+
+    base = load_scenario("path1_rear")
+    with pytest.raises(ScenarioError) as info:
+        simulate(base.with_changes(**changes))
+    assert f"  - {line}" in str(info.value), str(info.value)
+
+
+def test_the_library_and_a_path_at_the_vehicles_limit_are_consistent():
+    """Every built-in scenario passes the checks; a curve exactly as tight as the vehicle steers with the
+    implement on it is accepted, a hair tighter refused."""
+    for name in builtin_scenarios():
+        load_scenario(name).check()
+    base = load_scenario("path1_rear")
+    r_min = base.vehicle.min_turning_radius
+    limit = math.sqrt((r_min - 0.5) ** 2 + 2.0 ** 2)  # a right turn: the implement 0.5 m to the right, 2 m behind
+    for radius, ok in ((limit * 1.0001, True), (limit * 0.999, False)):
+        sc = base.with_changes(path={"segments": [{"type": "straight", "length": 5.0},
+                                                  {"type": "arc", "radius": radius, "length": 3.0, "direction": "right"}]})
+        assert (sc.problems(sc.build_path()) == []) is ok

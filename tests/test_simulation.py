@@ -93,7 +93,8 @@ def test_initial_pose_puts_the_implement_on_the_path():
 
 
 def test_a_robot_that_leaves_the_path_stops_with_lost_path():
-    sc = BASE.with_changes(simulation={"lost_distance": 0.5})
+    # a centred implement: with the rear one's 0.5 m to the side, a lost distance of 0.5 m is refused
+    sc = BASE.with_changes(implement={"lateral": 0.0}, simulation={"lost_distance": 0.5})
     weave = SineSteering(sc.vehicle, sc.implement)
     weave.frequency = 0.3  # slow enough to drift more than 0.5 m away
     run = simulate(sc, weave)

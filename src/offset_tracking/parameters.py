@@ -163,7 +163,8 @@ def problem_lines(exc: ValidationError, skip: Sequence[Any] = ()) -> list[str]:
             loc += "." + str(err.get("ctx", {}).get("discriminator", "")).strip("'")
         loc = loc.lstrip(".") or "(top level)"
         got = err.get("input")
-        hidden = err["type"] in ("missing", "extra_forbidden", "union_tag_invalid", "union_tag_not_found")
+        hidden = err["type"] in ("missing", "extra_forbidden", "union_tag_invalid", "union_tag_not_found",
+                                 "value_error")  # a validator's own message says what it was given
         shown = "" if hidden or isinstance(got, dict) else f" (got {_shown(got)})"
         lines.append(f"{loc}: {_message(err)}{shown}")
     return lines

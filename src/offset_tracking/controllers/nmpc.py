@@ -25,11 +25,14 @@ import math
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from .base import Law, LawParams, Observation, Status
 
-__all__ = ["NMPCParams", "NMPC"]
+__all__ = ["NMPCParams", "NMPC", "MAX_INTERVALS"]
+
+#: The most intervals of the prediction, round(horizon_time / step) (the optimiser's size).
+MAX_INTERVALS = 300
 
 
 class NMPCParams(LawParams):
@@ -44,11 +47,20 @@ class NMPCParams(LawParams):
     terminal_weight: float = Field(1.0, ge=0.0, le=1e4, description="m: weight of the final e_I² and heading term")
     max_iterations: int = Field(60, ge=1, le=1000, description="IPOPT iterations per solve")
 
-    @model_validator(mode="after")
-    def _intervals(self) -> "NMPCParams":
-        if round(self.horizon_time / self.step) < 2:
-            raise ValueError("horizon_time must span at least two steps")
-        return self
+    @field_validator("step")
+    @classmethod
+    def _intervals(cls, step: float, info: ValidationInfo) -> float:
+        horizon = info.data.get("horizon_time")
+        if horizon is None:  # refused itself
+            return step
+        n = round(horizon / step)
+        if n < 2:
+            raise ValueError(f"{step:g} s gives round(horizon_time / step) = {n} interval(s): the horizon must span at "
+                             "least two steps")
+        if n > MAX_INTERVALS:
+            raise ValueError(f"{step:g} s gives round(horizon_time / step) = {n} intervals, more than {MAX_INTERVALS}: "
+                             "give a larger step")
+        return step
 
     @property
     def intervals(self) -> int:

@@ -34,11 +34,14 @@ from __future__ import annotations
 import math
 from typing import Callable, ClassVar, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from .two_stage import StageOneTerms, TwoStageLaw, TwoStageParams
 
-__all__ = ["OptimalPredictiveParams", "OptimalPredictive", "horizon_sums"]
+__all__ = ["OptimalPredictiveParams", "OptimalPredictive", "horizon_sums", "MAX_HORIZON_POINTS"]
+
+#: The most horizon points n_h = round(s_h / s_t) (s_t = 5 cm over the longest horizon, 50 m).
+MAX_HORIZON_POINTS = 1000
 
 
 class OptimalPredictiveParams(TwoStageParams):
@@ -61,7 +64,7 @@ class OptimalPredictiveParams(TwoStageParams):
     horizon : float, default 2.0
         s_h (m): prediction horizon in distance; in (0, 50].
     horizon_step : float, default 0.15
-        s_t (m): spacing of the horizon points; in (0, 50], with round(s_h / s_t) ≥ 1.
+        s_t (m): spacing of the horizon points; in (0, 50], with 1 ≤ round(s_h / s_t) ≤ 1000.
     """
 
     tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {
@@ -76,13 +79,20 @@ class OptimalPredictiveParams(TwoStageParams):
     horizon: float = Field(2.0, gt=0.0, le=50.0, description="s_h (m): prediction horizon in distance")
     horizon_step: float = Field(0.15, gt=0.0, le=50.0, description="s_t (m): spacing of the horizon points")
 
-    @model_validator(mode="after")
-    def _at_least_one_point(self) -> "OptimalPredictiveParams":
-        if round(self.horizon / self.horizon_step) < 1:
-            raise ValueError(
-                f"horizon_step ({self.horizon_step} m) must be at most about the horizon ({self.horizon} m): "
-                "round(horizon / horizon_step) must be >= 1")
-        return self
+    @field_validator("horizon_step")
+    @classmethod
+    def _horizon_points(cls, step: float, info: ValidationInfo) -> float:
+        horizon = info.data.get("horizon")
+        if horizon is None:  # refused itself
+            return step
+        n_h = round(horizon / step)
+        if n_h < 1:
+            raise ValueError(f"{step:g} m gives round(horizon / horizon_step) = round({horizon:g} / {step:g}) = 0 "
+                             "horizon points: must be at most about the horizon (≥ 1 point)")
+        if n_h > MAX_HORIZON_POINTS:
+            raise ValueError(f"{step:g} m gives round(horizon / horizon_step) = {n_h} horizon points, more than "
+                             f"{MAX_HORIZON_POINTS}: give a larger horizon_step")
+        return step
 
 
 def horizon_sums(convergence_rate: float, horizon: float, horizon_step: float) -> tuple[int, float, float, float, float]:

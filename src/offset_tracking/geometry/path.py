@@ -38,6 +38,7 @@ __all__ = [
     "Segment",
     "Path",
     "wrap_angle",
+    "MAX_PIECES",
 ]
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
@@ -46,6 +47,9 @@ _GL_WEIGHTS = 0.5 * _GL_WEIGHTS  # weights sum to 1
 _GL = tuple(zip(_GL_NODES.tolist(), _GL_WEIGHTS.tolist()))
 _GLOBAL_MARGIN = 5.0  # m of straight extension searched by a projection without a hint
 SMOOTHING_PER_NOISE2 = 1.0e4  # m: λ of the smoothing spline per noise² (Path.from_points, docs/real-data.md)
+#: The most pieces a path may have (100 km at the default 0.1 m spacing; ~0.2 GB): a builder asked
+#: for more refuses before building.
+MAX_PIECES = 1_000_000
 
 
 def wrap_angle(angle: float) -> float:
@@ -251,6 +255,7 @@ class Path:
         self._c0_list = self._c0.tolist()
         self._dc_list = self._dc.tolist()
         self._n = n
+        self._extremes: tuple[tuple[float, float], tuple[float, float]] | None = None
         self.max_piece_length = float(np.max(np.diff(s)))
 
     # ---- builders ---------------------------------------------------------------------------
@@ -283,8 +288,12 @@ class Path:
         """
         if not primitives:
             raise ValueError("a path needs at least one primitive")
-        if not (spacing > 0.0):
-            raise ValueError(f"spacing must be > 0 m, got {spacing}")
+        if not (math.isfinite(spacing) and spacing > 0.0):
+            raise ValueError(f"spacing must be > 0 m and finite, got {spacing}")
+        pieces = sum(max(1, math.ceil(p.length / spacing - 1e-9)) for p in primitives)
+        if pieces > MAX_PIECES:
+            raise ValueError(f"{pieces} pieces of at most {spacing:g} m, more than {MAX_PIECES}: give a larger "
+                             "spacing")
         x, y, th = (float(v) for v in start)
         ks, kx, ky, kth, c0s, dcs = [0.0], [x], [y], [th], [], []
         segments = []
@@ -354,8 +363,8 @@ class Path:
         ValueError
             Points not of shape (n, 2) or not finite, a degree other than 5, 3 or 1, a negative
             noise, fewer than 2 distinct points, a fitted spline more than 3 times longer than the
-            points' polyline (points that reverse, or noisier than ``noise``), or more than 2 000 000
-            pieces.
+            points' polyline (points that reverse, or noisier than ``noise``), or more than
+            :data:`MAX_PIECES` pieces.
 
         Notes
         -----
@@ -421,9 +430,12 @@ class Path:
                 f"from_points: the fitted spline is {length / chord[-1]:.3g} times longer than the points' polyline "
                 f"({chord[-1]:.3g} m): the points reverse or are too noisy for noise = {noise} m; clean them or "
                 "give a larger noise")
+        if not (math.isfinite(spacing) and spacing > 0.0):
+            raise ValueError(f"spacing must be > 0 m and finite, got {spacing}")
         m = max(1, math.ceil(length / spacing))
-        if m > 2_000_000:
-            raise ValueError(f"from_points: {m} pieces of {spacing} m: give a larger spacing")
+        if m > MAX_PIECES:
+            raise ValueError(f"from_points: {m} pieces of {spacing:g} m, more than {MAX_PIECES}: give a larger "
+                             "spacing")
         s_knots = np.linspace(0.0, length, m + 1)
         u_knots = np.interp(s_knots, s_dense, u_dense)
         x, y = curve(u_knots)
@@ -535,6 +547,24 @@ class Path:
         k = np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, self._n - 1)
         c = self._c0[k] + self._dc[k] * (s - self._s[k])
         return np.where((s < 0.0) | (s > self._s_list[-1]), 0.0, c)
+
+    def extreme_curvatures(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Where the path turns tightest each way: ``((s, c_min), (s, c_max))``, arc lengths (m) and
+        curvatures (1/m, left-positive) of the most negative and the most positive curvature (the
+        curvature is linear on each piece: its extremes are at the pieces' ends).
+
+        Returns
+        -------
+        tuple of tuple of float
+            ``((s_right, c_min), (s_left, c_max))``: the tightest right turn (the most negative
+            curvature) and the tightest left turn (the most positive), with their arc lengths.
+        """
+        if self._extremes is None:
+            ends = np.concatenate([self._c0, self._c0 + self._dc * np.diff(self._s)])
+            where = np.concatenate([self._s[:-1], self._s[1:]])
+            lo, hi = int(np.argmin(ends)), int(np.argmax(ends))
+            self._extremes = ((float(where[lo]), float(ends[lo])), (float(where[hi]), float(ends[hi])))
+        return self._extremes
 
     def curvature_ahead(self, s: float, distance: float) -> float:
         """Curvature ``distance`` metres ahead of ``s``: c(s + distance).

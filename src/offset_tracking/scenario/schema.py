@@ -19,11 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from ..controllers import LAWS, ControllerParams, Controller, LawParams, default_params, make_controller
 from ..controllers.delay import DelayCompensated
-from ..geometry.path import Path, Primitive, Segment, arc, clothoid, straight
+from ..geometry.path import MAX_PIECES, Path, Primitive, Segment, arc, clothoid, straight
 from ..io.paths import load_path
 from ..parameters import Parameters, problem_lines
 from ..plant.actuator import ActuatorParams
@@ -31,7 +31,15 @@ from ..plant.sensors import GNSSParams
 from ..plant.slip import SlipParams
 from ..plant.vehicle import Implement, Pose, VehicleGeometry
 
-__all__ = ["Scenario", "ScenarioError", "RunParts", "PathSpec", "InitialSpec", "SimulationSettings"]
+__all__ = ["Scenario", "ScenarioError", "RunParts", "PathSpec", "InitialSpec", "SimulationSettings",
+           "MAX_CONTROL_STEPS", "MAX_INTEGRATION_STEPS"]
+
+#: The most control steps one run may take (its time limit over the control period): the log of
+#: 500 000 steps is ~0.3 GB in memory; a longer run is refused before it starts.
+MAX_CONTROL_STEPS = 500_000
+#: The most integration steps of the plant one run may take (time limit / integration step), about
+#: a minute of computing.
+MAX_INTEGRATION_STEPS = 10_000_000
 
 
 class _Strict(Parameters):
@@ -111,6 +119,18 @@ class PathSpec(_Strict):
             raise ValueError("'format' is only for 'points_file'")
         return self
 
+    @field_validator("spacing")
+    @classmethod
+    def _not_too_many_pieces(cls, spacing: float, info: ValidationInfo) -> float:
+        segments = info.data.get("segments")
+        if segments:
+            pieces = sum(max(1, math.ceil(p.length / spacing - 1e-9)) for p in segments)
+            if pieces > MAX_PIECES:
+                length = sum(p.length for p in segments)
+                raise ValueError(f"{spacing:g} m cuts the {length:g} m path into {pieces} pieces, more than "
+                                 f"{MAX_PIECES}: give a larger spacing")
+        return spacing
+
 
 class InitialSpec(_Strict):
     """The start: the implement at arc length ``implement_s``, moved ``lateral_offset`` to the left
@@ -125,8 +145,8 @@ class SimulationSettings(_Strict):
     """How the simulator runs a scenario (the ``[simulation]`` table)."""
 
     speed: float = Field(1.0, gt=0, le=20, description="v (m/s) at the rear axle")
-    control_period: float = Field(0.05, gt=0, le=1.0, description="s")
-    integration_step: float = Field(0.01, gt=0, le=0.1, description="s")
+    control_period: float = Field(0.05, ge=0.001, le=1.0, description="s")
+    integration_step: float = Field(0.01, ge=0.0001, le=0.1, description="s")
     lost_distance: float = Field(2.0, gt=0, le=100, description="m: farther from the path is 'lost'")
     lost_timeout: float = Field(1.0, ge=0, le=60, description="s: lost for longer than this stops the run")
     seed: int = Field(0, ge=0, description="seed of every random effect (noise, bias, dropouts)")
@@ -202,6 +222,101 @@ class Scenario(_Strict):
 
     # ---- builders ---------------------------------------------------------------------------
 
+    def problems(self, path: Path | None = None) -> list[str]:
+        """What makes this scenario inconsistent, one ``"field: reason"`` line each: an implement or
+        a start farther to the side than ``lost_distance`` (the run would be lost at once); and,
+        with its ``path``: a start beyond the path, a curve tighter than the vehicle can steer with
+        the implement on it, a run longer than :data:`MAX_CONTROL_STEPS` or
+        :data:`MAX_INTEGRATION_STEPS` steps.
+
+        Parameters
+        ----------
+        path : Path, optional
+            The path the scenario runs on (:meth:`build_path`); without it, only the checks that
+            need no path.
+
+        Returns
+        -------
+        list of str
+            Empty when the scenario can run.
+        """
+        sim, imp, ini = self.simulation, self.implement, self.initial
+        out = []
+        if abs(imp.lateral) >= sim.lost_distance:
+            out.append(f"implement.lateral: the implement is {abs(imp.lateral):g} m to the side of the rear axle, at "
+                       f"least simulation.lost_distance ({sim.lost_distance:g} m): with the implement on the path "
+                       "the robot would be lost at once; raise lost_distance")
+        if abs(ini.lateral_offset) >= sim.lost_distance:
+            out.append(f"initial.lateral_offset: the run starts {abs(ini.lateral_offset):g} m off the path, at "
+                       f"least simulation.lost_distance ({sim.lost_distance:g} m): it would be lost at once")
+        if path is None:
+            return out
+        if not 0.0 <= ini.implement_s < path.length:
+            out.append(f"initial.implement_s: {ini.implement_s:g} m is not on the path (0 … {path.length:.6g} m): "
+                       "the implement must start on it")
+        out.extend(self._turning_problems(path))
+        t_max = sim.max_time if sim.max_time is not None else 3.0 * path.length / sim.speed + 30.0
+        limit = (f"simulation.max_time: {t_max:g} s" if sim.max_time is not None else
+                 f"simulation.speed: at {sim.speed:g} m/s the time limit (3 × {path.length:.6g} m / speed + 30 s) "
+                 f"is {t_max:.6g} s, which")
+        if t_max / sim.control_period > MAX_CONTROL_STEPS:
+            out.append(f"{limit} makes {t_max / sim.control_period:.3g} control steps of {sim.control_period:g} s, "
+                       f"more than {MAX_CONTROL_STEPS}: shorten the run (max_time) or the path")
+        elif t_max / sim.integration_step > MAX_INTEGRATION_STEPS:
+            out.append(f"simulation.integration_step: {sim.integration_step:g} s makes {t_max / sim.integration_step:.3g} "
+                       f"integration steps over the run's {t_max:.6g} s, more than {MAX_INTEGRATION_STEPS}: give a "
+                       "larger step or a shorter run")
+        return out
+
+    def _turning_problems(self, path: Path) -> list[str]:
+        """A curve tighter than the vehicle can steer with the implement on it (steady turning)."""
+        imp, r_min = self.implement, self.vehicle.min_turning_radius
+        out = []
+        for (s, c), side in zip(path.extreme_curvatures(), (-1.0, 1.0)):
+            if c * side <= 0.0:
+                continue
+            radius = 1.0 / abs(c)
+            where = f"curvature {c:+.4g} 1/m (radius {radius:.4g} m) at s = {s:.2f} m"
+            segment = path.segment_at(s)
+            where += f" (segment {segment})" if segment else ""
+            if radius <= abs(imp.longitudinal):
+                out.append(f"path: {where}: the implement, {abs(imp.longitudinal):g} m along the robot from the rear "
+                           "axle, cannot stay on so tight a circle (|c I_s| ≥ 1)")
+                continue
+            rear = math.sqrt(radius * radius - imp.longitudinal ** 2) + side * imp.lateral  # rear axle's radius
+            if rear < r_min:
+                out.append(f"path: {where}: with the implement on it at ({imp.longitudinal:g}, {imp.lateral:g}) m the "
+                           f"rear axle would turn on a radius of {rear:.4g} m, tighter than the vehicle can steer "
+                           f"({r_min:.4g} m = vehicle.wheelbase / tan(vehicle.steering_limit))")
+        return out
+
+    def check(self, path: Path | None = None, source: str | None = None) -> Path:
+        """Refuse a scenario that cannot run (:meth:`problems`), before any work.
+
+        Parameters
+        ----------
+        path : Path, optional
+            The path it runs on; default its own (:meth:`build_path`).
+        source : str, optional
+            Names the scenario in the message (its file); default its ``name``.
+
+        Returns
+        -------
+        Path
+            The path checked.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the scenario and every problem.
+        """
+        path = self.build_path() if path is None else path
+        found = self.problems(path)
+        if found:
+            raise ScenarioError("\n".join([f"{source or self.name}: {len(found)} problem(s)",
+                                           *(f"  - {p}" for p in found)]))
+        return path
+
     def build_path(self) -> Path:
         """The reference path: the primitives chained from ``path.start``, or the points file read
         and fitted (:func:`offset_tracking.io.paths.load_path`).
@@ -265,8 +380,13 @@ class Scenario(_Strict):
         -------
         RunParts
             The scenario, the path, the controller and the start pose of O.
+
+        Raises
+        ------
+        ScenarioError
+            When the scenario cannot run on the path (:meth:`check`).
         """
-        path = self.build_path() if path is None else path
+        path = self.check(path)
         if not isinstance(controller, Controller):
             controller = self.build_controller(controller)
         return RunParts(self, path, controller, self.start_pose(path))
@@ -340,7 +460,7 @@ class Scenario(_Strict):
         data = self.model_dump()
         for key, value in sections.items():
             data[key] = self.merged_section(key, data.get(key), value)
-        return Scenario.from_dict(data, base_dir=self.base_dir)
+        return Scenario.from_dict(data, base_dir=self.base_dir, source=self.name)
 
     def merged_section(self, key: str, current: Any, change: Any) -> Any:
         """The new value of top-level field ``key`` when ``change`` is given for it (see
@@ -394,12 +514,17 @@ class Scenario(_Strict):
         Raises
         ------
         ScenarioError
-            Naming every offending field.
+            Naming every offending field, or the inconsistencies that need no path
+            (:meth:`problems`).
         """
         try:
-            return cls.model_validate({**data, "base_dir": str(base_dir)})
+            scenario = cls.model_validate({**data, "base_dir": str(base_dir)})
         except ValidationError as exc:
             raise ScenarioError(_format_errors(exc, source)) from None
+        found = scenario.problems()
+        if found:
+            raise ScenarioError("\n".join([f"{source}: {len(found)} problem(s)", *(f"  - {p}" for p in found)]))
+        return scenario
 
 
 @dataclass(frozen=True)
