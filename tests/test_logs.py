@@ -93,12 +93,32 @@ def test_samples_off_the_ends_of_the_path_stay_in_the_log_not_in_the_metrics():
     assert any("past the end" in w for w in ev.warnings)
 
 
-def test_a_log_far_from_the_path_says_so():
+def test_a_log_far_from_the_path_says_so(tmp_path):
     path = Path.from_primitives([straight(10.0, "L")])
     run = LoggedRun([0.0, 1.0], [100.0, 101.0], [0.0, 0.0], [0.0, 0.0])
     ev = evaluate(run, path, Implement(1.0))
     assert math.isnan(ev.metrics["all"]["max_abs"])
     assert any("frame" in w for w in ev.warnings)
+    # and its metrics file is JSON: the empty statistics are null, never NaN
+    import json
+
+    ev.write(tmp_path, figure=False)
+    text = (tmp_path / "log_evaluation.json").read_text()
+    summary = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in a JSON file"))
+    assert summary["metrics_m"]["all"]["max_abs"] is None
+
+
+def test_a_log_beside_the_path_against_the_wrong_path_or_frame_warns():
+    """The implement 13 m from the path over the whole run (the wrong path, or another frame): the
+    metrics are computed, and a warning says how far and asks."""
+    path = Path.from_primitives([straight(50.0, "L")])
+    x = np.linspace(2.0, 40.0, 40)
+    far = evaluate(LoggedRun(np.arange(40.0), x, np.full(40, 13.0), np.zeros(40)), path, Implement(-1.0))
+    assert far.metrics["all"]["max_abs"] == pytest.approx(13.0)
+    assert ("40 of 40 sample(s) have the implement more than 2 m from the path (up to 13 m): is it the right path, "
+            "and the log in the path's frame?") in far.warnings
+    near = evaluate(LoggedRun(np.arange(40.0), x, np.full(40, 0.3), np.zeros(40)), path, Implement(-1.0))
+    assert not any("from the path" in w for w in near.warnings)
 
 
 def test_pose_offset_moves_an_antenna_log_to_the_rear_axle(rear_run, tmp_path):

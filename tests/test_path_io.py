@@ -447,6 +447,8 @@ def test_a_frame_given_wins_over_the_stored_one_and_an_explicit_noise_is_used(tm
     ("# only a comment\n", "csv", "empty"),
     ("lat,lon\n60.0,10.0\n", None, "1 point"),
     ("\x00\x01\x02garbage", "csv", "binary"),
+    ("x,y\n0,0\n1,0\n# relevé du 3 mai\n2,0\n".encode("latin-1"), None, "line 4: not UTF-8 text \\(byte 0xe9\\)"),
+    ("x,y\n0,0\n1,0\n".encode("utf-16"), None, "UTF-16 text; save it as UTF-8"),
     ("%%% ??? !!!\nfoo bar baz qux quux corge\n", None, "line 1: the header .* names neither lat/lon"),
     ("foo bar baz qux quux corge\n", None, "cannot tell the format"),
     ("x,y\n0,0\n1,0\n2,abc\n3,0\n", None, "line 4: column 2 \\(y\\): not a number: 'abc'"),
@@ -470,8 +472,9 @@ def test_a_frame_given_wins_over_the_stored_one_and_an_explicit_noise_is_used(tm
     ("1 2 3\n", "fields2cover", "line 1: 3 fields"),
 ])
 def test_unusable_files_name_the_file_line_and_problem(tmp_path, content, fmt, message):
-    file = tmp_path / ("bad.json" if fmt == "geojson" or content.startswith('{"') else "bad.dat")
-    file.write_text(content)
+    text = isinstance(content, str)
+    file = tmp_path / ("bad.json" if fmt == "geojson" or text and content.startswith('{"') else "bad.dat")
+    file.write_text(content) if text else file.write_bytes(content)  # bytes: another encoding
     with pytest.raises(PathFormatError, match=message) as info:
         load_path(file, fmt)
     assert str(file) in str(info.value)

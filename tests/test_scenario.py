@@ -126,8 +126,21 @@ def test_unknown_field_is_named(tmp_path):
 def test_bad_toml_and_missing_file(tmp_path):
     with pytest.raises(ScenarioError, match="not valid TOML"):
         load_scenario(_write(tmp_path, "name = [unclosed"))
-    with pytest.raises(ScenarioError, match="cannot read scenario"):
+    with pytest.raises(ScenarioError, match="cannot read scenario .*nope.toml: no such file, and no built-in scenario"):
         load_scenario(tmp_path / "nope.toml")
+    with pytest.raises(ScenarioError, match="cannot read scenario .*: a folder, not a TOML file"):
+        load_scenario(tmp_path)
+
+
+@pytest.mark.parametrize("data, message", [
+    (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", r"s.toml: a binary file, not text"),
+    ('name = "caf\u00e9"\n'.encode("utf-16"), r"s.toml: UTF-16 text; save it as UTF-8"),
+    ('# essai n\u00b0 3\nname = "x"\n'.encode("latin-1"), r"s.toml: line 1: not UTF-8 text \(byte 0xb0\)"),
+])
+def test_an_unreadable_scenario_file_is_refused_naming_it(tmp_path, data, message):
+    (tmp_path / "s.toml").write_bytes(data)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(tmp_path / "s.toml")
 
 
 def test_path_from_points_file(tmp_path):

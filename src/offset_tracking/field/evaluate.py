@@ -5,7 +5,6 @@ and the simulator's metrics per segment and figure.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path as FilePath
@@ -19,12 +18,12 @@ from ..geometry.tracker import Projection
 from ..io.logs import read_log
 from ..io.paths import load_path
 from ..io.run import LoggedRun
-from ..io.tables import LOG_COLUMNS, write_log_csv
+from ..io.tables import LOG_COLUMNS, json_text, write_log_csv
 from ..metrics import segment_statistics
 from ..plant.vehicle import Implement, Pose
 from ..plotting import plot_run
 
-__all__ = ["Evaluation", "evaluate", "evaluate_files", "track"]
+__all__ = ["Evaluation", "evaluate", "evaluate_files", "track", "FAR_FROM_PATH"]
 
 
 def track(run: LoggedRun, path: Path, implement: Implement, lost_distance: float,
@@ -93,15 +92,20 @@ class Evaluation:
         out.mkdir(parents=True, exist_ok=True)
         written = [self.write_csv(out / f"{self.name}_evaluated.csv")]
         summary = out / f"{self.name}_evaluation.json"
-        summary.write_text(json.dumps(self.summary(), indent=2), encoding="utf-8")
+        summary.write_text(json_text(self.summary()), encoding="utf-8")  # empty metrics (NaN) as null
         written.append(summary)
         if figure:
             written.append(self.plot(out / f"{self.name}_evaluation.png"))
         return written
 
 
+#: m: an evaluation warns when the implement is farther than this from the path (the simulator's
+#: default ``lost_distance``): a wrong path, or a log in another frame.
+FAR_FROM_PATH = 2.0
+
+
 def evaluate(run: LoggedRun, path: Path, implement: Implement, *, name: str = "log",
-             lost_distance: float = math.inf, tolerance: float = 1e-6) -> Evaluation:
+             lost_distance: float = math.inf, tolerance: float = 1e-6, far: float = FAR_FROM_PATH) -> Evaluation:
     """Measure a logged run against ``path``: the exact implement error e_I (m, left-positive) of
     every logged pose (I projected at its own foot point by a :class:`PathTracker` that follows
     it, as in the simulator) and the simulator's metrics per segment over the implement's foot
@@ -123,6 +127,10 @@ def evaluate(run: LoggedRun, path: Path, implement: Implement, *, name: str = "l
         m from the path beyond which a pose does not move the trackers' foot points.
     tolerance : float, default 1e-6
         m beyond the start and the end of the path that still count as on it.
+    far : float, default 2.0
+        m: a warning says how many samples of the metrics have the implement farther than this
+        from the path (:data:`FAR_FROM_PATH`, the simulator's default ``lost_distance``): the log
+        may be against the wrong path, or in another frame.
 
     Returns
     -------
@@ -152,6 +160,10 @@ def evaluate(run: LoggedRun, path: Path, implement: Implement, *, name: str = "l
                         "path: in the log, not in the metrics")
     if not on_path.any():
         warnings.append("no sample has the implement on the path: the metrics are empty (NaN) — is the log in the "
+                        "path's frame?")
+    elif (n_far := int(np.sum(np.abs(e_i[on_path]) > far))):
+        warnings.append(f"{n_far} of {int(on_path.sum())} sample(s) have the implement more than {far:g} m from the "
+                        f"path (up to {np.max(np.abs(e_i[on_path])):.3g} m): is it the right path, and the log in the "
                         "path's frame?")
     metrics = segment_statistics(s_i[on_path], e_i[on_path], path.segments)
     return Evaluation(run, path, implement, log, metrics, on_path, warnings, name)

@@ -322,7 +322,7 @@ def guess_format(file: str | FilePath) -> str:
         raise PathFormatError(f"{file}: a folder, but not a ROS 2 bag (no metadata.yaml, .db3 or .mcap)")
     if file.suffix.lower() in _EXTENSIONS:
         return _EXTENSIONS[file.suffix.lower()]
-    head = _read_text(file)[:20000]
+    head = _read_text(file, strict=False)[:20000]  # the reader of the format decides on the encoding
     lines = [ln.strip() for ln in head.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise PathFormatError(f"{file}: empty (no data lines)")
@@ -347,8 +347,8 @@ def _all_numbers(tokens: Iterable[str]) -> bool:
     return True
 
 
-def _read_text(file: FilePath) -> str:
-    return read_text(file, PathFormatError)
+def _read_text(file: FilePath, strict: bool = True) -> str:
+    return read_text(file, PathFormatError, strict)
 
 
 # --------------------------------------------------------------------------------------------
@@ -453,7 +453,7 @@ def _check_lat_lon(file: FilePath, lat: np.ndarray, lon: np.ndarray, where: Sequ
 def _read_nmea(file: FilePath, **_: object) -> _Raw:
     import pynmea2
 
-    text = _read_text(file)
+    text = _read_text(file, strict=False)  # a garbled line is skipped and counted, as any unparsable one
     gga: list[tuple] = []  # (line, lat, lon, alt, time)
     rmc: list[tuple] = []
     # Heading / speed sentences, attached to the position that precedes them (index into gga or rmc).

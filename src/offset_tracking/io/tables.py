@@ -9,6 +9,7 @@ quoted fields may span lines (a row is numbered by its first line).
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any, Mapping, Sequence
@@ -16,7 +17,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 __all__ = ["LOG_COLUMNS", "Delimited", "read_text", "split_delimited", "write_log_csv", "read_log_columns",
-           "write_table", "read_table", "parse_number"]
+           "write_table", "read_table", "parse_number", "json_ready", "json_text"]
 
 #: Columns of the simulator's run log, with units.
 LOG_COLUMNS = {
@@ -45,17 +46,39 @@ LOG_COLUMNS = {
 _TEXT_COLUMNS = ("law", "termination", "segment")
 
 
-def read_text(file: str | FilePath, error: type[Exception] = ValueError) -> str:
-    """The text of ``file`` (UTF-8, a byte-order mark dropped, undecodable bytes replaced); a file
-    that cannot be read or is binary raises ``error`` naming the file."""
+def read_text(file: str | FilePath, error: type[Exception] = ValueError, strict: bool = True) -> str:
+    """The text of ``file``: UTF-8, a byte-order mark dropped.
+
+    Parameters
+    ----------
+    file : str or pathlib.Path
+        The file.
+    error : type of Exception, default ValueError
+        Raised (naming the file, and the line of a byte that is not UTF-8) for a file that cannot
+        be read, is binary, is UTF-16 or, with ``strict``, is not UTF-8.
+    strict : bool, default True
+        False: bytes that are not UTF-8 are replaced (U+FFFD) rather than refused, for formats
+        whose reader skips and counts a garbled line (NMEA logs).
+
+    Returns
+    -------
+    str
+        The text.
+    """
     file = FilePath(file)
     try:
         data = file.read_bytes()
     except OSError as exc:
         raise error(f"{file}: cannot read: {exc.strerror}") from None
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise error(f"{file}: UTF-16 text; save it as UTF-8")
     if b"\x00" in data[:4096]:
-        raise error(f"{file}: a binary file, not a text path format")
-    return data.decode("utf-8-sig", errors="replace")
+        raise error(f"{file}: a binary file, not text")
+    try:
+        return data.decode("utf-8-sig", errors="strict" if strict else "replace")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise error(f"{file}: line {line}: not UTF-8 text (byte 0x{data[exc.start]:02x}); save it as UTF-8") from None
 
 
 @dataclass
@@ -139,3 +162,25 @@ def read_table(file: str | FilePath) -> list[dict]:
     with FilePath(file).open(newline="", encoding="utf-8") as fh:
         return [{k: parse_number(v) if k not in _TEXT_COLUMNS else v for k, v in row.items()}
                 for row in csv.DictReader(fh)]
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with every NaN or infinite float (also in NumPy scalars and arrays, dicts, lists and
+    tuples) replaced by None, so that it is valid JSON (``null``): a metric of a segment the run
+    never reached, a ratio with no reference."""
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def json_text(value: Any, indent: int | None = 2) -> str:
+    """JSON of ``value`` with non-finite numbers as ``null`` (:func:`json_ready`), never ``NaN``."""
+    return json.dumps(json_ready(value), indent=indent, allow_nan=False)

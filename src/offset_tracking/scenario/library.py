@@ -6,6 +6,7 @@ import tomllib
 from importlib import resources
 from pathlib import Path as FilePath
 
+from ..io.tables import read_text
 from .schema import Scenario, ScenarioError
 
 __all__ = ["load_scenario", "builtin_scenarios", "builtin_scenario_text"]
@@ -38,10 +39,12 @@ def load_scenario(file: str | FilePath) -> Scenario:
     if not file.exists() and str(file) in builtin_scenarios():  # a name (which may hold dots: "uturn_v0.5")
         folder = FilePath(str(_library()))
         return Scenario.from_dict(tomllib.loads(builtin_scenario_text(str(file))), base_dir=folder, source=str(file))
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario {file}: {exc.strerror}") from None
+    if not file.exists():
+        raise ScenarioError(f"cannot read scenario {file}: no such file, and no built-in scenario of that name "
+                            "(offset-tracking scenario list)")
+    if file.is_dir():
+        raise ScenarioError(f"cannot read scenario {file}: a folder, not a TOML file")
+    text = read_text(file, ScenarioError)  # binary, UTF-16 or not UTF-8: refused, naming the line
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
