@@ -3,6 +3,7 @@ results, points are validated and the command line works."""
 
 from __future__ import annotations
 
+import json
 import socket
 import subprocess
 import sys
@@ -252,3 +253,71 @@ def test_sweep_command(tmp_path):
     assert res.exit_code == 2 and "not numbers" in res.output
     res = CliRunner().invoke(app, ["sweep", "path1_rear", "-p", "controller.bogus=1,2", "--no-cache"])
     assert res.exit_code == 2 and "bogus" in res.output
+
+
+# ---- bounds, interruption, the cache shared by processes ----------------------------------------------
+
+def test_sizes_are_bounded_before_anything_is_made(field):
+    """A sweep's size is checked before its points are made or a run starts (a 1e9-value axis once
+    filled 24 GB): values per axis, points × seeds, seeds, random samples, workers."""
+    with pytest.raises(ValueError, match=r"'controller.horizon=1:2:1e9': 1000000000 values, more than 10000"):
+        parse_axis("controller.horizon=1:2:1e9")
+    with pytest.raises(ValueError, match=r"must be finite"):
+        parse_axis("controller.horizon=1:nan:3")
+    with pytest.raises(ValueError, match=r"the grid has 1000 \(controller.horizon\) × 100 \(controller.heading_gain\) "
+                                         r"= 100000 points, more than 20000"):
+        grid_of({"controller.horizon": [1.0] * 1000, "controller.heading_gain": [0.5] * 100})
+    with pytest.raises(ValueError, match=r"200 point\(s\) × 1000 seed\(s\) = 200000 runs, more than 20000"):
+        Sweep(field, [{"controller.horizon": 1.0}] * 200, seeds=range(1000))
+    with pytest.raises(ValueError, match=r"at most 10000 seeds per point, got 20000"):
+        Sweep(field, seeds=range(20000))
+    with pytest.raises(ValueError, match=r"random samples must be 1 … 20000, got 100000"):
+        random_points(100_000, {"controller.horizon": (1.0, 2.0)})
+    with pytest.raises(ValueError, match=r"workers must be 1 … 64, got 1000"):
+        run_sweep(Sweep(field), workers=1000)
+    from offset_tracking.studies.tuning import tune
+
+    with pytest.raises(ValueError, match=r"budget must be 1 … 10000 simulations, got 1000000"):
+        tune(field, "backstepping", budget=1_000_000)
+
+
+def test_every_point_is_checked_on_its_path_before_the_sweep_starts(field, monkeypatch):
+    """A point that makes the scenario inconsistent is refused before any run, naming the point."""
+    monkeypatch.setattr(sweep_mod, "run_job", lambda *a: pytest.fail("a run started"))
+    with pytest.raises(ScenarioError, match=r'sweep point \{"initial.implement_s": 90.0\}: 1 problem\(s\)\n  - '
+                                            r"initial.implement_s: 90 m is not on the path"):
+        Sweep(field, grid_of({"initial.implement_s": [0.0, 90.0]}))
+
+
+def test_the_cache_holds_no_nan_and_reads_back_what_was_computed(field, tmp_path):
+    """A segment a run never reaches has NaN statistics: stored as null (valid JSON), read back NaN."""
+    sweep = Sweep(field.with_changes(simulation={"max_time": 5.0}), seeds=[0])
+    first = run_sweep(sweep, cache=tmp_path)
+    assert any(isinstance(v, float) and np.isnan(v) for r in first.rows for v in r.values())
+    files = list(tmp_path.rglob("*.json"))
+    assert len(files) == 1 and "NaN" not in files[0].read_text()
+    json.loads(files[0].read_text(), parse_constant=lambda c: pytest.fail(f"{c} in the cache"))
+    assert _same(run_sweep(sweep, cache=tmp_path).rows, first.rows)
+
+
+def _write_the_same_entry(cache, key, times):
+    for k in range(times):
+        sweep_mod.store(cache, key, [{"segment": "all", "max_abs": float(k), "n": k}])
+
+
+def test_two_processes_writing_the_same_cache_entry_never_fail(tmp_path):
+    """Two sweeps on one cache may finish the same job at once: each writes its own temporary file (a
+    shared 'key.tmp' failed 55 times in 3000), and the entry is always whole."""
+    import multiprocessing
+
+    key = "ab" * 32
+    procs = [multiprocessing.get_context("fork").Process(target=_write_the_same_entry, args=(tmp_path, key, 1500))
+             for _ in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=120)
+    assert [p.exitcode for p in procs] == [0, 0]
+    entry = tmp_path / key[:2] / f"{key}.json"
+    assert json.loads(entry.read_text())[0]["segment"] == "all"
+    assert not list(tmp_path.rglob("*.tmp"))

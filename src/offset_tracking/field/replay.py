@@ -19,6 +19,7 @@ from ..io.run import LoggedRun
 from ..io.tables import write_log_csv
 from ..plant.actuator import ActuatorParams
 from ..plant.vehicle import Implement, VehicleGeometry
+from ..scenario.schema import MAX_CONTROL_STEPS
 from .evaluate import track
 
 __all__ = ["ReplayResult", "replay"]
@@ -135,7 +136,8 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: Control
     ------
     ValueError
         A controller built for another implement, an unknown law, a law to build without
-        ``geometry``, or a period not > 0.
+        ``geometry``, or a period not > 0 or making more than
+        :data:`~offset_tracking.scenario.schema.MAX_CONTROL_STEPS` steps.
 
     Notes
     -----
@@ -151,8 +153,12 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: Control
         indices = np.arange(len(run))
     else:
         if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"period must be > 0 s, got {period}")
-        times = run.t[0] + period * np.arange(int(math.floor((run.t[-1] - run.t[0]) / period + 1e-9)) + 1)
+            raise ValueError(f"period must be > 0 s and finite, got {period}")
+        count = math.floor((run.t[-1] - run.t[0]) / period + 1e-9) + 1
+        if count > MAX_CONTROL_STEPS:
+            raise ValueError(f"period: {period:g} s over the log's {run.t[-1] - run.t[0]:.6g} s makes {count} steps, "
+                             f"more than {MAX_CONTROL_STEPS}: give a longer period")
+        times = run.t[0] + period * np.arange(count)
         indices = np.searchsorted(run.t, times + 1e-12, side="right") - 1
     keys = ("t", "sample", "x", "y", "heading", "steering_command", "lateral_error", "heading_error",
             "implement_error", "s", "implement_s", "steering_measured", "speed", "measurement_age", "logged_command")

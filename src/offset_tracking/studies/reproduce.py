@@ -29,12 +29,10 @@ its quartiles across runs).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Any, Callable
@@ -42,11 +40,11 @@ from typing import Any, Callable
 import numpy as np
 
 from ..controllers import LawParams
-from ..io.tables import read_table, write_table
+from ..io.tables import json_text, read_table, write_table
 from ..plotting import plot_horizon, plot_trajectories, plot_validation
 from ..scenario import Scenario, load_scenario
 from ..simulation import RunResult, simulate
-from .sweep import Sweep, SweepResult, apply_changes, code_fingerprint, run_sweep, summarise, zipped
+from .sweep import Sweep, SweepResult, apply_changes, code_fingerprint, parallel_map, run_sweep, summarise, zipped
 from .tuning import tune
 
 __all__ = ["ReproduceConfig", "Report", "reproduce", "PAPER_METHODS", "TABLE2", "PAPER_CLAIMS",
@@ -144,16 +142,16 @@ def _tuned_gains(config: ReproduceConfig, progress: Progress | None) -> dict[str
         progress("tuning the gains (Experiment 1)", 0, len(jobs))
     workers = min(config.workers, len(jobs))
     outcomes = []
-    with ProcessPoolExecutor(max_workers=workers) if workers > 1 else contextlib.nullcontext() as pool:
-        for k, out in enumerate((pool.map if pool is not None else map)(_tune_job, jobs)):
-            outcomes.append(out)
-            if progress:
-                progress("tuning the gains (Experiment 1)", k + 1, len(jobs))
+    # the pool stops at once on Ctrl-C (parallel_map), instead of finishing every tuning first
+    for k, out in enumerate(parallel_map(_tune_job, jobs, workers) if workers > 1 else map(_tune_job, jobs)):
+        outcomes.append(out)
+        if progress:
+            progress("tuning the gains (Experiment 1)", k + 1, len(jobs))
     for side, law, params, start, best in outcomes:
         tuned[side][law] = {"params": params, "start": start, "best": best}
     if cache_file is not None:
         cache_file.parent.mkdir(parents=True, exist_ok=True)
-        cache_file.write_text(json.dumps(tuned, indent=1), encoding="utf-8")
+        cache_file.write_text(json_text(tuned, indent=1), encoding="utf-8")
     return tuned
 
 
@@ -516,7 +514,7 @@ def reproduce(out: str | FilePath = "out/reproduce", config: ReproduceConfig | N
     results = {"exp1": exp1, "exp2": exp2, "exp2_fixed_gains": exp2_fine, "tuned": tuned, "claims": claims,
                "best_horizon": best, "seeds": config.seeds, "tune_budget": config.tune_budget,
                "code": code_fingerprint()}
-    (out / "results.json").write_text(json.dumps(results, indent=1), encoding="utf-8")
+    (out / "results.json").write_text(json_text(results, indent=1), encoding="utf-8")  # NaN as null
     files.append(out / "results.json")
     files.append(_write_report(out, report, figures))
     report.files = [*files, *figures.values()]

@@ -13,12 +13,19 @@ variable per column, so a plot or a groupby reads it directly.
 
 Cache: a finished job is stored as a small JSON file named by the SHA-256 of the fully resolved
 scenario (with the seed), the package version and a fingerprint of the package's source code, so
-a job is recomputed exactly when something that could change its result has changed.
+a job is recomputed exactly when something that could change its result has changed. A job is
+stored as soon as it finishes, through a temporary file of its own process (two sweeps may share a
+cache), so Ctrl-C loses nothing finished: it cancels the pending jobs, stops the workers and raises
+:class:`SweepInterrupted`; a rerun continues from the cache.
+
+Bounds, checked before any point is made or run started: :data:`MAX_AXIS_VALUES` values per axis,
+:data:`MAX_RUNS` runs (points × seeds), :data:`MAX_SEEDS` seeds, :data:`MAX_WORKERS` processes;
+every point is validated, and checked on its path (:meth:`Scenario.check`), first.
 
 Where the jobs run:
 
 * ``workers = 1``: in this process, in order (the reference).
-* ``workers > 1``: a local process pool (``concurrent.futures``); results are identical to the
+* ``workers > 1``: a local process pool (``multiprocessing``); results are identical to the
   serial run (each run is deterministic given its seed).
 * ``scheduler = "tcp://host:8786"``: a running ``dask.distributed`` scheduler (optional extra
   ``dask``); its workers must have the same version of ``offset-tracking`` installed.
@@ -30,21 +37,37 @@ import functools
 import hashlib
 import itertools
 import json
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import math
+import os
+import signal
+import threading
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path as FilePath
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from .._version import __version__
-from ..io.tables import parse_number, read_table, write_table
+from ..io.tables import json_text, parse_number, read_table, write_table
 from ..scenario import Scenario, ScenarioError
 from ..simulation import simulate
 
 __all__ = ["Sweep", "SweepResult", "grid", "grid_of", "zipped", "random_points", "parse_axis", "apply_changes",
-           "run_job", "run_sweep", "read_table", "write_table", "summarise", "job_key"]
+           "run_job", "run_sweep", "read_table", "write_table", "summarise", "job_key", "store", "SweepInterrupted",
+           "parallel_map", "MAX_AXIS_VALUES", "MAX_RUNS", "MAX_SEEDS", "MAX_WORKERS"]
+
+# Practical bounds, checked before any point is made or any run started. The rows of a sweep stay in
+# memory (about 1.5 kB per run and segment), so 20 000 runs of a six-segment path are ~0.2 GB, and
+# a day of computing for runs of a minute on a few cores; split a bigger study into sweeps.
+#: The most values of one axis (``lo:hi:n``, a list).
+MAX_AXIS_VALUES = 10_000
+#: The most runs of one sweep (points × seeds).
+MAX_RUNS = 20_000
+#: The most seeds per point.
+MAX_SEEDS = 10_000
+#: The most local processes.
+MAX_WORKERS = 64
 
 Point = dict[str, Any]
 
@@ -62,11 +85,16 @@ def grid(**axes: Sequence[Any]) -> list[Point]:
 
 
 def grid_of(axes: Mapping[str, Sequence[Any]]) -> list[Point]:
-    """Every combination of ``axes`` (dotted field → values), the last axis varying fastest."""
+    """Every combination of ``axes`` (dotted field → values), the last axis varying fastest; at most
+    :data:`MAX_RUNS` of them (checked before they are made)."""
     names = list(axes)
     for name in names:
         if len(axes[name]) == 0:
             raise ValueError(f"sweep axis {name!r} has no values")
+    size = math.prod(len(axes[n]) for n in names)
+    if size > MAX_RUNS:
+        shape = " × ".join(f"{len(axes[n])} ({n})" for n in names)
+        raise ValueError(f"the grid has {shape} = {size} points, more than {MAX_RUNS}: sweep fewer values, or split it")
     return [dict(zip(names, combo)) for combo in itertools.product(*(axes[n] for n in names))]
 
 
@@ -84,11 +112,13 @@ def random_points(n: int, ranges: Mapping[str, tuple[float, float]], seed: int =
     """``n`` points drawn uniformly (Latin hypercube, scipy's ``qmc``) in the box ``ranges``."""
     from scipy.stats import qmc
 
-    if n < 1:
-        raise ValueError(f"the number of random samples must be >= 1, got {n}")
+    if not 1 <= n <= MAX_RUNS:
+        raise ValueError(f"the number of random samples must be 1 … {MAX_RUNS}, got {n}")
     names = list(ranges)
     lo = np.array([ranges[k][0] for k in names], float)
     hi = np.array([ranges[k][1] for k in names], float)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise ValueError(f"every random range must be finite, got {dict(ranges)}")
     if np.any(~(hi > lo)):
         raise ValueError(f"every random range needs low < high, got {dict(ranges)}")
     unit = qmc.LatinHypercube(d=len(names), seed=seed).random(n)
@@ -111,14 +141,20 @@ def parse_axis(spec: str) -> tuple[str, list[Any] | tuple[float, float]]:
             nums = [float(p) for p in parts]
         except ValueError:
             raise ValueError(f"{spec!r}: a range is lo:hi or lo:hi:n with numbers") from None
+        if not all(math.isfinite(v) for v in nums):
+            raise ValueError(f"{spec!r}: the ends and the count of a range must be finite")
         if len(parts) == 2:
             return name, (nums[0], nums[1])
         if len(parts) == 3 and nums[2] >= 1 and nums[2] == int(nums[2]):
+            if nums[2] > MAX_AXIS_VALUES:
+                raise ValueError(f"{spec!r}: {nums[2]:.0f} values, more than {MAX_AXIS_VALUES}")
             return name, [float(v) for v in np.linspace(nums[0], nums[1], int(nums[2]))]
         raise ValueError(f"{spec!r}: a range is lo:hi (random) or lo:hi:n (grid of n values)")
     items = [parse_number(v.strip()) for v in values.split(",") if v.strip()]
     if not items:
         raise ValueError(f"{spec!r}: no values")
+    if len(items) > MAX_AXIS_VALUES:
+        raise ValueError(f"{spec!r}: {len(items)} values, more than {MAX_AXIS_VALUES}")
     return name, items
 
 
@@ -216,14 +252,24 @@ class Sweep:
     seeds: Sequence[int] = (0,)
 
     def __post_init__(self) -> None:
-        self.points = [dict(p) for p in self.points] or [{}]
         if len(self.seeds) == 0:
             raise ValueError("a sweep needs at least one seed")
+        if len(self.seeds) > MAX_SEEDS:
+            raise ValueError(f"a sweep has at most {MAX_SEEDS} seeds per point, got {len(self.seeds)}")
+        if max(len(self.points), 1) * len(self.seeds) > MAX_RUNS:
+            raise ValueError(f"{len(self.points)} point(s) × {len(self.seeds)} seed(s) = "
+                             f"{len(self.points) * len(self.seeds)} runs, more than {MAX_RUNS}: split the sweep")
+        self.points = [dict(p) for p in self.points] or [{}]
+        paths: dict[str, Any] = {}  # each distinct path built once
         for point in self.points:  # validate every point now, before any work is done
             if "simulation.seed" in point:
                 raise ValueError("'simulation.seed' cannot be a sweep field: every point runs with each of the "
                                  "sweep's seeds (give them as seeds, or --seeds / --first-seed)")
-            apply_changes(self.scenario, point)
+            scenario = apply_changes(self.scenario, point)
+            key = json.dumps([scenario.path.model_dump(mode="json"), scenario.base_dir], sort_keys=True)
+            if key not in paths:
+                paths[key] = scenario.build_path()
+            scenario.check(paths[key], source="sweep point " + json.dumps(point))  # consistent on its path
 
     def jobs(self) -> list[tuple[Point, int]]:
         return [(p, int(s)) for p in self.points for s in self.seeds]
@@ -251,27 +297,95 @@ def _cache_file(cache: FilePath, key: str) -> FilePath:
     return cache / key[:2] / f"{key}.json"
 
 
+def store(cache: str | FilePath, key: str, rows: list[dict]) -> FilePath:
+    """Write a finished job's rows into the cache folder, atomically: into a temporary file whose
+    name is this process's and this thread's own (two sweeps sharing a cache never write the same
+    temporary file), then renamed over the entry. NaN statistics are stored as ``null``.
+
+    Parameters
+    ----------
+    cache : str or pathlib.Path
+        The cache folder.
+    key : str
+        The job's key (:func:`job_key`).
+    rows : list of dict
+        Its rows (:func:`run_job`).
+
+    Returns
+    -------
+    pathlib.Path
+        The cache entry written.
+    """
+    file = _cache_file(FilePath(cache), key)
+    file.parent.mkdir(parents=True, exist_ok=True)
+    tmp = file.with_name(f"{file.name}.{os.getpid()}-{threading.get_ident()}.tmp")
+    try:
+        tmp.write_text(json_text(rows, indent=None), encoding="utf-8")
+        os.replace(tmp, file)
+    finally:
+        tmp.unlink(missing_ok=True)  # only left when the write failed or was interrupted
+    return file
+
+
+def _load(file: FilePath) -> list[dict] | None:
+    """A cache entry's rows (``null`` statistics back to NaN), or None when absent or torn."""
+    try:
+        rows = json.loads(file.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):  # a torn or foreign file is recomputed
+        return None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        return None
+    return [{k: math.nan if v is None and k in STAT_COLUMNS else v for k, v in r.items()} for r in rows]
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) during :func:`run_sweep`: the pending runs were cancelled, the ones that had
+    finished are stored in the cache (when there is one).
+
+    Parameters
+    ----------
+    done : int
+        Runs finished (from the cache or computed) when it stopped.
+    total : int
+        Runs of the sweep.
+    cached : bool
+        Whether the finished runs are in a cache (a rerun continues from them).
+    """
+
+    def __init__(self, done: int, total: int, cached: bool) -> None:
+        super().__init__(f"interrupted: {done} of {total} runs " + ("cached; rerun to continue" if cached
+                                                                     else "finished, none kept (no cache)"))
+        self.done, self.total, self.cached = done, total, cached
+
+
+def _ignore_interrupt() -> None:
+    """A worker's initializer: Ctrl-C is the main process's to handle (it cancels and stops the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_sweep(sweep: Sweep, workers: int = 1, cache: str | FilePath | None = None,
               scheduler: str | None = None, progress: Callable[[int, int], None] | None = None) -> SweepResult:
     """Run every job of ``sweep`` not already in ``cache`` (a folder; ``None`` caches nothing).
 
     ``workers`` > 1 runs them in a local process pool; ``scheduler`` (a Dask scheduler address)
     runs them on that cluster instead. ``progress(done, total)`` is called after each job. The rows
-    come back in the order of ``sweep.jobs()`` whatever the order of completion."""
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+    come back in the order of ``sweep.jobs()`` whatever the order of completion. Each finished job
+    is stored in the cache as soon as it finishes (:func:`store`).
+
+    Ctrl-C (``KeyboardInterrupt``) cancels the pending jobs, stores those that finished and stops the
+    workers at once, then raises :class:`SweepInterrupted` (a ``KeyboardInterrupt``) saying how
+    many are done; an error in a job stops the sweep the same way and is raised."""
+    if not 1 <= workers <= MAX_WORKERS:
+        raise ValueError(f"workers must be 1 … {MAX_WORKERS}, got {workers}")
     jobs = sweep.jobs()
     cache_dir = FilePath(cache) if cache is not None else None
     keys = [job_key(sweep.scenario, p, s) for p, s in jobs] if cache_dir is not None else [None] * len(jobs)
     results: list[list[dict] | None] = [None] * len(jobs)
     if cache_dir is not None:
         for i, key in enumerate(keys):
-            f = _cache_file(cache_dir, key)
-            if f.exists():
-                try:
-                    results[i] = json.loads(f.read_text(encoding="utf-8"))
-                except (OSError, json.JSONDecodeError):
-                    results[i] = None  # a torn file is recomputed
+            results[i] = _load(_cache_file(cache_dir, key))
     todo = [i for i, r in enumerate(results) if r is None]
     done = len(jobs) - len(todo)
     if progress:
@@ -281,32 +395,80 @@ def run_sweep(sweep: Sweep, workers: int = 1, cache: str | FilePath | None = Non
 
     def finish(i: int, rows: list[dict]) -> None:
         nonlocal done
-        results[i] = rows
+        if results[i] is not None:
+            return
         if cache_dir is not None:
-            f = _cache_file(cache_dir, keys[i])
-            f.parent.mkdir(parents=True, exist_ok=True)
-            tmp = f.with_suffix(".tmp")
-            tmp.write_text(json.dumps(rows), encoding="utf-8")
-            tmp.replace(f)
+            store(cache_dir, keys[i], rows)
+        results[i] = rows
         done += 1
         if progress:
             progress(done, len(jobs))
 
-    if todo and scheduler is not None:
-        _run_dask(scheduler, data, base_dir, [(i, *jobs[i]) for i in todo], finish)
-    elif todo and workers > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
-            futures = {pool.submit(run_job, data, base_dir, jobs[i][0], jobs[i][1]): i for i in todo}
-            for fut in as_completed(futures):
-                finish(futures[fut], fut.result())
-    else:
-        for i in todo:
-            finish(i, run_job(data, base_dir, *jobs[i]))
+    try:
+        if todo and scheduler is not None:
+            _run_dask(scheduler, data, base_dir, [(i, *jobs[i]) for i in todo], finish)
+        elif todo and workers > 1:
+            _run_pool(min(workers, len(todo)), data, base_dir, [(i, *jobs[i]) for i in todo], finish)
+        else:
+            for i in todo:
+                finish(i, run_job(data, base_dir, *jobs[i]))
+    except KeyboardInterrupt:
+        raise SweepInterrupted(done, len(jobs), cache_dir is not None) from None
     rows = [{**point, "seed": seed, **row} for (point, seed), r in zip(jobs, results) for row in r]  # type: ignore[union-attr]
     point_cols = list(dict.fromkeys(k for p in sweep.points for k in p))
     columns = [*point_cols, *RUN_COLUMNS, *STAT_COLUMNS]
     rows = [{c: r.get(c, "") for c in columns} for r in rows]
     return SweepResult(rows, computed=len(todo), cached=len(jobs) - len(todo), columns=columns)
+
+
+def _run_indexed(job: tuple[int, dict, str, Point, int]) -> tuple[int, list[dict]]:
+    """:func:`run_job` of a pool's task, with the task's index."""
+    i, data, base_dir, point, seed = job
+    return i, run_job(data, base_dir, point, seed)
+
+
+def parallel_map(func: Callable[[Any], Any], tasks: Sequence[Any], workers: int, ordered: bool = True) -> Iterator[Any]:
+    """``func`` of each task in a pool of ``workers`` local processes, yielded as they come (in
+    order, or as they finish with ``ordered=False``). The workers ignore Ctrl-C: on Ctrl-C in this
+    process, or an error in a task, the pool is stopped at once (``Pool.terminate``), pending tasks
+    abandoned, and the exception raised here.
+
+    Parameters
+    ----------
+    func : callable
+        A picklable function of one task.
+    tasks : sequence
+        Its arguments, one per call.
+    workers : int
+        Processes.
+    ordered : bool, default True
+        Yield in the order of ``tasks`` (else as they finish).
+
+    Yields
+    ------
+    Any
+        ``func(task)`` for each task.
+    """
+    import multiprocessing
+
+    pool = multiprocessing.get_context().Pool(workers, initializer=_ignore_interrupt)
+    try:
+        yield from (pool.imap if ordered else pool.imap_unordered)(func, tasks)
+    except BaseException:
+        pool.terminate()
+        raise
+    else:
+        pool.close()
+    finally:
+        pool.join()
+
+
+def _run_pool(workers: int, data: dict, base_dir: str, jobs: Sequence[tuple[int, Point, int]],
+              finish: Callable[[int, list[dict]], None]) -> None:
+    """The jobs in a local process pool, each stored as it finishes (:func:`parallel_map`)."""
+    tasks = [(i, data, base_dir, point, seed) for i, point, seed in jobs]
+    for i, rows in parallel_map(_run_indexed, tasks, workers, ordered=False):
+        finish(i, rows)
 
 
 def _run_dask(address: str, data: dict, base_dir: str, jobs: Iterable[tuple[int, Point, int]],
@@ -319,8 +481,15 @@ def _run_dask(address: str, data: dict, base_dir: str, jobs: Iterable[tuple[int,
         futures = {}
         for i, point, seed in jobs:
             futures[client.submit(run_job, data, base_dir, point, seed, pure=False)] = i
-        for fut in dask_completed(list(futures)):
-            finish(futures[fut], fut.result())
+        try:
+            for fut in dask_completed(list(futures)):
+                finish(futures[fut], fut.result())
+        except BaseException:
+            for fut, i in futures.items():  # finished meanwhile: kept; the rest cancelled
+                if fut.status == "finished":
+                    finish(i, fut.result())
+            client.cancel([fut for fut in futures if fut.status == "pending"])
+            raise
 
 
 # ---- summaries the plots read ------------------------------------------------------------------------

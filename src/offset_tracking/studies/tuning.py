@@ -22,9 +22,11 @@ from ..metrics import STATISTICS
 from ..scenario import Scenario
 from ..simulation import simulate
 
-__all__ = ["TuningResult", "tune", "evaluate"]
+__all__ = ["TuningResult", "tune", "check_tuning", "evaluate", "MAX_BUDGET"]
 
 _FAILED_PENALTY = 10.0
+#: The most simulations a tuning may spend (its history stays in memory and in the JSON file).
+MAX_BUDGET = 10_000
 
 
 @dataclass
@@ -54,6 +56,39 @@ def evaluate(scenario: Scenario, params: LawParams, metric: str = "max_abs", seg
     if not math.isfinite(value):
         value = _FAILED_PENALTY
     return value + (0.0 if run.termination == "end" else _FAILED_PENALTY)
+
+
+def check_tuning(scenario: Scenario, law: str, metric: str = "max_abs", segment: str = "all",
+                 budget: int = 200) -> None:
+    """Refuse a tuning that cannot be done, before any simulation (what :func:`tune` checks first).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario the law would be tuned on.
+    law : str
+        A law name.
+    metric : str, default "max_abs"
+        A statistic of :data:`~offset_tracking.metrics.STATISTICS`.
+    segment : str, default "all"
+        ``"all"`` or a segment of the scenario's path.
+    budget : int, default 200
+        Simulations, 1 … :data:`MAX_BUDGET`.
+
+    Raises
+    ------
+    ValueError
+        Naming the unknown law, metric or segment, or the budget out of range.
+    """
+    if law not in LAWS:
+        raise ValueError(f"unknown law {law!r}; known: {', '.join(LAWS)}")
+    if not 1 <= budget <= MAX_BUDGET:
+        raise ValueError(f"budget must be 1 … {MAX_BUDGET} simulations, got {budget}")
+    if metric not in STATISTICS:
+        raise ValueError(f"unknown metric {metric!r}; known: {', '.join(STATISTICS)}")
+    seg_names = {"all", *(s.name for s in scenario.build_path().segments)}
+    if segment not in seg_names:
+        raise ValueError(f"unknown segment {segment!r}; this path has: {', '.join(sorted(seg_names))}")
 
 
 def tune(scenario: Scenario, law: str, metric: str = "max_abs", segment: str = "all", budget: int = 200,
@@ -90,15 +125,10 @@ def tune(scenario: Scenario, law: str, metric: str = "max_abs", segment: str = "
     Raises
     ------
     ValueError
-        An unknown law, metric or segment, or a law without tunable parameters.
+        An unknown law, metric or segment, a budget beyond :data:`MAX_BUDGET`, or a law without
+        tunable parameters.
     """
-    if law not in LAWS:
-        raise ValueError(f"unknown law {law!r}; known: {', '.join(LAWS)}")
-    if metric not in STATISTICS:
-        raise ValueError(f"unknown metric {metric!r}; known: {', '.join(STATISTICS)}")
-    seg_names = {"all", *(s.name for s in scenario.build_path().segments)}
-    if segment not in seg_names:
-        raise ValueError(f"unknown segment {segment!r}; this path has: {', '.join(sorted(seg_names))}")
+    check_tuning(scenario, law, metric, segment, budget)
     model = LAWS[law][0]
     start = scenario.params_for(law)
     ranges = dict(ranges or model.tuning_ranges)
