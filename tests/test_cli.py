@@ -1,4 +1,5 @@
 import csv
+import os
 import json
 import re
 
@@ -95,14 +96,14 @@ def test_laws_reference_is_current():
 
 
 def test_evaluate_replay_and_export_bag_commands(tmp_path):
-    from offset_tracking.io.paths import save_path_csv
     from offset_tracking.scenario import load_scenario
 
     bag = tmp_path / "bag"
     res = runner.invoke(app, ["export-bag", "path1_rear", str(bag), "--storage", "mcap", "--origin", "45.77,3.08"])
     assert res.exit_code == 0, res.output
     assert (bag / "metadata.yaml").exists()
-    save_path_csv(load_scenario("path1_rear").build_path(), tmp_path / "path.csv")
+    res = runner.invoke(app, ["path", "export", "path1_rear", str(tmp_path / "path.csv")])  # the scenario's path
+    assert res.exit_code == 0 and "58.000 m, segments L1, C1, C2, L2" in res.output, res.output
     res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement=-2.0,-0.5",
                               "--out", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
@@ -119,7 +120,7 @@ def test_evaluate_replay_and_export_bag_commands(tmp_path):
         for key in ("max_abs", "median_abs", "rms"):
             assert abs(metrics[segment][key] - truth[segment][key]) < 1e-6, (segment, key)
     res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement", "-2.0"])
-    assert res.exit_code == 2 and "2 comma-separated numbers" in res.output
+    assert res.exit_code == 2 and "2 comma-separated finite numbers" in res.output
     res = runner.invoke(app, ["evaluate", str(bag), "--path", str(tmp_path / "path.csv"), "--implement=-2,-0.5",
                               "--topic", "pose=/nope"])
     assert res.exit_code == 2 and "no topic '/nope'" in res.output
@@ -186,3 +187,204 @@ def test_replay_against_a_path_file(tmp_path):
     # the path went through a CSV file and was fitted again: equal but at the curvature jumps, which the
     # law reads s_h ahead (0.08 rad for a step or two there)
     assert len(rows) == len(run.log["t"]) and np.percentile(diff, 95) < 1e-3, np.percentile(diff, [50, 95, 100])
+
+
+# ---- bad input at the command line: refused before any work, with a message, exit 2 ---------------------
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Any closed-loop run started from now on fails the test (its robot cannot be built)."""
+    import offset_tracking.simulation as simulation_module
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a simulation started")
+
+    monkeypatch.setattr(simulation_module, "Robot", refuse)
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory):
+    """A simulated log (CSV) and the path it follows (CSV), for evaluate and replay."""
+    from offset_tracking.io.paths import save_path_csv
+    from offset_tracking.scenario import load_scenario
+    from offset_tracking.simulation import simulate
+
+    folder = tmp_path_factory.mktemp("logged")
+    run = simulate(load_scenario("path1_rear"))
+    run.write_csv(folder / "run.csv")
+    save_path_csv(run.path, folder / "path.csv")
+    return folder
+
+
+def _refused(args, message, code=2):
+    result = runner.invoke(app, [str(a) for a in args])
+    assert result.exit_code == code, (args, result.output, result.exception)
+    assert isinstance(result.exception, SystemExit), result.exception  # a message, never a traceback
+    assert message in result.output, (args, result.output)
+    return result
+
+
+@pytest.mark.parametrize("command", [
+    ["simulate", "path1_rear"], ["compare", "path1_rear", "--no-optimum"],
+    ["tune", "path1_rear", "--law", "backstepping", "--budget", "10"],
+    ["monte-carlo", "path1_rear", "--runs", "2", "--workers", "1"], ["demo", "--no-optimum"],
+    ["sweep", "path1_rear", "-p", "controller.horizon=1,2", "--workers", "1", "--no-cache"],
+    ["reproduce", "--quick"], ["evaluate", "{log}/run.csv", "--path", "{log}/path.csv", "--implement=-2,-0.5"],
+    ["replay", "{log}/run.csv", "--scenario", "path1_rear"],
+], ids=lambda c: c[0])
+def test_an_output_that_cannot_be_written_is_refused_before_the_work(command, tmp_path, logged, no_simulation):
+    """--out naming a file, or a folder inside a file: 'cannot write OUT: reason', before a single run
+    (a traceback after a whole tuning, Monte Carlo or sweep before)."""
+    command = [c.replace("{log}", str(logged)) for c in command]
+    (tmp_path / "taken").write_text("a file")
+    _refused([*command, "--out", tmp_path / "taken"], f"cannot write {tmp_path / 'taken'}: a file of that name exists")
+    _refused([*command, "--out", tmp_path / "taken" / "sub"], f"cannot write {tmp_path / 'taken' / 'sub'}: ")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
+def test_a_read_only_output_folder_is_refused_before_the_work(tmp_path, no_simulation):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        _refused(["tune", "path1_rear", "--law", "backstepping", "--out", folder], f"cannot write {folder}: Permission")
+    finally:
+        folder.chmod(0o700)
+
+
+def test_an_error_while_writing_the_results_is_cannot_write_not_a_traceback(tmp_path, monkeypatch):
+    from offset_tracking.simulation import RunResult
+
+    def full(self, file):
+        raise OSError(28, "No space left on device", str(file))
+
+    monkeypatch.setattr(RunResult, "write_csv", full)
+    _refused(["simulate", "path1_rear", "--out", tmp_path],
+             f"error: cannot write {tmp_path / 'path1_rear.csv'}: No space left on device")
+
+
+def test_a_command_never_overwrites_its_own_input(tmp_path, no_simulation):
+    row = tmp_path / "row.csv"
+    row.write_text("x,y\n" + "".join(f"{0.2 * k:.1f},0\n" for k in range(100)))
+    before = row.read_bytes()
+    _refused(["path", "import", row, "--out", row], f"cannot write {row}: it is an input of this command")
+    _refused(["path", "import", row, "--out", tmp_path / "." / "row.csv"], "it is an input of this command")
+    # a scenario named 'row' reading row.csv, simulated into its own folder, would write row.csv
+    (tmp_path / "row.toml").write_text('name = "row"\n[path]\npoints_file = "row.csv"\n[implement]\n'
+                                       'longitude = 0\nlongitudinal = -2.0\n[controller]\nlaw = "optimal_predictive"\n'
+                                       .replace("longitude = 0\n", ""))
+    _refused(["simulate", tmp_path / "row.toml", "--out", tmp_path], "it is an input of this command")
+    assert row.read_bytes() == before
+
+
+def test_options_are_checked_before_the_work_they_would_spoil(tmp_path, logged, no_simulation):
+    (tmp_path / "bag").mkdir()
+    _refused(["export-bag", "path1_rear", tmp_path / "bag"], f"the bag {tmp_path / 'bag'} exists already")
+    _refused(["replay", logged / "run.csv", "--scenario", "path1_rear", "--out", tmp_path, "--bag", tmp_path / "bag"],
+             f"--bag {tmp_path / 'bag'} exists already")
+    assert not (tmp_path / "run_replay.csv").exists()
+    _refused(["export-bag", "path1_rear", tmp_path / "new", "--storage", "zip"], "--storage must be 'mcap' or 'sqlite3'")
+    _refused(["sweep", "path1_rear", "-p", "controller.horizon=1,2", "--no-cache", "--out", tmp_path,
+              "--plot", "controller.heading_gain"], "--plot 'controller.heading_gain' is not a swept field")
+    _refused(["sweep", "path1_rear", "-p", "controller.law=backstepping,stanley", "--no-cache", "--out", tmp_path,
+              "--plot", "controller.law"], "its values are not numbers")
+    assert not list(tmp_path.glob("*sweep*"))
+
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "nope"], "cannot read scenario nope: no such file, and no built-in scenario of that name"),
+    (["sweep", "path1_rear", "-p", "controller.horizon=1:2:1e9"], "1000000000 values, more than 10000"),
+    (["sweep", "path1_rear", "-p", "controller.horizon=nan", "--no-cache"], "controller.horizon: must be finite (got nan)"),
+    (["sweep", "path1_rear", "-p", "vehicle.wheelbase=true", "--no-cache"],
+     "vehicle.wheelbase: must be a number, not a boolean (got true)"),
+    (["sweep", "path1_rear", "-p", "controller.horizon=1:2:200", "--seeds", "200", "--no-cache"],
+     "200 point(s) × 200 seed(s) = 40000 runs, more than 20000"),
+    (["sweep", "path1_rear", "--seeds", "100000"], "less than or equal to 10000"),
+    (["sweep", "path1_rear", "-p", "initial.implement_s=10,99", "--no-cache"], "initial.implement_s: 99 m is not on"),
+    (["monte-carlo", "path1_rear", "--controllers", "magic"], "unknown law 'magic'"),
+    (["tune", "path1_rear", "--law", "magic"], "unknown law 'magic'"),
+    (["tune", "path1_rear", "--law", "backstepping", "--budget", "100000"], "budget must be 1 … 10000 simulations"),
+    (["compare", "path1_rear", "--controllers", "magic"], "--controllers: unknown law(s) magic"),
+    (["path", "import", "{log}/path.csv", "--noise", "nan"], "--noise: must be finite (got nan)"),
+    (["path", "import", "{log}/path.csv", "--noise", "5"], "--noise: must be ≥ 0 and ≤ 1 (got 5)"),
+    (["replay", "{log}/run.csv", "--scenario", "path1_rear", "--period", "nan"], "--period: must be finite (got nan)"),
+    (["replay", "{log}/run.csv", "--scenario", "path1_rear", "--period", "0"], "--period: must be > 0 (got 0)"),
+    (["replay", "{log}/run.csv", "--scenario", "path1_rear", "--period", "1e-9"],
+     "period: 1e-09 s over the log's 57.8 s makes 57800000001 steps, more than 500000"),
+    (["evaluate", "{log}/run.csv", "--path", "{log}/path.csv", "--implement=nan,0"], "2 comma-separated finite numbers"),
+    (["evaluate", "{log}/run.csv", "--path", "{log}/path.csv", "--implement=-20,0"],
+     "--implement: longitudinal: must be ≥ -10 (got -20.0)"),
+    (["export-bag", "path1_rear", "{log}/new_bag", "--origin", "95,3"], "--origin: latitude must be finite and within"),
+    (["path", "export", "path1_rear", "{log}/p.geojson"], "GeoJSON is in latitude/longitude: give --origin"),
+])
+def test_hostile_command_lines_exit_2_with_a_message(args, message, logged, no_simulation):
+    _refused([a.replace("{log}", str(logged)) for a in args], message)
+
+
+def test_a_latin1_path_file_and_a_binary_scenario_are_refused_naming_them(tmp_path):
+    (tmp_path / "row.csv").write_bytes("x,y\n0,0\n# é\n1,0\n".encode("latin-1"))
+    _refused(["path", "info", tmp_path / "row.csv"], f"{tmp_path / 'row.csv'}: line 3: not UTF-8 text (byte 0xe9)")
+    (tmp_path / "s.toml").write_bytes(b"\x00\x01binary")
+    _refused(["simulate", tmp_path / "s.toml"], f"{tmp_path / 's.toml'}: a binary file, not text")
+
+
+def test_sweep_out_is_a_folder_and_no_two_commands_share_a_default_out(tmp_path):
+    res = runner.invoke(app, ["sweep", "path1_rear", "-p", "controller.horizon=1.5,2.5", "--workers", "1",
+                              "--no-cache", "--out", str(tmp_path), "--plot", "controller.horizon"])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "path1_rear_sweep.csv").exists() and (tmp_path / "path1_rear_sweep.png").exists()
+    import typer.main
+
+    group = typer.main.get_command(app)
+    defaults = {name: next(p.default for p in cmd.params if p.name == "out")
+                for name, cmd in group.commands.items() if any(p.name == "out" for p in cmd.params)}
+    assert len(set(map(str, defaults.values()))) == len(defaults), defaults  # each command its own results
+    assert str(defaults["demo"]) == "out" and str(defaults["compare"]) == "out/compare"
+
+
+def test_a_json_file_never_holds_nan(tmp_path):
+    """A run stopped before some segments: their statistics are null in the JSON."""
+    text = _scenario_text_with("[simulation]", "[simulation]\nmax_time = 5.0")
+    (tmp_path / "short.toml").write_text(text)
+    res = runner.invoke(app, ["simulate", str(tmp_path / "short.toml"), "--out", str(tmp_path), "--no-figure"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads((tmp_path / "path1_rear.json").read_text(),
+                         parse_constant=lambda c: pytest.fail(f"{c} in a JSON file"))
+    assert summary["metrics_m"]["C2"]["max_abs"] is None and summary["termination"] == "timeout"
+
+
+def _scenario_text_with(old, new):
+    from offset_tracking.scenario import builtin_scenario_text
+
+    text = builtin_scenario_text("path1_rear")
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+def test_help_says_what_the_commands_do():
+    """Each command's summary is one line (the list of commands shows no broken sentences); tune's
+    help keeps its [controller] and points to the list of laws; compare promises no logs; the demo's
+    optimum time is today's."""
+    import typer.main
+
+    group = typer.main.get_command(app)
+
+    def commands(g, prefix=""):
+        for name, cmd in g.commands.items():
+            yield prefix + name, cmd
+            if hasattr(cmd, "commands"):
+                yield from commands(cmd, prefix + name + " ")
+
+    for name, cmd in commands(group):
+        summary = (cmd.help or "").strip().split("\n\n")[0]
+        assert summary and "\n" not in summary and len(summary) < 110, (name, summary)
+    tune = runner.invoke(app, ["tune", "--help"], env={"COLUMNS": "200"}).output
+    assert "[controller] table" in tune and "offset-tracking laws" in tune
+    assert "log" not in next(p.help for p in group.commands["compare"].params if p.name == "out")
+    assert "7–20 s" in next(p.help for p in group.commands["demo"].params if p.name == "optimum")
+
+
+def test_path_info_of_a_straight_has_no_radius(tmp_path):
+    (tmp_path / "line.csv").write_text("x,y\n" + "".join(f"{0.2 * k:.1f},0\n" for k in range(100)))
+    res = runner.invoke(app, ["path", "info", str(tmp_path / "line.csv")])
+    assert res.exit_code == 0 and "none: a straight line" in res.output and "1000000000000" not in res.output

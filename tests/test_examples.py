@@ -45,7 +45,9 @@ def test_the_readme_error_example_is_what_the_command_prints(monkeypatch):
 
     root = Path(__file__).resolve().parents[1]
     readme = (root / "README.md").read_text(encoding="utf-8")
-    command = readme.split("e.g. `offset-tracking", 1)[1].split("`", 1)[0].split()
+    import re
+
+    command = re.search(r"`offset-tracking\s+([^`]*broken\.toml)`", readme).group(1).split()
     shown = readme.split("```text\nerror: examples/broken.toml", 1)[1].split("```", 1)[0]
     monkeypatch.chdir(root)
     result = CliRunner().invoke(app, command)

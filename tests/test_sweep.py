@@ -321,3 +321,42 @@ def test_two_processes_writing_the_same_cache_entry_never_fail(tmp_path):
     entry = tmp_path / key[:2] / f"{key}.json"
     assert json.loads(entry.read_text())[0]["segment"] == "all"
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_exits_130_at_once(tmp_path):
+    """A real SIGINT to the process group of a running sweep (as Ctrl-C sends it): the pending runs are
+    cancelled, the finished ones cached, the command says so and exits 130 within about a second; a
+    rerun continues from the cache."""
+    import os
+    import re
+    import signal
+
+    cache, total = tmp_path / "cache", 40
+    cmd = [sys.executable, "-m", "offset_tracking.cli", "sweep", "path1_rear", "-p",
+           f"controller.horizon=1:3:{total}", "--workers", "2", "--cache", str(cache), "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env={**os.environ, "MPLBACKEND": "Agg"})
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(cache.rglob("*.json"))) < 3:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the sweep did not start"
+            time.sleep(0.02)
+        sent = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+        seconds = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, (out, err)
+    assert seconds < 2.0, f"took {seconds:.2f} s to stop"  # 0.2–0.5 s measured
+    found = re.search(rf"interrupted: (\d+) of {total} runs cached; rerun to continue", out)
+    assert found, (out, err)
+    kept = int(found.group(1))
+    assert 3 <= kept < total and len(list(cache.rglob("*.json"))) == kept
+    assert not list(cache.rglob("*.tmp")) and "Traceback" not in err
+    assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())  # no partial table
+    res = CliRunner().invoke(app, cmd[3:])
+    assert res.exit_code == 0, res.output
+    assert f"{total - kept} runs computed, {kept} from the cache" in res.output

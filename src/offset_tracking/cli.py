@@ -3,10 +3,14 @@ evaluate | replay | export-bag | path | laws | scenario``."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
+import os
 import sys
+import tempfile
 from pathlib import Path as FilePath
-from typing import Annotated, NoReturn
+from typing import Annotated, Iterable, Iterator, NoReturn
 
 import numpy as np
 import typer
@@ -16,9 +20,11 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from .io.tables import json_text
 from .parameters import problem_lines
-from .scenario import Scenario, ScenarioError, builtin_scenario_text, builtin_scenarios, load_scenario
+from .scenario import RunParts, Scenario, ScenarioError, builtin_scenario_text, builtin_scenarios, load_scenario
 from .simulation import RunResult, simulate
+from .studies.sweep import MAX_RUNS, MAX_SEEDS, MAX_WORKERS, SweepInterrupted
 
 app = typer.Typer(
     help="Path following for the implement of agricultural robots: simulate the paper's optimal "
@@ -28,18 +34,23 @@ app = typer.Typer(
 )
 scenario_app = typer.Typer(help="List and print the built-in scenarios.", no_args_is_help=True)
 app.add_typer(scenario_app, name="scenario")
-console = Console(width=None if sys.stdout.isatty() else 120)
+console = Console(width=None if sys.stdout.isatty() else 120, soft_wrap=True)  # messages unbroken (paths, errors)
 
 DEMO_SCENARIOS = {"front": "path1_front", "rear": "path1_rear"}
 #: The paper's three methods, our preview law, the NMPC and the offline optimum: the validation figure.
 PAPER_METHODS = ("lateral_servoing", "backstepping", "optimal_predictive", "optimal_preview", "nmpc")
 
 
-def _run_with_progress(scenario: Scenario) -> RunResult:
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                  TimeElapsedColumn(), console=console, transient=True) as progress:
-        task = progress.add_task(f"simulating {scenario.name}", total=1.0)
-        result = simulate(scenario, progress=lambda f: progress.update(task, completed=f))
+def _progress(*columns, transient: bool = True) -> Progress:
+    """A progress display on a terminal (none in a pipe or a log, where it would only add blank lines)."""
+    return Progress(*columns, console=console, transient=transient, disable=not console.is_terminal)
+
+
+def _run_with_progress(run: Scenario | RunParts) -> RunResult:
+    with _progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                   TimeElapsedColumn()) as progress:
+        task = progress.add_task(f"simulating {getattr(run, 'scenario', run).name}", total=1.0)
+        result = simulate(run, progress=lambda f: progress.update(task, completed=f))
         progress.update(task, completed=1.0)
     return result
 
@@ -81,32 +92,133 @@ def _fail(exc: Exception | str, where: str = "") -> NoReturn:
                                                                        *(f"  - {line}" for line in lines)])
     else:
         text = f"{where}{exc}"
-    console.print(f"[bold red]error:[/] {escape(text)}", highlight=False)
+    console.print(f"[bold red]error:[/] {escape(text)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
+
+
+def _interrupted(exc: KeyboardInterrupt) -> NoReturn:
+    """Ctrl-C: say what was kept, and exit 130 (128 + SIGINT), as a shell does."""
+    if isinstance(exc, SweepInterrupted):
+        console.print(str(exc), highlight=False, soft_wrap=True)
+    else:
+        console.print("interrupted", highlight=False)
+    raise typer.Exit(code=130)
+
+
+# ---- where the results go: checked before the work, never over an input -------------------------------
+
+def _cannot_write(target: FilePath | str, exc: OSError) -> NoReturn:
+    _fail(f"cannot write {target}: {exc.strerror or exc}")
+
+
+def _out_folder(folder: FilePath) -> FilePath:
+    """Create ``folder`` and probe that a file can be written in it, before any work (a read-only
+    folder, or a file of that name, would otherwise be found after it)."""
+    try:
+        if folder.exists() and not folder.is_dir():
+            raise NotADirectoryError(20, "a file of that name exists, not a folder")
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".offset-tracking-probe-"):
+            pass
+    except OSError as exc:
+        _cannot_write(folder, exc)
+    return folder
+
+
+def _out_file(file: FilePath) -> FilePath:
+    """Probe that ``file`` can be written (its folder created and writable, not a folder itself)."""
+    if file.is_dir():
+        _fail(f"cannot write {file}: a folder of that name exists, not a file")
+    _out_folder(file.parent)
+    if file.exists() and not os.access(file, os.W_OK):
+        _fail(f"cannot write {file}: Permission denied")
+    return file
+
+
+def _new_folder(folder: FilePath, what: str) -> FilePath:
+    """A folder to create (a ROS 2 bag): it must not exist, and its parent must be writable."""
+    if folder.exists():
+        _fail(f"{what} {folder} exists already: a bag is written to a new folder")
+    _out_folder(folder.parent if str(folder.parent) else FilePath("."))
+    return folder
+
+
+def _not_inputs(outputs: Iterable[FilePath], inputs: Iterable[FilePath | None]) -> None:
+    """Refuse to write over an input of the command (``path import X --out X``)."""
+    inputs = [FilePath(i) for i in inputs if i is not None and FilePath(i).is_file()]
+    for out in outputs:
+        for given in inputs:
+            if out.exists() and os.path.samefile(out, given) or out.resolve() == given.resolve():
+                _fail(f"cannot write {out}: it is an input of this command ({given}); give another output")
+
+
+def _inputs(scenario: Scenario, source: str) -> list[FilePath]:
+    """The files a scenario was read from: its TOML file (unless built in) and its points file."""
+    files = [FilePath(source)] if FilePath(source).is_file() else []
+    if scenario.path.points_file is not None:
+        files.append(FilePath(scenario.base_dir) / scenario.path.points_file)
+    return files
+
+
+@contextlib.contextmanager
+def _writing(target: FilePath) -> Iterator[None]:
+    """Writing the results: an OSError (disk full, a folder removed meanwhile) is ``cannot write``."""
+    try:
+        yield
+    except OSError as exc:
+        _cannot_write(exc.filename or target, exc)
+
+
+def _scenario(source: str) -> tuple[Scenario, object]:
+    """Load and check a scenario (every field, and its consistency on its path) before any work:
+    (scenario, its path)."""
+    try:
+        scenario = load_scenario(source)
+        return scenario, scenario.check(source=source)
+    except (ScenarioError, ValueError) as exc:
+        _fail(exc)
+
+
+def _finite(value: float | None, option: str, low: float = -math.inf, high: float = math.inf,
+            low_open: bool = False) -> float | None:
+    """A number option, finite and within its range (a click FLOAT takes 'nan' and 'inf')."""
+    if value is None:
+        return None
+    if not math.isfinite(value):
+        _fail(f"{option}: must be finite (got {value})")
+    if value < low or (low_open and value == low) or value > high:
+        bound = f"> {low:g}" if low_open else f"≥ {low:g}"
+        _fail(f"{option}: must be {bound}" + (f" and ≤ {high:g}" if math.isfinite(high) else "") + f" (got {value:g})")
+    return value
 
 
 @app.command("simulate")
 def simulate_cmd(
     scenario: Annotated[str, typer.Argument(help="A scenario TOML file, or the name of a built-in scenario "
                                                   "(see 'offset-tracking scenario list').")],
-    out: Annotated[FilePath, typer.Option(help="Folder for the log (CSV), the figure and the metrics (JSON).")] = FilePath("out"),
+    out: Annotated[FilePath, typer.Option(help="Folder for the log (CSV), the figure and the metrics "
+                                               "(JSON).")] = FilePath("out/simulate"),
     figure: Annotated[bool, typer.Option(help="Write the figure (PNG).")] = True,
 ) -> None:
-    """Run one scenario in closed loop: writes OUT/NAME.csv, OUT/NAME.png, OUT/NAME.json and prints
-    max / median / IQR / RMS of the implement error per path segment."""
+    """Run one scenario in closed loop.
+
+    Writes OUT/NAME.csv, OUT/NAME.png, OUT/NAME.json and prints max / median / IQR / RMS of the
+    implement error per path segment."""
+    sc, path = _scenario(scenario)
+    name = sc.name
+    _not_inputs([_out_folder(out) / f"{name}.{suffix}" for suffix in ("csv", "json", "png")], _inputs(sc, scenario))
     try:
-        result = _run_with_progress(load_scenario(scenario))
+        result = _run_with_progress(sc.build(path=path))
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
-    name = result.scenario.name
-    out.mkdir(parents=True, exist_ok=True)
-    result.write_csv(out / f"{name}.csv")
-    (out / f"{name}.json").write_text(json.dumps(_summary(result), indent=2), encoding="utf-8")
-    written = [out / f"{name}.csv", out / f"{name}.json"]
-    if figure:
-        from .plotting import plot_run
+    with _writing(out):
+        result.write_csv(out / f"{name}.csv")
+        (out / f"{name}.json").write_text(json_text(_summary(result)), encoding="utf-8")
+        written = [out / f"{name}.csv", out / f"{name}.json"]
+        if figure:
+            from .plotting import plot_run
 
-        written.append(plot_run(result, out / f"{name}.png"))
+            written.append(plot_run(result, out / f"{name}.png"))
     console.print(_metrics_table(f"{name}: implement error per segment", {name: result}))
     timing = _timing(result)
     console.print(f"termination: {result.termination}; statuses: {result.statuses}; controller "
@@ -117,20 +229,38 @@ def simulate_cmd(
 @app.command("demo")
 def demo_cmd(
     out: Annotated[FilePath, typer.Option(help="Folder for the figures, logs and summary.")] = FilePath("out"),
-    optimum: Annotated[bool, typer.Option(help="Solve the offline optimum too (about 3 s).")] = True,
+    optimum: Annotated[bool, typer.Option(help="Solve the offline optimum too (the slowest part: 7–20 s for "
+                                                   "each of the two implements).")] = True,
 ) -> None:
-    """The built-in paper-like scenario: path 1 (L1, C1, C2, L2) with the implement at the front and
-    at the rear. Runs the paper's optimal predictive law (Table 1 parameters) and every alternative
-    (lateral servoing, backstepping, rear-axle chained form, pure pursuit and its offset variant,
-    Stanley, the NMPC) and the offline optimum; writes the validation figure, the trajectories, per-run
-    figures and logs of the optimal predictive law, the comparison tables and a summary."""
-    from .controllers import LAWS
-    from .plotting import plot_run, plot_trajectories, plot_validation
+    """The built-in paper-like scenario, every method, the validation figure.
 
-    out.mkdir(parents=True, exist_ok=True)
+    Path 1 (L1, C1, C2, L2) with the implement at the front and at the rear: runs the paper's
+    optimal predictive law (Table 1 parameters) and every alternative (lateral servoing,
+    backstepping, rear-axle chained form, pure pursuit and its offset variant, Stanley, the NMPC)
+    and the offline optimum; writes the validation figure, the trajectories, per-run figures and
+    logs of the optimal predictive law, the comparison tables and a summary."""
+    from .controllers import LAWS
+
+    _out_folder(out)
     comparisons = {label: _run_comparison(load_scenario(name), list(LAWS), optimum)
                    for label, name in DEMO_SCENARIOS.items()}
     results = {label: c.results["optimal_predictive"] for label, c in comparisons.items()}
+    with _writing(out):
+        written = _write_demo(out, comparisons, results)
+    console.print(_metrics_table("Path 1, optimal predictive law (paper's Table 1 parameters)", results))
+    for label, comparison in comparisons.items():
+        console.print(_comparison_table(f"Path 1, {label} implement: every method (whole run)", comparison,
+                                        segments=False))
+    for label, result in results.items():
+        t = _timing(result)
+        console.print(f"{label}: termination {result.termination}, statuses {result.statuses}, optimal predictive "
+                      f"law {t['median_us']:.1f} µs per call (median; p99 {t['p99_us']:.1f} µs)")
+    console.print("wrote " + ", ".join(str(p) for p in written))
+
+
+def _write_demo(out: FilePath, comparisons: dict, results: dict[str, RunResult]) -> list[FilePath]:
+    from .plotting import plot_run, plot_trajectories, plot_validation
+
     written = []
     for label, result in results.items():
         result.write_csv(out / f"{result.scenario.name}.csv")
@@ -146,18 +276,10 @@ def demo_cmd(
         out / "classics.png"))
     written.append(plot_trajectories(results["rear"].path, results, out / "trajectories.png"))
     summary = {label: {**_summary(r), "comparison": comparisons[label].rows()} for label, r in results.items()}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    (out / "summary.json").write_text(json_text(summary), encoding="utf-8")
     (out / "summary.md").write_text(_markdown_summary(results, comparisons), encoding="utf-8")
     written += [out / "summary.json", out / "summary.md"]
-    console.print(_metrics_table("Path 1, optimal predictive law (paper's Table 1 parameters)", results))
-    for label, comparison in comparisons.items():
-        console.print(_comparison_table(f"Path 1, {label} implement: every method (whole run)", comparison,
-                                        segments=False))
-    for label, result in results.items():
-        t = _timing(result)
-        console.print(f"{label}: termination {result.termination}, statuses {result.statuses}, optimal predictive "
-                      f"law {t['median_us']:.1f} µs per call (median; p99 {t['p99_us']:.1f} µs)")
-    console.print("wrote " + ", ".join(str(p) for p in written))
+    return written
 
 
 def _markdown_summary(results: dict[str, RunResult], comparisons: dict) -> str:
@@ -213,25 +335,31 @@ def compare_cmd(
     scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
     controllers: Annotated[str, typer.Option(help="Comma-separated laws, or 'all'.")] = "all",
     optimum: Annotated[bool, typer.Option(help="Also solve the offline optimum (the lower bound).")] = True,
-    out: Annotated[FilePath, typer.Option(help="Folder for the figure, the table (CSV, Markdown) and the logs.")] = FilePath("out"),
+    out: Annotated[FilePath, typer.Option(help="Folder for the figure (PNG) and the table (CSV, "
+                                               "Markdown).")] = FilePath("out/compare"),
 ) -> None:
-    """Run several controllers on one scenario: writes OUT/NAME_compare.png (e_I along s with the
-    segments shaded, box plots per method), OUT/NAME_compare.csv and .md (max / median / IQR / RMS
-    per method and segment, ratio of the peak to the offline optimum's, time per call)."""
+    """Run several controllers on one scenario, side by side.
+
+    Writes OUT/NAME_compare.png (e_I along s with the segments shaded, box plots per method),
+    OUT/NAME_compare.csv and .md (max / median / IQR / RMS per method and segment, ratio of the
+    peak to the offline optimum's, time per call)."""
     from .controllers import LAWS
     from .plotting import plot_validation
 
     laws = list(LAWS) if controllers.strip() == "all" else [c.strip() for c in controllers.split(",") if c.strip()]
+    if unknown := [law for law in laws if law not in LAWS] or ([] if laws else ["(none)"]):
+        _fail(f"--controllers: unknown law(s) {', '.join(unknown)}; known: {', '.join(LAWS)}")
+    sc, _ = _scenario(scenario)
+    stem = _out_folder(out) / f"{sc.name}_compare"
+    _not_inputs([stem.with_suffix(x) for x in (".csv", ".md", ".png")], _inputs(sc, scenario))
     try:
-        sc = load_scenario(scenario)
         comparison = _run_comparison(sc, laws, optimum)
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{sc.name}_compare"
-    comparison.write_csv(stem.with_suffix(".csv"))
-    stem.with_suffix(".md").write_text(comparison.markdown(), encoding="utf-8")
-    figure = plot_validation({sc.name: comparison.results}, stem.with_suffix(".png"))
+    with _writing(out):
+        comparison.write_csv(stem.with_suffix(".csv"))
+        stem.with_suffix(".md").write_text(comparison.markdown(), encoding="utf-8")
+        figure = plot_validation({sc.name: comparison.results}, stem.with_suffix(".png"))
     console.print(_comparison_table(f"{sc.name}: implement error per method (m)", comparison))
     console.print(f"wrote {stem.with_suffix('.csv')}, {stem.with_suffix('.md')}, {figure}")
 
@@ -239,34 +367,42 @@ def compare_cmd(
 @app.command("tune")
 def tune_cmd(
     scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
-    law: Annotated[str, typer.Option(help="The law to tune (see 'offset-tracking compare --help').")],
+    law: Annotated[str, typer.Option(help="The law to tune (see 'offset-tracking laws').")],
     metric: Annotated[str, typer.Option(help="max_abs, median_abs, rms, iqr_abs, ...")] = "max_abs",
     segment: Annotated[str, typer.Option(help="'all' or a segment name of the path.")] = "all",
     budget: Annotated[int, typer.Option(min=10, help="About how many simulations to spend.")] = 200,
     seed: Annotated[int, typer.Option(help="Seed of the search.")] = 0,
-    out: Annotated[FilePath, typer.Option(help="Folder for the result (JSON and a TOML snippet).")] = FilePath("out"),
+    out: Annotated[FilePath, typer.Option(help="Folder for the result (JSON and a TOML snippet).")]
+    = FilePath("out/tune"),
 ) -> None:
-    """Search a law's gains within its documented ranges (differential evolution) to minimise a
-    metric of the implement error; prints the best parameters as a [controller] table."""
-    from .studies.tuning import tune
+    """Tune a law's gains fairly: the best parameters for a metric of the implement error.
 
+    Searches the law's gains within their documented ranges (differential evolution) to minimise
+    a metric of the implement error; prints the best parameters as a \\[controller] table."""
+    from .studies.tuning import check_tuning, tune
+
+    sc, _ = _scenario(scenario)
     try:
-        sc = load_scenario(scenario)
-        with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                      TimeElapsedColumn(), console=console, transient=True) as progress:
+        check_tuning(sc, law, metric, segment, budget)
+    except ValueError as exc:
+        _fail(exc)
+    stem = _out_folder(out) / f"{sc.name}_tuned_{law}"
+    _not_inputs([stem.with_suffix(".toml"), stem.with_suffix(".json")], _inputs(sc, scenario))
+    try:
+        with _progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                       TimeElapsedColumn()) as progress:
             task = progress.add_task(f"tuning {law}", total=budget)
             result = tune(sc, law, metric, segment, budget, seed,
                           progress=lambda n, best: progress.update(
                               task, completed=min(n, budget), description=f"tuning {law}: best {best:.4f} m"))
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{sc.name}_tuned_{law}"
-    stem.with_suffix(".toml").write_text(result.toml(), encoding="utf-8")
-    stem.with_suffix(".json").write_text(json.dumps({
-        "law": law, "metric": metric, "segment": segment, "start_value_m": result.start_value,
-        "best_value_m": result.best_value, "evaluations": result.evaluations, "best": result.best.model_dump(),
-        "history": result.history}, indent=2), encoding="utf-8")
+    with _writing(out):
+        stem.with_suffix(".toml").write_text(result.toml(), encoding="utf-8")
+        stem.with_suffix(".json").write_text(json_text({
+            "law": law, "metric": metric, "segment": segment, "start_value_m": result.start_value,
+            "best_value_m": result.best_value, "evaluations": result.evaluations, "best": result.best.model_dump(),
+            "history": result.history}), encoding="utf-8")
     console.print(f"{law} on {sc.name}: {metric} over {segment} {result.start_value:.4f} m → {result.best_value:.4f} m "
                   f"in {result.evaluations} runs")
     typer.echo(result.toml(), nl=False)
@@ -277,32 +413,43 @@ def tune_cmd(
 def monte_carlo_cmd(
     scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
     controllers: Annotated[str, typer.Option(help="Comma-separated laws.")] = "optimal_predictive",
-    runs: Annotated[int, typer.Option(min=1, help="Seeds per law.")] = 20,
+    runs: Annotated[int, typer.Option(min=1, max=MAX_SEEDS, help="Seeds per law.")] = 20,
     seed: Annotated[int, typer.Option(min=0, help="First seed.")] = 0,
-    workers: Annotated[int, typer.Option(min=1, help="Processes to run in parallel.")] = 2,
-    out: Annotated[FilePath, typer.Option(help="Folder for the per-run table (CSV) and the figure.")] = FilePath("out"),
+    workers: Annotated[int, typer.Option(min=1, max=MAX_WORKERS, help="Processes to run in parallel.")] = 2,
+    out: Annotated[FilePath, typer.Option(help="Folder for the per-run table (CSV) and the figure.")]
+    = FilePath("out/monte-carlo"),
 ) -> None:
-    """Run a scenario with many seeds (its noise, bias and dropouts) for each law; prints the median
-    and quartiles across runs of the peak and of the median |e_I|, writes every run's metrics and a
-    box plot of the peaks."""
+    """Run a scenario with many seeds for each law: the spread of its implement error.
+
+    Each seed draws the scenario's noise, bias and dropouts anew; prints the median and quartiles
+    across runs of the peak and of the median |e_I|, writes every run's metrics and a box plot of
+    the peaks."""
     from .studies.monte_carlo import monte_carlo
     from .plotting import plot_peaks
 
     laws = [c.strip() for c in controllers.split(",") if c.strip()]
+    sc, _ = _scenario(scenario)
     try:
-        sc = load_scenario(scenario)
+        if not laws:
+            raise ValueError("--controllers: no law given")
         for law in laws:
             sc.params_for(law)
-        with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                      TimeElapsedColumn(), console=console, transient=True) as progress:
+    except ValueError as exc:
+        _fail(exc)
+    stem = _out_folder(out) / f"{sc.name}_monte_carlo"
+    _not_inputs([stem.with_suffix(".csv"), stem.with_suffix(".png")], _inputs(sc, scenario))
+    try:
+        with _progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                       TimeElapsedColumn()) as progress:
             task = progress.add_task(f"{sc.name}: Monte Carlo", total=runs * len(laws))
             result = monte_carlo(sc, laws, runs, seed, workers, progress=lambda k, n: progress.update(task, completed=k))
+    except SweepInterrupted as exc:
+        _interrupted(exc)
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{sc.name}_monte_carlo"
-    result.write_csv(stem.with_suffix(".csv"))
-    figure = plot_peaks(result, stem.with_suffix(".png"))
+    with _writing(out):
+        result.write_csv(stem.with_suffix(".csv"))
+        figure = plot_peaks(result, stem.with_suffix(".png"))
     table = Table(title=f"{sc.name}: {runs} seeds per law (m)", title_justify="left")
     for col in ("law", "reached end", "peak: median", "peak: IQR", "peak: worst", "median |e_I|: median",
                 "median |e_I|: IQR"):
@@ -329,8 +476,8 @@ class _Stages:
 
 
 def _stage_progress() -> Progress:
-    return Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                    TimeElapsedColumn(), console=console)
+    return _progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                     TimeElapsedColumn(), transient=False)
 
 
 @app.command("sweep")
@@ -340,24 +487,27 @@ def sweep_cmd(
         "--param", "-p", help="A swept field: 'section.field=v1,v2' (list), 'section.field=lo:hi:n' (n values, "
         "ends included) or, with --random, 'section.field=lo:hi'. Repeat for several fields.")] = [],
     zip_: Annotated[bool, typer.Option("--zip", help="Take the lists side by side instead of their product.")] = False,
-    random: Annotated[int, typer.Option(min=0, help="Draw this many random points (Latin hypercube) in the "
-                                                    "lo:hi ranges instead of a grid.")] = 0,
-    seeds: Annotated[int, typer.Option(min=1, help="Seeds per point.")] = 1,
+    random: Annotated[int, typer.Option(min=0, max=MAX_RUNS, help="Draw this many random points (Latin "
+                                                                  "hypercube) in the lo:hi ranges instead of a grid.")] = 0,
+    seeds: Annotated[int, typer.Option(min=1, max=MAX_SEEDS, help="Seeds per point.")] = 1,
     first_seed: Annotated[int, typer.Option(min=0, help="First seed.")] = 0,
-    workers: Annotated[int, typer.Option(min=1, help="Local processes.")] = 2,
+    workers: Annotated[int, typer.Option(min=1, max=MAX_WORKERS, help="Local processes.")] = 2,
     scheduler: Annotated[str | None, typer.Option(help="A Dask scheduler address (tcp://host:8786): run there "
                                                        "instead of locally.")] = None,
     cache: Annotated[FilePath | None, typer.Option(help="Folder of finished runs (reused when nothing that "
                                                         "affects them changed).")] = FilePath("out/cache"),
     no_cache: Annotated[bool, typer.Option("--no-cache", help="Recompute everything, store nothing.")] = False,
-    out: Annotated[FilePath, typer.Option(help="The tidy table (CSV): one row per run and segment.")]
-    = FilePath("out/sweep.csv"),
+    out: Annotated[FilePath, typer.Option(help="Folder for the tidy table (OUT/NAME_sweep.csv: one row per run "
+                                               "and segment) and the figure, or the table's .csv file itself.")]
+    = FilePath("out/sweep"),
     plot: Annotated[str | None, typer.Option(help="A swept field to plot the median |e_I| (25–75 % band) and "
                                                   "the peak against.")] = None,
 ) -> None:
-    """Run a scenario over a grid, a list or random samples of any of its fields, times many seeds,
-    in parallel (or on Dask), caching finished runs; writes one tidy table and prints the median
-    over seeds of each point's peak and median |e_I|."""
+    """Run a scenario over a grid, a list or random samples of any of its fields.
+
+    Each point runs with many seeds, in parallel (or on Dask), finished runs cached (Ctrl-C keeps
+    them: a rerun continues); writes one tidy table and prints the median over seeds of each
+    point's peak and median |e_I|."""
     from .studies.sweep import Sweep, grid_of, parse_axis, random_points, read_table, run_sweep, summarise, zipped
 
     try:
@@ -373,14 +523,31 @@ def sweep_cmd(
             if bad:
                 raise ValueError(f"lo:hi ranges are for --random; give lo:hi:n or a list for {', '.join(bad)}")
             points = zipped(axes) if zip_ else grid_of(axes)
+        if plot and plot not in axes:
+            raise ValueError(f"--plot {plot!r} is not a swept field ({', '.join(axes) or 'none'})")
+        if plot and not all(isinstance(p[plot], (int, float)) and not isinstance(p[plot], bool) for p in points):
+            raise ValueError(f"--plot {plot!r}: its values are not numbers; plot a numeric field")
+        sc.check(source=scenario)
         sweep = Sweep(sc, points, range(first_seed, first_seed + seeds))
+    except (ScenarioError, ValueError) as exc:
+        _fail(exc)
+    table_file = out if out.suffix.lower() == ".csv" and not out.is_dir() else out / f"{sc.name}_sweep.csv"
+    _not_inputs([_out_file(table_file), table_file.with_suffix(".png")], _inputs(sc, scenario))
+    if not no_cache and cache is not None:
+        _out_folder(cache)
+    try:
         with _stage_progress() as progress:
             stages = _Stages(progress)
             result = run_sweep(sweep, workers=workers, cache=None if no_cache else cache, scheduler=scheduler,
                                progress=lambda d, n: stages(f"{sc.name}: sweep", d, n))
-    except (ScenarioError, ValueError, RuntimeError, OSError) as exc:
+    except SweepInterrupted as exc:
+        _interrupted(exc)
+    except (ScenarioError, ValueError, RuntimeError) as exc:
         _fail(exc)
-    table_file = result.write_csv(out)
+    except OSError as exc:  # the cache folder, once the sweep runs
+        _cannot_write(exc.filename or cache, exc)
+    with _writing(table_file):
+        result.write_csv(table_file)
     keys = list(axes)
     rows = read_table(table_file)  # the summary and the figure read the tidy table
     summary = summarise(rows, by=keys) if keys else summarise(rows, by=["law"])
@@ -397,11 +564,8 @@ def sweep_cmd(
     if plot:
         from .plotting import plot_sweep
 
-        if plot not in keys:
-            _fail(ValueError(f"--plot {plot!r} is not a swept field ({', '.join(keys) or 'none'})"))
-        if not all(isinstance(r[plot], (int, float)) and not isinstance(r[plot], bool) for r in summary):
-            _fail(ValueError(f"--plot {plot!r}: its values are not numbers; plot a numeric field"))
-        written.append(plot_sweep(summary, plot, out.with_suffix(".png"), title=sc.name))
+        with _writing(table_file):
+            written.append(plot_sweep(summary, plot, table_file.with_suffix(".png"), title=sc.name))
     console.print(f"{result.computed} runs computed, {result.cached} from the cache; wrote "
                   + ", ".join(str(w) for w in written))
 
@@ -411,27 +575,39 @@ def reproduce_cmd(
     out: Annotated[FilePath, typer.Option(help="Folder for the report, its figures and tables.")]
     = FilePath("out/reproduce"),
     quick: Annotated[bool, typer.Option(help="A token amount of work (2 seeds, a token tuning), for tests.")] = False,
-    seeds: Annotated[int | None, typer.Option(min=1, help="Seeds per field-plant point (default 20; 2 with "
-                                                          "--quick).")] = None,
+    seeds: Annotated[int | None, typer.Option(min=1, max=MAX_SEEDS, help="Seeds per field-plant point (default "
+                                                                         "20; 2 with --quick).")] = None,
     tune_budget: Annotated[int | None, typer.Option(min=4, help="Simulations per law and implement in the "
                                                                 "tuning (default 150).")] = None,
-    workers: Annotated[int, typer.Option(min=1, help="Local processes.")] = 2,
+    workers: Annotated[int, typer.Option(min=1, max=MAX_WORKERS, help="Local processes.")] = 2,
     scheduler: Annotated[str | None, typer.Option(help="A Dask scheduler address: run the sweeps there.")] = None,
     cache: Annotated[FilePath | None, typer.Option(help="Folder of finished runs (default OUT/cache).")] = None,
 ) -> None:
-    """Reproduce the paper's two experiments (path 1 validation, front and rear, Table 1 and tuned
-    gains, ideal and field plant; path 2 prediction horizon, Table 2) and write OUT/report.md with
-    its figures and tidy tables, comparing our numbers with the paper's statements."""
-    from .studies.reproduce import ReproduceConfig, reproduce
+    """Reproduce the paper's two experiments and compare with its statements.
 
+    Experiment 1: path 1 validation, front and rear, Table 1 and tuned gains, ideal and field
+    plant; Experiment 2: path 2 prediction horizon, Table 2. Writes OUT/report.md with its figures
+    and tidy tables, comparing our numbers with the paper's statements."""
+    from .studies.reproduce import ReproduceConfig, reproduce
+    from .studies.tuning import MAX_BUDGET
+
+    if tune_budget is not None and tune_budget > MAX_BUDGET:
+        _fail(f"--tune-budget: at most {MAX_BUDGET} simulations (got {tune_budget})")
     overrides = {k: v for k, v in (("seeds", seeds), ("tune_budget", tune_budget)) if v is not None}
     config = (ReproduceConfig.quick_mode if quick else ReproduceConfig)(workers=workers, scheduler=scheduler,
                                                                         cache=cache, **overrides)
+    _out_folder(out)
+    if cache is not None:
+        _out_folder(cache)
     try:
         with _stage_progress() as progress:
             report = reproduce(out, config, progress=_Stages(progress))
-    except (ScenarioError, ValueError, RuntimeError, OSError) as exc:
+    except KeyboardInterrupt as exc:
+        _interrupted(exc)
+    except (ScenarioError, ValueError, RuntimeError) as exc:
         _fail(exc)
+    except OSError as exc:
+        _cannot_write(exc.filename or out, exc)
     table = Table(title="The paper's statements against our simulation", title_justify="left")
     for col in ("statement", "where", "ours", "verdict"):
         table.add_column(col)
@@ -450,8 +626,8 @@ def _numbers(text: str, option: str, count: int) -> tuple[float, ...]:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
         values = ()
-    if len(values) != count:
-        raise typer.BadParameter(f"expected {count} comma-separated numbers, got {text!r}", param_hint=option)
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise typer.BadParameter(f"expected {count} comma-separated finite numbers, got {text!r}", param_hint=option)
     return values
 
 
@@ -475,16 +651,19 @@ def evaluate_cmd(
     implement: Annotated[str, typer.Option("--implement", help="I_s,I_y (m, robot frame: I_s > 0 in front, "
                                                                "I_y > 0 to the left), e.g. --implement=-2.0,-0.5.")],
     out: Annotated[FilePath, typer.Option(help="Folder for the evaluated log (CSV), the figure (PNG) and the "
-                                               "metrics (JSON).")] = FilePath("out"),
+                                               "metrics (JSON).")] = FilePath("out/evaluate"),
     topic: Annotated[list[str] | None, typer.Option(help="ROLE=TOPIC for a bag (roles: pose, heading, steering, "
                                                          "speed, command; an empty TOPIC means none); repeatable.")] = None,
     pose_offset: Annotated[str | None, typer.Option(help="a_x,a_y (m, robot frame) of the logged point when it "
                                                          "is not the rear axle (an antenna, base_link).")] = None,
     figure: Annotated[bool, typer.Option(help="Write the figure (PNG).")] = True,
 ) -> None:
-    """Measure a logged run against a path as a simulation is measured: the exact implement error
-    e_I along the log and max / median / IQR / RMS per path segment. Writes OUT/NAME_evaluated.csv
-    (the simulator's log columns), OUT/NAME_evaluation.json and OUT/NAME_evaluation.png."""
+    """Measure a logged run against a path, as a simulation is measured.
+
+    The exact implement error e_I along the log and max / median / IQR / RMS per path segment;
+    warns when the log is far from the path (the wrong path, or another frame). Writes
+    OUT/NAME_evaluated.csv (the simulator's log columns), OUT/NAME_evaluation.json and
+    OUT/NAME_evaluation.png."""
     from .field.evaluate import evaluate_files
     from .plant.vehicle import Implement
 
@@ -494,11 +673,14 @@ def evaluate_cmd(
         point = Implement(i_s, i_y)
     except ValidationError as exc:
         _fail(exc, "--implement: ")
+    stem = _out_folder(out) / log.stem
+    _not_inputs([FilePath(f"{stem}_{x}") for x in ("evaluated.csv", "evaluation.json", "evaluation.png")], [log, path])
     try:
         evaluation = evaluate_files(log, path, point, topics=_topics(topic), pose_offset=offset)
     except (ValueError, OSError) as exc:
         _fail(exc)
-    written = evaluation.write(out, figure=figure)
+    with _writing(out):
+        written = evaluation.write(out, figure=figure)
     console.print(_metrics_table(f"{evaluation.name}: implement error per segment", {evaluation.name: evaluation}))
     console.print(f"source: {escape(evaluation.run.source)}", highlight=False)
     for warning in evaluation.warnings:
@@ -516,20 +698,33 @@ def replay_cmd(
     law: Annotated[str | None, typer.Option(help="Replay this law (the scenario's parameters for it, else its "
                                                  "defaults) instead of the scenario's controller.")] = None,
     period: Annotated[float | None, typer.Option(help="Control period (s); default: one step per logged pose.")] = None,
-    out: Annotated[FilePath, typer.Option(help="Folder for the replay's CSV.")] = FilePath("out"),
+    out: Annotated[FilePath, typer.Option(help="Folder for the replay's CSV.")] = FilePath("out/replay"),
     topic: Annotated[list[str] | None, typer.Option(help="ROLE=TOPIC for a bag; repeatable.")] = None,
     bag: Annotated[FilePath | None, typer.Option(help="Also write the replay as a rosbag2 folder (commands as "
                                                       "AckermannDriveStamped, errors as TrackingError).")] = None,
     storage: Annotated[str, typer.Option(help="Storage of --bag: 'mcap' or 'sqlite3'.")] = "mcap",
 ) -> None:
-    """Run a law open-loop on a logged run (what it would have commanded, step by step, and its
-    status); compares with the logged commands when the log has them. Writes OUT/NAME_replay.csv
-    (and, with --bag, a ROS 2 bag to view in Foxglove or PlotJuggler)."""
+    """Run a law open-loop on a logged run: what it would have commanded.
+
+    Step by step, the law's command and its status; compares with the logged commands when the log
+    has them. Writes OUT/NAME_replay.csv (and, with --bag, a ROS 2 bag to view in Foxglove or
+    PlotJuggler)."""
     from .field.replay import replay
     from .io.logs import read_log
 
+    _finite(period, "--period", 0.0, low_open=True)
+    if storage not in ("mcap", "sqlite3"):
+        _fail(f"--storage must be 'mcap' or 'sqlite3', got {storage!r}")
     try:
         sc = load_scenario(scenario)
+        controller = sc.build_controller(sc.params_for(law) if law else None)
+    except (ScenarioError, ValueError) as exc:
+        _fail(exc)
+    csv_file = _out_folder(out) / f"{log.stem}_replay.csv"
+    _not_inputs([csv_file], [log, path, *_inputs(sc, scenario)])
+    if bag is not None:
+        _new_folder(bag, "--bag")
+    try:
         frame = None
         if path is not None:
             from .io.paths import load_path
@@ -539,18 +734,19 @@ def replay_cmd(
         else:
             reference = sc.build_path()
         run = read_log(log, frame=frame, topics=_topics(topic))
-        controller = sc.build_controller(sc.params_for(law) if law else None)
         result = replay(run, reference, sc.implement, controller, period=period,
                         lost_distance=sc.simulation.lost_distance, stale_after=sc.gnss.stale_after)
     except (ScenarioError, ValueError, OSError) as exc:
         _fail(exc)
-    out.mkdir(parents=True, exist_ok=True)
-    file = result.write_csv(out / f"{FilePath(log).stem}_replay.csv")
+    with _writing(out):
+        file = result.write_csv(csv_file)
     if bag is not None:
         try:
             file = f"{file}, {result.write_bag(bag, storage=storage)} ({storage})"
-        except (ValueError, OSError) as exc:
+        except ValueError as exc:
             _fail(exc)
+        except OSError as exc:
+            _cannot_write(bag, exc)
     console.print(f"replayed {result.law} on {escape(run.source)}: {len(result.log['t'])} steps; statuses "
                   f"{result.statuses}", highlight=False)
     difference = result.command_difference()
@@ -569,18 +765,30 @@ def export_bag_cmd(
     origin: Annotated[str | None, typer.Option(help="LAT,LON (degrees): also write sensor_msgs/NavSatFix, the "
                                                     "local frame's origin there.")] = None,
 ) -> None:
-    """Simulate a scenario and write the run as a ROS 2 bag for Foxglove / PlotJuggler: /odom
-    (nav_msgs/Odometry), /steering/measured and /cmd_ackermann (AckermannDriveStamped),
-    /offset_tracking/tracking_error (TrackingError), /fix with --origin; definitions embedded."""
+    """Simulate a scenario and write the run as a ROS 2 bag for Foxglove / PlotJuggler.
+
+    Topics: /odom (nav_msgs/Odometry), /steering/measured and /cmd_ackermann
+    (AckermannDriveStamped), /offset_tracking/tracking_error (TrackingError), /fix with --origin;
+    definitions embedded. 'offset-tracking path export NAME FILE' writes the scenario's path, to
+    evaluate the bag against."""
     from .geometry.geo import LocalFrame
     from .simulation import run_to_bag
 
-    frame = LocalFrame.around(*_numbers(origin, "--origin", 2)) if origin else None
+    if storage not in ("mcap", "sqlite3"):
+        _fail(f"--storage must be 'mcap' or 'sqlite3', got {storage!r}")
     try:
-        result = _run_with_progress(load_scenario(scenario))
+        frame = LocalFrame.around(*_numbers(origin, "--origin", 2)) if origin else None
+    except ValueError as exc:
+        _fail(exc, "--origin: ")
+    sc, path = _scenario(scenario)
+    _new_folder(bag, "the bag")
+    try:
+        result = _run_with_progress(sc.build(path=path))
         written = run_to_bag(result, bag, storage=storage, frame=frame)
-    except (ScenarioError, ValueError, OSError) as exc:
+    except (ScenarioError, ValueError) as exc:
         _fail(exc)
+    except OSError as exc:
+        _cannot_write(bag, exc)
     console.print(_metrics_table(f"{result.scenario.name}: implement error per segment", {"run": result}))
     console.print(f"wrote {written} ({storage})")
 
@@ -609,7 +817,8 @@ def scenario_show(name: Annotated[str, typer.Argument(help="A built-in scenario 
         _fail(exc)
 
 
-path_app = typer.Typer(help="Import recorded or planned paths (CSV, NMEA, GeoJSON, Fields2Cover, ROS 2 bag).",
+path_app = typer.Typer(help="Read recorded or planned paths (CSV, NMEA, GeoJSON, Fields2Cover, ROS 2 bag); write a "
+                       "scenario's path.",
                        no_args_is_help=True)
 app.add_typer(path_app, name="path")
 
@@ -635,8 +844,9 @@ def _print_loaded(loaded) -> None:
     table.add_column("", justify="left")
     table.add_row("length", f"{path.length:.3f} m")
     table.add_row("points", f"{len(loaded.points)} kept")
-    table.add_row("curvature", f"{curvature.min():+.4f} … {curvature.max():+.4f} 1/m "
-                               f"(min radius {1.0 / max(np.abs(curvature).max(), 1e-12):.2f} m)")
+    peak = float(np.abs(curvature).max())
+    radius = "none: a straight line" if peak < 1e-9 else f"min radius {1.0 / peak:.2f} m"
+    table.add_row("curvature", f"{curvature.min():+.4f} … {curvature.max():+.4f} 1/m ({radius})")
     table.add_row("frame", json.dumps(loaded.frame.to_dict()) if loaded.frame else "local x/y (m) as in the file")
     for key, value in loaded.metadata.items():
         table.add_row(key, escape(str(value)))
@@ -660,6 +870,9 @@ def path_import(
     """Read a path file, clean and fit it; print what was found; optionally write the fitted path."""
     if frame not in ("enu", "utm"):
         _fail(ValueError(f"--frame must be 'enu' or 'utm', got {frame!r}"))
+    _finite(noise, "--noise", 0.0, 1.0)
+    if out is not None:
+        _not_inputs([_out_file(out)], [file])
     loaded = _load_path_file(file, format, noise, frame)
     _print_loaded(loaded)
     if out is not None:
@@ -668,9 +881,11 @@ def path_import(
         if out.suffix.lower() in (".geojson", ".json"):
             if loaded.frame is None:
                 _fail(ValueError(f"{file}: local x/y input has no geographic frame; write a .csv instead"))
-            save_path_geojson(loaded, out)
+            with _writing(out):
+                save_path_geojson(loaded, out)
         else:
-            save_path_csv(loaded, out)
+            with _writing(out):
+                save_path_csv(loaded, out)
         console.print(f"wrote {out}")
 
 
@@ -681,6 +896,41 @@ def path_info(
 ) -> None:
     """Length, number of points, curvature range, segments, frame and warnings of a path file."""
     _print_loaded(_load_path_file(file, format, None, "enu"))
+
+
+@path_app.command("export")
+def path_export(
+    scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
+    file: Annotated[FilePath, typer.Argument(help="The path file to write: .csv (s, x, y, heading, curvature, "
+                                                  "segment; lat, lon with --origin) or .geojson (needs --origin).")],
+    origin: Annotated[str | None, typer.Option(help="LAT,LON (degrees) of the local frame's origin, as given to "
+                                                    "'export-bag --origin': adds latitude/longitude.")] = None,
+) -> None:
+    """Write a scenario's path to a path file (to evaluate a bag or a log against it).
+
+    The path as the scenario builds it (its primitives, or its points file fitted), sampled every
+    0.1 m and at the segment boundaries; 'offset-tracking evaluate LOG --path FILE' and every path
+    reader read it back as it was."""
+    from .geometry.geo import LocalFrame
+    from .io.paths import save_path_csv, save_path_geojson
+
+    try:
+        frame = LocalFrame.around(*_numbers(origin, "--origin", 2)) if origin else None
+    except ValueError as exc:
+        _fail(exc, "--origin: ")
+    geojson = file.suffix.lower() in (".geojson", ".json")
+    if geojson and frame is None:
+        _fail(f"{file}: GeoJSON is in latitude/longitude: give --origin LAT,LON (or write a .csv)")
+    try:
+        sc = load_scenario(scenario)
+        path = sc.build_path()
+    except (ScenarioError, ValueError) as exc:
+        _fail(exc)
+    _not_inputs([_out_file(file)], _inputs(sc, scenario))
+    with _writing(file):
+        (save_path_geojson if geojson else save_path_csv)(path, file, frame)
+    console.print(f"wrote {file}: the path of {sc.name}, {path.length:.3f} m, segments "
+                  f"{', '.join(g.name for g in path.segments) or 'none'}")
 
 
 if __name__ == "__main__":  # pragma: no cover
