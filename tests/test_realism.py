@@ -140,6 +140,16 @@ def test_a_stale_measurement_holds_the_command():
     sc = STRAIGHT.with_changes(gnss={"rate": 10, "latency": 0.6})
     run = simulate(sc)
     assert run.statuses.get("stale_input", 0) > 0.9 * len(run.log["t"])
+    # fixes that come and go (dropouts): a stale step sends again the command of the step before,
+    # a fresh one steers anew
+    sc = STRAIGHT.with_changes(initial={"lateral_offset": 0.5}, gnss={"rate": 10, "dropout": 0.6, "stale_after": 0.25})
+    log = simulate(sc).log
+    status, command = log["status"], log["steering_command"]
+    stale = np.flatnonzero(status[1:] == "stale_input") + 1
+    assert len(stale) > 20 and (status == "ok").sum() > 20
+    np.testing.assert_array_equal(command[stale], command[stale - 1])
+    fresh = np.flatnonzero(status[1:] == "ok") + 1
+    assert np.mean(command[fresh] != command[fresh - 1]) > 0.5
 
 
 @pytest.mark.parametrize("law", sorted(LAWS))
