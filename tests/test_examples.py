@@ -53,3 +53,20 @@ def test_the_readme_error_example_is_what_the_command_prints(monkeypatch):
     result = CliRunner().invoke(app, command)
     assert result.exit_code == 2
     assert result.output.strip() == ("error: examples/broken.toml" + shown).strip()
+
+
+def test_the_readme_quotes_one_set_of_tuned_backstepping_gains_the_libraries():
+    """The README once gave two different tuned backstepping gains: every tuned k_y, k_θ it quotes
+    is path1_rear_field's."""
+    import re
+
+    from offset_tracking.scenario import load_scenario
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    tuned = next(p for p in load_scenario("path1_rear_field").alternatives if p.law == "backstepping")
+    quoted = re.findall(r"k_y ([0-9.]+), k_θ ([0-9.]+)", readme)
+    assert len(quoted) >= 2 and "k_θ ≈" not in readme
+    for k_y, k_theta in quoted:
+        if (float(k_y), float(k_theta)) in ((0.2, 0.6), (0.1, 0.5)):  # the paper's gains, not tuned
+            continue
+        assert (float(k_y), float(k_theta)) == (tuned.lateral_gain, tuned.heading_gain)

@@ -215,3 +215,33 @@ def test_the_library_and_a_path_at_the_vehicles_limit_are_consistent():
         sc = base.with_changes(path={"segments": [{"type": "straight", "length": 5.0},
                                                   {"type": "arc", "radius": radius, "length": 3.0, "direction": "right"}]})
         assert (sc.problems(sc.build_path()) == []) is ok
+
+
+def test_docs_scenario_md_shows_every_field_of_every_table():
+    """docs/scenario.md's example names every field of the scenario's tables (lost_timeout was
+    missing), each in its own table."""
+    from pathlib import Path
+
+    from offset_tracking.plant.actuator import ActuatorParams
+    from offset_tracking.plant.sensors import GNSSParams
+    from offset_tracking.plant.slip import SlipParams
+    from offset_tracking.plant.vehicle import Implement, VehicleGeometry
+    from offset_tracking.scenario.schema import InitialSpec, PathSpec, SimulationSettings
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenario.md").read_text(encoding="utf-8")
+    example = text.split("```toml", 1)[1].split("```", 1)[0]
+    tables = {"path": PathSpec, "vehicle": VehicleGeometry, "actuator": ActuatorParams, "gnss": GNSSParams,
+              "slip": SlipParams, "implement": Implement, "initial": InitialSpec, "simulation": SimulationSettings}
+    sections = {}
+    current = ""
+    for line in example.splitlines():
+        stripped = line.lstrip("# ").strip()
+        if stripped.startswith("[") and not stripped.startswith("[["):
+            current = stripped.strip("[]").split("]")[0]
+        elif "=" in stripped:
+            sections.setdefault(current, set()).add(stripped.split("=")[0].strip())
+    for table, model in tables.items():
+        missing = set(model.model_fields) - sections.get(table, set()) - {"name"}
+        assert not missing, f"docs/scenario.md [{table}] lacks {sorted(missing)}"
+    for key in ("name", "description"):
+        assert key in sections[""]
