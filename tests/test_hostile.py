@@ -168,6 +168,7 @@ def test_degenerate_primitives_are_refused(make):
 
 def _mutations():
     leaf_values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+                            st.sampled_from([math.nan, math.inf, -math.inf, "1.5", "true", 1e-12, 1e12]),
                             st.text(max_size=5), st.lists(st.integers(), max_size=3))
     return st.lists(st.tuples(st.sampled_from(["path", "vehicle", "actuator", "implement", "controller",
                                                "initial", "simulation", "gnss", "slip", "name", "bogus"]),
@@ -195,13 +196,24 @@ def test_any_scenario_mutation_is_accepted_or_refused_clearly(mutations):
     try:
         sc = Scenario.from_dict(data)
     except ScenarioError as exc:
-        assert str(exc).count(" - ") >= 1  # names at least one field
+        _assert_plainly_refused(str(exc))
         return
     try:
-        sc.build_path()
+        sc.check()
         sc.build_controller()
-    except (ScenarioError, ValueError):
+    except ScenarioError as exc:
+        _assert_plainly_refused(str(exc))
+    except ValueError:
         return
+
+
+def _assert_plainly_refused(message: str) -> None:
+    """'SOURCE: N problem(s)' then one '  - field: reason' line per problem, in our words."""
+    head, *lines = message.splitlines()
+    assert head.endswith("problem(s)") and int(head.rsplit(" ", 2)[-2]) == len(lines) >= 1, message
+    for line in lines:
+        assert line.startswith("  - ") and ": " in line[4:], message
+        assert "Input should" not in line and "validation error" not in line, message
 
 
 def test_a_single_outlier_fix_does_not_end_a_run(monkeypatch):

@@ -190,6 +190,9 @@ def test_path_from_points_file(tmp_path):
     ({"controller": {"law": "nmpc", "step": 1e-6}}, "controller.step: 1e-06 s gives round(horizon_time / step) = "
                                                     "8000000 intervals, more than 300"),
     ({"simulation": {"integration_step": 1e-9}}, "simulation.integration_step: must be ≥ 0.0001 (got 1e-09)"),
+    ({"path": {"start": [0.0, 0.0, 0.0, 1.0]}}, "path.start: must have at most 3 item(s) (got [0.0, 0.0, 0.0, 1.0])"),
+    ({"path": {"named_segments": [{"name": "row", "start": 0.0, "end": 5.0}]}},
+     "path: 'named_segments' is only for 'points_file'"),
 ])
 def test_an_inconsistent_or_unbounded_scenario_is_refused_before_it_runs(changes, line):
     """An implement or a start beyond lost_distance, a start beyond the path, a curve tighter than the
@@ -201,6 +204,17 @@ def test_an_inconsistent_or_unbounded_scenario_is_refused_before_it_runs(changes
     with pytest.raises(ScenarioError) as info:
         simulate(base.with_changes(**changes))
     assert f"  - {line}" in str(info.value), str(info.value)
+
+
+def test_named_segments_of_a_points_file_must_lie_on_the_path(tmp_path):
+    np.savetxt(tmp_path / "row.csv", np.column_stack([np.arange(0, 30, 0.2), np.zeros(150)]), delimiter=",")
+    data = tomllib.loads(builtin_scenario_text("path1_rear"))
+    data["path"] = {"points_file": "row.csv", "named_segments": [{"name": "a", "start": 5.0, "end": 2.0}]}
+    with pytest.raises(ScenarioError, match=r"path.named_segments\[0\].end: 2 m must be after start \(5 m\)"):
+        Scenario.from_dict(data, base_dir=str(tmp_path))
+    data["path"]["named_segments"] = [{"name": "far", "start": 40.0, "end": 50.0}]
+    with pytest.raises(ScenarioError, match=r"path.named_segments\[0\]: 'far' starts at 40 m, beyond the path's 29.8"):
+        Scenario.from_dict(data, base_dir=str(tmp_path)).check()
 
 
 def test_the_library_and_a_path_at_the_vehicles_limit_are_consistent():

@@ -544,8 +544,8 @@ def sweep_cmd(
         _interrupted(exc)
     except (ScenarioError, ValueError, RuntimeError) as exc:
         _fail(exc)
-    except OSError as exc:  # the cache folder, once the sweep runs
-        _cannot_write(exc.filename or cache, exc)
+    except OSError as exc:  # the cache folder once the sweep runs, or a Dask scheduler out of reach
+        _cannot_write(exc.filename, exc) if exc.filename else _fail(exc)
     with _writing(table_file):
         result.write_csv(table_file)
     keys = list(axes)
@@ -607,7 +607,7 @@ def reproduce_cmd(
     except (ScenarioError, ValueError, RuntimeError) as exc:
         _fail(exc)
     except OSError as exc:
-        _cannot_write(exc.filename or out, exc)
+        _cannot_write(exc.filename, exc) if exc.filename else _fail(exc)
     table = Table(title="The paper's statements against our simulation", title_justify="left")
     for col in ("statement", "where", "ours", "verdict"):
         table.add_column(col)

@@ -127,6 +127,8 @@ _PHRASES = {
     "model_attributes_type": lambda c: "must be a table",
     "list_type": lambda c: "must be a list",
     "tuple_type": lambda c: "must be a list",
+    "too_short": lambda c: f"must have at least {c['min_length']} item(s)",
+    "too_long": lambda c: f"must have at most {c['max_length']} item(s)",
     "missing": lambda c: "missing required field",
     "extra_forbidden": lambda c: "unknown field (check its spelling)",
     "union_tag_invalid": lambda c: f"unknown {c['discriminator'].strip(chr(39))} {c['tag']!r}; one of "

@@ -85,6 +85,14 @@ class SegmentSpec(_Strict):
     start: float = Field(ge=0, description="m of arc length")
     end: float = Field(gt=0, description="m of arc length")
 
+    @field_validator("end")
+    @classmethod
+    def _after_start(cls, end: float, info: ValidationInfo) -> float:
+        start = info.data.get("start")
+        if start is not None and not end > start:
+            raise ValueError(f"{end:g} m must be after start ({start:g} m)")
+        return end
+
 
 class PathSpec(_Strict):
     """Either ``segments`` (primitives chained from ``start``) or ``points_file``: a path file
@@ -117,6 +125,8 @@ class PathSpec(_Strict):
             raise ValueError("'segments' is empty")
         if self.format is not None and self.points_file is None:
             raise ValueError("'format' is only for 'points_file'")
+        if self.named_segments and self.points_file is None:
+            raise ValueError("'named_segments' is only for 'points_file' (name the primitives of 'segments' instead)")
         return self
 
     @field_validator("spacing")
@@ -254,6 +264,10 @@ class Scenario(_Strict):
         if not 0.0 <= ini.implement_s < path.length:
             out.append(f"initial.implement_s: {ini.implement_s:g} m is not on the path (0 … {path.length:.6g} m): "
                        "the implement must start on it")
+        for k, seg in enumerate(self.path.named_segments):
+            if seg.start >= path.length:
+                out.append(f"path.named_segments[{k}]: {seg.name!r} starts at {seg.start:g} m, beyond the path's "
+                           f"{path.length:.6g} m")
         out.extend(self._turning_problems(path))
         t_max = sim.max_time if sim.max_time is not None else 3.0 * path.length / sim.speed + 30.0
         limit = (f"simulation.max_time: {t_max:g} s" if sim.max_time is not None else
