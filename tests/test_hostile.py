@@ -1,6 +1,7 @@
 """The hostile-input campaign (docs/robustness.md lists every case and its expected behaviour)."""
 
 import math
+import re
 import tomllib
 import warnings
 
@@ -146,7 +147,8 @@ def test_any_point_list_gives_a_path_or_a_clear_error(points):
         warnings.simplefilter("ignore")
         try:
             path = Path.from_points(points)
-        except ValueError:
+        except ValueError as exc:  # a clear error: says what is wrong with the points
+            assert re.search(r"points|fitted spline|pieces", str(exc)), exc
             return
     assert path.length > 0 and math.isfinite(path.curvature(path.length / 2))
 
@@ -159,10 +161,15 @@ def test_collinear_and_duplicated_points():
     assert abs(path.curvature(4.0)) < 1e-6
 
 
-@pytest.mark.parametrize("make", [lambda: straight(0.0), lambda: arc(0.0, 3.0), lambda: arc(5.0, -1.0),
-                                  lambda: straight(math.inf)])
-def test_degenerate_primitives_are_refused(make):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize("make, message", [
+    (lambda: straight(0.0), "straight: length must be > 0 m and finite, got 0.0"),
+    (lambda: arc(0.0, 3.0, name="C1"), "arc 'C1': radius must be > 0 m and finite, got 0.0"),
+    (lambda: arc(5.0, -1.0), "arc: length must be > 0 m and finite, got -1.0"),
+    (lambda: straight(math.inf), "straight: length must be > 0 m and finite, got inf"),
+    (lambda: arc(5.0, 1.0, "up"), "arc: direction must be 'left' or 'right', got 'up'"),
+])
+def test_degenerate_primitives_are_refused(make, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
         make()
 
 

@@ -195,11 +195,15 @@ def test_from_points_with_two_or_three_points():
     assert three.length == pytest.approx(2.0)
 
 
-@pytest.mark.parametrize("bad", [[(0, 0)] * 10, [(0, 0), (1, math.nan)] * 4, [(0, 0, 0)]])
-def test_from_points_refuses_unusable_input(bad):
+@pytest.mark.parametrize("bad, message", [
+    ([(0, 0)] * 10, r"need at least 2 distinct points, got 1"),
+    ([(0, 0), (1, math.nan)] * 4, r"points contain NaN or infinite values at rows \[1, 3, 5, 7\]"),
+    ([(0, 0, 0)], r"points must have shape \(n, 2\), got \(1, 3\)"),
+])
+def test_from_points_refuses_unusable_input(bad, message):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match=message):
             Path.from_points(bad)
 
 

@@ -452,6 +452,7 @@ def test_a_frame_given_wins_over_the_stored_one_and_an_explicit_noise_is_used(tm
     ("%%% ??? !!!\nfoo bar baz qux quux corge\n", None, "line 1: the header .* names neither lat/lon"),
     ("foo bar baz qux quux corge\n", None, "cannot tell the format"),
     ("x,y\n0,0\n1,0\n2,abc\n3,0\n", None, "line 4: column 2 \\(y\\): not a number: 'abc'"),
+    ("x,y\n0,0 # start\n1,0\n", None, "line 2: column 2 \\(y\\): not a number: '0 # start'"),  # not a comment
     ("lat,lon\n0,0\n1,200\n", None, "line 3: longitude 200.0 outside"),
     ("lat,lon\n0,0\nnan,1\n", None, "line 3: column 1 \\(lat\\): not finite: 'nan'"),
     ('{"type": "LineString", "coordinates": []}', None, ": 0 point\\(s\\); a path needs at least 2"),

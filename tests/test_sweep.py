@@ -213,9 +213,12 @@ def test_parse_axis():
         "controller.law", ["backstepping", "optimal_predictive"])
     assert parse_axis("simulation.speed=1,2") == ("simulation.speed", [1, 2])
     assert parse_axis("controller.horizon=1:3") == ("controller.horizon", (1.0, 3.0))
-    for bad in ("controller.horizon", "horizon=1,2", "controller.horizon=a:b", "controller.horizon=1:2:0",
-                "controller.horizon="):
-        with pytest.raises(ValueError):
+    for bad, message in (("controller.horizon", "a sweep parameter is 'field=values'"),
+                         ("horizon=1,2", "a sweep field is 'section.field'"),
+                         ("controller.horizon=a:b", "a range is lo:hi or lo:hi:n with numbers"),
+                         ("controller.horizon=1:2:0", "a range is lo:hi \\(random\\) or lo:hi:n"),
+                         ("controller.horizon=", "no values")):
+        with pytest.raises(ValueError, match=message):
             parse_axis(bad)
 
 

@@ -74,11 +74,12 @@ class Primitive:
     kind: str = "clothoid"
 
     def __post_init__(self) -> None:
+        what = f"{self.kind} {self.name!r}" if self.name else self.kind
         if not (math.isfinite(self.length) and self.length > 0.0):
-            raise ValueError(f"{self.kind} {self.name or ''}: length must be > 0 m, got {self.length}")
+            raise ValueError(f"{what}: length must be > 0 m and finite, got {self.length}")
         for label, value in (("curvature_start", self.curvature_start), ("curvature_end", self.curvature_end)):
             if not math.isfinite(value):
-                raise ValueError(f"{self.kind} {self.name or ''}: {label} must be finite, got {value}")
+                raise ValueError(f"{what}: {label} must be finite, got {value}")
 
 
 def straight(length: float, name: str | None = None) -> Primitive:
@@ -123,10 +124,11 @@ def arc(radius: float, length: float, direction: str = "left", name: str | None 
     ValueError
         When ``radius`` is not a finite positive number or ``direction`` is neither of the two.
     """
+    what = f"arc {name!r}" if name else "arc"
     if not (math.isfinite(radius) and radius > 0.0):
-        raise ValueError(f"arc {name or ''}: radius must be > 0 m, got {radius}")
+        raise ValueError(f"{what}: radius must be > 0 m and finite, got {radius}")
     if direction not in ("left", "right"):
-        raise ValueError(f"arc {name or ''}: direction must be 'left' or 'right', got {direction!r}")
+        raise ValueError(f"{what}: direction must be 'left' or 'right', got {direction!r}")
     c = 1.0 / radius if direction == "left" else -1.0 / radius
     return Primitive(length, c, c, name, "arc")
 
