@@ -257,3 +257,19 @@ def test_an_absurd_speed_does_not_make_an_endless_look_ahead(law):
     cmd = ctrl.compute(Observation(0.1, 0.0, 0.0, 0.0, 0.0, speed=1e9, s=2.0, position_x=2.0, position_y=0.1,
                                    heading=0.0, implement_s=0.0, path=PATH))
     assert math.isfinite(cmd.steering_angle)
+
+
+def test_every_test_docs_robustness_md_names_exists():
+    """docs/robustness.md lists each case with its test: every test it names is there (a name ending
+    in … is a prefix)."""
+    from pathlib import Path as FilePath
+
+    root = FilePath(__file__).resolve().parents[1]
+    doc = (root / "docs" / "robustness.md").read_text(encoding="utf-8")
+    sources = {f.name: f.read_text(encoding="utf-8") for f in (root / "tests").glob("test_*.py")}
+    named = re.findall(r"`(?:(test_\w+\.py)::)?(test_\w+)(…)?`", doc)
+    assert len(named) > 40
+    for file, name, prefix in named:
+        texts = [sources[file]] if file else list(sources.values())
+        pattern = rf"def {name}" + ("" if prefix else r"\(")
+        assert any(re.search(pattern, text) for text in texts), f"docs/robustness.md names {file}::{name}"

@@ -51,26 +51,6 @@ def test_missing_section_is_named(tmp_path):
     assert "controller: missing required field" in str(info.value)
 
 
-@pytest.mark.parametrize("old, new, field", [
-    ("wheelbase = 1.5", "wheelbase = -1.5", "vehicle.wheelbase"),
-    ("steering_limit = 0.6", "steering_limit = 3.0", "vehicle.steering_limit"),
-    ("convergence_rate = 0.1", "convergence_rate = -2", "controller.convergence_rate"),
-    ("horizon = 2.0", "horizon = 0", "controller.horizon"),
-    ("speed = 1.0", "speed = 0.0", "simulation.speed"),
-    ("radius = 20.0", "radius = -20.0", "path.segments[1].radius"),
-    ('direction = "left"', 'direction = "up"', "path.segments[1].direction"),
-    ("lateral = -0.5", "lateral = -50", "implement.lateral"),
-    ("integration_step = 0.01", "integration_step = 0.03", "simulation"),
-    ('law = "optimal_predictive"', 'law = "magic"', "controller.law"),
-])
-def test_out_of_range_field_is_named(tmp_path, old, new, field):
-    text = builtin_scenario_text("path1_rear")
-    assert old in text
-    with pytest.raises(ScenarioError) as info:
-        load_scenario(_write(tmp_path, text.replace(old, new, 1)))
-    assert f"- {field}" in str(info.value)
-
-
 @pytest.mark.parametrize("old, new, line", [
     ("horizon = 2.0", "horizon = nan", "controller.horizon: must be finite (got nan)"),
     ("speed = 1.0", "speed = inf", "simulation.speed: must be finite (got inf)"),
@@ -87,6 +67,14 @@ def test_out_of_range_field_is_named(tmp_path, old, new, field):
      "path.start[1]: must be a number, not a boolean (got true)"),
     ("start = [0.0, 0.0, 0.0]", "start = [0.0, nan, 0.0]", "path.start[1]: must be finite (got nan)"),
     ("wheelbase = 1.5", "wheelbase = -1.5", "vehicle.wheelbase: must be > 0 (got -1.5)"),
+    ("convergence_rate = 0.1", "convergence_rate = -2", "controller.convergence_rate: must be ≥ 0 (got -2)"),
+    ("horizon = 2.0", "horizon = 0", "controller.horizon: must be > 0 (got 0)"),
+    ("speed = 1.0", "speed = 0.0", "simulation.speed: must be > 0 (got 0.0)"),
+    ("radius = 20.0", "radius = -20.0", "path.segments[1].radius: must be > 0 (got -20.0)"),
+    ('direction = "left"', 'direction = "up"', "path.segments[1].direction: must be 'left' or 'right' (got 'up')"),
+    ("lateral = -0.5", "lateral = -50", "implement.lateral: must be ≥ -5 (got -50)"),
+    ("integration_step = 0.01", "integration_step = 0.03",
+     "simulation: control_period (0.05 s) must be a whole multiple of integration_step (0.03 s)"),
     ("steering_limit = 0.6", "steering_limit = 3.0", "vehicle.steering_limit: must be < 1.5 (got 3.0)"),
     ("[actuator]", '[actuator]\npreset = "diesel"',
      "actuator.preset: must be 'ideal', 'electric_robot' or 'hydraulic_tractor' (got 'diesel')"),
@@ -94,8 +82,8 @@ def test_out_of_range_field_is_named(tmp_path, old, new, field):
     ('name = "path1_rear"', 'name = "path1_rear"\nslip = 3', "slip: must be a table (got 3)"),
 ])
 def test_each_class_of_bad_value_has_its_message(tmp_path, old, new, line):
-    """Non-finite, wrongly typed (a boolean or text for a number, text or a number for a boolean) and
-    out-of-range values are refused with the field, the reason and the value."""
+    """Out-of-range, non-finite, wrongly typed (a boolean or text for a number, text or a number for a
+    boolean) and inconsistent values are refused with the field, the reason and the value."""
     text = builtin_scenario_text("path1_rear")
     assert old in text
     with pytest.raises(ScenarioError) as info:
@@ -185,8 +173,8 @@ def test_path_from_points_file(tmp_path):
     ({"path": {"spacing": 1e-5}}, "path.spacing: 1e-05 m cuts the 58 m path into 5800000 pieces, more than 1000000"),
     ({"controller": {"horizon_step": 1e-9}}, "controller.horizon_step: 1e-09 m gives round(horizon / horizon_step) = "
                                              "2000000000 horizon points, more than 1000: give a larger horizon_step"),
-    ({"controller": {"horizon_step": 5.0}}, "controller.horizon_step: 5 m gives round(horizon / horizon_step) = "
-                                            "round(2 / 5) = 0 horizon points"),
+    ({"controller": {"horizon_step": 5.0}}, "controller.horizon_step: 5 m gives round(horizon / horizon_step) = 0 "
+                                            "horizon points, fewer than 1: horizon_step must be at most about horizon"),
     ({"controller": {"law": "nmpc", "step": 1e-6}}, "controller.step: 1e-06 s gives round(horizon_time / step) = "
                                                     "8000000 intervals, more than 300"),
     ({"simulation": {"integration_step": 1e-9}}, "simulation.integration_step: must be ≥ 0.0001 (got 1e-09)"),

@@ -152,6 +152,19 @@ def _not_inputs(outputs: Iterable[FilePath], inputs: Iterable[FilePath | None]) 
                 _fail(f"cannot write {out}: it is an input of this command ({given}); give another output")
 
 
+def _planned(out: FilePath, names: Iterable[str], inputs: Iterable[FilePath | None]) -> list[FilePath]:
+    """The files a command will write in ``out`` (created and probed), none of them an input."""
+    files = [_out_folder(out) / name for name in names]
+    _not_inputs(files, inputs)
+    return files
+
+
+def _stem(out: FilePath, name: str, suffixes: Iterable[str], scenario: Scenario, source: str) -> FilePath:
+    """OUT/NAME, whose NAME.SUFFIX files a command on ``scenario`` will write (:func:`_planned`)."""
+    _planned(out, [f"{name}.{x}" for x in suffixes], _inputs(scenario, source))
+    return out / name
+
+
 def _inputs(scenario: Scenario, source: str) -> list[FilePath]:
     """The files a scenario was read from: its TOML file (unless built in) and its points file."""
     files = [FilePath(source)] if FilePath(source).is_file() else []
@@ -206,7 +219,7 @@ def simulate_cmd(
     implement error per path segment."""
     sc, path = _scenario(scenario)
     name = sc.name
-    _not_inputs([_out_folder(out) / f"{name}.{suffix}" for suffix in ("csv", "json", "png")], _inputs(sc, scenario))
+    _stem(out, name, ("csv", "json", "png"), sc, scenario)
     try:
         result = _run_with_progress(sc.build(path=path))
     except (ScenarioError, ValueError) as exc:
@@ -350,8 +363,7 @@ def compare_cmd(
     if unknown := [law for law in laws if law not in LAWS] or ([] if laws else ["(none)"]):
         _fail(f"--controllers: unknown law(s) {', '.join(unknown)}; known: {', '.join(LAWS)}")
     sc, _ = _scenario(scenario)
-    stem = _out_folder(out) / f"{sc.name}_compare"
-    _not_inputs([stem.with_suffix(x) for x in (".csv", ".md", ".png")], _inputs(sc, scenario))
+    stem = _stem(out, f"{sc.name}_compare", ("csv", "md", "png"), sc, scenario)
     try:
         comparison = _run_comparison(sc, laws, optimum)
     except (ScenarioError, ValueError) as exc:
@@ -386,11 +398,9 @@ def tune_cmd(
         check_tuning(sc, law, metric, segment, budget)
     except ValueError as exc:
         _fail(exc)
-    stem = _out_folder(out) / f"{sc.name}_tuned_{law}"
-    _not_inputs([stem.with_suffix(".toml"), stem.with_suffix(".json")], _inputs(sc, scenario))
+    stem = _stem(out, f"{sc.name}_tuned_{law}", ("toml", "json"), sc, scenario)
     try:
-        with _progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                       TimeElapsedColumn()) as progress:
+        with _stage_progress(transient=True) as progress:
             task = progress.add_task(f"tuning {law}", total=budget)
             result = tune(sc, law, metric, segment, budget, seed,
                           progress=lambda n, best: progress.update(
@@ -436,11 +446,9 @@ def monte_carlo_cmd(
             sc.params_for(law)
     except ValueError as exc:
         _fail(exc)
-    stem = _out_folder(out) / f"{sc.name}_monte_carlo"
-    _not_inputs([stem.with_suffix(".csv"), stem.with_suffix(".png")], _inputs(sc, scenario))
+    stem = _stem(out, f"{sc.name}_monte_carlo", ("csv", "png"), sc, scenario)
     try:
-        with _progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                       TimeElapsedColumn()) as progress:
+        with _stage_progress(transient=True) as progress:
             task = progress.add_task(f"{sc.name}: Monte Carlo", total=runs * len(laws))
             result = monte_carlo(sc, laws, runs, seed, workers, progress=lambda k, n: progress.update(task, completed=k))
     except SweepInterrupted as exc:
@@ -475,9 +483,10 @@ class _Stages:
         self.progress.update(self.tasks[stage], completed=done, total=total)
 
 
-def _stage_progress() -> Progress:
+def _stage_progress(transient: bool = False) -> Progress:
+    """Bars of counted work (runs, simulations): description, bar, done/total, time."""
     return _progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                     TimeElapsedColumn(), transient=False)
+                     TimeElapsedColumn(), transient=transient)
 
 
 @app.command("sweep")
@@ -673,8 +682,7 @@ def evaluate_cmd(
         point = Implement(i_s, i_y)
     except ValidationError as exc:
         _fail(exc, "--implement: ")
-    stem = _out_folder(out) / log.stem
-    _not_inputs([FilePath(f"{stem}_{x}") for x in ("evaluated.csv", "evaluation.json", "evaluation.png")], [log, path])
+    _planned(out, [f"{log.stem}_{x}" for x in ("evaluated.csv", "evaluation.json", "evaluation.png")], [log, path])
     try:
         evaluation = evaluate_files(log, path, point, topics=_topics(topic), pose_offset=offset)
     except (ValueError, OSError) as exc:
@@ -720,8 +728,7 @@ def replay_cmd(
         controller = sc.build_controller(sc.params_for(law) if law else None)
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
-    csv_file = _out_folder(out) / f"{log.stem}_replay.csv"
-    _not_inputs([csv_file], [log, path, *_inputs(sc, scenario)])
+    csv_file, = _planned(out, [f"{log.stem}_replay.csv"], [log, path, *_inputs(sc, scenario)])
     if bag is not None:
         _new_folder(bag, "--bag")
     try:

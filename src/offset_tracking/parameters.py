@@ -22,10 +22,10 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, Mapping, Sequence
 
-from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-__all__ = ["Parameters", "parameter_table", "problem_lines"]
+__all__ = ["Parameters", "parameter_table", "problem_lines", "step_count", "step_count_validator"]
 
 
 class Parameters(BaseModel):
@@ -77,6 +77,72 @@ class Parameters(BaseModel):
         return type(self).model_validate({**self.model_dump(), **changes})
 
 
+def step_count(span: float, step: float, names: tuple[str, str], unit: str, what: str, least: int,
+               most: int) -> int:
+    """round(span / step), the number of steps a parameter model's span holds, refused outside
+    [least, most] with a message naming both fields (a validator's ``ValueError``).
+
+    Parameters
+    ----------
+    span, step : float
+        The span (a horizon) and its step, > 0.
+    names : tuple of str
+        The two fields' names, for the message.
+    unit : str
+        The step's unit ("m", "s").
+    what : str
+        What the steps are called ("horizon points").
+    least, most : int
+        The bounds.
+
+    Returns
+    -------
+    int
+        The number of steps.
+
+    Raises
+    ------
+    ValueError
+        Outside the bounds.
+    """
+    n = round(span / step)
+    if not least <= n <= most:
+        fix = (f"give a larger {names[1]}" if n > most else
+               f"{names[1]} must be at most about {names[0]}" + (f" / {least}" if least > 1 else ""))
+        raise ValueError(f"{step:g} {unit} gives round({names[0]} / {names[1]}) = {n} {what}, "
+                         f"{'more than ' + str(most) if n > most else 'fewer than ' + str(least)}: {fix}")
+    return n
+
+
+def step_count_validator(step_field: str, span_field: str, unit: str, what: str, least: int, most: int) -> Any:
+    """A field validator of ``step_field`` (declared after ``span_field``) that bounds
+    round(span / step) by :func:`step_count`; assign it in a model's body.
+
+    Parameters
+    ----------
+    step_field, span_field : str
+        The step's field (validated) and the span's (validated before it).
+    unit : str
+        The step's unit.
+    what : str
+        What the steps are called.
+    least, most : int
+        The bounds.
+
+    Returns
+    -------
+    Any
+        The validator (a pydantic decorator proxy).
+    """
+    def check(cls: type, step: float, info: ValidationInfo) -> float:
+        span = info.data.get(span_field)
+        if span is not None:  # else refused itself
+            step_count(span, step, (span_field, step_field), unit, what, least, most)
+        return step
+
+    return field_validator(step_field)(classmethod(check))
+
+
 def parameter_table(model: type[BaseModel], skip: tuple[str, ...] = ()) -> list[tuple[str, Any, str, str]]:
     """(name, default, description, range) of each field of ``model`` (for generated docs)."""
     bounds = {"gt": ">", "ge": "≥", "lt": "<", "le": "≤"}
@@ -93,6 +159,8 @@ def parameter_table(model: type[BaseModel], skip: tuple[str, ...] = ()) -> list[
 # ---- messages ---------------------------------------------------------------------------------------
 
 def _number(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value)
     if isinstance(value, float) and value.is_integer() and abs(value) < 1e15:
         return str(int(value))
     return f"{value:.6g}" if isinstance(value, float) else str(value)
@@ -105,35 +173,21 @@ def _shown(value: Any) -> str:
     return repr(value)
 
 
+#: Our words for pydantic's error types; ``{...}`` are the error's context (its bounds, choices).
 _PHRASES = {
-    "greater_than": lambda c: f"must be > {_number(c['gt'])}",
-    "greater_than_equal": lambda c: f"must be ≥ {_number(c['ge'])}",
-    "less_than": lambda c: f"must be < {_number(c['lt'])}",
-    "less_than_equal": lambda c: f"must be ≤ {_number(c['le'])}",
-    "finite_number": lambda c: "must be finite",
-    "float_parsing": lambda c: "must be a number",
-    "float_type": lambda c: "must be a number",
-    "int_parsing": lambda c: "must be a whole number",
-    "int_type": lambda c: "must be a whole number",
-    "int_from_float": lambda c: "must be a whole number",
-    "bool_parsing": lambda c: "must be true or false",
-    "bool_type": lambda c: "must be true or false",
-    "string_type": lambda c: "must be text",
-    "enum": lambda c: f"must be {c['expected']}",
-    "literal_error": lambda c: f"must be {c['expected']}",
-    "string_pattern_mismatch": lambda c: f"must match the pattern {c['pattern']}",
-    "dict_type": lambda c: "must be a table",
-    "model_type": lambda c: "must be a table",
-    "model_attributes_type": lambda c: "must be a table",
-    "list_type": lambda c: "must be a list",
-    "tuple_type": lambda c: "must be a list",
-    "too_short": lambda c: f"must have at least {c['min_length']} item(s)",
-    "too_long": lambda c: f"must have at most {c['max_length']} item(s)",
-    "missing": lambda c: "missing required field",
-    "extra_forbidden": lambda c: "unknown field (check its spelling)",
-    "union_tag_invalid": lambda c: f"unknown {c['discriminator'].strip(chr(39))} {c['tag']!r}; one of "
-                                   f"{c['expected_tags']}",
-    "union_tag_not_found": lambda c: "missing required field",
+    "greater_than": "must be > {gt}", "greater_than_equal": "must be ≥ {ge}",
+    "less_than": "must be < {lt}", "less_than_equal": "must be ≤ {le}",
+    "finite_number": "must be finite", "float_parsing": "must be a number", "float_type": "must be a number",
+    "int_parsing": "must be a whole number", "int_type": "must be a whole number",
+    "int_from_float": "must be a whole number", "bool_parsing": "must be true or false",
+    "bool_type": "must be true or false", "string_type": "must be text", "enum": "must be {expected}",
+    "literal_error": "must be {expected}", "string_pattern_mismatch": "must match the pattern {pattern}",
+    "dict_type": "must be a table", "model_type": "must be a table", "model_attributes_type": "must be a table",
+    "list_type": "must be a list", "tuple_type": "must be a list",
+    "too_short": "must have at least {min_length} item(s)", "too_long": "must have at most {max_length} item(s)",
+    "missing": "missing required field", "extra_forbidden": "unknown field (check its spelling)",
+    "union_tag_invalid": "unknown {discriminator} '{tag}'; one of {expected_tags}",
+    "union_tag_not_found": "missing required field",
 }
 
 
@@ -174,10 +228,12 @@ def problem_lines(exc: ValidationError, skip: Sequence[Any] = ()) -> list[str]:
 
 def _message(err: Mapping[str, Any]) -> str:
     """The problem of one pydantic error, phrased for people (without the value given)."""
-    phrase = _PHRASES.get(err["type"])
+    context = {k: _number(v) if isinstance(v, (int, float)) else str(v) for k, v in (err.get("ctx") or {}).items()}
+    if "discriminator" in context:
+        context["discriminator"] = context["discriminator"].strip("'")
     try:
-        msg = phrase(err.get("ctx", {})) if phrase else err["msg"]
-    except (KeyError, TypeError, AttributeError):  # already phrased (a re-raised error has no context)
+        msg = _PHRASES[err["type"]].format(**context)
+    except (KeyError, IndexError, ValueError):  # no phrase, or already phrased (a re-raised error)
         msg = err["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
         msg = msg.removeprefix(prefix)

@@ -25,8 +25,9 @@ import math
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field
 
+from ..parameters import step_count_validator
 from .base import Law, LawParams, Observation, Status
 
 __all__ = ["NMPCParams", "NMPC", "MAX_INTERVALS"]
@@ -47,20 +48,7 @@ class NMPCParams(LawParams):
     terminal_weight: float = Field(1.0, ge=0.0, le=1e4, description="m: weight of the final e_I² and heading term")
     max_iterations: int = Field(60, ge=1, le=1000, description="IPOPT iterations per solve")
 
-    @field_validator("step")
-    @classmethod
-    def _intervals(cls, step: float, info: ValidationInfo) -> float:
-        horizon = info.data.get("horizon_time")
-        if horizon is None:  # refused itself
-            return step
-        n = round(horizon / step)
-        if n < 2:
-            raise ValueError(f"{step:g} s gives round(horizon_time / step) = {n} interval(s): the horizon must span at "
-                             "least two steps")
-        if n > MAX_INTERVALS:
-            raise ValueError(f"{step:g} s gives round(horizon_time / step) = {n} intervals, more than {MAX_INTERVALS}: "
-                             "give a larger step")
-        return step
+    _intervals = step_count_validator("step", "horizon_time", "s", "intervals", 2, MAX_INTERVALS)
 
     @property
     def intervals(self) -> int:

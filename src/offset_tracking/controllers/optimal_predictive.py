@@ -34,8 +34,9 @@ from __future__ import annotations
 import math
 from typing import Callable, ClassVar, Literal
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field
 
+from ..parameters import step_count_validator
 from .two_stage import StageOneTerms, TwoStageLaw, TwoStageParams
 
 __all__ = ["OptimalPredictiveParams", "OptimalPredictive", "horizon_sums", "MAX_HORIZON_POINTS"]
@@ -79,20 +80,7 @@ class OptimalPredictiveParams(TwoStageParams):
     horizon: float = Field(2.0, gt=0.0, le=50.0, description="s_h (m): prediction horizon in distance")
     horizon_step: float = Field(0.15, gt=0.0, le=50.0, description="s_t (m): spacing of the horizon points")
 
-    @field_validator("horizon_step")
-    @classmethod
-    def _horizon_points(cls, step: float, info: ValidationInfo) -> float:
-        horizon = info.data.get("horizon")
-        if horizon is None:  # refused itself
-            return step
-        n_h = round(horizon / step)
-        if n_h < 1:
-            raise ValueError(f"{step:g} m gives round(horizon / horizon_step) = round({horizon:g} / {step:g}) = 0 "
-                             "horizon points: must be at most about the horizon (≥ 1 point)")
-        if n_h > MAX_HORIZON_POINTS:
-            raise ValueError(f"{step:g} m gives round(horizon / horizon_step) = {n_h} horizon points, more than "
-                             f"{MAX_HORIZON_POINTS}: give a larger horizon_step")
-        return step
+    _horizon_points = step_count_validator("horizon_step", "horizon", "m", "horizon points", 1, MAX_HORIZON_POINTS)
 
 
 def horizon_sums(convergence_rate: float, horizon: float, horizon_step: float) -> tuple[int, float, float, float, float]:
