@@ -1,6 +1,7 @@
 """The hostile-input campaign (docs/robustness.md lists every case and its expected behaviour)."""
 
 import math
+import re
 import tomllib
 import warnings
 
@@ -106,13 +107,48 @@ def test_projection_refuses_a_non_finite_point_and_survives_an_outlier():
     assert ahead.s == pytest.approx(8.3) and not ahead.lost
 
 
+def _doubling_back_path():
+    """30 m east, then back west at 179° (a recording that turns back on itself), fitted as is."""
+    s = np.linspace(0.0, 30.0, 151)
+    pts = np.vstack([np.column_stack([s, 0 * s]),
+                     np.column_stack([30.0 - s[1:] * math.cos(math.radians(1)), s[1:] * math.sin(math.radians(1))])])
+    pts += np.random.default_rng(0).normal(0.0, 0.015, pts.shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return Path.from_points(pts, noise=0.015)
+
+
+def test_a_point_past_a_cusp_or_beyond_the_window_is_lost_not_on_the_path():
+    """The nearest point the tracker can reach is not always a foot point: past the cusp of a path
+    that doubles back, or after a jump beyond what the window slides, the point is reported lost
+    (not perpendicular), never as a small lateral error."""
+    path = _doubling_back_path()
+    cusp = 29.5
+    tracker = PathTracker(path, lost_distance=2.0, initial_s=cusp - 1.0)
+    for x in (31.0, 60.0, 160.0):  # driving on east, past the cusp
+        p = tracker.project(x, 0.3, 0.0)
+        assert p.lost and not p.perpendicular, (x, p)
+    tracker = PathTracker(PATH, lost_distance=2.0, initial_s=1.0)
+    p = tracker.project(*PATH.position(35.0))  # a 34 m jump along the path: farther than the window slides
+    assert p.lost and not p.perpendicular
+    assert not tracker.project(*PATH.position(3.0)).lost  # a true foot point is not lost
+
+
+def test_a_run_past_a_cusp_stops_lost_instead_of_reporting_a_tiny_error():
+    """Before: every step 'ok', 0.16 m peak error and the robot 180 m past the cusp at the timeout."""
+    run = simulate(load_scenario("path1_rear").build(path=_doubling_back_path()))
+    assert run.termination == "lost_path" and run.statuses.get("lost_path", 0) > 0
+    assert run.log["x"][-1] < 35.0  # stopped at the cusp, not driving away
+
+
 @given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=0, max_size=12))
 def test_any_point_list_gives_a_path_or_a_clear_error(points):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
             path = Path.from_points(points)
-        except ValueError:
+        except ValueError as exc:  # a clear error: says what is wrong with the points
+            assert re.search(r"points|fitted spline|pieces", str(exc)), exc
             return
     assert path.length > 0 and math.isfinite(path.curvature(path.length / 2))
 
@@ -125,15 +161,21 @@ def test_collinear_and_duplicated_points():
     assert abs(path.curvature(4.0)) < 1e-6
 
 
-@pytest.mark.parametrize("make", [lambda: straight(0.0), lambda: arc(0.0, 3.0), lambda: arc(5.0, -1.0),
-                                  lambda: straight(math.inf)])
-def test_degenerate_primitives_are_refused(make):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize("make, message", [
+    (lambda: straight(0.0), "straight: length must be > 0 m and finite, got 0.0"),
+    (lambda: arc(0.0, 3.0, name="C1"), "arc 'C1': radius must be > 0 m and finite, got 0.0"),
+    (lambda: arc(5.0, -1.0), "arc: length must be > 0 m and finite, got -1.0"),
+    (lambda: straight(math.inf), "straight: length must be > 0 m and finite, got inf"),
+    (lambda: arc(5.0, 1.0, "up"), "arc: direction must be 'left' or 'right', got 'up'"),
+])
+def test_degenerate_primitives_are_refused(make, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
         make()
 
 
 def _mutations():
     leaf_values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+                            st.sampled_from([math.nan, math.inf, -math.inf, "1.5", "true", 1e-12, 1e12]),
                             st.text(max_size=5), st.lists(st.integers(), max_size=3))
     return st.lists(st.tuples(st.sampled_from(["path", "vehicle", "actuator", "implement", "controller",
                                                "initial", "simulation", "gnss", "slip", "name", "bogus"]),
@@ -161,13 +203,24 @@ def test_any_scenario_mutation_is_accepted_or_refused_clearly(mutations):
     try:
         sc = Scenario.from_dict(data)
     except ScenarioError as exc:
-        assert str(exc).count(" - ") >= 1  # names at least one field
+        _assert_plainly_refused(str(exc))
         return
     try:
-        sc.build_path()
+        sc.check()
         sc.build_controller()
-    except (ScenarioError, ValueError):
+    except ScenarioError as exc:
+        _assert_plainly_refused(str(exc))
+    except ValueError:
         return
+
+
+def _assert_plainly_refused(message: str) -> None:
+    """'SOURCE: N problem(s)' then one '  - field: reason' line per problem, in our words."""
+    head, *lines = message.splitlines()
+    assert head.endswith("problem(s)") and int(head.rsplit(" ", 2)[-2]) == len(lines) >= 1, message
+    for line in lines:
+        assert line.startswith("  - ") and ": " in line[4:], message
+        assert "Input should" not in line and "validation error" not in line, message
 
 
 def test_a_single_outlier_fix_does_not_end_a_run(monkeypatch):
@@ -204,3 +257,19 @@ def test_an_absurd_speed_does_not_make_an_endless_look_ahead(law):
     cmd = ctrl.compute(Observation(0.1, 0.0, 0.0, 0.0, 0.0, speed=1e9, s=2.0, position_x=2.0, position_y=0.1,
                                    heading=0.0, implement_s=0.0, path=PATH))
     assert math.isfinite(cmd.steering_angle)
+
+
+def test_every_test_docs_robustness_md_names_exists():
+    """docs/robustness.md lists each case with its test: every test it names is there (a name ending
+    in … is a prefix)."""
+    from pathlib import Path as FilePath
+
+    root = FilePath(__file__).resolve().parents[1]
+    doc = (root / "docs" / "robustness.md").read_text(encoding="utf-8")
+    sources = {f.name: f.read_text(encoding="utf-8") for f in (root / "tests").glob("test_*.py")}
+    named = re.findall(r"`(?:(test_\w+\.py)::)?(test_\w+)(…)?`", doc)
+    assert len(named) > 40
+    for file, name, prefix in named:
+        texts = [sources[file]] if file else list(sources.values())
+        pattern = rf"def {name}" + ("" if prefix else r"\(")
+        assert any(re.search(pattern, text) for text in texts), f"docs/robustness.md names {file}::{name}"

@@ -279,6 +279,26 @@ def test_fields2cover_swaths_and_turns_become_named_segments(tmp_path, columns):
     assert loaded.path.segment_at(mid_turn) == "turn1"
 
 
+def test_a_recording_that_doubles_back_and_a_fields2cover_reverse_are_refused(tmp_path):
+    """A ≈170° corner that never comes forward again, or a Fields2Cover state driven backward, would
+    be fitted with a cusp: refused, naming the line."""
+    s = np.linspace(0.0, 30.0, 151)
+    back = np.vstack([np.column_stack([s, 0 * s]),
+                      np.column_stack([30.0 - s[1:] * math.cos(0.17), s[1:] * math.sin(0.17)])])
+    (tmp_path / "pass.csv").write_text("x,y\n" + "".join(f"{x:.4f},{y:.4f}\n" for x, y in back))
+    with pytest.raises(PathDataError, match=r"pass.csv: the path doubles back at line 152 \(30.000, 0.000\): a turn "
+                                            r"of 170°"):
+        load_path(tmp_path / "pass.csv")
+    text = fields2cover_text().splitlines()
+    fields = text[40].split()
+    fields[6] = "-1"  # this state driven backward
+    text[40] = " ".join(fields)
+    (tmp_path / "plan.txt").write_text("\n".join(text) + "\n")
+    with pytest.raises(PathFormatError, match=r"plan.txt: line 41: a state driven backward \(dir -1; 1 such "
+                                              r"state\(s\)\): a reference path is followed forward only"):
+        load_path(tmp_path / "plan.txt")
+
+
 def _write_bag(folder, storage, paths_xy, frame_id="map", q_scale=1.0):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -427,9 +447,12 @@ def test_a_frame_given_wins_over_the_stored_one_and_an_explicit_noise_is_used(tm
     ("# only a comment\n", "csv", "empty"),
     ("lat,lon\n60.0,10.0\n", None, "1 point"),
     ("\x00\x01\x02garbage", "csv", "binary"),
+    ("x,y\n0,0\n1,0\n# relevé du 3 mai\n2,0\n".encode("latin-1"), None, "line 4: not UTF-8 text \\(byte 0xe9\\)"),
+    ("x,y\n0,0\n1,0\n".encode("utf-16"), None, "UTF-16 text; save it as UTF-8"),
     ("%%% ??? !!!\nfoo bar baz qux quux corge\n", None, "line 1: the header .* names neither lat/lon"),
     ("foo bar baz qux quux corge\n", None, "cannot tell the format"),
     ("x,y\n0,0\n1,0\n2,abc\n3,0\n", None, "line 4: column 2 \\(y\\): not a number: 'abc'"),
+    ("x,y\n0,0 # start\n1,0\n", None, "line 2: column 2 \\(y\\): not a number: '0 # start'"),  # not a comment
     ("lat,lon\n0,0\n1,200\n", None, "line 3: longitude 200.0 outside"),
     ("lat,lon\n0,0\nnan,1\n", None, "line 3: column 1 \\(lat\\): not finite: 'nan'"),
     ('{"type": "LineString", "coordinates": []}', None, ": 0 point\\(s\\); a path needs at least 2"),
@@ -450,8 +473,9 @@ def test_a_frame_given_wins_over_the_stored_one_and_an_explicit_noise_is_used(tm
     ("1 2 3\n", "fields2cover", "line 1: 3 fields"),
 ])
 def test_unusable_files_name_the_file_line_and_problem(tmp_path, content, fmt, message):
-    file = tmp_path / ("bad.json" if fmt == "geojson" or content.startswith('{"') else "bad.dat")
-    file.write_text(content)
+    text = isinstance(content, str)
+    file = tmp_path / ("bad.json" if fmt == "geojson" or text and content.startswith('{"') else "bad.dat")
+    file.write_text(content) if text else file.write_bytes(content)  # bytes: another encoding
     with pytest.raises(PathFormatError, match=message) as info:
         load_path(file, fmt)
     assert str(file) in str(info.value)
@@ -501,11 +525,15 @@ def test_duplicates_stops_reversal_and_gap_are_reported_where_and_repaired(tmp_p
     assert loaded.path.length == pytest.approx(39.9, abs=0.05)
 
 
-def test_sharp_corner_is_kept_and_a_huge_gap_is_refused():
-    corner = np.array([(0, 0), (10, 0), (20, 0), (30, 0), (21, 3), (11, 6), (1, 9)], float)
-    with pytest.warns(PathDataWarning, match="sharp turn of 162° at index 3 .*kept"):
+def test_sharp_corner_is_kept_a_path_that_doubles_back_and_a_huge_gap_are_refused():
+    corner = np.array([(0, 0), (10, 0), (20, 0), (30, 0), (25, 8.66), (20, 17.32), (15, 25.98)], float)
+    with pytest.warns(PathDataWarning, match="sharp turn of 120° at index 3 .*kept"):
         cleaned, _ = clean_points(corner)
     assert len(cleaned) == len(corner)
+    back = np.array([(0, 0), (10, 0), (20, 0), (30, 0), (21, 3), (11, 6), (1, 9)], float)
+    with pytest.raises(PathDataError, match=r"the path doubles back at index 3 \(30.000, 0.000\): a turn of 162° "
+                                            r"\(more than 150°\).*split the points into their forward passes"):
+        clean_points(back)
     with pytest.raises(PathDataError, match="gap of 1000.0 m between index 3"):
         clean_points(np.array([(0, 0), (1, 0), (2, 0), (3, 0), (1003, 0), (1004, 0)], float))
 
@@ -592,3 +620,32 @@ def test_scenario_points_file_in_any_format(tmp_path):
     data["path"] = {"points_file": "row.txt", "format": "nmea"}
     with pytest.raises(ScenarioError, match="path.points_file: .*row.txt: no GGA or RMC"):
         Scenario.from_dict(data, base_dir=str(tmp_path)).build_path()
+
+
+def test_a_recording_in_a_scenario_is_smoothed_as_path_info_smooths_it(tmp_path):
+    """Without path.noise, a scenario's points_file is fitted with the format's default noise (as
+    `path info` and load_path do), not interpolated: an RTK recording of a straight and an R 15 m
+    turn gives a clean curvature and a run that reaches the end; noise = 0 interpolates the noise."""
+    import tomllib
+
+    from offset_tracking.scenario import Scenario, builtin_scenario_text
+    from offset_tracking.simulation import simulate
+
+    truth = Path.from_primitives([straight(20.0), arc(R, 15.0), straight(10.0)])
+    s = np.arange(0.0, truth.length, 0.1)
+    xy = np.column_stack([truth.sample(s)[k] for k in ("x", "y")])
+    xy += np.random.default_rng(1).normal(0.0, 0.015, xy.shape)
+    np.savetxt(tmp_path / "row.csv", xy, delimiter=",", header="x,y", comments="")
+    data = tomllib.loads(builtin_scenario_text("path1_rear"))
+    data["path"] = {"points_file": "row.csv"}
+    scenario = Scenario.from_dict(data, base_dir=str(tmp_path))
+    assert scenario.path.noise is None
+    fitted = scenario.build_path()
+    shown = load_path(tmp_path / "row.csv").path  # what `offset-tracking path info row.csv` shows
+    assert np.array_equal(fitted.curvature_array(s), shown.curvature_array(s))
+    assert np.max(np.abs(fitted.curvature_array(np.linspace(2.0, 18.0, 100)))) < 0.02
+    run = simulate(scenario)
+    assert run.termination == "end" and run.metrics["all"]["max_abs"] < 0.3
+    data["path"]["noise"] = 0.0  # asked for: the points interpolated, noise and all
+    raw = Scenario.from_dict(data, base_dir=str(tmp_path)).build_path()
+    assert np.max(np.abs(raw.curvature_array(np.linspace(2.0, 18.0, 100)))) > 1.0

@@ -38,6 +38,7 @@ __all__ = [
     "Segment",
     "Path",
     "wrap_angle",
+    "MAX_PIECES",
 ]
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
@@ -46,6 +47,9 @@ _GL_WEIGHTS = 0.5 * _GL_WEIGHTS  # weights sum to 1
 _GL = tuple(zip(_GL_NODES.tolist(), _GL_WEIGHTS.tolist()))
 _GLOBAL_MARGIN = 5.0  # m of straight extension searched by a projection without a hint
 SMOOTHING_PER_NOISE2 = 1.0e4  # m: λ of the smoothing spline per noise² (Path.from_points, docs/real-data.md)
+#: The most pieces a path may have (100 km at the default 0.1 m spacing; ~0.2 GB): a builder asked
+#: for more refuses before building.
+MAX_PIECES = 1_000_000
 
 
 def wrap_angle(angle: float) -> float:
@@ -70,11 +74,12 @@ class Primitive:
     kind: str = "clothoid"
 
     def __post_init__(self) -> None:
+        what = f"{self.kind} {self.name!r}" if self.name else self.kind
         if not (math.isfinite(self.length) and self.length > 0.0):
-            raise ValueError(f"{self.kind} {self.name or ''}: length must be > 0 m, got {self.length}")
+            raise ValueError(f"{what}: length must be > 0 m and finite, got {self.length}")
         for label, value in (("curvature_start", self.curvature_start), ("curvature_end", self.curvature_end)):
             if not math.isfinite(value):
-                raise ValueError(f"{self.kind} {self.name or ''}: {label} must be finite, got {value}")
+                raise ValueError(f"{what}: {label} must be finite, got {value}")
 
 
 def straight(length: float, name: str | None = None) -> Primitive:
@@ -119,10 +124,11 @@ def arc(radius: float, length: float, direction: str = "left", name: str | None 
     ValueError
         When ``radius`` is not a finite positive number or ``direction`` is neither of the two.
     """
+    what = f"arc {name!r}" if name else "arc"
     if not (math.isfinite(radius) and radius > 0.0):
-        raise ValueError(f"arc {name or ''}: radius must be > 0 m, got {radius}")
+        raise ValueError(f"{what}: radius must be > 0 m and finite, got {radius}")
     if direction not in ("left", "right"):
-        raise ValueError(f"arc {name or ''}: direction must be 'left' or 'right', got {direction!r}")
+        raise ValueError(f"{what}: direction must be 'left' or 'right', got {direction!r}")
     c = 1.0 / radius if direction == "left" else -1.0 / radius
     return Primitive(length, c, c, name, "arc")
 
@@ -251,6 +257,7 @@ class Path:
         self._c0_list = self._c0.tolist()
         self._dc_list = self._dc.tolist()
         self._n = n
+        self._extremes: tuple[tuple[float, float], tuple[float, float]] | None = None
         self.max_piece_length = float(np.max(np.diff(s)))
 
     # ---- builders ---------------------------------------------------------------------------
@@ -283,8 +290,12 @@ class Path:
         """
         if not primitives:
             raise ValueError("a path needs at least one primitive")
-        if not (spacing > 0.0):
-            raise ValueError(f"spacing must be > 0 m, got {spacing}")
+        if not (math.isfinite(spacing) and spacing > 0.0):
+            raise ValueError(f"spacing must be > 0 m and finite, got {spacing}")
+        pieces = sum(max(1, math.ceil(p.length / spacing - 1e-9)) for p in primitives)
+        if pieces > MAX_PIECES:
+            raise ValueError(f"{pieces} pieces of at most {spacing:g} m, more than {MAX_PIECES}: give a larger "
+                             "spacing")
         x, y, th = (float(v) for v in start)
         ks, kx, ky, kth, c0s, dcs = [0.0], [x], [y], [th], [], []
         segments = []
@@ -354,8 +365,8 @@ class Path:
         ValueError
             Points not of shape (n, 2) or not finite, a degree other than 5, 3 or 1, a negative
             noise, fewer than 2 distinct points, a fitted spline more than 3 times longer than the
-            points' polyline (points that reverse, or noisier than ``noise``), or more than 2 000 000
-            pieces.
+            points' polyline (points that reverse, or noisier than ``noise``), or more than
+            :data:`MAX_PIECES` pieces.
 
         Notes
         -----
@@ -421,9 +432,12 @@ class Path:
                 f"from_points: the fitted spline is {length / chord[-1]:.3g} times longer than the points' polyline "
                 f"({chord[-1]:.3g} m): the points reverse or are too noisy for noise = {noise} m; clean them or "
                 "give a larger noise")
+        if not (math.isfinite(spacing) and spacing > 0.0):
+            raise ValueError(f"spacing must be > 0 m and finite, got {spacing}")
         m = max(1, math.ceil(length / spacing))
-        if m > 2_000_000:
-            raise ValueError(f"from_points: {m} pieces of {spacing} m: give a larger spacing")
+        if m > MAX_PIECES:
+            raise ValueError(f"from_points: {m} pieces of {spacing:g} m, more than {MAX_PIECES}: give a larger "
+                             "spacing")
         s_knots = np.linspace(0.0, length, m + 1)
         u_knots = np.interp(s_knots, s_dense, u_dense)
         x, y = curve(u_knots)
@@ -535,6 +549,24 @@ class Path:
         k = np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, self._n - 1)
         c = self._c0[k] + self._dc[k] * (s - self._s[k])
         return np.where((s < 0.0) | (s > self._s_list[-1]), 0.0, c)
+
+    def extreme_curvatures(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Where the path turns tightest each way: ``((s, c_min), (s, c_max))``, arc lengths (m) and
+        curvatures (1/m, left-positive) of the most negative and the most positive curvature (the
+        curvature is linear on each piece: its extremes are at the pieces' ends).
+
+        Returns
+        -------
+        tuple of tuple of float
+            ``((s_right, c_min), (s_left, c_max))``: the tightest right turn (the most negative
+            curvature) and the tightest left turn (the most positive), with their arc lengths.
+        """
+        if self._extremes is None:
+            ends = np.concatenate([self._c0, self._c0 + self._dc * np.diff(self._s)])
+            where = np.concatenate([self._s[:-1], self._s[1:]])
+            lo, hi = int(np.argmin(ends)), int(np.argmax(ends))
+            self._extremes = ((float(where[lo]), float(ends[lo])), (float(where[hi]), float(ends[hi])))
+        return self._extremes
 
     def curvature_ahead(self, s: float, distance: float) -> float:
         """Curvature ``distance`` metres ahead of ``s``: c(s + distance).
@@ -673,13 +705,15 @@ class Path:
         ValueError
             When ``s_hint`` is given with an infinite window.
         """
-        s, lateral, _, _ = self._project(x, y, s_min, s_max, s_hint)
+        s, lateral, _, _, _ = self._project(x, y, s_min, s_max, s_hint)
         return s, lateral
 
     def _project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
-                 s_hint: float | None = None) -> tuple[float, float, float, float]:
+                 s_hint: float | None = None) -> tuple[float, float, float, float, float]:
         """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
-        ``(s, signed lateral distance, heading and curvature at s)``.
+        ``(s, signed lateral distance, heading and curvature at s, along)``, ``along`` being the
+        point's offset along the tangent at s (m): 0 at a true foot point, not where the nearest
+        point is a cusp or the end of the window.
 
         Among the local minima of the distance in that window, the one closest in arc length to
         ``s_hint`` is taken (the globally closest when no hint is given). This is what keeps a
@@ -721,9 +755,10 @@ class Path:
         b = cand_s[min(best + 1, n - 1)]
         return self._refine(x, y, cand_s[best], a, b)
 
-    def _refine(self, x: float, y: float, s0: float, a: float, b: float) -> tuple[float, float, float, float]:
+    def _refine(self, x: float, y: float, s0: float, a: float, b: float
+                ) -> tuple[float, float, float, float, float]:
         """Newton iterations on f(s) = (P − p(s))·t(s) = 0, kept inside the bracket [a, b]:
-        (s, signed lateral distance, heading and curvature at s)."""
+        (s, signed lateral distance, heading and curvature at s, f(s))."""
         s = s0
         for _ in range(12):
             px, py, th, c = self.pose(s)
@@ -739,12 +774,13 @@ class Path:
             s_new = min(max(s + step, a), b)
             if abs(s_new - s) < 1e-11:
                 if s_new == s:
-                    return s, lateral, th, c
+                    return s, lateral, th, c, f
                 s = s_new  # (evaluated once more: at a curvature jump the last step may cross it)
                 break
             s = s_new
         px, py, th, c = self.pose(s)
-        return s, -(x - px) * math.sin(th) + (y - py) * math.cos(th), th, c
+        ct, st = math.cos(th), math.sin(th)
+        return s, -(x - px) * st + (y - py) * ct, th, c, (x - px) * ct + (y - py) * st
 
 
 def _integrate_piece(x: float, y: float, th0: float, c0: float, dc: float, u: float) -> tuple[float, float, float]:
