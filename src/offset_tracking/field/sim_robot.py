@@ -106,6 +106,12 @@ class SimRobotNode(Node):
         self._commands: dict[int, tuple[float, float | None]] = {}  # stamp (ns) → (speed, steering or None)
         self._arrivals: dict[int, float] = {}  # stamp (ns) → wall time of arrival (perf_counter)
         self._float_steering: float | None = None
+        # The node publishes one Float64 angle and one command per tick, in that order, on two topics
+        # whose deliveries may cross: a stop's held angle is taken once the Float64 count has caught up
+        # with the command count as it usually stands (the largest lead seen).
+        self._float_count = 0
+        self._command_count = 0
+        self._float_lead: int | None = None
         self.create_subscription(AckermannDriveStamped if command_type == "ackermann" else TwistStamped,
                                  self.command_topic, self._on_command, RELIABLE)
         self.create_subscription(Float64, v["steering_command_topic"], self._on_float_steering, RELIABLE)
@@ -125,9 +131,11 @@ class SimRobotNode(Node):
             v = float(msg.twist.linear.x)
             self._commands[ns] = (v, steering_from_twist(v, msg.twist.angular.z, self.wheelbase))
         self._arrivals[ns] = time.perf_counter()
+        self._command_count += 1
 
     def _on_float_steering(self, msg: Float64) -> None:
         self._float_steering = float(msg.data)
+        self._float_count += 1
 
     def _tracker_present(self) -> bool:
         return (self.count_publishers(self.command_topic) > 0 and self.clock_pub.get_subscription_count() > 0
@@ -254,6 +262,14 @@ class SimRobotNode(Node):
                 self.clock_pub.publish(clock)
                 resend = now + _CLOCK_RESEND
             self._spin(max(0.0, min(resend, deadline) - now))  # returns as soon as a callback is ready
+        if self._commands[t_ns][1] is None and self.count_publishers(self.values["steering_command_topic"]) > 0:
+            # a stop: its angle is the Float64 published just before it, which may still be on its way
+            while self._float_lead is not None and self._float_count - self._command_count < self._float_lead:
+                if time.monotonic() > deadline:
+                    break
+                self._spin(0.005)
+        lead = self._float_count - self._command_count
+        self._float_lead = lead if self._float_lead is None else max(self._float_lead, lead)
         return True
 
     def _command_at(self, t_ns: int, last_steering: float) -> tuple[float, float, str]:
