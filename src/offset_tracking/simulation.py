@@ -33,7 +33,7 @@ from .geometry.path import Path
 from .io.rosbag import write_bag
 from .io.run import LoggedRun
 from .io.tables import LOG_COLUMNS, write_log_csv
-from .metrics import segment_statistics
+from .metrics import Verdict, VerdictParams, assess_run, segment_statistics
 from .plant.robot import Robot
 from .scenario import RunParts, Scenario
 
@@ -70,6 +70,31 @@ class RunResult:
     statuses: dict[str, int]
     metrics: dict[str, dict[str, float]] = field(default_factory=dict)
     controller_seconds: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+    def assess(self, params: VerdictParams | None = None) -> Verdict:
+        """The run's verdict (:func:`~offset_tracking.metrics.assess_run`): its termination, or
+        ``"degraded"`` when it reached the end with sustained saturation or off the path for long.
+
+        Parameters
+        ----------
+        params : VerdictParams, optional
+            The criteria; default the scenario's ``[verdict]`` table.
+
+        Returns
+        -------
+        Verdict
+            The verdict, its reasons and the evidence (saturated distance and share, distance with
+            |e_I| above the threshold).
+        """
+        sim = self.scenario.simulation
+        return assess_run(self.termination, self.log["status"], self.log["implement_error"],
+                          sim.speed * sim.control_period, params or self.scenario.verdict)
+
+    @property
+    def verdict(self) -> str:
+        """``"end"``, ``"degraded"``, ``"lost_path"`` or ``"timeout"`` (:meth:`assess` with the
+        scenario's criteria)."""
+        return self.assess().label
 
     def write_csv(self, file: str | FilePath) -> None:
         """Write the log as CSV (one row per control step; columns and units in ``LOG_COLUMNS``).

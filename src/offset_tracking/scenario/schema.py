@@ -25,6 +25,7 @@ from ..controllers import LAWS, ControllerParams, Controller, LawParams, default
 from ..controllers.delay import DelayCompensated
 from ..geometry.path import Path, Primitive, Segment, arc, clothoid, straight
 from ..io.paths import load_path
+from ..metrics import VerdictParams
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
 from ..plant.sensors import GNSSParams
@@ -173,6 +174,9 @@ class Scenario(_Strict):
         The ground's sideslip (default none).
     delay_compensation : bool, default False
         Feed the law the state predicted over the dead time and the measurement's age.
+    verdict : VerdictParams, default VerdictParams()
+        When a run that reached the end is reported ``degraded`` (sustained saturation, or |e_I|
+        above a threshold for long).
     base_dir : str, default "."
         Folder that relative file names refer to (not written out with the scenario).
     """
@@ -192,6 +196,7 @@ class Scenario(_Strict):
     slip: SlipParams = SlipParams()
     delay_compensation: bool = Field(False, description="feed the law the state predicted over the dead time "
                                                         "and the measurement's age")
+    verdict: VerdictParams = VerdictParams()
     base_dir: str = Field(".", exclude=True, description="folder that relative file names refer to")
 
     # ---- builders ---------------------------------------------------------------------------
