@@ -68,6 +68,7 @@ def _summary(result: RunResult) -> dict:
     return {
         "scenario": result.scenario.name,
         "termination": result.termination,
+        "verdict": result.verdict,
         "statuses": result.statuses,
         "metrics_m": result.metrics,
         "controller_time_per_call": _timing(result),
@@ -104,7 +105,7 @@ def simulate_cmd(
         written.append(plot_run(result, out / f"{name}.png"))
     console.print(_metrics_table(f"{name}: implement error per segment", {name: result}))
     timing = _timing(result)
-    console.print(f"termination: {result.termination}; statuses: {result.statuses}; controller "
+    console.print(f"termination: {result.termination} (verdict: {result.verdict}); statuses: {result.statuses}; controller "
                   f"{timing['median_us']:.1f} µs per call (median, p99 {timing['p99_us']:.1f} µs)")
     console.print("wrote " + ", ".join(str(p) for p in written))
 
@@ -189,7 +190,7 @@ def _run_comparison(scenario, laws: list[str], optimum: bool):
 
 def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
     table = Table(title=title, title_justify="left")
-    for col in ("method", "segment", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "peak/opt", "µs/call"):
+    for col in ("method", "segment", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "peak/opt", "µs/call", "verdict"):
         table.add_column(col, justify="left" if col in ("method", "segment") else "right")
     for r in comparison.rows():
         if not segments and r["segment"] != "all":
@@ -199,7 +200,7 @@ def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
                       f"{r['median_abs']:.4f}", f"{r['iqr_abs']:.4f}", f"{r['rms']:.4f}",
                       "—" if not np.isfinite(ratio) else f"{ratio:.3g}",
                       "—" if not np.isfinite(r["us_per_call_median"]) or r["method"] == "offline_optimum"
-                      else f"{r['us_per_call_median']:.0f}")
+                      else f"{r['us_per_call_median']:.0f}", r["verdict"] if r["segment"] == "all" else "")
     return table
 
 
@@ -299,11 +300,11 @@ def monte_carlo_cmd(
     result.write_csv(stem.with_suffix(".csv"))
     figure = plot_peaks(result, stem.with_suffix(".png"))
     table = Table(title=f"{sc.name}: {runs} seeds per law (m)", title_justify="left")
-    for col in ("law", "reached end", "peak: median", "peak: IQR", "peak: worst", "median |e_I|: median",
+    for col in ("law", "reached end", "degraded", "peak: median", "peak: IQR", "peak: worst", "median |e_I|: median",
                 "median |e_I|: IQR"):
         table.add_column(col, justify="left" if col == "law" else "right", no_wrap=col == "law")
     for law, s in result.summary().items():
-        table.add_row(law, f"{s['reached_end']}/{s['runs']}", f"{s['peak_median']:.4f}",
+        table.add_row(law, f"{s['reached_end']}/{s['runs']}", str(s["degraded"]), f"{s['peak_median']:.4f}",
                       f"{s['peak_q25']:.4f}–{s['peak_q75']:.4f}", f"{s['peak_max']:.4f}",
                       f"{s['median_median']:.4f}", f"{s['median_q25']:.4f}–{s['median_q75']:.4f}")
     console.print(table)
@@ -381,11 +382,11 @@ def sweep_cmd(
     summary = summarise(rows, by=keys) if keys else summarise(rows, by=["law"])
     table = Table(title=f"{sc.name}: {len(points)} points × {seeds} seeds, whole run (m; median over seeds)",
                   title_justify="left")
-    for col in (*keys, "reached end", "peak", "median |e_I|", "q25–q75 |e_I|"):
+    for col in (*keys, "reached end", "degraded", "peak", "median |e_I|", "q25–q75 |e_I|"):
         table.add_column(col, justify="right")
     for r in summary:
         table.add_row(*(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys),
-                      f"{r['reached_end']}/{r['runs']}", f"{r['max_abs']:.4f}", f"{r['median_abs']:.4f}",
+                      f"{r['reached_end']}/{r['runs']}", str(r["degraded"]), f"{r['max_abs']:.4f}", f"{r['median_abs']:.4f}",
                       f"{r['q25_abs']:.4f}–{r['q75_abs']:.4f}")
     console.print(table)
     written = [table_file]

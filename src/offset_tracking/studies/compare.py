@@ -29,18 +29,20 @@ class Comparison:
     optimum_seconds: float = float("nan")
 
     def rows(self) -> list[dict]:
-        """One row per method and segment: the statistics, the ratio of the peak to the optimum's,
-        and the controller's time per call."""
+        """One row per method and segment: the termination and the verdict (``degraded``: reached
+        the end saturating or off the path for long), the statistics, the ratio of the peak to the
+        optimum's, and the controller's time per call."""
         best = self.results.get(OPTIMUM)
         out = []
         for method, run in self.results.items():
             t = run.controller_seconds * 1e6
+            verdict = run.verdict
             for segment, m in run.metrics.items():
                 if m["n"] == 0:
                     continue
                 ref = best.metrics.get(segment, {}).get("max_abs", np.nan) if best is not None else np.nan
                 out.append({
-                    "method": method, "segment": segment, "termination": run.termination,
+                    "method": method, "segment": segment, "termination": run.termination, "verdict": verdict,
                     **{k: m[k] for k in ("max_abs", "median_abs", "iqr_abs", "median", "rms", "n")},
                     "peak_ratio_to_optimum": m["max_abs"] / ref if ref and np.isfinite(ref) and ref > 0 else np.nan,
                     "us_per_call_median": float(np.median(t)) if t.size else np.nan,
@@ -53,8 +55,8 @@ class Comparison:
 
     def markdown(self, segments: bool = True) -> str:
         lines = ["| method | segment | max \\|e_I\\| (m) | median \\|e_I\\| (m) | IQR \\|e_I\\| (m) | RMS (m) | "
-                 "peak / optimum | µs per call (median / max) |",
-                 "|---|---|---:|---:|---:|---:|---:|---:|"]
+                 "peak / optimum | µs per call (median / max) | verdict |",
+                 "|---|---|---:|---:|---:|---:|---:|---:|---|"]
         for r in self.rows():
             if not segments and r["segment"] != "all":
                 continue
@@ -62,7 +64,7 @@ class Comparison:
             timing = ("—" if r["method"] == OPTIMUM else
                       f"{r['us_per_call_median']:.0f} / {r['us_per_call_max']:.0f}")
             lines.append(f"| {r['method']} | {r['segment']} | {r['max_abs']:.4f} | {r['median_abs']:.4f} | "
-                         f"{r['iqr_abs']:.4f} | {r['rms']:.4f} | {ratio} | {timing} |")
+                         f"{r['iqr_abs']:.4f} | {r['rms']:.4f} | {ratio} | {timing} | {r['verdict']} |")
         return "\n".join(lines) + "\n"
 
 

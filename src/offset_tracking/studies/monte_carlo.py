@@ -30,8 +30,8 @@ class MonteCarlo:
         return [r for r in self.runs if r["law"] == law]
 
     def summary(self) -> dict[str, dict[str, float]]:
-        """Per law: median and quartiles across runs of the peak and of the median |e_I|, and how
-        many runs reached the end."""
+        """Per law: median and quartiles across runs of the peak and of the median |e_I|, how
+        many runs reached the end and how many of those were ``degraded``."""
         out = {}
         for law in dict.fromkeys(r["law"] for r in self.runs):
             rows = self.of(law)
@@ -39,6 +39,7 @@ class MonteCarlo:
             med = np.array([r["median_abs"] for r in rows])
             out[law] = {
                 "runs": len(rows), "reached_end": sum(r["termination"] == "end" for r in rows),
+                "degraded": sum(r["verdict"] == "degraded" for r in rows),
                 "peak_median": float(np.median(peak)), "peak_q25": float(np.percentile(peak, 25)),
                 "peak_q75": float(np.percentile(peak, 75)), "peak_max": float(peak.max()),
                 "median_median": float(np.median(med)), "median_q25": float(np.percentile(med, 25)),
@@ -80,8 +81,10 @@ def monte_carlo(scenario: Scenario, laws: Sequence[str], runs: int = 20, seed: i
     Returns
     -------
     MonteCarlo
-        One row per run: law, seed, termination, its whole-run ``max_abs``, ``median_abs`` and
-        ``rms`` of e_I (m), and its number of ``saturated`` steps and of control ``steps``.
+        One row per run: law, seed, termination, verdict (``degraded`` for a run that reached the
+        end saturating or off the path for long: the scenario's ``[verdict]``), its whole-run
+        ``max_abs``, ``median_abs`` and ``rms`` of e_I (m), and its number of ``saturated`` steps
+        and of control ``steps``.
 
     Raises
     ------
@@ -92,5 +95,5 @@ def monte_carlo(scenario: Scenario, laws: Sequence[str], runs: int = 20, seed: i
         raise ValueError(f"runs must be >= 1, got {runs}")
     sweep = Sweep(scenario, grid_of({"controller.law": list(laws)}), range(seed, seed + runs))
     table = run_sweep(sweep, workers=workers, cache=cache, scheduler=scheduler, progress=progress)
-    keep = ("law", "seed", "termination", "max_abs", "median_abs", "rms", "saturated", "steps")
+    keep = ("law", "seed", "termination", "verdict", "max_abs", "median_abs", "rms", "saturated", "steps")
     return MonteCarlo(scenario, [{k: r[k] for k in keep} for r in table.rows if r["segment"] == "all"])

@@ -7,9 +7,15 @@ A *point* is a mapping of dotted scenario fields to values, e.g. ``{"controller.
 parameters then start from the scenario's own for that law, see :meth:`Scenario.params_for`). A
 *job* is one point with one seed (``simulation.seed``). Each job is one closed-loop run; its
 result is one row per path segment (``segment = "all"`` for the whole run) with the point's
-fields as columns, the seed, the law, the termination and the statistics of the implement error
+fields as columns, the seed, the law, the termination, the verdict (``degraded`` for a run that
+reached the end saturating or far off the path for long, see
+:class:`~offset_tracking.metrics.VerdictParams`) and the statistics of the implement error
 of :mod:`~offset_tracking.metrics` (m). That table is *tidy*: one observation per row, one
-variable per column, so a plot or a groupby reads it directly.
+variable per column, so a plot or a groupby reads it directly. With ``detail`` the rows also carry
+the evidence of the verdict, the count of each controller status and the controller's time per step.
+
+:func:`run_sweeps` runs several sweeps (of different base scenarios) as one pool of jobs: one
+process pool or one Dask cluster for all of them, so that a slow sweep does not leave cores idle.
 
 Cache: a finished job is stored as a small JSON file named by the SHA-256 of the fully resolved
 scenario (with the seed), the package version and a fingerprint of the package's source code, so
@@ -39,18 +45,24 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from .._version import __version__
+from ..controllers import Status
 from ..io.tables import parse_number, read_table, write_table
 from ..scenario import Scenario, ScenarioError
 from ..simulation import simulate
 
 __all__ = ["Sweep", "SweepResult", "grid", "grid_of", "zipped", "random_points", "parse_axis", "apply_changes",
-           "run_job", "run_sweep", "read_table", "write_table", "summarise", "job_key"]
+           "run_job", "run_sweep", "run_sweeps", "read_table", "write_table", "summarise", "job_key"]
 
 Point = dict[str, Any]
 
 #: Statistics columns of a row (m), in order.
-STAT_COLUMNS = ("max_abs", "median_abs", "q25_abs", "q75_abs", "iqr_abs", "median", "rms", "n")
-RUN_COLUMNS = ("seed", "law", "termination", "segment", "steps", "saturated")
+STAT_COLUMNS = ("max_abs", "median_abs", "q25_abs", "q75_abs", "p95_abs", "iqr_abs", "median", "rms", "n")
+RUN_COLUMNS = ("seed", "law", "termination", "verdict", "segment", "steps", "saturated")
+#: Run-level columns of ``detail`` rows: the criteria that made it degraded, the distance travelled
+#: (m), the verdict's evidence (m of travel, share of the steps), the median time of a controller
+#: call (µs) and the number of steps of each controller status.
+DETAIL_COLUMNS = ("degraded_by", "travelled", "saturated_share", "saturated_distance", "over_threshold_distance",
+                  "us_per_step", *(f"status_{s.value}" for s in Status))
 
 
 # ---- points ---------------------------------------------------------------------------------------
@@ -159,11 +171,20 @@ def run_job(scenario_data: dict, base_dir: str, changes: Point, seed: int) -> li
     scenario = apply_changes(base, {**changes, "simulation.seed": seed})
     run = simulate(scenario)
     law = scenario.controller.law
+    verdict = run.assess()
+    times = run.controller_seconds
+    sim = scenario.simulation
+    detail = {"degraded_by": verdict.degraded_by, "travelled": len(run.log["t"]) * sim.speed * sim.control_period,
+              "saturated_share": verdict.saturated_share,
+              "saturated_distance": verdict.saturated_distance,
+              "over_threshold_distance": verdict.over_threshold_distance,
+              "us_per_step": float(np.median(times) * 1e6) if times.size else float("nan"),
+              **{f"status_{s.value}": int(run.statuses.get(s.value, 0)) for s in Status}}
     rows = []
     for segment, stats in run.metrics.items():
-        rows.append({"law": law, "termination": run.termination, "segment": segment,
+        rows.append({"law": law, "termination": run.termination, "verdict": verdict.label, "segment": segment,
                      "steps": int(len(run.log["t"])), "saturated": int(run.statuses.get("saturated", 0)),
-                     **{k: stats[k] for k in STAT_COLUMNS}})
+                     **{k: stats[k] for k in STAT_COLUMNS}, **detail})
     return rows
 
 
@@ -252,17 +273,30 @@ def _cache_file(cache: FilePath, key: str) -> FilePath:
 
 
 def run_sweep(sweep: Sweep, workers: int = 1, cache: str | FilePath | None = None,
-              scheduler: str | None = None, progress: Callable[[int, int], None] | None = None) -> SweepResult:
+              scheduler: str | None = None, progress: Callable[[int, int], None] | None = None,
+              detail: bool = False) -> SweepResult:
     """Run every job of ``sweep`` not already in ``cache`` (a folder; ``None`` caches nothing).
 
     ``workers`` > 1 runs them in a local process pool; ``scheduler`` (a Dask scheduler address)
     runs them on that cluster instead. ``progress(done, total)`` is called after each job. The rows
-    come back in the order of ``sweep.jobs()`` whatever the order of completion."""
+    come back in the order of ``sweep.jobs()`` whatever the order of completion; with ``detail``
+    they also have the :data:`DETAIL_COLUMNS`."""
+    return run_sweeps([sweep], workers, cache, scheduler, progress, detail)[0]
+
+
+def run_sweeps(sweeps: Sequence[Sweep], workers: int = 1, cache: str | FilePath | None = None,
+               scheduler: str | None = None, progress: Callable[[int, int], None] | None = None,
+               detail: bool = False) -> list[SweepResult]:
+    """Run the jobs of several sweeps (each its own base scenario) as one pool of jobs, in the
+    order given (put the slow ones first), as :func:`run_sweep` runs one; ``progress(done,
+    total)`` counts the jobs of all of them. Returns one :class:`SweepResult` per sweep."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    jobs = sweep.jobs()
+    owned = [(k, p, s) for k, sw in enumerate(sweeps) for p, s in sw.jobs()]
+    jobs = [(p, s) for _, p, s in owned]
     cache_dir = FilePath(cache) if cache is not None else None
-    keys = [job_key(sweep.scenario, p, s) for p, s in jobs] if cache_dir is not None else [None] * len(jobs)
+    keys = ([job_key(sweeps[k].scenario, p, s) for k, p, s in owned] if cache_dir is not None
+            else [None] * len(jobs))
     results: list[list[dict] | None] = [None] * len(jobs)
     if cache_dir is not None:
         for i, key in enumerate(keys):
@@ -276,8 +310,8 @@ def run_sweep(sweep: Sweep, workers: int = 1, cache: str | FilePath | None = Non
     done = len(jobs) - len(todo)
     if progress:
         progress(done, len(jobs))
-    data = sweep.scenario.model_dump(mode="json")
-    base_dir = str(sweep.scenario.base_dir)
+    data = [sw.scenario.model_dump(mode="json") for sw in sweeps]
+    args = [(data[k], str(sweeps[k].scenario.base_dir), p, s) for k, p, s in owned]
 
     def finish(i: int, rows: list[dict]) -> None:
         nonlocal done
@@ -293,23 +327,28 @@ def run_sweep(sweep: Sweep, workers: int = 1, cache: str | FilePath | None = Non
             progress(done, len(jobs))
 
     if todo and scheduler is not None:
-        _run_dask(scheduler, data, base_dir, [(i, *jobs[i]) for i in todo], finish)
+        _run_dask(scheduler, [(i, *args[i]) for i in todo], finish)
     elif todo and workers > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
-            futures = {pool.submit(run_job, data, base_dir, jobs[i][0], jobs[i][1]): i for i in todo}
+            futures = {pool.submit(run_job, *args[i]): i for i in todo}
             for fut in as_completed(futures):
                 finish(futures[fut], fut.result())
     else:
         for i in todo:
-            finish(i, run_job(data, base_dir, *jobs[i]))
-    rows = [{**point, "seed": seed, **row} for (point, seed), r in zip(jobs, results) for row in r]  # type: ignore[union-attr]
-    point_cols = list(dict.fromkeys(k for p in sweep.points for k in p))
-    columns = [*point_cols, *RUN_COLUMNS, *STAT_COLUMNS]
-    rows = [{c: r.get(c, "") for c in columns} for r in rows]
-    return SweepResult(rows, computed=len(todo), cached=len(jobs) - len(todo), columns=columns)
+            finish(i, run_job(*args[i]))
+    out, todo_set = [], set(todo)
+    for k, sweep in enumerate(sweeps):
+        mine = [i for i, (owner, _, _) in enumerate(owned) if owner == k]
+        rows = [{**jobs[i][0], "seed": jobs[i][1], **row} for i in mine for row in results[i]]  # type: ignore[union-attr]
+        point_cols = list(dict.fromkeys(c for p in sweep.points for c in p))
+        columns = [*point_cols, *RUN_COLUMNS, *STAT_COLUMNS, *(DETAIL_COLUMNS if detail else ())]
+        rows = [{c: r.get(c, "") for c in columns} for r in rows]
+        computed = sum(i in todo_set for i in mine)
+        out.append(SweepResult(rows, computed=computed, cached=len(mine) - computed, columns=columns))
+    return out
 
 
-def _run_dask(address: str, data: dict, base_dir: str, jobs: Iterable[tuple[int, Point, int]],
+def _run_dask(address: str, jobs: Iterable[tuple[int, dict, str, Point, int]],
               finish: Callable[[int, list[dict]], None]) -> None:
     try:
         from distributed import Client, as_completed as dask_completed
@@ -317,7 +356,7 @@ def _run_dask(address: str, data: dict, base_dir: str, jobs: Iterable[tuple[int,
         raise RuntimeError("running on a Dask cluster needs 'distributed': pip install 'offset-tracking[dask]'") from None
     with Client(address, timeout="20s") as client:
         futures = {}
-        for i, point, seed in jobs:
+        for i, data, base_dir, point, seed in jobs:
             futures[client.submit(run_job, data, base_dir, point, seed, pure=False)] = i
         for fut in dask_completed(list(futures)):
             finish(futures[fut], fut.result())
@@ -328,7 +367,8 @@ def _run_dask(address: str, data: dict, base_dir: str, jobs: Iterable[tuple[int,
 def summarise(rows: Iterable[Mapping[str, Any]], by: Sequence[str], segment: str = "all") -> list[dict]:
     """Across seeds, per group of ``by`` columns (rows of ``segment``): the median over runs of
     each run's median, 25 % and 75 % quantiles and peak of |e_I| (m), the quartiles of the peaks
-    and of the medians across runs, and how many runs reached the end."""
+    and of the medians across runs, how many runs reached the end and how many of those were
+    ``degraded`` (:class:`~offset_tracking.metrics.VerdictParams`)."""
     groups: dict[tuple, list[Mapping[str, Any]]] = {}
     for r in rows:
         if r["segment"] == segment:
@@ -337,6 +377,7 @@ def summarise(rows: Iterable[Mapping[str, Any]], by: Sequence[str], segment: str
     for key, rs in groups.items():
         col = {k: np.array([float(r[k]) for r in rs]) for k in ("max_abs", "median_abs", "q25_abs", "q75_abs")}
         out.append({**dict(zip(by, key)), "runs": len(rs), "reached_end": sum(r["termination"] == "end" for r in rs),
+                    "degraded": sum(r.get("verdict") == "degraded" for r in rs),
                     "median_abs": float(np.median(col["median_abs"])),
                     "q25_abs": float(np.median(col["q25_abs"])), "q75_abs": float(np.median(col["q75_abs"])),
                     "max_abs": float(np.median(col["max_abs"])),
