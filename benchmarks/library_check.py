@@ -33,7 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_library_data import SCENARIOS, library_names  # noqa: E402
 
-from offset_tracking.scenario import Scenario, load_scenario  # noqa: E402
+from offset_tracking.scenario import Scenario, load_scenario, plant_sections  # noqa: E402
 from offset_tracking.simulation import simulate  # noqa: E402
 
 IDEAL_LAWS = ["optimal_predictive", "optimal_preview", "lateral_servoing", "pure_pursuit_offset"]
@@ -48,9 +48,9 @@ def load(name: str) -> Scenario:
 
 def field_sections() -> dict:
     """The realistic plant of path1_rear_field: every field of its three sections, so that they
-    replace the ideal scenario's (its explicit time_constant / rate_limit included)."""
-    field = load_scenario("path1_rear_field").model_dump()
-    return {key: field[key] for key in ("actuator", "gnss", "slip")}
+    replace the ideal scenario's (its explicit time_constant / rate_limit included): the
+    scorecard's ``field_slope`` plant."""
+    return plant_sections("field_slope")
 
 
 def steady_steering(sc: Scenario, curvature: float) -> float:

@@ -44,7 +44,7 @@ import numpy as np
 from ..controllers import LawParams
 from ..io.tables import read_table, write_table
 from ..plotting import plot_horizon, plot_trajectories, plot_validation
-from ..scenario import Scenario, load_scenario
+from ..scenario import Scenario, load_scenario, plant_sections
 from ..simulation import RunResult, simulate
 from .sweep import Sweep, SweepResult, apply_changes, code_fingerprint, run_sweep, summarise, zipped
 from .tuning import tune
@@ -77,11 +77,10 @@ def field_plant(scenario: Scenario, slope: float = 0.0) -> Scenario:
     grass sideslip), on flat ground by default (``slope`` in rad; the built-in field scenario's
     0.1 rad cross slope adds a steady sideslip that no law here without slip compensation rejects,
     and the paper reports a median near zero, so its field was taken as flat), renamed
-    ``NAME_field``."""
-    field_sc = load_scenario("path1_rear_field")
-    slip = {**field_sc.slip.model_dump(), "slope": slope}
-    return scenario.with_changes(name=f"{scenario.name}_field", actuator=field_sc.actuator.model_dump(),
-                                 gnss=field_sc.gnss.model_dump(), slip=slip)
+    ``NAME_field``. It is the scorecard's ``field_flat`` plant (:data:`~offset_tracking.scenario.PLANTS`)."""
+    sections = plant_sections("field_flat")
+    sections["slip"]["slope"] = slope
+    return scenario.with_changes(name=f"{scenario.name}_field", **sections)
 
 
 @dataclass
