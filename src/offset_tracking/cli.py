@@ -1,4 +1,4 @@
-"""The command line: ``offset-tracking simulate | demo | compare | tune | monte-carlo | sweep | reproduce |
+"""The command line: ``offset-tracking simulate | demo | compare | tune | monte-carlo | sweep | scorecard | reproduce |
 evaluate | replay | export-bag | path | laws | scenario``."""
 
 from __future__ import annotations
@@ -400,6 +400,61 @@ def sweep_cmd(
         written.append(plot_sweep(summary, plot, out.with_suffix(".png"), title=sc.name))
     console.print(f"{result.computed} runs computed, {result.cached} from the cache; wrote "
                   + ", ".join(str(w) for w in written))
+
+
+@app.command("scorecard")
+def scorecard_cmd(
+    out: Annotated[FilePath, typer.Option(help="Folder for scorecard.csv, scorecard.md and scorecard.png.")]
+    = FilePath("out/scorecard"),
+    quick: Annotated[bool, typer.Option(help="A token amount of work (4 laws, one scenario of each kind, one seed; "
+                                             "under 2 minutes on 2 cores), for tests.")] = False,
+    laws: Annotated[str | None, typer.Option(help="Comma-separated laws, 'default' (every law but the NMPC) or "
+                                                  "'all' (the NMPC too: slow).")] = None,
+    scenarios: Annotated[str | None, typer.Option(help="Comma-separated built-in names or TOML files, or "
+                                                       "'library' (default: the built-in library).")] = None,
+    plants: Annotated[str | None, typer.Option(help="Comma-separated plants: ideal, field_flat, field_slope "
+                                                    "(default: all three).")] = None,
+    seeds: Annotated[int | None, typer.Option(min=1, help="Seeds per cell on the field plants (default 5; 1 with "
+                                                          "--quick); the deterministic ideal plant runs one.")] = None,
+    first_seed: Annotated[int, typer.Option(min=0, help="First seed.")] = 0,
+    workers: Annotated[int, typer.Option(min=1, help="Local processes.")] = 2,
+    scheduler: Annotated[str | None, typer.Option(help="A Dask scheduler address (tcp://host:8786): run there "
+                                                       "instead of locally.")] = None,
+    cache: Annotated[FilePath | None, typer.Option(help="Folder of finished runs (default OUT/cache).")] = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help="Recompute everything, store nothing.")] = False,
+    figure: Annotated[bool, typer.Option(help="Draw the figure (PNG).")] = True,
+) -> None:
+    """Every law on every scenario of the library, on three plants (ideal, field on flat ground,
+    field on a cross slope), over seeds: writes OUT/scorecard.csv (a row per run and segment),
+    OUT/scorecard.md (the best four laws, a table per plant, every lost or degraded cell) and
+    OUT/scorecard.png (heat maps of the peak |e_I|)."""
+    from .studies.scorecard import DEFAULT_SEEDS, scorecard
+
+    try:
+        with _stage_progress() as progress:
+            stages = _Stages(progress)
+            card = scorecard(laws=laws or ("quick" if quick else None),
+                             scenarios=scenarios or ("quick" if quick else None), plants=plants,
+                             seeds=seeds or (1 if quick else DEFAULT_SEEDS), first_seed=first_seed, workers=workers,
+                             cache=None if no_cache else (cache or out / "cache"), scheduler=scheduler,
+                             progress=lambda d, n: stages("scorecard", d, n))
+        written = card.write(out, figure=figure)
+    except (ScenarioError, ValueError, RuntimeError, OSError) as exc:
+        _fail(exc)
+    for plant in card.plants:
+        table = Table(title=f"plant {plant}: peak / median |e_I| (m); runs lost, degraded", title_justify="left")
+        table.add_column("law", no_wrap=True)
+        for column in ("runs", "lost", "degraded", "median peak", "median median", "µs/step"):
+            table.add_column(column, justify="right")
+        for law in card.laws:
+            cells = [c for s in card.scenarios if (c := card.cell(plant, law, s)) is not None]
+            table.add_row(law, str(sum(c.runs for c in cells)), str(sum(c.lost for c in cells)),
+                          str(sum(c.degraded for c in cells)), f"{np.median([c.peak for c in cells]):.3f}",
+                          f"{np.median([c.median for c in cells]):.3f}", f"{card.us_per_step(law):.0f}")
+        console.print(table)
+    console.print(f"best four: {', '.join(card.ranking()[:4])}")
+    console.print(f"{len(card.runs())} runs ({card.computed} computed, {card.cached} from the cache) in "
+                  f"{card.seconds:.0f} s; wrote " + ", ".join(str(w) for w in written))
 
 
 @app.command("reproduce")

@@ -25,7 +25,7 @@ class RunResult(Protocol):
     log: Mapping[str, np.ndarray]
     metrics: Mapping[str, Mapping[str, float]]
 
-__all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories", "plot_peaks"]
+__all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories", "plot_peaks", "plot_scorecard"]
 
 _SEGMENT_COLOURS = ("#dbe9f6", "#fde7cf", "#dff2df", "#f3dff2", "#eeeeee", "#fff6c8")
 
@@ -226,6 +226,65 @@ def plot_sweep(summary: Sequence[Mapping], x: str, file: str | FilePath, title: 
             ax.legend(fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    return _save(fig, file)
+
+
+def plot_scorecard(grids: Mapping[str, Mapping[tuple[str, str], tuple[float, str]]], laws: Sequence[str],
+                   scenarios: Sequence[str], file: str | FilePath, title: str = "") -> FilePath:
+    """The scorecard's figure: one heat map per plant of the peak |e_I| (m, log colour scale) with
+    the laws as rows and the scenarios as columns, each cell annotated with its peak; a cell with a
+    lost run is grey, cross-hatched and marked "lost", a cell with a degraded run hatched ``/``.
+
+    ``grids[plant][(law, scenario)] = (peak, state)`` with state ``"end"``, ``"degraded"`` or
+    ``"lost"``; a missing cell is left blank."""
+    from matplotlib.colors import LogNorm
+    from matplotlib.patches import Patch, Rectangle
+
+    plants = list(grids)
+    peaks = [v[0] for g in grids.values() for v in g.values() if v[1] != "lost" and np.isfinite(v[0]) and v[0] > 0]
+    norm = LogNorm(vmin=max(min(peaks, default=1e-3), 1e-3), vmax=max(max(peaks, default=1.0), 1e-2))
+    width = max(8.0, 0.5 * len(scenarios) + 3.5)
+    fig, axes = plt.subplots(len(plants), 1, figsize=(width, (0.3 * len(laws) + 0.8) * len(plants) + 2.2),
+                             squeeze=False, sharex=True, layout="constrained")
+    image = None
+    for ax, plant in zip(axes[:, 0], plants):
+        grid = np.full((len(laws), len(scenarios)), np.nan)
+        for (law, scenario), (peak, state) in grids[plant].items():
+            if law in laws and scenario in scenarios and state != "lost":
+                grid[laws.index(law), scenarios.index(scenario)] = peak
+        ax.set_facecolor("white")
+        image = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", norm=norm, aspect="auto",
+                          interpolation="nearest")
+        for (law, scenario), (peak, state) in grids[plant].items():
+            if law not in laws or scenario not in scenarios:
+                continue
+            i, j = laws.index(law), scenarios.index(scenario)
+            if state == "lost":
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor="0.55", edgecolor="white", hatch="xx",
+                                       lw=0))
+                ax.text(j, i, "lost", ha="center", va="center", fontsize=6.5, color="white", fontweight="bold",
+                        bbox=dict(boxstyle="round,pad=0.15", fc="0.3", ec="none"))
+                continue
+            light = np.isfinite(peak) and peak > 0 and norm(peak) > 0.6
+            if state == "degraded":
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
+                                       edgecolor="0.1" if light else "0.9", lw=0))
+            ax.text(j, i, f"{peak:.2g}" if np.isfinite(peak) else "", ha="center", va="center", fontsize=6.5,
+                    color="black" if light else "white",
+                    bbox=dict(boxstyle="round,pad=0.1", fc="white" if light else "black", ec="none", alpha=0.35)
+                    if state == "degraded" else None)
+        ax.set_yticks(range(len(laws)), [law.replace("_", " ") for law in laws], fontsize=8)
+        ax.set_title(f"plant: {plant}", fontsize=10, loc="left")
+        ax.tick_params(length=0)
+    axes[-1, 0].set_xticks(range(len(scenarios)), scenarios, rotation=50, ha="right", fontsize=7.5)
+    if image is not None:
+        bar = fig.colorbar(image, ax=axes[:, 0].tolist(), shrink=0.6, pad=0.01)
+        bar.set_label("peak |e_I| (m)")
+    fig.legend(handles=[Patch(facecolor="0.55", hatch="xx", edgecolor="white", label="lost (at least one run)"),
+                        Patch(facecolor="white", hatch="///", edgecolor="0.1", label="degraded (at least one run)")],
+               loc="outside lower center", ncol=2, fontsize=8, frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=10)
     return _save(fig, file)
 
 
