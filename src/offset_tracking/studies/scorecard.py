@@ -33,6 +33,7 @@ import numpy as np
 
 from ..controllers import LAWS, Status
 from ..io.tables import write_table
+from ..metrics import VerdictParams
 from ..scenario import PLANTS, Scenario, ScenarioError, builtin_scenarios, load_scenario, with_plant
 from ..scenario.plants import is_deterministic
 from .sweep import STAT_COLUMNS, Sweep, run_sweeps
@@ -331,9 +332,9 @@ class Scorecard:
         -------
         list of dict
             Per cell: plant, law, scenario, runs, lost, degraded, ``where`` (the segments where
-            the lost runs ended and after how many metres of travel), ``why`` (the degraded runs'
-            criteria, their median saturated distance and share and their median distance with
-            |e_I| above the threshold) and the median saturated share of the lost runs.
+            the lost runs ended, after how many metres of travel and with which share of the steps
+            saturated) and ``why`` (the degraded runs' criteria, their median saturated distance and
+            share and their median distance with |e_I| above the threshold).
         """
         out = []
         by_run: dict[tuple, list[dict]] = {}
@@ -348,11 +349,11 @@ class Scorecard:
                     runs = [rs for (p, lw, s, _), rs in by_run.items() if (p, lw, s) == (plant, law, scenario)]
                     lost = [rs for rs in runs if rs[0]["verdict"] in ("lost_path", "timeout")]
                     degraded = [rs[0] for rs in runs if rs[0]["verdict"] == "degraded"]
-                    where = {}
+                    where: dict[str, list[tuple[float, float]]] = {}
                     for rs in lost:
                         reached = [r["segment"] for r in rs[1:] if int(r["n"]) > 0]
                         seg = reached[-1] if reached else "start"
-                        where.setdefault(seg, []).append(float(rs[0]["travelled"]))
+                        where.setdefault(seg, []).append((float(rs[0]["travelled"]), float(rs[0]["saturated_share"])))
                     why = ""
                     if degraded:
                         kinds = {k for r in degraded for k in str(r["degraded_by"]).split("+") if k}
@@ -364,11 +365,10 @@ class Scorecard:
                         why += f"|e_I| over threshold for {over:.0f} m"
                     out.append({"plant": plant, "law": law, "scenario": scenario, "runs": c.runs, "lost": c.lost,
                                 "degraded": c.degraded,
-                                "where": "; ".join(f"{seg} ({len(d)}×, after {np.median(d):.0f} m)"
+                                "where": "; ".join(f"{seg} ({len(d)}×, after {np.median([x for x, _ in d]):.0f} m, "
+                                                   f"saturated {100 * np.median([y for _, y in d]):.0f} %)"
                                                    for seg, d in where.items()),
-                                "why": why,
-                                "lost_saturated_share": float(np.median([rs[0]["saturated_share"] for rs in lost]))
-                                if lost else float("nan")})
+                                "why": why})
         return out
 
     def us_per_step(self, law: str) -> float:
@@ -458,6 +458,7 @@ class Scorecard:
         """
         n_runs = len(self.runs())
         where = f"{self.workers} local process(es)" if self.workers else "a Dask cluster"
+        v = VerdictParams()
         lines = ["# Scorecard", "",
                  f"{len(self.laws)} laws × {len(self.scenarios)} scenarios × {len(self.plants)} plants; "
                  f"{self._seeds_text()} per cell on a plant with random effects, one run on a deterministic "
@@ -466,8 +467,9 @@ class Scorecard:
                  "Cells: peak / median |e_I| (m) over the whole run (the median over the seeds of each run's "
                  "peak and of each run's median). **lost k/n**: k of the n runs ended lost_path (or timeout); "
                  "*degraded k/n*: k runs reached the end with sustained saturation or far off the path for "
-                 "long (the scenario's `[verdict]`: by default saturated for more than 5 m and 5 % of the steps, "
-                 "or |e_I| > 0.3 m for more than 20 m in all; docs/scorecard.md).", "",
+                 f"long (the scenario's `[verdict]`, by default: saturated for more than {v.saturation_distance:g} m "
+                 f"and {100 * v.saturation_share:g} % of the steps, or |e_I| > {v.error_threshold:g} m for more "
+                 f"than {v.error_distance:g} m in all; docs/scorecard.md).", "",
                  "Plants: " + "; ".join(f"`{p}`: {PLANTS[p].description}" for p in self.plants) + ".", "",
                  "## The best four laws", "",
                  "Ranked by the number of failed runs (lost or degraded; each cell weighs one), then by the "
@@ -480,7 +482,7 @@ class Scorecard:
         if not fails:
             lines.append("None.")
         else:
-            lines += ["| plant | law | scenario | lost | degraded | where lost (segment, runs, travel) | "
+            lines += ["| plant | law | scenario | lost | degraded | where lost (segment, runs, travel, saturated share) | "
                       "why degraded (medians over its degraded runs) |", "|---|---|---|---:|---:|---|---|"]
             for f in fails:
                 lines.append(f"| {f['plant']} | {f['law']} | {f['scenario']} | {f['lost']}/{f['runs']} | "
