@@ -439,7 +439,7 @@ class Scorecard:
         for plant in (p for p in plants if p in self.plants):
             seeds = ("one run per cell: nothing random" if plant in self.single_seed
                      else f"median over {self._seeds_text()}" if len(self.seeds) > 1 else self._seeds_text())
-            out += [f"**{plant}** ({PLANTS[plant].description}; {seeds}), peak / median |e_I| (m):", "",
+            out += [f"**{plant}**: {PLANTS[plant].description}; {seeds}. Peak / median |e_I| (m):", "",
                     "| scenario | " + " | ".join(laws) + " |", "|---|" + "---:|" * len(laws)]
             for s in self.scenarios:
                 cells = [self.cell(plant, law, s) for law in laws]
