@@ -14,7 +14,7 @@ runner = CliRunner()
 
 @pytest.mark.parametrize("args", [[], ["simulate"], ["demo"], ["compare"], ["tune"], ["laws"], ["scenario"],
                                   ["scenario", "list"], ["scenario", "show"], ["monte-carlo"], ["sweep"],
-                                  ["reproduce"], ["evaluate"], ["replay"], ["export-bag"], ["path"],
+                                  ["scorecard"], ["reproduce"], ["evaluate"], ["replay"], ["export-bag"], ["path"],
                                   ["path", "import"], ["path", "info"]])
 def test_every_command_has_help(args):
     result = runner.invoke(app, args + ["--help"])

@@ -27,7 +27,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -76,104 +76,43 @@ def library_scenarios() -> list[str]:
     return [n for n in builtin_scenarios() if not n.startswith(("path1_", "path2_"))]
 
 
-def _names(spec: str | Sequence[str] | None) -> list[str] | None:
+def _resolve(spec: str | Sequence[str] | None, what: str, aliases: Mapping[str, Sequence[str]],
+             known: Sequence[str] | None) -> list[str]:
+    """Names from a list or a comma-separated text: None is the first alias, an alias alone its
+    names; else each must be one of ``known`` (None: anything), duplicates dropped."""
     if spec is None:
-        return None
-    items = spec.split(",") if isinstance(spec, str) else list(spec)
-    return [s.strip() for s in items if s.strip()]
+        names = [next(iter(aliases))]
+    else:
+        names = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec) if s.strip()]
+    if len(names) == 1 and names[0] in aliases:
+        return list(aliases[names[0]])
+    if not names:
+        raise ValueError(f"no {what} given")
+    unknown = [n for n in names if known is not None and n not in known]
+    if unknown:
+        raise ValueError(f"unknown {what}(s) {', '.join(unknown)}; known: {', '.join(known or ())} "
+                         f"(or {', '.join(aliases)})")
+    return list(dict.fromkeys(names))
 
 
 def resolve_laws(spec: str | Sequence[str] | None) -> list[str]:
-    """Laws from a list or a comma-separated text; ``None`` or ``"default"`` is
-    :data:`DEFAULT_LAWS`, ``"all"`` every law (the NMPC too), ``"quick"`` :data:`QUICK_LAWS`.
-
-    Parameters
-    ----------
-    spec : str or sequence of str or None
-        The laws asked for.
-
-    Returns
-    -------
-    list of str
-        Law names, in the order given.
-
-    Raises
-    ------
-    ValueError
-        When a law is unknown or none is given.
-    """
-    names = _names(spec)
-    if names is None or names == ["default"]:
-        return list(DEFAULT_LAWS)
-    if names == ["all"]:
-        return list(LAWS)
-    if names == ["quick"]:
-        return list(QUICK_LAWS)
-    unknown = [n for n in names if n not in LAWS]
-    if unknown:
-        raise ValueError(f"unknown law(s) {', '.join(unknown)}; known: {', '.join(LAWS)} (or all, default, quick)")
-    if not names:
-        raise ValueError("no law given")
-    return list(dict.fromkeys(names))
+    """Law names from a list or a comma-separated text, in the order given; None or ``"default"``
+    is :data:`DEFAULT_LAWS`, ``"all"`` every law (the NMPC too), ``"quick"`` :data:`QUICK_LAWS`.
+    An unknown law raises ValueError."""
+    return _resolve(spec, "law", {"default": DEFAULT_LAWS, "all": tuple(LAWS), "quick": QUICK_LAWS}, list(LAWS))
 
 
 def resolve_scenarios(spec: str | Sequence[str] | None) -> list[str]:
-    """Scenarios from a list or a comma-separated text of built-in names or TOML files; ``None``
-    or ``"library"`` is :func:`library_scenarios`, ``"quick"`` :data:`QUICK_SCENARIOS`.
-
-    Parameters
-    ----------
-    spec : str or sequence of str or None
-        The scenarios asked for.
-
-    Returns
-    -------
-    list of str
-        Names or files, in the order given.
-
-    Raises
-    ------
-    ValueError
-        When none is given.
-    """
-    names = _names(spec)
-    if names is None or names == ["library"]:
-        return library_scenarios()
-    if names == ["quick"]:
-        return list(QUICK_SCENARIOS)
-    if not names:
-        raise ValueError("no scenario given")
-    return list(dict.fromkeys(names))
+    """Built-in scenario names or TOML files from a list or a comma-separated text, in the order
+    given; None or ``"library"`` is :func:`library_scenarios`, ``"quick"`` :data:`QUICK_SCENARIOS`."""
+    return _resolve(spec, "scenario", {"library": library_scenarios(), "quick": QUICK_SCENARIOS}, None)
 
 
 def resolve_plants(spec: str | Sequence[str] | None) -> list[str]:
-    """Plants from a list or a comma-separated text; ``None`` or ``"all"`` is every plant of
-    :data:`~offset_tracking.scenario.PLANTS`.
-
-    Parameters
-    ----------
-    spec : str or sequence of str or None
-        The plants asked for.
-
-    Returns
-    -------
-    list of str
-        Plant names, in :data:`~offset_tracking.scenario.PLANTS`'s order.
-
-    Raises
-    ------
-    ValueError
-        When a plant is unknown or none is given.
-    """
-    names = _names(spec)
-    if names is None or names == ["all"]:
-        return list(PLANTS)
-    unknown = [n for n in names if n not in PLANTS]
-    if unknown:
-        raise ValueError(f"unknown plant(s) {', '.join(unknown)}; known: {', '.join(PLANTS)}")
-    if not names:
-        raise ValueError("no plant given")
-    return [p for p in PLANTS if p in names]
+    """Plant names from a list or a comma-separated text, in :data:`~offset_tracking.scenario.PLANTS`'s
+    order; None or ``"all"`` is every plant. An unknown plant raises ValueError."""
+    chosen = _resolve(spec, "plant", {"all": tuple(PLANTS)}, list(PLANTS))
+    return [p for p in PLANTS if p in chosen]
 
 
 @dataclass(frozen=True)
