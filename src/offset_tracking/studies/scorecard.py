@@ -79,7 +79,7 @@ def library_scenarios() -> list[str]:
 def _resolve(spec: str | Sequence[str] | None, what: str, aliases: Mapping[str, Sequence[str]],
              known: Sequence[str] | None) -> list[str]:
     """Names from a list or a comma-separated text: None is the first alias, an alias alone its
-    names; else each must be one of ``known`` (None: anything), duplicates dropped."""
+    names; else each must be one of ``known`` (None: anything), each name kept once."""
     if spec is None:
         names = [next(iter(aliases))]
     else:
