@@ -88,7 +88,7 @@ def test_each_class_of_bad_value_has_its_message(tmp_path, old, new, line):
     assert old in text
     with pytest.raises(ScenarioError) as info:
         load_scenario(_write(tmp_path, text.replace(old, new, 1)))
-    assert f"s.toml: " in str(info.value) and f"  - {line}" in str(info.value), str(info.value)
+    assert "s.toml: " in str(info.value) and f"  - {line}" in str(info.value), str(info.value)
 
 
 def test_parameter_models_phrase_their_problems_too():

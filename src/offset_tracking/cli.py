@@ -1,4 +1,4 @@
-"""The command line: ``offset-tracking simulate | demo | compare | tune | monte-carlo | sweep | reproduce |
+"""The command line: ``offset-tracking simulate | demo | compare | tune | monte-carlo | sweep | scorecard | reproduce |
 evaluate | replay | export-bag | path | laws | scenario``."""
 
 from __future__ import annotations
@@ -78,6 +78,7 @@ def _summary(result: RunResult) -> dict:
     return {
         "scenario": result.scenario.name,
         "termination": result.termination,
+        "verdict": result.verdict,
         "statuses": result.statuses,
         "metrics_m": result.metrics,
         "controller_time_per_call": _timing(result),
@@ -234,7 +235,7 @@ def simulate_cmd(
             written.append(plot_run(result, out / f"{name}.png"))
     console.print(_metrics_table(f"{name}: implement error per segment", {name: result}))
     timing = _timing(result)
-    console.print(f"termination: {result.termination}; statuses: {result.statuses}; controller "
+    console.print(f"termination: {result.termination} (verdict: {result.verdict}); statuses: {result.statuses}; controller "
                   f"{timing['median_us']:.1f} µs per call (median, p99 {timing['p99_us']:.1f} µs)")
     console.print("wrote " + ", ".join(str(p) for p in written))
 
@@ -329,7 +330,7 @@ def _run_comparison(scenario, laws: list[str], optimum: bool):
 
 def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
     table = Table(title=title, title_justify="left")
-    for col in ("method", "segment", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "peak/opt", "µs/call"):
+    for col in ("method", "segment", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "peak/opt", "µs/call", "verdict"):
         table.add_column(col, justify="left" if col in ("method", "segment") else "right")
     for r in comparison.rows():
         if not segments and r["segment"] != "all":
@@ -339,7 +340,7 @@ def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
                       f"{r['median_abs']:.4f}", f"{r['iqr_abs']:.4f}", f"{r['rms']:.4f}",
                       "—" if not np.isfinite(ratio) else f"{ratio:.3g}",
                       "—" if not np.isfinite(r["us_per_call_median"]) or r["method"] == "offline_optimum"
-                      else f"{r['us_per_call_median']:.0f}")
+                      else f"{r['us_per_call_median']:.0f}", r["verdict"] if r["segment"] == "all" else "")
     return table
 
 
@@ -459,11 +460,11 @@ def monte_carlo_cmd(
         result.write_csv(stem.with_suffix(".csv"))
         figure = plot_peaks(result, stem.with_suffix(".png"))
     table = Table(title=f"{sc.name}: {runs} seeds per law (m)", title_justify="left")
-    for col in ("law", "reached end", "peak: median", "peak: IQR", "peak: worst", "median |e_I|: median",
+    for col in ("law", "reached end", "degraded", "peak: median", "peak: IQR", "peak: worst", "median |e_I|: median",
                 "median |e_I|: IQR"):
         table.add_column(col, justify="left" if col == "law" else "right", no_wrap=col == "law")
     for law, s in result.summary().items():
-        table.add_row(law, f"{s['reached_end']}/{s['runs']}", f"{s['peak_median']:.4f}",
+        table.add_row(law, f"{s['reached_end']}/{s['runs']}", str(s["degraded"]), f"{s['peak_median']:.4f}",
                       f"{s['peak_q25']:.4f}–{s['peak_q75']:.4f}", f"{s['peak_max']:.4f}",
                       f"{s['median_median']:.4f}", f"{s['median_q25']:.4f}–{s['median_q75']:.4f}")
     console.print(table)
@@ -562,11 +563,11 @@ def sweep_cmd(
     summary = summarise(rows, by=keys) if keys else summarise(rows, by=["law"])
     table = Table(title=f"{sc.name}: {len(points)} points × {seeds} seeds, whole run (m; median over seeds)",
                   title_justify="left")
-    for col in (*keys, "reached end", "peak", "median |e_I|", "q25–q75 |e_I|"):
+    for col in (*keys, "reached end", "degraded", "peak", "median |e_I|", "q25–q75 |e_I|"):
         table.add_column(col, justify="right")
     for r in summary:
         table.add_row(*(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys),
-                      f"{r['reached_end']}/{r['runs']}", f"{r['max_abs']:.4f}", f"{r['median_abs']:.4f}",
+                      f"{r['reached_end']}/{r['runs']}", str(r["degraded"]), f"{r['max_abs']:.4f}", f"{r['median_abs']:.4f}",
                       f"{r['q25_abs']:.4f}–{r['q75_abs']:.4f}")
     console.print(table)
     written = [table_file]
@@ -577,6 +578,71 @@ def sweep_cmd(
             written.append(plot_sweep(summary, plot, table_file.with_suffix(".png"), title=sc.name))
     console.print(f"{result.computed} runs computed, {result.cached} from the cache; wrote "
                   + ", ".join(str(w) for w in written))
+
+
+@app.command("scorecard")
+def scorecard_cmd(
+    out: Annotated[FilePath, typer.Option(help="Folder for scorecard.csv, scorecard.md and scorecard.png.")]
+    = FilePath("out/scorecard"),
+    quick: Annotated[bool, typer.Option(help="A token amount of work (4 laws, one scenario of each kind, one seed; "
+                                             "under 2 minutes on 2 cores), for tests.")] = False,
+    laws: Annotated[str | None, typer.Option(help="Comma-separated laws, 'default' (every law but the NMPC) or "
+                                                  "'all' (the NMPC too: slow).")] = None,
+    scenarios: Annotated[str | None, typer.Option(help="Comma-separated built-in names or TOML files, or "
+                                                       "'library' (default: the built-in library).")] = None,
+    plants: Annotated[str | None, typer.Option(help="Comma-separated plants: ideal, field_flat, field_slope "
+                                                    "(default: all three).")] = None,
+    seeds: Annotated[int | None, typer.Option(min=1, max=MAX_SEEDS, help="Seeds per cell on the field plants "
+                                                                         "(default 5; 1 with --quick); the "
+                                                                         "deterministic ideal plant runs one.")] = None,
+    first_seed: Annotated[int, typer.Option(min=0, help="First seed.")] = 0,
+    workers: Annotated[int, typer.Option(min=1, max=MAX_WORKERS, help="Local processes.")] = 2,
+    scheduler: Annotated[str | None, typer.Option(help="A Dask scheduler address (tcp://host:8786): run there "
+                                                       "instead of locally.")] = None,
+    cache: Annotated[FilePath | None, typer.Option(help="Folder of finished runs (default OUT/cache).")] = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help="Recompute everything, store nothing.")] = False,
+    figure: Annotated[bool, typer.Option(help="Draw the figure (PNG).")] = True,
+) -> None:
+    """Every law on every scenario of the library, on three plants, over seeds: a table, a scorecard and heat maps.
+
+    Writes OUT/scorecard.csv (a row per run and segment), OUT/scorecard.md (the best four laws, a
+    table per plant — ideal, field on flat ground, field on a cross slope — every lost or degraded
+    cell) and OUT/scorecard.png (heat maps of the peak |e_I|)."""
+    from .studies.scorecard import DEFAULT_SEEDS, scorecard
+
+    _planned(out, ["scorecard.csv", "scorecard.md", *(["scorecard.png"] if figure else [])], [])
+    if not no_cache:
+        _out_folder(cache or out / "cache")
+    try:
+        with _stage_progress() as progress:
+            stages = _Stages(progress)
+            card = scorecard(laws=laws or ("quick" if quick else None),
+                             scenarios=scenarios or ("quick" if quick else None), plants=plants,
+                             seeds=seeds or (1 if quick else DEFAULT_SEEDS), first_seed=first_seed, workers=workers,
+                             cache=None if no_cache else (cache or out / "cache"), scheduler=scheduler,
+                             progress=lambda d, n: stages("scorecard", d, n))
+    except SweepInterrupted as exc:
+        _interrupted(exc)
+    except (ScenarioError, ValueError, RuntimeError) as exc:
+        _fail(exc)
+    except OSError as exc:
+        _cannot_write(exc.filename, exc) if exc.filename else _fail(exc)
+    with _writing(out):
+        written = card.write(out, figure=figure)
+    for plant in card.plants:
+        table = Table(title=f"plant {plant}: peak / median |e_I| (m); runs lost, degraded", title_justify="left")
+        table.add_column("law", no_wrap=True)
+        for column in ("runs", "lost", "degraded", "median peak", "median median", "µs/step"):
+            table.add_column(column, justify="right")
+        for law in card.laws:
+            cells = [c for s in card.scenarios if (c := card.cell(plant, law, s)) is not None]
+            table.add_row(law, str(sum(c.runs for c in cells)), str(sum(c.lost for c in cells)),
+                          str(sum(c.degraded for c in cells)), f"{np.median([c.peak for c in cells]):.3f}",
+                          f"{np.median([c.median for c in cells]):.3f}", f"{card.us_per_step(law):.0f}")
+        console.print(table)
+    console.print(f"best four: {', '.join(card.ranking()[:4])}")
+    console.print(f"{len(card.runs())} runs ({card.computed} computed, {card.cached} from the cache) in "
+                  f"{card.seconds:.0f} s; wrote " + ", ".join(str(w) for w in written))
 
 
 @app.command("reproduce")
