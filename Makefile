@@ -21,8 +21,9 @@ test: $(STAMP)  ## the whole test suite
 reproduce: $(STAMP)  ## the paper's two experiments: out/reproduce/report.md (about 2 min on 2 cores)
 	MPLBACKEND=Agg $(BIN)/offset-tracking reproduce --out out/reproduce
 
-bench: $(STAMP)  ## speed benchmarks (prints a table)
+bench: $(STAMP)  ## speed benchmarks (prints tables; the NMPC's solve time per step on the study paths)
 	$(BIN)/python benchmarks/bench.py
+	$(BIN)/python benchmarks/nmpc_bench.py
 	$(BIN)/python benchmarks/ros_bench.py
 
 clean:

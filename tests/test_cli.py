@@ -363,7 +363,7 @@ def _scenario_text_with(old, new):
 
 def test_help_says_what_the_commands_do():
     """Each command's summary is one line (the list of commands shows no broken sentences); tune's
-    help keeps its [controller] and points to the list of laws; compare promises no logs; the demo's
+    help keeps its [controller] and points to the list of laws; compare promises logs only with --logs; the demo's
     optimum time is today's."""
     import typer.main
 
@@ -380,7 +380,8 @@ def test_help_says_what_the_commands_do():
         assert summary and "\n" not in summary and len(summary) < 110, (name, summary)
     tune = runner.invoke(app, ["tune", "--help"], env={"COLUMNS": "200"}).output
     assert "[controller] table" in tune and "offset-tracking laws" in tune
-    assert "log" not in next(p.help for p in group.commands["compare"].params if p.name == "out")
+    out_help = next(p.help for p in group.commands["compare"].params if p.name == "out")
+    assert "log" not in out_help.replace("with --logs, the logs", "")  # logs only when --logs asks for them
     assert "7–20 s" in next(p.help for p in group.commands["demo"].params if p.name == "optimum")
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from offset_tracking.studies.compare import OPTIMUM, compare
-from offset_tracking.controllers import LAWS, NMPC, CommandReplay, NMPCParams
+from offset_tracking.controllers import LAWS, NMPC, CommandReplay, NMPCParams, Status
 from offset_tracking.studies.optimum import solve_offline_optimum
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
@@ -40,11 +40,51 @@ def test_nmpc_prediction_matches_the_simulator():
 
 
 def test_nmpc_runs_in_real_time_and_tracks():
-    run = simulate(SHORT, SHORT.build_controller(NMPCParams()))
+    # (a generous time budget: on a loaded machine a solve may be late, which is tested below)
+    run = simulate(SHORT, SHORT.build_controller(NMPCParams(time_budget=10.0)))
     assert run.termination == "end" and run.statuses.get("ok", 0) == len(run.log["t"])
     assert run.metrics["all"]["max_abs"] < 0.05
     # the solve, after the first call (which builds the problem), fits the 50 ms control period
     assert np.median(run.controller_seconds[1:]) < 0.05
+
+
+_PATHS = {}
+
+
+def _one_step(nmpc, sc, time=0.0):
+    """One NMPC step from the scenario's initial state (the same path object each time: the NMPC
+    rebuilds its problem for a new path)."""
+    from offset_tracking.controllers import Observer
+
+    path = _PATHS.setdefault(sc.path.model_dump_json(), sc.build_path())
+    pose = sc.start_pose(path)
+    observer = Observer(path, sc.implement, rear_s=-sc.implement.longitudinal, implement_s=0.0)
+    return nmpc.compute(observer.observe(pose, 0.0, 1.0, time))
+
+
+def test_a_late_nmpc_solve_applies_the_shifted_previous_plan_and_says_so():
+    params = NMPCParams(time_budget=10.0)
+    nmpc = NMPC(params, SHORT.vehicle, SHORT.implement, SHORT.actuator)
+    first = _one_step(nmpc, SHORT)
+    assert first.status is Status.OK
+    plan = nmpc._plan
+    nmpc.params = params.model_copy(update={"time_budget": 1e-9})  # every solve is now late
+    late = _one_step(nmpc, SHORT, time=0.4)  # two intervals of 0.2 s later
+    assert late.status is Status.SOLVER_LATE and "budget" in late.detail
+    assert late.steering_angle == pytest.approx(plan["commands"][2])
+    nmpc.reset()
+    assert _one_step(nmpc, SHORT).status is Status.SOLVER_LATE  # no plan yet: holds the last command
+
+
+def test_the_compiled_nmpc_solves_the_same_problem():
+    cmds = []
+    for compiled in (True, False):
+        nmpc = NMPC(NMPCParams(compile=compiled, time_budget=10.0), SHORT.vehicle, SHORT.implement,
+                    SHORT.actuator)
+        cmd = _one_step(nmpc, SHORT.with_changes(initial={"lateral_offset": 0.05}))
+        assert cmd.status is Status.OK and nmpc.compiled == compiled
+        cmds.append(cmd.steering_angle)
+    assert cmds[0] == pytest.approx(cmds[1], abs=1e-8)
 
 
 def test_offline_optimum_replays_exactly_and_is_a_lower_bound():
@@ -57,8 +97,8 @@ def test_offline_optimum_replays_exactly_and_is_a_lower_bound():
     for law, run in comparison.results.items():
         assert run.metrics["all"]["max_abs"] >= peak - 1e-9, law
     rows = {r["method"]: r for r in comparison.rows() if r["segment"] == "all"}
-    assert rows[OPTIMUM]["peak_ratio_to_optimum"] == pytest.approx(1.0)
-    assert rows["optimal_predictive"]["peak_ratio_to_optimum"] > 1.0
+    assert rows[OPTIMUM]["peak_ratio_to_reference"] == pytest.approx(1.0)
+    assert rows["optimal_predictive"]["peak_ratio_to_reference"] > 1.0
 
 
 def test_offline_optimum_prediction_equals_its_replay():
@@ -82,3 +122,52 @@ def test_tuning_never_returns_worse_and_stays_in_range():
     assert "[controller]" in result.toml() and 'law = "backstepping"' in result.toml()
     with pytest.raises(ValueError, match="unknown segment"):
         tune(sc, "backstepping", segment="Z9", budget=10)
+
+
+def test_without_a_working_c_compiler_the_nmpc_warns_and_runs_interpreted(monkeypatch):
+    import offset_tracking.controllers.optimal_control as oc
+
+    broken = {"jit": True, "compiler": "shell", "jit_options": {"compiler": "/nonexistent/cc", "verbose": False}}
+    monkeypatch.setattr(oc, "COMPILE_OPTIONS", broken)
+    nmpc = NMPC(NMPCParams(time_budget=10.0), SHORT.vehicle, SHORT.implement, SHORT.actuator)
+    with pytest.warns(RuntimeWarning, match="compiling the problem failed"):
+        cmd = _one_step(nmpc, SHORT)
+    assert cmd.status is Status.OK and not nmpc.compiled
+
+
+def test_a_compiled_build_leaves_nothing_in_the_working_directory(tmp_path, monkeypatch):
+    """CasADi writes a solver's generated C to the working directory and removes it only when the
+    problem is unloaded: the build runs in the build folder, and the C is removed once loaded."""
+    import os
+
+    from offset_tracking.controllers.optimal_control import _build_folder
+
+    monkeypatch.chdir(tmp_path)
+    before = set(os.listdir(_build_folder()))
+    nmpc = NMPC(NMPCParams(rate_weight=0.0123), SHORT.vehicle, SHORT.implement, SHORT.actuator)  # not cached yet
+    cmd = _one_step(nmpc, SHORT)
+    assert nmpc.compiled and cmd.status in (Status.OK, Status.SATURATED)
+    assert os.listdir(tmp_path) == [] and os.getcwd() == str(tmp_path)
+    assert not [n for n in set(os.listdir(_build_folder())) - before if n.endswith(".c")]
+
+
+def test_an_nmpc_problem_is_built_once_per_path_and_robot_in_a_process():
+    a, b = SHORT.build_path(), SHORT.build_path()
+    assert a is not b and a.fingerprint() == b.fingerprint()
+    assert BASE.build_path().fingerprint() != a.fingerprint()
+    first = NMPC(NMPCParams(time_budget=10.0), SHORT.vehicle, SHORT.implement, SHORT.actuator)
+    _PATHS[SHORT.path.model_dump_json()] = a
+    assert _one_step(first, SHORT).status is Status.OK
+    second = NMPC(NMPCParams(time_budget=10.0), SHORT.vehicle, SHORT.implement, SHORT.actuator)
+    _PATHS[SHORT.path.model_dump_json()] = b  # another path object, the same geometry
+    assert _one_step(second, SHORT).status is Status.OK
+    assert second._problem is first._problem and second.compiled == first.compiled
+
+
+def test_an_nmpc_prepared_in_advance_does_not_build_at_its_first_step():
+    path = _PATHS.setdefault(SHORT.path.model_dump_json(), SHORT.build_path())
+    nmpc = NMPC(NMPCParams(time_budget=10.0), SHORT.vehicle, SHORT.implement, SHORT.actuator)
+    nmpc.prepare(path, 1.0)
+    problem = nmpc._problem
+    assert problem is not None
+    assert _one_step(nmpc, SHORT).status is Status.OK and nmpc._problem is problem

@@ -108,7 +108,9 @@ def test_compare_monte_carlo_and_sweep_carry_the_verdict(path1_rear, tmp_path):
     verdicts = {r["method"]: r["verdict"] for r in comparison.rows() if r["segment"] == "all"}
     assert verdicts == {"optimal_predictive": "end", "backstepping": "degraded"}
     assert all(r["termination"] == "end" for r in comparison.rows())
-    assert "| verdict |" in comparison.markdown() and "| degraded |" in comparison.markdown()
+    md = comparison.markdown()
+    assert "| termination (verdict) |" in md and "| backstepping | all | end, **degraded** |" in md
+    assert "| optimal_predictive | all | end |" in md
 
     mc = monte_carlo(path1_rear, laws, runs=1)
     assert [(r["law"], r["termination"], r["verdict"]) for r in mc.runs] == [

@@ -161,9 +161,15 @@ def _planned(out: FilePath, names: Iterable[str], inputs: Iterable[FilePath | No
 
 
 def _stem(out: FilePath, name: str, suffixes: Iterable[str], scenario: Scenario, source: str) -> FilePath:
-    """OUT/NAME, whose NAME.SUFFIX files a command on ``scenario`` will write (:func:`_planned`)."""
+    """OUT/NAME, whose NAME.SUFFIX files a command on ``scenario`` will write (:func:`_planned`);
+    take them with :func:`_ext` (a NAME may hold dots: ``uturn_rear_v0.5``)."""
     _planned(out, [f"{name}.{x}" for x in suffixes], _inputs(scenario, source))
     return out / name
+
+
+def _ext(stem: FilePath, suffix: str) -> FilePath:
+    """STEM.SUFFIX, keeping every dot of STEM (``Path.with_suffix`` would cut ``v0.5_compare`` at its dot)."""
+    return stem.with_name(f"{stem.name}.{suffix}")
 
 
 def _inputs(scenario: Scenario, source: str) -> list[FilePath]:
@@ -325,22 +331,32 @@ def _run_comparison(scenario, laws: list[str], optimum: bool):
         task = progress.add_task(f"{scenario.name}: starting", total=None)
         result = compare(scenario, laws, optimum,
                          progress=lambda law: progress.update(task, description=f"{scenario.name}: {law}"))
+    if result.optimum is not None and not result.optimum.verified:  # never shown as if it were the reference
+        console.print(f"[bold red]{escape(scenario.name)}: offline reference failed, no excess or ratio:[/] "
+                      f"{escape(result.optimum.message)}")
     return result
 
 
 def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
     table = Table(title=title, title_justify="left")
-    for col in ("method", "segment", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "peak/opt", "µs/call", "verdict"):
-        table.add_column(col, justify="left" if col in ("method", "segment") else "right")
+    for col in ("method", "segment", "end", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "excess mm", "peak/ref",
+                "µs/call", "statuses"):
+        table.add_column(col, justify="left" if col in ("method", "segment", "end", "statuses") else "right")
     for r in comparison.rows():
         if not segments and r["segment"] != "all":
             continue
-        ratio = r["peak_ratio_to_optimum"]
-        table.add_row(r["method"] if r["segment"] == "all" else "", r["segment"], f"{r['max_abs']:.4f}",
+        whole = r["segment"] == "all"
+        end = r["termination"] if r["verdict"] == r["termination"] else f"{r['termination']}, {r['verdict']}"
+        if r["termination"] != "end" or r["verdict"] != r["termination"]:
+            end = f"[bold red]{end}[/]"
+        ratio, excess = r["peak_ratio_to_reference"], r["excess_mm"]
+        table.add_row(r["method"] if whole else "", r["segment"], end if whole else "", f"{r['max_abs']:.4f}",
                       f"{r['median_abs']:.4f}", f"{r['iqr_abs']:.4f}", f"{r['rms']:.4f}",
+                      "—" if not np.isfinite(excess) else f"{excess:.1f}",
                       "—" if not np.isfinite(ratio) else f"{ratio:.3g}",
                       "—" if not np.isfinite(r["us_per_call_median"]) or r["method"] == "offline_optimum"
-                      else f"{r['us_per_call_median']:.0f}", r["verdict"] if r["segment"] == "all" else "")
+                      else f"{r['us_per_call_median']:.0f}", escape(r["statuses"]) if whole else "")
+    table.caption = comparison.reference_note()
     return table
 
 
@@ -348,15 +364,18 @@ def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
 def compare_cmd(
     scenario: Annotated[str, typer.Argument(help="A scenario TOML file or a built-in scenario name.")],
     controllers: Annotated[str, typer.Option(help="Comma-separated laws, or 'all'.")] = "all",
-    optimum: Annotated[bool, typer.Option(help="Also solve the offline optimum (the lower bound).")] = True,
-    out: Annotated[FilePath, typer.Option(help="Folder for the figure (PNG) and the table (CSV, "
-                                               "Markdown).")] = FilePath("out/compare"),
+    optimum: Annotated[bool, typer.Option(help="Also solve the offline reference (the best plan found with the "
+                                               "whole path known, verified by replay).")] = True,
+    logs: Annotated[bool, typer.Option(help="Also write each method's log (CSV, one row per control step).")] = False,
+    out: Annotated[FilePath, typer.Option(help="Folder for the figure (PNG), the table (CSV, Markdown) and, with "
+                                               "--logs, the logs.")] = FilePath("out/compare"),
 ) -> None:
-    """Run several controllers on one scenario, side by side.
+    """Run several controllers on one scenario, side by side, against the offline reference.
 
     Writes OUT/NAME_compare.png (e_I along s with the segments shaded, box plots per method),
-    OUT/NAME_compare.csv and .md (max / median / IQR / RMS per method and segment, ratio of the
-    peak to the offline optimum's, time per call)."""
+    OUT/NAME_compare.csv and .md (termination, verdict and statuses; max / median / IQR / RMS per
+    method and segment; the peak's excess over the reference in mm, and its ratio to it where the
+    reference is above 1 mm; time per call) and, with --logs, OUT/NAME_METHOD_log.csv."""
     from .controllers import LAWS
     from .plotting import plot_validation
 
@@ -365,16 +384,22 @@ def compare_cmd(
         _fail(f"--controllers: unknown law(s) {', '.join(unknown)}; known: {', '.join(LAWS)}")
     sc, _ = _scenario(scenario)
     stem = _stem(out, f"{sc.name}_compare", ("csv", "md", "png"), sc, scenario)
+    if logs:
+        methods = [*laws, *(["offline_optimum"] if optimum else [])]
+        _planned(out, [f"{sc.name}_{m}_log.csv" for m in methods], _inputs(sc, scenario))
     try:
         comparison = _run_comparison(sc, laws, optimum)
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
     with _writing(out):
-        comparison.write_csv(stem.with_suffix(".csv"))
-        stem.with_suffix(".md").write_text(comparison.markdown(), encoding="utf-8")
-        figure = plot_validation({sc.name: comparison.results}, stem.with_suffix(".png"))
+        comparison.write_csv(_ext(stem, "csv"))
+        _ext(stem, "md").write_text(comparison.markdown(), encoding="utf-8")
+        figure = plot_validation({sc.name: comparison.results}, _ext(stem, "png"))
+        written = [_ext(stem, "csv"), _ext(stem, "md"), figure]
+        if logs:
+            written += comparison.write_logs(out, sc.name)
     console.print(_comparison_table(f"{sc.name}: implement error per method (m)", comparison))
-    console.print(f"wrote {stem.with_suffix('.csv')}, {stem.with_suffix('.md')}, {figure}")
+    console.print("wrote " + ", ".join(str(w) for w in written))
 
 
 @app.command("tune")
@@ -409,15 +434,15 @@ def tune_cmd(
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
     with _writing(out):
-        stem.with_suffix(".toml").write_text(result.toml(), encoding="utf-8")
-        stem.with_suffix(".json").write_text(json_text({
+        _ext(stem, "toml").write_text(result.toml(), encoding="utf-8")
+        _ext(stem, "json").write_text(json_text({
             "law": law, "metric": metric, "segment": segment, "start_value_m": result.start_value,
             "best_value_m": result.best_value, "evaluations": result.evaluations, "best": result.best.model_dump(),
             "history": result.history}), encoding="utf-8")
     console.print(f"{law} on {sc.name}: {metric} over {segment} {result.start_value:.4f} m → {result.best_value:.4f} m "
                   f"in {result.evaluations} runs")
     typer.echo(result.toml(), nl=False)
-    console.print(f"wrote {stem.with_suffix('.toml')}, {stem.with_suffix('.json')}")
+    console.print(f"wrote {_ext(stem, 'toml')}, {_ext(stem, 'json')}")
 
 
 @app.command("monte-carlo")
@@ -457,8 +482,8 @@ def monte_carlo_cmd(
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
     with _writing(out):
-        result.write_csv(stem.with_suffix(".csv"))
-        figure = plot_peaks(result, stem.with_suffix(".png"))
+        result.write_csv(_ext(stem, "csv"))
+        figure = plot_peaks(result, _ext(stem, "png"))
     table = Table(title=f"{sc.name}: {runs} seeds per law (m)", title_justify="left")
     for col in ("law", "reached end", "degraded", "peak: median", "peak: IQR", "peak: worst", "median |e_I|: median",
                 "median |e_I|: IQR"):
@@ -468,7 +493,7 @@ def monte_carlo_cmd(
                       f"{s['peak_q25']:.4f}–{s['peak_q75']:.4f}", f"{s['peak_max']:.4f}",
                       f"{s['median_median']:.4f}", f"{s['median_q25']:.4f}–{s['median_q75']:.4f}")
     console.print(table)
-    console.print(f"wrote {stem.with_suffix('.csv')}, {figure}")
+    console.print(f"wrote {_ext(stem, 'csv')}, {figure}")
 
 
 class _Stages:

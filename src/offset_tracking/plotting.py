@@ -31,12 +31,85 @@ _SEGMENT_COLOURS = ("#dbe9f6", "#fde7cf", "#dff2df", "#f3dff2", "#eeeeee", "#fff
 
 
 def shade_segments(ax: plt.Axes, path: Path, label: bool = True) -> None:
-    """Shade each named segment of ``path`` along the x axis (arc length) and name it at the top."""
+    """Shade each named segment of ``path`` along the x axis (arc length) and name it at the top.
+
+    Names that would print over each other (the short clothoids of a headland turn) go to a second
+    row, and a name that still has no room is left out (its segment stays shaded).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Axes whose x axis is the arc length (m).
+    path : Path
+        The path whose segments are shaded.
+    label : bool, default True
+        Write the segments' names above the axes.
+    """
     for i, seg in enumerate(path.segments):
         ax.axvspan(seg.start, seg.end, color=_SEGMENT_COLOURS[i % len(_SEGMENT_COLOURS)], alpha=0.8, lw=0, zorder=0)
-        if label:
-            ax.text(0.5 * (seg.start + seg.end), 1.0, seg.name, transform=ax.get_xaxis_transform(),
-                    ha="center", va="bottom", fontsize=9)
+    if not label or not path.segments:
+        return
+    fontsize = 9 if len(path.segments) <= 8 else 7.5
+    lo, hi = 0.0, max(path.length, 1e-9)
+    width_pts = ax.get_position().width * ax.figure.get_figwidth() * 72.0
+    rows: list[float] = [-1.0, -1.0]  # right edge (axes fraction) of the last name on each row
+    for seg in path.segments:
+        centre = (0.5 * (seg.start + seg.end) - lo) / (hi - lo)
+        half = 0.5 * 0.62 * fontsize * len(seg.name) / width_pts + 0.004
+        for row, right in enumerate(rows):
+            if centre - half > right:
+                ax.text(0.5 * (seg.start + seg.end), 1.0 + 0.075 * row, seg.name, transform=ax.get_xaxis_transform(),
+                        ha="center", va="bottom", fontsize=fontsize)
+                rows[row] = centre + half
+                break
+
+
+#: A fixed look per method, the same in every figure: twelve distinct colours, and line styles that
+#: tell the families apart (solid: the implement laws; dashed: the robot-centre laws; dotted: the
+#: named variants; dash-dot: the reference).
+METHOD_STYLES: dict[str, tuple[str, str]] = {
+    "optimal_predictive": ("#1f77b4", "-"),
+    "optimal_preview": ("#2ca02c", "-"),
+    "nmpc": ("#9467bd", "-"),
+    "backstepping": ("#ff7f0e", "-"),
+    "lateral_servoing": ("#8c564b", "-"),
+    "pure_pursuit_offset": ("#e377c2", "--"),
+    "rear_axle": ("#7f7f7f", "--"),
+    "pure_pursuit": ("#bcbd22", "--"),
+    "stanley": ("#17becf", "--"),
+    "optimal_predictive_slip": ("#aec7e8", ":"),
+    "backstepping_slip": ("#ffbb78", ":"),
+    "offline_optimum": ("#000000", "-."),
+}
+_SPARE_COLOURS = ("#d62728", "#98df8a", "#c5b0d5", "#c49c94", "#f7b6d2", "#dbdb8d", "#9edae5", "#393b79")
+
+
+def method_styles(methods: Sequence[str]) -> dict[str, tuple[str, str]]:
+    """(colour, line style) per method: the fixed :data:`METHOD_STYLES`, others from spare colours,
+    no two methods of ``methods`` alike.
+
+    Parameters
+    ----------
+    methods : sequence of str
+        Method names, in the order they are drawn.
+
+    Returns
+    -------
+    dict
+        Method → (colour, matplotlib line style).
+    """
+    out: dict[str, tuple[str, str]] = {}
+    spare = iter((c, ls) for ls in ("-", "--", ":", "-.") for c in _SPARE_COLOURS)
+    for m in methods:
+        style = METHOD_STYLES.get(m)
+        while style is None or style in out.values():
+            style = next(spare)
+        out[m] = style
+    return out
+
+
+def _stays_on_path(run: RunResult) -> bool:
+    return getattr(run, "verdict", getattr(run, "termination", "end")) == "end"
 
 
 def _plan_view(ax: plt.Axes, path: Path, runs: Sequence[tuple[str, RunResult]]) -> None:
@@ -99,25 +172,50 @@ def plot_run(result: RunResult, file: str | FilePath, title: str | None = None, 
 
 def plot_validation(panels: Mapping[str, Mapping[str, RunResult]], file: str | FilePath) -> FilePath:
     """The paper's validation figure: one row per implement position (e.g. front, rear); left, e_I
-    along s with segments shaded for each method; right, box plots of e_I per method."""
-    fig, axes = plt.subplots(len(panels), 2, figsize=(12, 3.6 * len(panels)), squeeze=False,
+    along s with segments shaded for each method; right, box plots of e_I per method.
+
+    Readable with a dozen methods: each has its own colour and line style (:func:`method_styles`),
+    the legend sits outside the axes, and the scale is set by the methods that stay on the path
+    (those whose verdict is ``end``), the others named with their peak in an off-scale note.
+
+    Parameters
+    ----------
+    panels : mapping
+        Panel title → (method → run).
+    file : str or pathlib.Path
+        The PNG to write.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
+    methods = list(dict.fromkeys(m for runs in panels.values() for m in runs))
+    styles = method_styles(methods)
+    fig, axes = plt.subplots(len(panels), 2, figsize=(16, 3.9 * len(panels)), squeeze=False,
                              gridspec_kw={"width_ratios": [4, 1]})
     for row, (panel, runs) in enumerate(panels.items()):
         ax_e, ax_b = axes[row]
         first = next(iter(runs.values()))
+        ax_e.set_xlim(0, first.path.length)
         shade_segments(ax_e, first.path)
         ax_e.axhline(0, color="k", lw=0.6)
         for method, run in runs.items():
-            ax_e.plot(run.log["implement_s"], run.log["implement_error"], lw=1.3, label=method)
-        ax_e.set_xlim(0, first.path.length)
-        _clip_outliers(ax_e, runs)
+            colour, ls = styles[method]
+            ax_e.plot(run.log["implement_s"], run.log["implement_error"], lw=1.3, color=colour, ls=ls, label=method)
+        _scale_by_methods_on_the_path(ax_e, runs)
         ax_e.set_ylabel(f"e_I (m), {panel}")
         ax_e.grid(alpha=0.3)
-        ax_e.legend(fontsize=8, loc="lower left")
-        ax_b.boxplot([run.log["implement_error"] for run in runs.values()], showfliers=False)
-        ax_b.set_xticks(range(1, len(runs) + 1), [m.replace("_", " ") for m in runs], rotation=35, ha="right",
-                        fontsize=8)
+        ax_e.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0, frameon=False,
+                    ncol=2 if len(runs) > 7 else 1, columnspacing=1.0, handlelength=2.2)
+        box = ax_b.boxplot([run.log["implement_error"] for run in runs.values()], showfliers=False, patch_artist=True)
+        for patch, method in zip(box["boxes"], runs):
+            patch.set_facecolor(styles[method][0])
+            patch.set_alpha(0.5)
+        ax_b.set_xticks(range(1, len(runs) + 1), [m.replace("_", " ") for m in runs], rotation=45, ha="right",
+                        fontsize=7.5)
         ax_b.axhline(0, color="k", lw=0.6)
+        ax_b.set_ylim(ax_e.get_ylim())
         ax_b.grid(alpha=0.3)
         ax_b.set_title("distribution of e_I", fontsize=9)
     axes[-1][0].set_xlabel("arc length of the implement's foot point s_I (m)")
@@ -125,19 +223,22 @@ def plot_validation(panels: Mapping[str, Mapping[str, RunResult]], file: str | F
     return _save(fig, file)
 
 
-def _clip_outliers(ax: plt.Axes, runs: Mapping[str, RunResult]) -> None:
-    """Keep the scale readable when one method's error is far larger than the others' (an
-    unstable law): clip the axis to 1.5 × the largest of the rest and say who is off scale."""
+def _scale_by_methods_on_the_path(ax: plt.Axes, runs: Mapping[str, RunResult]) -> None:
+    """Set the e_I scale by the methods that stay on the path (verdict ``end``): ±1.15 × their
+    largest |e_I|; the methods beyond it are named, with their peak and verdict, in an off-scale
+    note. With no such method (or one method) the axis is left to matplotlib."""
     peaks = {m: float(np.nanmax(np.abs(r.log["implement_error"]))) for m, r in runs.items()}
-    if len(peaks) < 3:
+    kept = [peaks[m] for m, r in runs.items() if _stays_on_path(r) and np.isfinite(peaks[m])]
+    if len(runs) < 2 or not kept or max(kept) <= 0:
         return
-    ordered = sorted(peaks.values())
-    ceiling = 1.5 * ordered[-2]
-    off = [m for m, p in peaks.items() if p > 2.5 * ordered[-2] and ceiling > 0]
+    ceiling = 1.15 * max(kept)
+    off = [m for m, p in peaks.items() if not p <= ceiling]
+    ax.set_ylim(-ceiling, ceiling)
     if off:
-        ax.set_ylim(-ceiling, ceiling)
-        ax.text(0.99, 0.97, "off scale: " + ", ".join(f"{m} (peak {peaks[m]:.2f} m)" for m in off),
-                transform=ax.transAxes, ha="right", va="top", fontsize=8, color="0.3")
+        lines = [f"{m}: peak {peaks[m]:.2f} m" + (f", {runs[m].verdict}" if hasattr(runs[m], "verdict") else "")
+                 for m in off]
+        ax.text(1.005, 0.0, "off scale:\n" + "\n".join(lines), transform=ax.transAxes, ha="left", va="bottom",
+                fontsize=7, color="0.25")
 
 
 def plot_trajectories(path: Path, runs: Mapping[str, RunResult], file: str | FilePath) -> FilePath:

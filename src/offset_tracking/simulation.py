@@ -166,6 +166,7 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     scenario, path, controller = parts.scenario, parts.path, parts.controller
     implement, sim = parts.implement, parts.settings
     controller.reset()
+    controller.prepare(path, sim.speed)  # (the NMPC builds its problem here, not in its first step)
     robot = Robot(parts.geometry, scenario.actuator, scenario.gnss, scenario.slip, parts.start, sim.speed,
                   sim.integration_step, sim.seed)
     s_i0 = scenario.initial.implement_s

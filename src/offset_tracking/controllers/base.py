@@ -47,6 +47,8 @@ class Status(str, enum.Enum):
         ``"stale_input"``: the pose measurement is too old; last command held.
     SOLVER_FAILED
         ``"solver_failed"``: a numerical optimiser did not converge; the previous plan is used.
+    SOLVER_LATE
+        ``"solver_late"``: a numerical optimiser overran its time budget; the previous plan is used.
     END_OF_PATH
         ``"end_of_path"``: the controlled point is past the end of the path; steering straight.
     """
@@ -58,6 +60,7 @@ class Status(str, enum.Enum):
     LOST_PATH = "lost_path"  # the robot is farther from the path than the tracker allows; held
     STALE_INPUT = "stale_input"  # the pose measurement is too old; last command held
     SOLVER_FAILED = "solver_failed"  # a numerical optimiser did not converge; the previous plan is used
+    SOLVER_LATE = "solver_late"  # a numerical optimiser overran its time budget; the previous plan is used
     END_OF_PATH = "end_of_path"  # the controlled point is past the end of the path; steering straight
 
 
@@ -174,6 +177,19 @@ class Controller(ABC):
     def reset(self) -> None:
         """Forget any internal state (the held command)."""
         self._last = 0.0
+
+    def prepare(self, path: Path, speed: float) -> None:
+        """Get ready to follow ``path`` at ``speed`` (m/s) before the first control step (a law that
+        builds a model of the path, the NMPC, builds it here, so that its first step is in real
+        time); by default nothing to do.
+
+        Parameters
+        ----------
+        path : Path
+            The reference path.
+        speed : float
+            The planned speed (m/s).
+        """
 
     def compute(self, obs: Observation) -> SteeringCommand:
         """One control step: the steering command for this observation. Never NaN, always within

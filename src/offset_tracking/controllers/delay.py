@@ -41,6 +41,18 @@ class DelayCompensated(Controller):
         self._issued: collections.deque[tuple[float, float]] = collections.deque()
         self._observer: Observer | None = None
 
+    def prepare(self, path, speed: float) -> None:
+        """The wrapped law's :meth:`~offset_tracking.controllers.base.Controller.prepare`.
+
+        Parameters
+        ----------
+        path : Path
+            The reference path.
+        speed : float
+            The planned speed (m/s).
+        """
+        self.law.prepare(path, speed)
+
     def predict(self, obs: Observation) -> Observation:
         """The observation predicted at now + τ_d (see the module docstring)."""
         dead = self.actuator.dead_time

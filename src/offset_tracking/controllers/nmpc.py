@@ -1,18 +1,39 @@
 """A numerical nonlinear MPC on the implement point, the model-based alternative the paper could
 not compare with.
 
-At each control step it solves, with CasADi and IPOPT, the :class:`~offset_tracking.optimal_control.
-TrackingProblem` over ``horizon_time`` seconds in intervals of ``step`` seconds: the plant model of
+At each control step it solves, with CasADi, the :class:`~offset_tracking.controllers.optimal_control.
+TrackingOCP` over ``horizon_time`` seconds in intervals of ``step`` seconds: the plant model of
 the simulator (kinematic bicycle, first-order steering lag, hard limits on steering angle and
 rate), the *exact* implement error (its own foot point on Γ as a decision variable), the known path
 ahead as preview, and a cost Σ e_I² Δs + ``rate_weight`` Σ (Δu/T)² Δs + ``terminal_weight`` ×
 [e_I,N² + (ℓ (θ_N − θ_steady))²], ℓ = max(|I_s|, L), θ_steady the heading of steady turning with the
-implement on the path. The terminal term matters: a rear implement's internal dynamics are
-unstable (time constant |I_s| / v) and any correction first moves it the wrong way, so a finite
-horizon that only sees e_I either lets the robot's heading drift away (measured on path 1, rear:
-lost after 18 m) or never corrects an offset (a 0.19 m offset held on a straight). The defaults
-(8 s horizon in 0.2 s steps, terminal weight 1 m) were chosen on path 1. It applies the first command and warm-starts the next solve from the
-shifted plan.
+implement on the path for the curvature averaged over ±ℓ (with the curvature at the end of the
+horizon itself, the target jumps where the curvature does and the plan swings: 0.146 m on an
+S-bend, front implement, before the averaging; 0.010 m after). The terminal term matters: a rear
+implement's internal dynamics are unstable (time constant |I_s| / v) and any correction first
+moves it the wrong way, so a finite horizon that only sees e_I either lets the robot's heading
+drift away (measured on path 1, rear: lost after 18 m) or never corrects an offset (a 0.19 m
+offset held on a straight). The defaults
+(8 s horizon in 0.2 s steps, terminal weight 1 m) were chosen on path 1 (a 4 or 6 s horizon with
+the same terminal term peaks 8 or 3 times higher there, rear). It applies the first command and
+warm-starts the next solve from the shifted plan.
+
+Real time. The solver was chosen by measurement (``benchmarks/nmpc_bench.py``; path 1, rear, 2
+cores shared with other work, CPU time of the solve per step, median / p99 / max): IPOPT on this
+stage-wise problem 18 / 26 / 28 ms (the former IPOPT NMPC: 10 ms median, 60–235 ms wall-time
+maximum, and a ``solver_failed`` on an S-bend); fatrop, the structure-exploiting interior point
+solver shipped with CasADi, 8.0 / 15 / 17 ms with CasADi's interpreted functions and
+2.7 / 4.8 / 6.7 ms with the problem's functions generated as C and compiled when the problem is
+built (``compile``: 2.6–5 s with gcc -O1, which solves as fast as -O2 and compiles twice as fast;
+without a working C compiler it warns and falls back to the interpreted functions; call
+:meth:`NMPC.prepare` before the run so that the first step does not build). A solve that
+takes longer than ``time_budget`` is *late*: the controller applies the previous plan, shifted,
+with the status ``solver_late`` (a real-time implementation would stop waiting at the deadline;
+the late solution still warm-starts the next solve). The budget is on the solve's own CPU time,
+which on a robot's dedicated computer is its wall time; on a shared machine the wall time also
+counts the time other processes took the CPU away, which would make a simulation's result depend
+on the machine's load (both are recorded: ``solve_cpu_seconds``, ``solve_seconds``). A solve that fails applies the
+shifted previous plan with ``solver_failed``.
 
 The model's actuator (τ, δ̇_max) is the one given at construction (by default the scenario's own:
 the NMPC knows its plant). The speed of the model is the speed of the first observation; the
@@ -21,7 +42,10 @@ problem is rebuilt when the speed changes by more than 5 %.
 
 from __future__ import annotations
 
+import functools
 import math
+import time
+import warnings
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -35,6 +59,10 @@ __all__ = ["NMPCParams", "NMPC", "MAX_INTERVALS"]
 #: The most intervals of the prediction, round(horizon_time / step) (the optimiser's size).
 MAX_INTERVALS = 300
 
+#: Problems built in this process, by (path, speed, robot, parameters); at most this many kept.
+_CACHED_PROBLEMS = 8
+_PROBLEMS: dict[tuple, tuple] = {}
+
 
 class NMPCParams(LawParams):
     """Parameters of the numerical MPC."""
@@ -46,7 +74,11 @@ class NMPCParams(LawParams):
     substeps: int = Field(4, ge=1, le=20, description="integration steps per interval")
     rate_weight: float = Field(0.01, ge=0.0, le=1e3, description="weight of (Δu/T)² against e_I² (s²)")
     terminal_weight: float = Field(1.0, ge=0.0, le=1e4, description="m: weight of the final e_I² and heading term")
-    max_iterations: int = Field(60, ge=1, le=1000, description="IPOPT iterations per solve")
+    max_iterations: int = Field(30, ge=1, le=1000, description="solver iterations per solve")
+    solver: Literal["fatrop", "ipopt"] = Field("fatrop", description="NLP solver (both on the stage-wise problem)")
+    compile: bool = Field(True, description="generate and compile the problem's functions as C (needs a C compiler)")
+    time_budget: float = Field(0.04, gt=0.0, le=10.0, description="s of CPU time per solve; a later one is "
+                                                                  "'solver_late'")
 
     _intervals = step_count_validator("step", "horizon_time", "s", "intervals", 2, MAX_INTERVALS)
 
@@ -66,42 +98,91 @@ class NMPC(Law):
         super().__init__(*args, **kwargs)
         self._problem = None
         self._key = None
-        self._plan: dict | None = None
+        self._plan: dict | None = None  # the plan being applied
         self._plan_time = 0.0
+        self._warm: dict | None = None  # the latest solution (late or not), to warm-start the next solve
+        self._warm_time = 0.0
         self.solve_seconds: list[float] = []
+        self.solve_cpu_seconds: list[float] = []
+        self.build_seconds = math.nan
+        self.compiled = False
 
     def reset(self) -> None:
         super().reset()
-        self._plan = None
+        self._plan = self._warm = None
         self.solve_seconds = []
+        self.solve_cpu_seconds = []
+
+    def prepare(self, path, speed: float) -> None:
+        """Build (and compile) the problem for ``path`` at ``speed`` now, before the first control
+        step, so that this step solves in real time (building takes seconds).
+
+        Parameters
+        ----------
+        path : Path
+            The reference path the NMPC will follow.
+        speed : float
+            The speed (m/s) of the model.
+        """
+        self._build(Observation(0.0, 0.0, 0.0, 0.0, 0.0, speed=speed, path=path))
 
     def _build(self, obs: Observation):
-        from .optimal_control import PathSplines, TrackingProblem  # casadi loads only when an NMPC is used
+        from .optimal_control import COMPILE_OPTIONS, PathSplines, TrackingOCP, building, in_build_folder  # casadi loads only when an NMPC is used
 
         p = self.params
         speed = max(abs(obs.speed), 0.05)
         key = (id(obs.path), speed)
         if self._problem is not None and self._key[0] == key[0] and abs(self._key[1] - speed) <= 0.05 * self._key[1]:
             return self._problem
+        tic = time.perf_counter()
+        # A problem built (and compiled) for the same path, robot and parameters serves again: runs
+        # of one path in a process (seeds, sweeps, tests) compile once.
+        cache_key = (obs.path.fingerprint(), round(speed, 9), self.geometry, self.implement, self.actuator,
+                     p.model_dump_json(exclude={"time_budget"} if p.solver == "fatrop" else set()),
+                     repr(COMPILE_OPTIONS) if p.compile else "")
+        if cache_key in _PROBLEMS:
+            self._problem, self.compiled = _PROBLEMS[cache_key]
+            self.build_seconds = time.perf_counter() - tic
+            self._key = key
+            self._plan = self._warm = None
+            return self._problem
         reach = speed * p.horizon_time + abs(self.implement.longitudinal) + 10.0
         splines = PathSplines(obs.path, -reach, obs.path.length + reach)
-        self._problem = TrackingProblem(splines, self.geometry, self.implement, self.actuator, speed, p.step,
-                                        p.substeps, p.intervals, objective="squared", rate_weight=p.rate_weight,
-                                        terminal_weight=p.terminal_weight,
-                                        ipopt_options={"ipopt.max_iter": p.max_iterations, "ipopt.tol": 1e-6})
+        if p.solver == "fatrop":
+            options = {"fatrop.max_iter": p.max_iterations, "fatrop.tol": 1e-6, "fatrop.mu_init": 1e-5}
+        else:
+            options = {"ipopt.max_iter": p.max_iterations, "ipopt.tol": 1e-6, "ipopt.max_wall_time": p.time_budget}
+        build = functools.partial(TrackingOCP, splines, self.geometry, self.implement, self.actuator, speed, p.step,
+                                  p.substeps, p.intervals, rate_weight=p.rate_weight,
+                                  terminal_weight=p.terminal_weight, solver=p.solver)
+        self.compiled = False
+        if p.compile:
+            try:
+                with building():
+                    self._problem = build(solver_options=in_build_folder({**options, **COMPILE_OPTIONS}))
+                self.compiled = True
+            except RuntimeError as exc:  # no C compiler, or it failed: the interpreted functions
+                warnings.warn(f"nmpc: compiling the problem failed, using interpreted functions ({exc})",
+                              RuntimeWarning, stacklevel=2)
+        if not self.compiled:
+            self._problem = build(solver_options=options)
+        _PROBLEMS[cache_key] = (self._problem, self.compiled)
+        while len(_PROBLEMS) > _CACHED_PROBLEMS:  # the oldest goes
+            _PROBLEMS.pop(next(iter(_PROBLEMS)))
+        self.build_seconds = time.perf_counter() - tic
         self._key = key
-        self._plan = None
+        self._plan = self._warm = None
         return self._problem
 
     def _guess(self, obs: Observation, problem) -> np.ndarray:
         n, step = self.params.intervals, self.params.step
         v = self._key[1]
-        if self._plan is not None:
-            shift = int(round((obs.time - self._plan_time) / step))
+        if self._warm is not None:
+            shift = int(round((obs.time - self._warm_time) / step))
             if 0 <= shift < n:  # (time running backwards, e.g. a replay: start afresh)
                 idx = np.minimum(np.arange(n) + shift, n - 1)
-                return problem.initial_guess(self._plan["states"][idx], self._plan["commands"][idx],
-                                             self._plan["foot"][idx])
+                return problem.initial_guess(self._warm["states"][idx], self._warm["commands"][idx],
+                                             self._warm["foot"][idx])
         path = obs.path
         ahead = obs.s + v * step * np.arange(1, n + 1)
         poses = np.array([path.pose(s) for s in ahead])
@@ -117,12 +198,22 @@ class NMPC(Law):
         problem = self._build(obs)
         x0 = np.array([obs.position_x, obs.position_y, obs.heading,
                        min(max(obs.steering_measured, -self.geometry.steering_limit), self.geometry.steering_limit)])
-        out = problem.solve(x0, self._last, self._guess(obs, problem))
+        out = problem.solve(x0, self._last, self._guess(obs, problem), s0=obs.implement_s)
         self.solve_seconds.append(out["seconds"])
-        if out["success"] and np.all(np.isfinite(out["w"])):
+        self.solve_cpu_seconds.append(out["cpu_seconds"])
+        usable = out["success"] and np.all(np.isfinite(out["w"]))
+        if usable:
+            self._warm, self._warm_time = out, obs.time
+        late = out["cpu_seconds"] > self.params.time_budget or "WallTime" in out["status"]
+        if usable and not late:
             self._plan, self._plan_time = out, obs.time
             return float(out["commands"][0]), Status.OK, ""
+        status = Status.SOLVER_LATE if late else Status.SOLVER_FAILED
+        why = (f"solve took {out['cpu_seconds'] * 1e3:.1f} ms of CPU > budget {self.params.time_budget * 1e3:.1f} ms"
+               if late
+               else f"{self.params.solver}: {out['status']}")
         if self._plan is not None:  # fall back on the previous plan, shifted
-            k = min(int(round((obs.time - self._plan_time) / self.params.step)), self.params.intervals - 1)
-            return float(self._plan["commands"][k]), Status.SOLVER_FAILED, f"IPOPT: {out['status']}; previous plan used"
-        return self._last, Status.SOLVER_FAILED, f"IPOPT: {out['status']}; holding last command"
+            k = int(round((obs.time - self._plan_time) / self.params.step))
+            if 0 <= k < self.params.intervals:
+                return float(self._plan["commands"][k]), status, f"{why}; previous plan used"
+        return self._last, status, f"{why}; holding last command"

@@ -1,6 +1,6 @@
-"""Optimal control of the implement point with CasADi: the model shared by the numerical MPC and
-the offline optimum (``control-laws.md`` §8; the experiment that solves a whole run is
-:mod:`offset_tracking.studies.optimum`).
+"""Optimal control of the implement point with CasADi: the models of the numerical MPC
+(:class:`TrackingOCP`) and of the offline optimum (:class:`PlanProblem`, solved and verified by
+:mod:`offset_tracking.studies.optimum`; ``control-laws.md`` §8).
 
 The model is the simulator's, written symbolically: over each control interval T the steering
 command u is held; in each of ``substeps`` integration steps h = T / substeps the actuator's
@@ -19,10 +19,14 @@ through the path sampled every 2 cm (error ~1e-8 m on arcs, ~1e-6 m next to a cu
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import tempfile
+import threading
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Iterator
 
 import casadi as ca
 import numpy as np
@@ -31,7 +35,64 @@ from ..geometry.path import Path
 from ..plant.actuator import ActuatorParams
 from ..plant.vehicle import Implement, VehicleGeometry
 
-__all__ = ["PathSplines", "interval_function", "rate_bound", "TrackingProblem"]
+__all__ = ["PathSplines", "interval_function", "rate_bound", "TrackingOCP", "PlantModel",
+           "plant_interval_function", "PlanProblem", "COMPILE_OPTIONS", "in_build_folder", "building"]
+
+#: CasADi options that generate an NLP's functions as C and compile them when the solver is built
+#: (gcc -O1: solves as fast as -O2, which compiles twice as long). Evaluating the derivatives is
+#: most of a solve's time here: compiled, the NMPC's step and the offline plan's window solve 2–3
+#: times faster. Building then raises RuntimeError when no C compiler works.
+COMPILE_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
+
+
+_BUILD_LOCK = threading.Lock()
+
+
+def _build_folder() -> str:
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    folder = os.path.join(tempfile.gettempdir(), f"offset-tracking-casadi-{uid}")
+    os.makedirs(folder, mode=0o700, exist_ok=True)
+    return folder
+
+
+def in_build_folder(options: dict) -> dict:
+    """``options`` with the compiler's objects and libraries in a folder of the system's temporary
+    directory (one per user, ``offset-tracking-casadi-UID``), not in the working directory.
+
+    Parameters
+    ----------
+    options : dict
+        CasADi function or solver options, with ``jit_options`` or not.
+
+    Returns
+    -------
+    dict
+        A copy of ``options`` with the build folder set.
+    """
+    return {**options, "jit_cleanup": False,  # building() removes the generated C
+            "jit_options": {**options.get("jit_options", {}), "directory": _build_folder()}}
+
+
+@contextlib.contextmanager
+def building() -> Iterator[None]:
+    """Build a compiled problem inside this context: CasADi writes a solver's generated C to the
+    working directory and removes it only when the problem is unloaded (which a cached problem
+    never is before the process exits), so the build runs with the build folder of
+    :func:`in_build_folder` as the working directory (under a lock; restored after), and the C
+    files it wrote there are removed once the library is loaded. CasADi removes the objects and
+    libraries when the problem is unloaded."""
+    with _BUILD_LOCK:
+        before, folder = os.getcwd(), _build_folder()
+        existing = set(os.listdir(folder))
+        os.chdir(folder)
+        try:
+            yield
+        finally:
+            os.chdir(before)
+            for name in set(os.listdir(folder)) - existing:  # the generated C: compiled and loaded
+                if name.endswith(".c"):
+                    with contextlib.suppress(OSError):
+                        os.remove(os.path.join(folder, name))
 
 
 class PathSplines:
@@ -46,6 +107,20 @@ class PathSplines:
         self.y = ca.interpolant("path_y", "bspline", [grid], samples["y"])
         self.heading = ca.interpolant("path_heading", "bspline", [grid], samples["heading"])
         self.curvature = ca.interpolant("path_curvature", "linear", [grid], samples["curvature"])
+        self._grid, self._curvature = grid, samples["curvature"]
+        self._mean_curvature: dict[float, ca.Function] = {}
+
+    def mean_curvature(self, half_width: float) -> ca.Function:
+        """s ↦ the mean curvature over [s − ``half_width``, s + ``half_width``] (1/m): continuous where
+        c(s) jumps (a linear interpolant of the moving average)."""
+        key = round(float(half_width), 6)
+        if key not in self._mean_curvature:
+            k = max(int(round(half_width / (self._grid[1] - self._grid[0]))), 1)
+            padded = np.pad(self._curvature, k, mode="edge")
+            kernel = np.ones(2 * k + 1) / (2 * k + 1)
+            mean = np.convolve(padded, kernel, mode="valid")
+            self._mean_curvature[key] = ca.interpolant("path_mean_curvature", "linear", [self._grid], mean)
+        return self._mean_curvature[key]
 
 
 def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed: float, period: float,
@@ -75,134 +150,431 @@ def rate_bound(actuator: ActuatorParams, period: float, substeps: int) -> tuple[
     return factor, bound
 
 
-@dataclass
-class _Layout:
-    n: int
-    peak: bool
+# ================================================================================================
+# The plan's model: the whole plant (field effects included) and one window of the offline plan.
+# Model code only (no simulation): it belongs with the NMPC's model above.
+# ================================================================================================
+
+GRAVITY = 9.81
+#: rad: the dead band's modes are kept this far inside (hold) or outside (move) the band, so that
+#: the simulator's test |target − angle| ≤ dead band takes the branch the model assumed.
+DEAD_BAND_MARGIN = 1e-6
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """The simulator's plant as the offline plan models it, with every deterministic effect.
+
+    The simulator's plant is deterministic given the commands: the steering actuator (dead time,
+    dead band, first-order lag, rate limit, saturation, bias) and the wheel sideslip (a function of
+    the heading, through the cross-slope, and of the steering angle, through the lateral
+    acceleration; :class:`~offset_tracking.vehicle.SlipParams`) are all functions of the state and
+    the command; only what the robot *measures* (GNSS, encoder) is random. So this model, with
+    ``substeps`` integration steps per control period, reproduces the plant's true trajectory for any
+    command sequence, except for the dead band, which the plan handles by fixing a mode per
+    interval (:meth:`PlanProblem.solve`).
+
+    ``dead_time_steps`` is the dead time in control periods (the dead time must be a whole number of
+    them): the command issued at step k is the actuator's target during interval k + q. The state is
+    X = (x, y, θ, δ): the rear axle's pose and the actuator's angle (what its encoder would read);
+    the wheels are at δ + ``bias``.
+    """
+
+    wheelbase: float
+    steering_limit: float
+    speed: float
+    period: float
+    substeps: int
+    time_constant: float
+    rate_limit: float
+    dead_time_steps: int = 0
+    dead_band: float = 0.0
+    bias: float = 0.0
+    rear_slip_gain: float = 0.0
+    front_slip_gain: float = 0.0
+    rear_slip_offset: float = 0.0
+    front_slip_offset: float = 0.0
+    slope: float = 0.0
+    downhill: float = 0.0
+
+    @classmethod
+    def from_scenario(cls, scenario) -> "PlantModel":
+        """The plant of ``scenario`` (its actuator and slip; its speed and time steps)."""
+        sim = scenario.simulation
+        act = scenario.actuator
+        slip = scenario.slip
+        substeps = int(round(sim.control_period / sim.integration_step))
+        delay_steps = int(round(act.dead_time / sim.integration_step))
+        if delay_steps % substeps:
+            raise ValueError(f"the offline plan needs a dead time that is a whole number of control periods "
+                             f"(got {act.dead_time} s for a period of {sim.control_period} s)")
+        return cls(scenario.vehicle.wheelbase, scenario.vehicle.steering_limit, sim.speed, sim.control_period,
+                   substeps, act.time_constant, act.rate_limit, delay_steps // substeps, act.dead_band, act.bias,
+                   slip.rear_gain, slip.front_gain, slip.rear_offset, slip.front_offset, slip.slope, slip.downhill)
 
     @property
-    def size(self) -> int:
-        return 6 * self.n + (1 if self.peak else 0)
+    def slip_active(self) -> bool:
+        return any((self.rear_slip_gain, self.front_slip_gain, self.rear_slip_offset, self.front_slip_offset,
+                    self.slope))
 
-    def split(self, w):
-        n = self.n
-        X = ca.reshape(w[: 4 * n], 4, n)
-        U = w[4 * n: 5 * n]
-        S = w[5 * n: 6 * n]
-        return X, U, S, (w[6 * n] if self.peak else None)
+    @property
+    def lag_factor(self) -> float:
+        """a = e^(−h/τ): the lag's contraction over one integration step h."""
+        h = self.period / self.substeps
+        return math.exp(-h / self.time_constant) if self.time_constant > 0 else 0.0
+
+    def gap_limits(self) -> tuple[float, float]:
+        """(move, rate): in an interval where the actuator moves, the gap |target − δ_k| must be at
+        least ``move`` (so that the dead band never stops it within the interval) and at most
+        ``rate`` (so that the rate limit, largest on the first substep, is never active)."""
+        h = self.period / self.substeps
+        a = self.lag_factor
+        rate = self.rate_limit * h / (1.0 - a) if math.isfinite(self.rate_limit) else 1e3
+        move = (self.dead_band + DEAD_BAND_MARGIN) / a ** (self.substeps - 1) if self.dead_band > 0 else 0.0
+        return move, rate
 
 
-class TrackingProblem:
-    """The NLP "steer the implement along Γ over N intervals" (see the module docstring).
+def plant_interval_function(model: PlantModel) -> ca.Function:
+    """F(X, v, hold) → X⁺: one control interval of the plant of ``model`` with the actuator's target
+    ``v`` held; ``hold`` = 1 for an interval in the dead band (the angle does not move), else 0.
 
-    Parameters (the NLP's ``p``): X_0 (4: pose of O and steering angle), the previous command
-    (for the cost on its change). Decision variables: X_1..X_N, u_0..u_(N−1), s_I,1..s_I,N, and the
-    peak bound with ``objective="peak"``.
+    Per integration step h, in the simulator's order: the lag δ ← v + (δ − v) a (a = e^(−h/τ), or 1
+    when held), the wheels at δ + bias, the sideslip (β_R, β_F) = offsets + gains × (g sin(slope)
+    sin(downhill − θ) − v² tan(δ_w)/L), then the bicycle along its arc: Δθ = v h cos β_R
+    (tan(δ_w + β_F) − tan β_R)/L, chord v h sinc(Δθ/2) along θ + β_R + Δθ/2."""
+    X = ca.SX.sym("X", 4)
+    v = ca.SX.sym("v")
+    hold = ca.SX.sym("hold")
+    h = model.period / model.substeps
+    a = model.lag_factor
+    a_eff = a + hold * (1.0 - a)
+    ds = model.speed * h
+    L = model.wheelbase
+    x, y, th, d = X[0], X[1], X[2], X[3]
+    for _ in range(model.substeps):
+        d = v + (d - v) * a_eff
+        wheel = d + model.bias
+        if model.slip_active:
+            lateral = (GRAVITY * math.sin(model.slope) * ca.sin(model.downhill - th)
+                       - model.speed ** 2 * ca.tan(wheel) / L)
+            b_r = model.rear_slip_offset + model.rear_slip_gain * lateral
+            b_f = model.front_slip_offset + model.front_slip_gain * lateral
+            dth = ds * ca.cos(b_r) * (ca.tan(wheel + b_f) - ca.tan(b_r)) / L
+            direction = th + b_r
+        else:
+            dth = ds * ca.tan(wheel) / L
+            direction = th
+        half = 0.5 * dth
+        h2 = half * half
+        chord = ds * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
+        x = x + chord * ca.cos(direction + half)
+        y = y + chord * ca.sin(direction + half)
+        th = th + dth
+    return ca.Function("plant_interval", [X, v, hold], [ca.vertcat(x, y, th, d)])
 
-    Objectives: ``"squared"`` Σ e_I,k² Δs + w_rate Σ (Δu/T)² Δs (+ ``terminal_weight`` ×
-    [e_I,N² + (ℓ Δθ_N)²], Δθ_N the final heading's deviation from steady turning, ℓ = max(|I_s|, L)); ``"peak"`` minimises
-    max |e_I,k| (epigraph variable), plus the squared objective scaled by ``secondary`` as a
-    tie-breaker.
+
+def implement_speed_bound(model: PlantModel, implement: Implement) -> float:
+    """An upper bound (m/s) of the implement's speed: |v_I| = v |(1 − ω I_y, ω I_s)| with the yaw
+    rate per metre ω at most tan(δ_max + |bias| + 0.2)/L (0.2 rad for any sideslip)."""
+    omega = math.tan(min(model.steering_limit + abs(model.bias) + 0.2, 1.5)) / model.wheelbase
+    return model.speed * math.hypot(1.0 + omega * abs(implement.lateral), omega * implement.longitudinal)
+
+
+class PlanProblem:
+    """One window of the offline plan: ``intervals`` control intervals from a given state.
+
+    Decision variables: X_1..X_W (the state after each interval), v_0..v_(W−1) (the actuator's
+    target in each interval: the command issued q = ``dead_time_steps`` periods earlier), the
+    implement's foot points s_1..s_W, and the peak P. Parameters: X_0, v_(−1) (the target before
+    the window, for the rate term), s_0 (the foot point at X_0), the weight w of the squared term,
+    and per interval ``hold`` (1 where the dead band holds the angle) and ``mask`` (1 where e_I
+    counts in the peak).
+
+    Constraints:
+
+    * the plant: X_(i+1) = F(X_i, v_i, hold_i) (:func:`plant_interval_function`), exact;
+    * the gap v_i − δ_i in per-interval bounds (given at each solve): within the rate limit, and for
+      a dead band within it (hold) or out of it with a fixed sign (move; see
+      :meth:`PlantModel.gap_limits`); target and angle within ±δ_max;
+    * the foot point s_i of I_i on Γ: orthogonality (P_I − Γ(s_i))·t(s_i) = 0, the increments
+      0 ≤ s_(i+1) − s_i ≤ ``foot_step_max`` (forward, continuous: it cannot jump to another branch
+      of the path), and s_i within per-node bounds given at each solve (around a guess);
+    * the peak: P ≥ ±mask_i e_I,i, and P ≥ an optional floor given at each solve.
+
+    Objective: P + w Σ Δs (e_I,i² + ``rate_weight`` ((v_i − v_(i−1))/T)²), the weight w a
+    parameter of each solve (with a zero mask the squared term alone counts).
     """
+
+    def __init__(self, splines: PathSplines, model: PlantModel, implement: Implement, intervals: int,
+                 rate_weight: float = 1e-4, foot_step_max: float | None = None,
+                 ipopt_options: dict | None = None) -> None:
+        n = intervals
+        self.n, self.model, self.implement, self.splines = n, model, implement, splines
+        # One stage (interval i) as an SX function, mapped over the window: the NLP's size grows with
+        # n but its construction and derivatives are those of one stage (cheap to build, linear to
+        # evaluate).
+        F = plant_interval_function(model)
+        xp, xk = ca.SX.sym("xp", 4), ca.SX.sym("x", 4)
+        vp, vk, sp, sk, hk, mk, pk = (ca.SX.sym(name) for name in ("vp", "v", "sp", "s", "hold", "mask", "peak"))
+        c, s = ca.cos(xk[2]), ca.sin(xk[2])
+        i_s, i_y = implement.longitudinal, implement.lateral
+        pix = xk[0] + i_s * c - i_y * s
+        piy = xk[1] + i_s * s + i_y * c
+        th_p = splines.heading(sk)
+        dx = pix - splines.x(sk)
+        dy = piy - splines.y(sk)
+        ortho = dx * ca.cos(th_p) + dy * ca.sin(th_p)
+        err = -dx * ca.sin(th_p) + dy * ca.cos(th_p)
+        ds = model.speed * model.period
+        cost = ds * (err * err + rate_weight * ((vk - vp) / model.period) ** 2)
+        g_stage = ca.vertcat(xk - F(xp, vk, hk), vk - xp[3], ortho, sk - sp, pk - mk * err, pk + mk * err)
+        stage = ca.Function("plan_stage", [xp, xk, vp, vk, sp, sk, hk, mk, pk], [g_stage, cost, err, ortho])
+        stages = stage.map(n)
+        w = ca.MX.sym("w", 6 * n + 1)
+        X = ca.reshape(w[: 4 * n], 4, n)
+        V = w[4 * n: 5 * n].T
+        S = w[5 * n: 6 * n].T
+        peak = w[6 * n]
+        p = ca.MX.sym("p", 7 + 2 * n)
+        x0, v_prev, s0, weight = p[0:4], p[4], p[5], p[6]
+        hold = p[7: 7 + n].T
+        mask = p[7 + n: 7 + 2 * n].T
+        g_all, costs, errs, orthos = stages(ca.horzcat(x0, X[:, : n - 1]), X, ca.horzcat(v_prev, V[:, : n - 1]), V,
+                                             ca.horzcat(s0, S[:, : n - 1]), S, hold, mask, ca.repmat(peak, 1, n))
+        objective = peak + weight * ca.sum2(costs)
+        g = ca.vec(g_all)  # per interval: dynamics (4), gap, orthogonality, foot step, peak (2)
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 1000,
+                "ipopt.tol": 1e-9, "ipopt.acceptable_iter": 0}
+        opts.update(ipopt_options or {})
+        self.solver = ca.nlpsol("plan", "ipopt", {"x": w, "p": p, "f": objective, "g": g}, opts)
+        self.outputs = ca.Function("plan_outputs", [w, p], [errs.T, orthos.T])
+        if foot_step_max is None:
+            foot_step_max = 2.0 * implement_speed_bound(model, implement) * model.period
+        self.foot_step_max = float(foot_step_max)
+
+    def bounds(self, gap_lo: np.ndarray, gap_hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndarray,
+               target_lo: np.ndarray, target_hi: np.ndarray, floor: float):
+        """(lbx, ubx, lbg, ubg) of the NLP from the per-interval bounds."""
+        n, lim = self.n, self.model.steering_limit
+        lbx = np.full(6 * n + 1, -np.inf)
+        ubx = np.full(6 * n + 1, np.inf)
+        lbx[3:4 * n:4], ubx[3:4 * n:4] = -lim, lim
+        lbx[4 * n:5 * n], ubx[4 * n:5 * n] = np.maximum(target_lo, -lim), np.minimum(target_hi, lim)
+        lbx[5 * n:6 * n], ubx[5 * n:6 * n] = foot_lo, foot_hi
+        lbx[-1] = floor
+        lbg = np.zeros((9, n))
+        ubg = np.zeros((9, n))
+        lbg[4], ubg[4] = gap_lo, gap_hi
+        ubg[6] = self.foot_step_max
+        ubg[7:9] = np.inf
+        lbg, ubg = lbg.T.ravel(), ubg.T.ravel()
+        return lbx, ubx, lbg, ubg
+
+    def solve(self, x0, v_prev: float, s0: float, guess: np.ndarray, hold: np.ndarray, mask: np.ndarray,
+              gap_lo: np.ndarray, gap_hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndarray,
+              target_lo: np.ndarray, target_hi: np.ndarray, weight: float, floor: float = 0.0) -> dict:
+        """Solve the window from X_0 = ``x0``; ``guess`` packs (X, v, s, P) as :meth:`pack` does;
+        ``weight`` is that of the squared term."""
+        n = self.n
+        p = self.parameters(x0, v_prev, s0, weight, hold, mask)
+        lbx, ubx, lbg, ubg = self.bounds(gap_lo, gap_hi, foot_lo, foot_hi, target_lo, target_hi, floor)
+        guess = np.clip(guess, lbx, ubx)
+        tic = time.perf_counter()
+        sol = self.solver(x0=guess, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        elapsed = time.perf_counter() - tic
+        w = np.asarray(sol["x"]).ravel()
+        gval = np.asarray(sol["g"]).ravel()
+        violation = float(max(np.max(lbg - gval, initial=0.0), np.max(gval - ubg, initial=0.0),
+                              np.max(lbx - w, initial=0.0), np.max(w - ubx, initial=0.0)))
+        stats = self.solver.stats()
+        err, ortho = self.evaluate(w, p)
+        foot = w[5 * n: 6 * n]
+        return {
+            "w": w, "states": w[: 4 * n].reshape(n, 4), "targets": w[4 * n: 5 * n], "foot": foot,
+            "peak": float(w[-1]), "errors": err, "orthogonality": float(np.max(np.abs(ortho))),
+            "violation": violation, "success": bool(stats["success"]), "status": str(stats["return_status"]),
+            "iterations": int(stats["iter_count"]), "seconds": elapsed,
+            "foot_at_bound": int(np.sum((foot - foot_lo < 1e-6) | (foot_hi - foot < 1e-6))),
+        }
+
+    def parameters(self, x0, v_prev: float, s0: float, weight: float, hold: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The NLP's parameter vector."""
+        return np.concatenate([np.asarray(x0, float), [v_prev, s0, weight], hold, mask])
+
+    def evaluate(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(e_I, orthogonality residual) at each node of the decision vector ``w``."""
+        return tuple(np.asarray(o).ravel() for o in self.outputs(w, p))
+
+    @staticmethod
+    def pack(states: np.ndarray, targets: np.ndarray, foot: np.ndarray, peak: float) -> np.ndarray:
+        """A guess: ``states`` (W, 4) of X_1..X_W, ``targets`` (W,), ``foot`` (W,), the peak."""
+        return np.concatenate([np.asarray(states, float).reshape(-1), np.asarray(targets, float),
+                               np.asarray(foot, float), [float(peak)]])
+
+
+# ================================================================================================
+# The NMPC's problem in stage-wise form (what structure-exploiting solvers need).
+# ================================================================================================
+
+
+class TrackingOCP:
+    """The NMPC's problem, "steer the implement along Γ over N intervals" (see the module
+    docstring for the model), written stage by stage so that a structure-exploiting solver
+    (fatrop) can use its banded structure, and built from one mapped stage (cheap to build, linear
+    to evaluate).
+
+    Stage k = 0..N−1 has the state x_k = (x, y, θ, δ, s_I, u_prev) (the pose of O, the steering
+    angle, the implement's foot point, the previous command) and the control u_k = (u, Δs) (the
+    command held over the interval, the foot point's advance); x_(k+1) = (F(X_k, u), s_I + Δs, u),
+    F the :func:`interval_function`. The foot point satisfies the orthogonality condition at every
+    node after the first (whose state is measured), 0 ≤ Δs ≤ ``foot_step_max``; the rate limit is
+    |u − δ_k|(1 − e^(−h/τ)) ≤ δ̇_max h; steering angle and command within ±δ_max. The cost is
+    Σ_(k=1..N) e_I,k² Δs + w_rate Σ ((u_k − u_(k−1))/T)² Δs + ``terminal_weight`` [e_I,N² + (ℓ Δθ_N)²],
+    Δθ_N the final heading's deviation from that of steady turning with I on Γ (−asin(c̄ I_s) off
+    the path's heading at I's foot point, c̄ the curvature averaged over ±ℓ, ℓ = max(|I_s|, L)): it
+    stabilises the implement's internal dynamics, unstable for a rear implement, beyond the horizon.
+
+    The variables are ordered x_0, u_0, x_1, u_1, …, x_N and the constraints stage by stage
+    (x_(k+1) − f(x_k, u_k), then the stage's own), the layout fatrop's structure detection expects.
+    ``solver`` is any CasADi ``nlpsol`` plugin ("ipopt", "fatrop", "sqpmethod", …) with its
+    ``solver_options``.
+    """
+
+    NX, NU = 6, 2
 
     def __init__(self, splines: PathSplines, geometry: VehicleGeometry, implement: Implement,
                  actuator: ActuatorParams, speed: float, period: float, substeps: int, intervals: int,
-                 objective: Literal["squared", "peak"] = "squared", rate_weight: float = 0.01,
-                 secondary: float = 1e-3, terminal_weight: float = 0.0, ipopt_options: dict | None = None) -> None:
-        self.n = intervals
-        self.layout = _Layout(intervals, objective == "peak")
-        self.geometry, self.implement, self.actuator = geometry, implement, actuator
-        self.period = period
-        self.splines = splines
+                 rate_weight: float = 0.01, terminal_weight: float = 1.0, solver: str = "ipopt",
+                 solver_options: dict | None = None, foot_step_max: float | None = None,
+                 smooth_terminal: bool = True) -> None:
+        n, nx, nu = intervals, self.NX, self.NU
+        self.n, self.period, self.splines = n, period, splines
+        self.geometry, self.implement = geometry, implement
         F = interval_function(geometry, actuator, speed, period, substeps)
         factor, bound = rate_bound(actuator, period, substeps)
-        w = ca.MX.sym("w", self.layout.size)
-        p = ca.MX.sym("p", 5)
-        X, U, S, peak = self.layout.split(w)
+        self._rate = bound / factor
         ds = speed * period
-        g, self._g_lo, self._g_hi = [], [], []
-        errs = []
-        prev_x = p[0:4]
-        prev_u = p[4]
-        cost_sq = 0
+        if foot_step_max is None:
+            omega = math.tan(geometry.steering_limit) / geometry.wheelbase
+            v_i = speed * math.hypot(1.0 + omega * abs(implement.lateral), omega * implement.longitudinal)
+            foot_step_max = 2.0 * v_i * period
+        self.foot_step_max = foot_step_max
         i_s, i_y = implement.longitudinal, implement.lateral
-        for k in range(intervals):
-            xk = X[:, k]
-            g.append(xk - F(prev_x, U[k]))
-            self._g_lo += [0.0] * 4
-            self._g_hi += [0.0] * 4
-            g.append((U[k] - prev_x[3]) * factor)
-            self._g_lo.append(-bound)
-            self._g_hi.append(bound)
-            c, s = ca.cos(xk[2]), ca.sin(xk[2])
-            pix = xk[0] + i_s * c - i_y * s
-            piy = xk[1] + i_s * s + i_y * c
-            th_p = splines.heading(S[k])
-            dx = pix - splines.x(S[k])
-            dy = piy - splines.y(S[k])
-            g.append(dx * ca.cos(th_p) + dy * ca.sin(th_p))  # foot point: orthogonality
-            self._g_lo.append(0.0)
-            self._g_hi.append(0.0)
-            e = -dx * ca.sin(th_p) + dy * ca.cos(th_p)
-            errs.append(e)
-            cost_sq = cost_sq + ds * (e * e + rate_weight * ((U[k] - prev_u) / period) ** 2)
-            if peak is not None:
-                g.append(ca.vertcat(e - peak, -e - peak))
-                self._g_lo += [-ca.inf, -ca.inf]
-                self._g_hi += [0.0, 0.0]
-            prev_x = xk
-            prev_u = U[k]
-        if terminal_weight > 0:
-            # Heading at the end of the horizon against that of steady turning with I on Γ: the
-            # robot's heading off the path's at I's foot by −asin(c(s_I) I_s). It stabilises the
-            # implement's internal dynamics, unstable for a rear implement, beyond a finite horizon.
-            c_end = splines.curvature(S[-1])
-            dev = X[2, -1] - splines.heading(S[-1]) + ca.asin(ca.fmin(ca.fmax(c_end * i_s, -0.9), 0.9))
-            lever = max(abs(i_s), geometry.wheelbase)
-            cost_sq = cost_sq + terminal_weight * (errs[-1] * errs[-1] + (lever * dev) ** 2)
-        objective_expr = cost_sq if peak is None else peak + secondary * cost_sq
-        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
-                   "ipopt.tol": 1e-8, "expand": True}
-        options.update(ipopt_options or {})
-        self.solver = ca.nlpsol("tracking", "ipopt", {"x": w, "p": p, "f": objective_expr, "g": ca.vertcat(*g)},
-                                options)
-        self.errors = ca.Function("errors", [w], [ca.vertcat(*errs)])
+
+        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+
+        def error_terms(state):
+            c, s = ca.cos(state[2]), ca.sin(state[2])
+            pix = state[0] + i_s * c - i_y * s
+            piy = state[1] + i_s * s + i_y * c
+            th_p = splines.heading(state[4])
+            dx, dy = pix - splines.x(state[4]), piy - splines.y(state[4])
+            return -dx * ca.sin(th_p) + dy * ca.cos(th_p), dx * ca.cos(th_p) + dy * ca.sin(th_p)
+
+        e, ortho = error_terms(x)
+        nxt = ca.vertcat(F(x[:4], u[0]), x[4] + u[1], u[0])
+        rate = u[0] - x[3]
+        stage_cost = ds * rate_weight * ((u[0] - x[5]) / period) ** 2
+        node_cost = ds * e * e
+        f_dyn = ca.Function("dyn", [x, u], [nxt])
+        f_rate = ca.Function("rate", [x, u], [rate])
+        f_node = ca.Function("node", [x], [ortho, node_cost, e])
+        f_stage = ca.Function("stage_cost", [x, u], [stage_cost])
+        # The terminal heading target, the heading of steady turning with I on Γ, uses the curvature
+        # averaged over ±ℓ around I's foot point: with c(s_N) itself it jumps where c does, and a
+        # horizon whose end crosses a curvature jump then re-plans abruptly (measured on the S-bends,
+        # front implement: a 0.146 m swing in the middle of an arc).
+        lever = max(abs(i_s), geometry.wheelbase)
+        c_end = splines.mean_curvature(lever)(x[4]) if smooth_terminal else splines.curvature(x[4])
+        th_steady = ca.asin(ca.fmin(ca.fmax(c_end * i_s, -0.9), 0.9))
+        f_term = ca.Function("terminal", [x], [terminal_weight * (e * e + (lever * (x[2] - splines.heading(x[4])
+                                                                                      + th_steady)) ** 2)])
+
+        w = ca.MX.sym("w", (nx + nu) * n + nx)
+        Z = ca.reshape(w[: (nx + nu) * n], nx + nu, n)
+        Xs = ca.horzcat(Z[:nx, :], w[(nx + nu) * n:])  # x_0..x_N
+        Us = Z[nx:, :]
+        nxt_all = f_dyn.map(n)(Xs[:, :n], Us)
+        rate_all = f_rate.map(n)(Xs[:, :n], Us)
+        ortho_all, node_all, err_all = f_node.map(n)(Xs[:, 1:])
+        dyn = Xs[:, 1:] - nxt_all  # x_(k+1) − f(x_k, u_k)
+        # constraints stage by stage: dyn_0, rate_0, dyn_1, rate_1, ortho_1, …, dyn_(N−1), rate_(N−1), ortho_(N−1), ortho_N
+        middle = ca.vertcat(dyn[:, 1:], rate_all[:, 1:], ortho_all[:, : n - 1])
+        g = ca.vertcat(dyn[:, 0], rate_all[:, 0], ca.vec(middle), ortho_all[:, n - 1])
+        cost = ca.sum2(node_all) + ca.sum2(f_stage.map(n)(Xs[:, :n], Us)) + f_term(Xs[:, n])
+        self._g_lo = np.concatenate([np.zeros(nx), [-self._rate], np.tile(np.r_[np.zeros(nx), -self._rate, 0.0], n - 1),
+                                     [0.0]])
+        self._g_hi = np.concatenate([np.zeros(nx), [self._rate], np.tile(np.r_[np.zeros(nx), self._rate, 0.0], n - 1),
+                                     [0.0]])
+        self.solver_name = solver
+        opts = {"print_time": False}
+        if solver == "ipopt":
+            opts.update({"ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6})
+        elif solver == "fatrop":
+            nxs = [nx] * (n + 1)
+            nus = [nu] * n + [0]
+            ngs = [1] + [2] * (n - 1) + [1]
+            opts.update({"structure_detection": "manual", "N": n, "nx": nxs, "nu": nus, "ng": ngs,
+                         "fatrop.print_level": 0, "fatrop.tol": 1e-6})
+        opts.update(solver_options or {})
+        self.solver = ca.nlpsol("tracking_ocp", solver, {"x": w, "p": ca.MX.sym("p", 0), "f": cost, "g": g}, opts)
+        self.errors = ca.Function("errors", [w], [err_all.T])
         lim = geometry.steering_limit
-        lbw = np.full(self.layout.size, -np.inf)
-        ubw = np.full(self.layout.size, np.inf)
-        n = intervals
-        lbw[3:4 * n:4], ubw[3:4 * n:4] = -lim, lim  # steering angle
-        lbw[4 * n:5 * n], ubw[4 * n:5 * n] = -lim, lim  # command
-        lbw[5 * n:6 * n], ubw[5 * n:6 * n] = splines.s_min, splines.s_max
-        if self.layout.peak:
-            lbw[-1] = 0.0
-        self.lbw, self.ubw = lbw, ubw
+        lbz = np.full((nx + nu, n), -np.inf)
+        ubz = np.full((nx + nu, n), np.inf)
+        lbz[3], ubz[3] = -lim, lim
+        lbz[nx], ubz[nx] = -lim, lim
+        lbz[nx + 1], ubz[nx + 1] = 0.0, foot_step_max
+        lbN, ubN = np.full(nx, -np.inf), np.full(nx, np.inf)
+        lbN[3], ubN[3] = -lim, lim
+        self._lbw = np.concatenate([lbz.T.ravel(), lbN])
+        self._ubw = np.concatenate([ubz.T.ravel(), ubN])
 
-    def initial_guess(self, states: np.ndarray, commands: np.ndarray, foot: np.ndarray) -> np.ndarray:
-        """Pack a guess: ``states`` (N, 4) of X_1..X_N, ``commands`` (N,), ``foot`` (N,) of s_I."""
-        w = np.concatenate([np.asarray(states, float).reshape(-1), np.asarray(commands, float),
-                            np.asarray(foot, float)])
-        if self.layout.peak:
-            w = np.append(w, 0.0)
-        return w
+    def initial_guess(self, states: np.ndarray, commands: np.ndarray, foot: np.ndarray) -> dict:
+        """A guess from the states X_1..X_N (N, 4), the commands u_0..u_(N−1) and the foot points
+        s_I,1..s_I,N."""
+        return {"states": np.asarray(states, float), "commands": np.asarray(commands, float),
+                "foot": np.asarray(foot, float)}
 
-    def solve(self, x0: np.ndarray, previous_command: float, guess: np.ndarray) -> dict:
-        """Solve from the state ``x0`` = (x, y, θ, δ); returns the raw solution and its parts."""
-        tic = time.perf_counter()
-        sol = self.solver(x0=guess, p=np.append(np.asarray(x0, float), previous_command), lbx=self.lbw,
-                          ubx=self.ubw, lbg=self._g_lo, ubg=self._g_hi)
-        elapsed = time.perf_counter() - tic
-        w = np.asarray(sol["x"]).ravel()
+    def _pack(self, x0: np.ndarray, s0: float, previous: float, guess: dict) -> np.ndarray:
         n = self.n
+        states = np.vstack([x0[None, :4], guess["states"]])
+        foot = np.concatenate([[s0], guess["foot"]])
+        cmd = guess["commands"]
+        prev = np.concatenate([[previous], cmd])
+        X = np.column_stack([states, foot, prev])  # (N+1, 6)
+        U = np.column_stack([cmd, np.clip(np.diff(foot), 0.0, self.foot_step_max)])
+        Z = np.hstack([X[:n], U])
+        return np.concatenate([Z.ravel(), X[n]])
+
+    def solve(self, x0: np.ndarray, previous_command: float, guess: dict, s0: float | None = None) -> dict:
+        """Solve from the measured state ``x0`` = (x, y, θ, δ), the implement's foot point ``s0`` and
+        the previous command. Returns the raw solution ``w`` and its parts: ``states`` X_1..X_N,
+        ``commands``, ``foot``, ``errors`` e_I,1..e_I,N, and ``success``, ``status``, ``iterations``,
+        ``seconds`` (wall) and ``cpu_seconds`` (this thread's CPU) of the solve."""
+        n, nx, nu = self.n, self.NX, self.NU
+        s0 = float(guess["foot"][0] - (guess["foot"][1] - guess["foot"][0])) if s0 is None else float(s0)
+        w0 = self._pack(np.asarray(x0, float), s0, previous_command, guess)
+        lbw, ubw = self._lbw.copy(), self._ubw.copy()
+        fixed = np.r_[np.asarray(x0, float), s0, previous_command]
+        lbw[:nx], ubw[:nx] = fixed, fixed
+        w0 = np.clip(w0, lbw, ubw)
+        tic, cpu = time.perf_counter(), time.thread_time()
+        sol = self.solver(x0=w0, lbx=lbw, ubx=ubw, lbg=self._g_lo, ubg=self._g_hi)
+        elapsed, cpu = time.perf_counter() - tic, time.thread_time() - cpu
+        w = np.asarray(sol["x"]).ravel()
         stats = self.solver.stats()
+        Z = w[: (nx + nu) * n].reshape(n, nx + nu)
+        X = np.vstack([Z[:, :nx], w[(nx + nu) * n:][None, :]])
         return {
             "w": w,
-            "states": w[: 4 * n].reshape(n, 4),
-            "commands": w[4 * n: 5 * n],
-            "foot": w[5 * n: 6 * n],
+            "states": X[1:, :4],
+            "commands": Z[:, nx],
+            "foot": X[1:, 4],
             "errors": np.asarray(self.errors(w)).ravel(),
             "success": bool(stats["success"]),
             "status": str(stats["return_status"]),
-            "iterations": int(stats["iter_count"]),
+            "iterations": int(stats.get("iter_count", 0)),
             "seconds": elapsed,
+            "cpu_seconds": cpu,
         }

@@ -23,6 +23,7 @@ is flagged ``before_start`` or ``past_end``.
 from __future__ import annotations
 
 import bisect
+import hashlib
 import math
 import warnings
 from dataclasses import dataclass
@@ -465,6 +466,20 @@ class Path:
             A new path; this one is unchanged.
         """
         return Path(self._s, self._x, self._y, self._th, self._c0, self._dc, segments)
+
+    def fingerprint(self) -> str:
+        """A digest of the geometry (not of the segment names): equal for two paths built alike, so
+        that a model compiled for one (the NMPC's) can serve the other.
+
+        Returns
+        -------
+        str
+            The SHA-256 of the knots, headings and curvatures, in hex.
+        """
+        digest = hashlib.sha256()
+        for arr in (self._s, self._x, self._y, self._th, self._c0, self._dc):
+            digest.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+        return digest.hexdigest()
 
     # ---- geometry ---------------------------------------------------------------------------
 
