@@ -1,0 +1,51 @@
+"""The faithful paper law, and the preview law with its default parameters, are bit-identical to
+the code before the field-grade work (estimator, plant corrections, slip preview).
+
+``data/path1_reference_logs.npz`` holds the logs (time, pose, encoder reading, command) of path 1
+(rear and front implement, ideal plant) simulated by the code before that work: commit cf7a2f7 of
+the flat layout wrote them, and the layered layout before the field grade (main at 047b04c)
+simulates exactly the same logs. Replaying each law on those logs (the same observations the
+simulator built) must give the logged commands bit for bit, and the simulator itself must retrace
+them bit for bit.
+"""
+
+from pathlib import Path as FilePath
+
+import numpy as np
+import pytest
+
+from offset_tracking.field.replay import replay
+from offset_tracking.io.run import LoggedRun
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
+
+DATA = FilePath(__file__).parent / "data" / "path1_reference_logs.npz"
+CASES = pytest.mark.parametrize("case", ["path1_rear", "path1_front"])
+LAWS = pytest.mark.parametrize("law", ["optimal_predictive", "optimal_preview"])
+
+
+def _reference(case: str, law: str) -> dict[str, np.ndarray]:
+    ref = np.load(DATA)
+    key = f"{case}/{law}/"
+    return {name[len(key):]: ref[name] for name in ref.files if name.startswith(key)}
+
+
+@CASES
+@LAWS
+def test_law_reproduces_the_reference_commands_bit_for_bit(case, law):
+    ref = _reference(case, law)
+    run = LoggedRun(ref["t"], ref["x"], ref["y"], ref["heading"], steering=ref["steering_measured"],
+                    speed=np.ones_like(ref["t"]), steering_command=ref["steering_command"])
+    sc = load_scenario(case)
+    result = replay(run, sc.build_path(), sc.implement, sc.build_controller(sc.params_for(law)))
+    np.testing.assert_array_equal(result.log["steering_command"], ref["steering_command"])
+
+
+@CASES
+@LAWS
+def test_the_simulation_retraces_the_reference_logs_bit_for_bit(case, law):
+    ref = _reference(case, law)
+    sc = load_scenario(case)
+    log = simulate(sc, sc.params_for(law)).log
+    for column in ("t", "x", "y", "heading", "steering_measured", "steering_command"):
+        np.testing.assert_array_equal(log[column], ref[column], err_msg=column)
