@@ -5,8 +5,12 @@ the code before the field-grade work (estimator, plant corrections, slip preview
 (rear and front implement, ideal plant) simulated by the code before that work: commit cf7a2f7 of
 the flat layout wrote them, and the layered layout before the field grade (main at 047b04c)
 simulates exactly the same logs. Replaying each law on those logs (the same observations the
-simulator built) must give the logged commands bit for bit, and the simulator itself must retrace
-them bit for bit.
+simulator built) must give the logged commands bit for bit.
+
+The plant has changed once since: the kinematics integrate the steering angle's mean over each
+integration step, not its end value (``SteeringActuator.mean_wheel_angle``), so a new simulation
+no longer retraces those logs. With the end-of-step angle put back, it must retrace them bit for
+bit: nothing else moved the ideal plant's numbers.
 """
 
 from pathlib import Path as FilePath
@@ -16,6 +20,7 @@ import pytest
 
 from offset_tracking.field.replay import replay
 from offset_tracking.io.run import LoggedRun
+from offset_tracking.plant.actuator import SteeringActuator
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 
@@ -43,9 +48,12 @@ def test_law_reproduces_the_reference_commands_bit_for_bit(case, law):
 
 @CASES
 @LAWS
-def test_the_simulation_retraces_the_reference_logs_bit_for_bit(case, law):
+def test_with_the_end_of_step_angle_the_simulation_retraces_the_reference_logs_bit_for_bit(case, law, monkeypatch):
     ref = _reference(case, law)
     sc = load_scenario(case)
+    moved = simulate(sc, sc.params_for(law)).log
+    assert not np.array_equal(moved["x"], ref["x"])  # the mean over the step moves the run (once)
+    monkeypatch.setattr(SteeringActuator, "mean_wheel_angle", SteeringActuator.wheel_angle)
     log = simulate(sc, sc.params_for(law)).log
     for column in ("t", "x", "y", "heading", "steering_measured", "steering_command"):
         np.testing.assert_array_equal(log[column], ref[column], err_msg=column)

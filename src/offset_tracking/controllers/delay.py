@@ -57,7 +57,8 @@ class DelayCompensated(Controller):
         for k in range(n_dead):
             t_issue = obs.time - dead + (k + 1) * _STEP
             command = self._command_at(t_issue)
-            pose = bicycle_step(pose, v, act.step(command), L, _STEP)
+            act.step(command)
+            pose = bicycle_step(pose, v, act.mean_angle, L, _STEP)
         if self._observer is None or self._observer.path is not obs.path:
             self._observer = Observer(obs.path, self.implement, rear_s=obs.s, implement_s=obs.implement_s)
         predicted = self._observer.observe(pose, act.angle, v, obs.time + dead, 0.0, obs.stale)

@@ -5,8 +5,9 @@ the offline optimum (``control-laws.md`` §8; the experiment that solves a whole
 The model is the simulator's, written symbolically: over each control interval T the steering
 command u is held; in each of ``substeps`` integration steps h = T / substeps the actuator's
 first-order lag moves the angle (δ ← u + (δ − u) e^(−h/τ), exact) and the bicycle moves along its
-arc with that angle (exact chord formula, the sinc by its series, accurate to 1e-15 for the
-|Δθ| < 0.05 rad of one step). The actuator's rate limit is a hard constraint: the largest change
+arc with the angle's mean over the substep, u + (δ − u)(τ/h)(1 − e^(−h/τ)), as the simulator
+integrates it (exact chord formula, the sinc by its series, accurate to 1e-15 for the |Δθ| < 0.05
+rad of one step). The actuator's rate limit is a hard constraint: the largest change
 of δ in an interval is that of its first substep, |u − δ_k| (1 − e^(−h/τ)) ≤ δ̇_max h, so where it
 holds the simulator's clip is inactive and the model *is* the plant. Steering angle and command
 are bounded by ±δ_max.
@@ -55,10 +56,13 @@ def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed
     u = ca.SX.sym("u")
     h = period / substeps
     a = math.exp(-h / actuator.time_constant) if actuator.time_constant > 0 else 0.0
+    # the angle averaged over a substep (what the simulator's kinematics integrate)
+    m = actuator.time_constant / h * (1.0 - a) if actuator.time_constant > 0 else 0.0
     x, y, th, d = X[0], X[1], X[2], X[3]
     for _ in range(substeps):
+        d_mean = u + (d - u) * m
         d = u + (d - u) * a
-        half = 0.5 * speed * h * ca.tan(d) / geometry.wheelbase
+        half = 0.5 * speed * h * ca.tan(d_mean) / geometry.wheelbase
         h2 = half * half
         chord = speed * h * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
         x = x + chord * ca.cos(th + half)

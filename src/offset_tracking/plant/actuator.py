@@ -124,12 +124,19 @@ class SteeringActuator:
             The actuator's angle (rad, left-positive); the wheels point at ``angle + bias``.
         """
         self.angle = float(angle)
+        self.mean_angle = self.angle
         self._fifo: collections.deque[float] = collections.deque([self.angle] * self._delay_steps)
 
     @property
     def wheel_angle(self) -> float:
         """The angle the wheels actually have (rad): the actuator's angle plus the bias."""
         return self.angle + self.params.bias
+
+    @property
+    def mean_wheel_angle(self) -> float:
+        """The wheels' angle (rad) averaged over the last :meth:`step`: what the kinematics integrate
+        over that step (the end-of-step angle :attr:`wheel_angle` leads by half a step)."""
+        return self.mean_angle + self.params.bias
 
     def measure(self) -> float:
         """The encoder's reading δ_m (rad).
@@ -148,7 +155,9 @@ class SteeringActuator:
 
         ``dt`` defaults to the step the actuator was built for (the dead-time FIFO counts in those
         steps). The lag is integrated exactly (δ → δ_c + (δ − δ_c) e^(−dt/τ)); the rate limit then
-        bounds the change to δ̇_max dt.
+        bounds the change to δ̇_max dt. :attr:`mean_angle` is the angle averaged over the step: the
+        exact mean of the exponential, δ_c + (δ − δ_c)(τ/dt)(1 − e^(−dt/τ)), or the midpoint of a
+        rate-limited (linear) move; without lag the angle jumps at the start of the step.
 
         Parameters
         ----------
@@ -171,11 +180,18 @@ class SteeringActuator:
         target = min(max(command, -limit), limit)
         if abs(target - self.angle) <= p.dead_band:
             target = self.angle
+        old = self.angle
         if p.time_constant > 0:
-            new = target + (self.angle - target) * math.exp(-dt / p.time_constant)
+            decay = math.exp(-dt / p.time_constant)
+            new = target + (old - target) * decay
+            mean = target + (old - target) * (p.time_constant / dt) * (1.0 - decay)
         else:
-            new = target
+            new = mean = target
         max_change = p.rate_limit * dt
-        change = min(max(new - self.angle, -max_change), max_change)
-        self.angle = min(max(self.angle + change, -limit), limit)
+        change = new - old
+        if abs(change) > max_change:
+            change = math.copysign(max_change, change)
+            mean = old + 0.5 * change
+        self.angle = min(max(old + change, -limit), limit)
+        self.mean_angle = min(max(mean, -limit), limit)
         return self.wheel_angle

@@ -2,7 +2,7 @@
 
 Each integration step of ``dt`` seconds, with the steering command held::
 
-    command ─► SteeringActuator (dead time, lag, rate limit, bias) ─► wheel angle δ
+    command ─► SteeringActuator (dead time, lag, rate limit, bias) ─► wheel angle δ, averaged over the step
     δ, speed, heading ─► SlipParams.sideslip ─► (β_R, β_F)
     pose, δ, β ─► bicycle_step (exact arc) ─► new true pose ─► GNSSReceiver (fixes of it)
 
@@ -103,7 +103,8 @@ class Robot:
         pose, beta_r, beta_f = self.pose, self.rear_slip, self.front_slip
         active = slip.active
         for j in range(steps):
-            delta = actuator.step(command)
+            actuator.step(command)
+            delta = actuator.mean_wheel_angle  # the angle averaged over the step, not its end value
             if active:
                 beta_r, beta_f = slip.sideslip(v, delta, pose.heading, wheelbase)
             pose = bicycle_step(pose, v, delta, wheelbase, dt, beta_r, beta_f)
