@@ -7,6 +7,12 @@ import numpy as np
 import pytest
 
 from offset_tracking.plant.actuator import ActuatorParams, SteeringActuator
+from offset_tracking.plant.robot import Robot
+from offset_tracking.plant.sensors import IMU, GNSSParams, GNSSReceiver, IMUParams
+from offset_tracking.plant.slip import GroundPatches, SlipParams
+from offset_tracking.plant.vehicle import Pose, antenna_offset, terrain_attitude
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
 
 
 @pytest.mark.parametrize("params", [ActuatorParams(time_constant=0.3, rate_limit=5.0),
@@ -24,3 +30,68 @@ def test_mean_angle_is_the_average_over_the_step(params):
         if params.time_constant > 0 and lagged_only:
             assert act.mean_angle == pytest.approx(trapezoid, abs=1e-8)
         assert min(0.1, act.angle) - 1e-12 <= act.mean_angle <= max(0.1, act.angle) + 1e-12
+
+
+def test_attitude_on_a_plane_and_the_antenna_offset():
+    slope, downhill = 0.1, -1.5708
+    for heading in np.linspace(-math.pi, math.pi, 13):
+        roll, pitch = terrain_attitude(slope, downhill, heading)
+        fwd, left = antenna_offset(roll, pitch, 3.0)
+        c, s = math.cos(heading), math.sin(heading)
+        world = (fwd * c - left * s, fwd * s + left * c)
+        # on a plane the antenna leans h sin σ towards downhill, whatever the heading
+        assert world == pytest.approx((3.0 * math.sin(slope) * math.cos(downhill),
+                                       3.0 * math.sin(slope) * math.sin(downhill)), abs=1e-12)
+    roll, pitch = terrain_attitude(0.1, -math.pi / 2, 0.0)  # heading east, downhill south: right side down
+    assert roll == pytest.approx(0.1) and pitch == pytest.approx(0.0, abs=1e-12)
+    roll, pitch = terrain_attitude(0.1, 0.0, 0.0)  # facing downhill: nose down
+    assert roll == pytest.approx(0.0, abs=1e-12) and pitch == pytest.approx(0.1)
+    # the example: a 3 m mast with 0.5° of roll puts the fix 2.6 cm off
+    assert abs(antenna_offset(math.radians(0.5), 0.0, 3.0)[1]) == pytest.approx(0.026, abs=5e-4)
+
+
+def test_the_fix_of_a_raised_antenna_moves_downhill():
+    rx = GNSSReceiver(GNSSParams(rate=10.0, antenna_height=2.0))
+    rx.update(0.0, Pose(1.0, 2.0, 0.3), terrain_attitude(0.1, -math.pi / 2, 0.3))
+    fix = rx.latest().pose
+    assert (fix.x, fix.y) == pytest.approx((1.0, 2.0 - 2.0 * math.sin(0.1)), abs=1e-12)
+
+
+def test_imu_noise_and_bias():
+    imu = IMU(IMUParams(attitude_noise=0.002, attitude_bias=0.001), np.random.default_rng(3))
+    assert imu.params.enabled  # a noise given: there is an IMU
+    reads = np.array([imu.read(0.05, -0.02) for _ in range(4000)])
+    assert np.std(reads[:, 0]) == pytest.approx(0.002, rel=0.05)
+    assert np.mean(reads, axis=0) == pytest.approx([0.05 + imu.bias[0], -0.02 + imu.bias[1]], abs=1e-4)
+    assert not IMUParams().enabled and IMUParams(preset="mems").enabled and not IMUParams(preset="none").enabled
+
+
+def test_ground_patches_statistics():
+    patches = GroundPatches(SlipParams(patch_sigma=0.2, patch_length=5.0), np.random.default_rng(1))
+    f = np.array([patches.advance(0.01) for _ in range(400_000)])  # 4 km
+    assert np.mean(f) == pytest.approx(1.0, abs=0.03)
+    assert np.std(f) == pytest.approx(0.2, rel=0.1)
+    e = f - f.mean()
+    lag = 500  # 5 m
+    assert np.mean(e[:-lag] * e[lag:]) / np.var(e) == pytest.approx(math.exp(-1), abs=0.08)
+    off = GroundPatches(SlipParams(), np.random.default_rng(1))
+    assert off.advance(0.01) == 1.0
+
+
+def test_patches_and_the_imu_do_not_change_the_other_effects_noise():
+    base = load_scenario("path1_rear_field").with_changes(simulation={"max_time": 3.0})
+    a = simulate(base)
+    b = simulate(base.with_changes(slip={"patch_sigma": 0.2}, imu={"preset": "mems"}))
+    # the encoder's and the GNSS's draws are the same; only the slip differs
+    np.testing.assert_allclose(a.log["steering_measured"] - a.log["steering_actual"],
+                               b.log["steering_measured"] - b.log["steering_actual"], rtol=0, atol=1e-14)
+    assert not np.array_equal(a.log["rear_slip"], b.log["rear_slip"])
+
+
+def test_the_robots_imu_reads_the_slope():
+    sc = load_scenario("path1_rear_field").with_changes(imu={"preset": "ideal"})
+    parts = sc.build()
+    robot = Robot(parts.geometry, sc.actuator, sc.gnss, sc.slip, parts.start, 1.0, 0.01, imu=sc.imu)
+    assert robot.imu_reading() == pytest.approx(robot.attitude()) and robot.attitude()[0] == pytest.approx(0.1)
+    none = Robot(parts.geometry, sc.actuator, sc.gnss, sc.slip, parts.start, 1.0, 0.01)
+    assert none.imu_reading() is None

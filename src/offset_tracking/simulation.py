@@ -167,7 +167,7 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     implement, sim = parts.implement, parts.settings
     controller.reset()
     robot = Robot(parts.geometry, scenario.actuator, scenario.gnss, scenario.slip, parts.start, sim.speed,
-                  sim.integration_step, sim.seed)
+                  sim.integration_step, sim.seed, imu=scenario.imu)
     s_i0 = scenario.initial.implement_s
     s_o0 = s_i0 - implement.longitudinal
     # what the controller sees (the measured pose) and the truth (for the log)

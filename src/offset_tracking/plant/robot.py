@@ -3,13 +3,15 @@
 Each integration step of ``dt`` seconds, with the steering command held::
 
     command ─► SteeringActuator (dead time, lag, rate limit, bias) ─► wheel angle δ, averaged over the step
-    δ, speed, heading ─► SlipParams.sideslip ─► (β_R, β_F)
-    pose, δ, β ─► bicycle_step (exact arc) ─► new true pose ─► GNSSReceiver (fixes of it)
+    δ, speed, heading, ground patches ─► SlipParams.sideslip ─► (β_R, β_F)
+    pose, δ, β ─► bicycle_step (exact arc) ─► new true pose ─► GNSSReceiver (fixes of it, the
+                                                              antenna leaning with the slope)
 
-Every random effect draws from its own stream of one seed (the actuator's encoder noise from the
-first child of ``numpy.random.SeedSequence(seed)``, the GNSS receiver from the second), so
-switching one effect on does not change the noise of another. The same robot serves the
-closed-loop simulator and the simulated robot of the ROS 2 graph.
+The IMU reads the body's roll and pitch on the slope (:meth:`Robot.imu_reading`). Every random
+effect draws from its own stream of one seed (the children of ``numpy.random.SeedSequence(seed)``:
+the actuator's encoder noise the first, the GNSS receiver the second, the ground patches the
+third, the IMU the fourth), so switching one effect on does not change the noise of another. The
+same robot serves the closed-loop simulator and the simulated robot of the ROS 2 graph.
 """
 
 from __future__ import annotations
@@ -17,9 +19,9 @@ from __future__ import annotations
 import numpy as np
 
 from .actuator import ActuatorParams, SteeringActuator
-from .sensors import Fix, GNSSParams, GNSSReceiver
-from .slip import SlipParams
-from .vehicle import Pose, VehicleGeometry, bicycle_step
+from .sensors import IMU, Fix, GNSSParams, GNSSReceiver, IMUParams
+from .slip import GroundPatches, SlipParams
+from .vehicle import Pose, VehicleGeometry, bicycle_step, terrain_attitude
 
 __all__ = ["Robot"]
 
@@ -45,22 +47,55 @@ class Robot:
         Integration step (s).
     seed : int
         Seed of every random effect.
+    imu : IMUParams, optional
+        The IMU (default none).
+    steering : float, default 0.0
+        The actuator's angle (rad) at time 0 (its dead-time pipeline is filled with it).
     """
 
     def __init__(self, geometry: VehicleGeometry, actuator: ActuatorParams, gnss: GNSSParams, slip: SlipParams,
-                 pose: Pose, speed: float, dt: float, seed: int = 0) -> None:
-        streams = np.random.SeedSequence(seed).spawn(2)
+                 pose: Pose, speed: float, dt: float, seed: int = 0, *, imu: IMUParams | None = None,
+                 steering: float = 0.0) -> None:
+        streams = np.random.SeedSequence(seed).spawn(4)
         self.geometry = geometry
         self.slip = slip
         self.speed = float(speed)
         self.dt = float(dt)
-        self.actuator = SteeringActuator(actuator, 0.0, dt, np.random.default_rng(streams[0]),
+        self.actuator = SteeringActuator(actuator, steering, dt, np.random.default_rng(streams[0]),
                                          limit=geometry.steering_limit)
         self.gnss = GNSSReceiver(gnss, np.random.default_rng(streams[1]))
+        self.patches = GroundPatches(slip, np.random.default_rng(streams[2]))
+        self.imu = IMU(imu if imu is not None else IMUParams(), np.random.default_rng(streams[3]))
+        # the antenna leans with the body's attitude on a slope
+        self._tilted = gnss.antenna_height > 0 and slip.slope > 0
         self.pose = pose
         self.rear_slip = 0.0
         self.front_slip = 0.0
-        self.gnss.update(0.0, pose)
+        self.gnss.update(0.0, pose, self.attitude())
+
+    def attitude(self) -> tuple[float, float]:
+        """The body's true roll and pitch on the slope, at the current pose.
+
+        Returns
+        -------
+        roll, pitch : float
+            rad, REP 103 (roll > 0 the right side down, pitch > 0 the nose down); (0, 0) on flat
+            ground.
+        """
+        slip = self.slip
+        return terrain_attitude(slip.slope, slip.downhill, self.pose.heading)
+
+    def imu_reading(self) -> tuple[float, float] | None:
+        """The IMU's reading of the body's roll and pitch now, or None without an IMU.
+
+        Returns
+        -------
+        tuple of float or None
+            (roll, pitch) (rad, REP 103) with the IMU's noise and bias.
+        """
+        if not self.imu.params.enabled:
+            return None
+        return self.imu.read(*self.attitude())
 
     def fix(self) -> Fix:
         """The latest GNSS fix delivered.
@@ -98,15 +133,17 @@ class Robot:
         steps : int
             Number of integration steps of ``dt``.
         """
-        actuator, slip, gnss = self.actuator, self.slip, self.gnss
+        actuator, slip, gnss, patches = self.actuator, self.slip, self.gnss, self.patches
         v, dt, wheelbase = self.speed, self.dt, self.geometry.wheelbase
         pose, beta_r, beta_f = self.pose, self.rear_slip, self.front_slip
-        active = slip.active
+        active, tilted = slip.active, self._tilted
+        flat = (0.0, 0.0)
         for j in range(steps):
             actuator.step(command)
             delta = actuator.mean_wheel_angle  # the angle averaged over the step, not its end value
             if active:
-                beta_r, beta_f = slip.sideslip(v, delta, pose.heading, wheelbase)
+                beta_r, beta_f = slip.sideslip(v, delta, pose.heading, wheelbase, patches.advance(v * dt))
             pose = bicycle_step(pose, v, delta, wheelbase, dt, beta_r, beta_f)
-            gnss.update(start_time + (j + 1) * dt, pose)
+            gnss.update(start_time + (j + 1) * dt, pose,
+                        terrain_attitude(slip.slope, slip.downhill, pose.heading) if tilted else flat)
         self.pose, self.rear_slip, self.front_slip = pose, beta_r, beta_f

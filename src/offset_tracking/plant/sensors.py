@@ -9,6 +9,11 @@ in the observation, and a fix older than ``stale_after`` makes the step ``stale_
 
 Rate 0 means an ideal sensor: the true pose at every control step, no delay.
 (The steering encoder is part of the actuator: :meth:`SteeringActuator.measure`.)
+
+Antenna height: the antenna sits ``antenna_height`` m up the body's vertical axis above O; on a
+slope the body rolls and pitches and the fix moves by the antenna's horizontal offset
+(:func:`~offset_tracking.plant.vehicle.antenna_offset`), which an IMU's roll and pitch let an
+estimator take out. :class:`IMU` reads roll and pitch with white noise and a constant bias.
 """
 
 from __future__ import annotations
@@ -16,15 +21,17 @@ from __future__ import annotations
 import collections
 import math
 from dataclasses import dataclass
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
 
-from ..parameters import Parameters
-from .vehicle import Pose
+from pydantic import model_validator
 
-__all__ = ["GNSSParams", "GNSSReceiver", "Fix", "GNSS_PRESETS"]
+from ..parameters import Parameters
+from .vehicle import Pose, antenna_offset
+
+__all__ = ["GNSSParams", "GNSSReceiver", "Fix", "GNSS_PRESETS", "IMUParams", "IMU", "IMU_PRESETS"]
 
 
 #: RTK GNSS as in ``control-laws.md`` §7.
@@ -61,6 +68,9 @@ class GNSSParams(Parameters):
         Probability that a fix is lost; in [0, 1).
     stale_after : float, default 0.5
         s: an older fix makes the step ``stale_input``; in (0, 10].
+    antenna_height : float, default 0.0
+        m, the antenna up the body's vertical axis above O: on a slope the fix leans with the
+        body's roll and pitch; in [0, 10].
     """
 
     presets: ClassVar = GNSS_PRESETS
@@ -75,6 +85,8 @@ class GNSSParams(Parameters):
     latency: float = Field(0.0, ge=0, le=1, description="s, from taking a fix to delivering it")
     dropout: float = Field(0.0, ge=0, lt=1, description="probability that a fix is lost")
     stale_after: float = Field(0.5, gt=0, le=10, description="s: an older fix makes the step 'stale_input'")
+    antenna_height: float = Field(0.0, ge=0, le=10, description="m, antenna up the body's vertical axis above O: "
+                                                                "moves the fix on a slope")
 
     @property
     def ideal(self) -> bool:
@@ -104,8 +116,12 @@ class GNSSReceiver:
         self.fixes_taken = 0
         self.fixes_dropped = 0
 
-    def _take(self, t: float, pose: Pose) -> Fix:
+    def _take(self, t: float, pose: Pose, attitude: tuple[float, float] = (0.0, 0.0)) -> Fix:
         p = self.params
+        if p.antenna_height > 0:
+            fwd, left = antenna_offset(attitude[0], attitude[1], p.antenna_height)
+            c, s = math.cos(pose.heading), math.sin(pose.heading)
+            pose = Pose(pose.x + fwd * c - left * s, pose.y + fwd * s + left * c, pose.heading)
         if p.bias_sigma > 0:
             a = math.exp(-(t - self._last_bias_time) / p.bias_time)
             self._bias = self._bias * a + p.bias_sigma * math.sqrt(1 - a * a) * self.rng.normal(size=2)
@@ -116,14 +132,15 @@ class GNSSReceiver:
         return Fix(t, Pose(pose.x + float(noise[0] + self._bias[0]), pose.y + float(noise[1] + self._bias[1]),
                            pose.heading + dh))
 
-    def update(self, t: float, pose: Pose) -> None:
-        """Take the fixes due by time ``t`` (s) and deliver those whose latency has passed."""
+    def update(self, t: float, pose: Pose, attitude: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Take the fixes due by time ``t`` (s) and deliver those whose latency has passed;
+        ``attitude`` is the body's (roll, pitch) (rad), which moves a raised antenna."""
         p = self.params
         if p.ideal:
             self._latest = Fix(t, pose)
             return
         if t + 1e-9 >= self._next_fix:
-            fix = self._take(t, pose)
+            fix = self._take(t, pose, attitude)
             if self._latest is None:  # the first fix is known at the start
                 self._latest = fix
             elif self.rng.random() < p.dropout:
@@ -139,3 +156,61 @@ class GNSSReceiver:
         if self._latest is None:
             raise RuntimeError("no GNSS fix yet: call update() first")
         return self._latest
+
+
+#: Attitude sensors: none, an ideal one, and a MEMS IMU, mounting calibrated (0.1° of noise, 0.05°
+#: of bias per axis).
+IMU_PRESETS: dict[str, dict[str, float | bool]] = {
+    "none": {"enabled": False},
+    "ideal": {"enabled": True},
+    "mems": {"enabled": True, "attitude_noise": math.radians(0.1), "attitude_bias": math.radians(0.05)},
+}
+
+
+class IMUParams(Parameters):
+    """An IMU's attitude output, roll and pitch (rad); a ``preset`` (:data:`IMU_PRESETS`) fills the
+    fields not given. Without a preset, giving a noise or a bias means there is an IMU
+    (``enabled`` then defaults to true); with neither, the robot has none.
+
+    Parameters
+    ----------
+    preset : {"none", "ideal", "mems"}, optional
+        Typical values for the fields not given.
+    enabled : bool, default False
+        Whether the robot has an IMU (its readings go to the estimator).
+    attitude_noise : float, default 0.0
+        rad, σ of the white noise on roll and pitch per reading; in [0, 0.1).
+    attitude_bias : float, default 0.0
+        rad, σ of the constant bias per axis, drawn once per run; in [0, 0.1).
+    """
+
+    presets: ClassVar = IMU_PRESETS
+
+    preset: Literal["none", "ideal", "mems"] | None = Field(None, description="typical values for the fields "
+                                                                              "not given")
+    enabled: bool = Field(False, description="the robot has an IMU (roll and pitch for the estimator)")
+    attitude_noise: float = Field(0.0, ge=0, lt=0.1, description="rad, σ of roll and pitch per reading")
+    attitude_bias: float = Field(0.0, ge=0, lt=0.1, description="rad, σ of their constant bias (drawn per run)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _noise_means_an_imu(cls, data: Any) -> Any:
+        if (isinstance(data, dict) and data.get("preset") is None and "enabled" not in data
+                and any(data.get(k) is not None for k in ("attitude_noise", "attitude_bias"))):
+            return {**data, "enabled": True}
+        return data
+
+
+class IMU:
+    """Stateful IMU model: :meth:`read` turns the true (roll, pitch) into the measured one."""
+
+    def __init__(self, params: IMUParams, rng: np.random.Generator | None = None) -> None:
+        self.params = params
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.bias = (self.rng.normal(0.0, params.attitude_bias, 2) if params.attitude_bias > 0 else np.zeros(2))
+
+    def read(self, roll: float, pitch: float) -> tuple[float, float]:
+        """The measured (roll, pitch) (rad) of the true ones: plus the bias and the white noise."""
+        sigma = self.params.attitude_noise
+        noise = self.rng.normal(0.0, sigma, 2) if sigma > 0 else (0.0, 0.0)
+        return roll + float(self.bias[0] + noise[0]), pitch + float(self.bias[1] + noise[1])

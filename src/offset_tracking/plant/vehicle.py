@@ -22,6 +22,7 @@ __all__ = [
     "bicycle_step",
     "implement_error",
     "terrain_attitude",
+    "antenna_offset",
     "implement_error_straight",
     "implement_error_osculating",
     "implement_error_rate",
@@ -179,6 +180,16 @@ def terrain_attitude(slope: float, downhill: float, heading: float) -> tuple[flo
     roll = math.asin(-s * math.sin(rel))
     pitch = math.asin(min(max(s * math.cos(rel) / math.cos(roll), -1.0), 1.0))
     return roll, pitch
+
+
+def antenna_offset(roll: float, pitch: float, height: float) -> tuple[float, float]:
+    """Horizontal offset (forward, left) (m, in the yaw frame) of an antenna ``height`` m up the
+    body's vertical axis above O, with the body at (roll, pitch) (rad, REP 103):
+    (h cos φ sin p, −h sin φ). On a plane it is h sin σ towards downhill, whatever the heading (a
+    3 m mast at 0.5° of roll: 2.6 cm)."""
+    if height == 0.0:
+        return 0.0, 0.0
+    return height * math.cos(roll) * math.sin(pitch), -height * math.sin(roll)
 
 
 def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:

@@ -28,7 +28,7 @@ from ..io.paths import load_path
 from ..metrics import VerdictParams
 from ..parameters import Parameters, problem_lines
 from ..plant.actuator import ActuatorParams
-from ..plant.sensors import GNSSParams
+from ..plant.sensors import GNSSParams, IMUParams
 from ..plant.slip import SlipParams
 from ..plant.vehicle import Implement, Pose, VehicleGeometry
 
@@ -208,6 +208,8 @@ class Scenario(_Strict):
         The GNSS receiver (default ideal: the true pose at every step).
     slip : SlipParams, default SlipParams()
         The ground's sideslip (default none).
+    imu : IMUParams, default IMUParams()
+        The IMU's roll and pitch (default none).
     delay_compensation : bool, default False
         Feed the law the state predicted over the dead time and the measurement's age.
     verdict : VerdictParams, default VerdictParams()
@@ -230,6 +232,7 @@ class Scenario(_Strict):
     simulation: SimulationSettings = SimulationSettings()
     gnss: GNSSParams = GNSSParams()
     slip: SlipParams = SlipParams()
+    imu: IMUParams = IMUParams()
     delay_compensation: bool = Field(False, description="feed the law the state predicted over the dead time "
                                                         "and the measurement's age")
     verdict: VerdictParams = VerdictParams()
