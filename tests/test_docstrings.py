@@ -51,6 +51,12 @@ EXTRA = (
     "offset_tracking.scenario.Scenario",
     "offset_tracking.scenario.RunParts",
     "offset_tracking.plant.robot.Robot",
+    "offset_tracking.plant.sensors.IMUParams",
+    "offset_tracking.estimation.Estimator",
+    "offset_tracking.estimation.EstimatorParams",
+    "offset_tracking.estimation.Estimate",
+    "offset_tracking.estimation.Predictor",
+    "offset_tracking.estimation.carry_over",
 )
 
 #: Names of ``offset_tracking.__all__`` that are data, not functions or classes.

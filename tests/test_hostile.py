@@ -223,8 +223,9 @@ def _assert_plainly_refused(message: str) -> None:
         assert "Input should" not in line and "validation error" not in line, message
 
 
-def test_a_single_outlier_fix_does_not_end_a_run(monkeypatch):
-    sc = load_scenario("path1_rear").with_changes(gnss={"rate": 20.0})
+@pytest.mark.parametrize("estimator", ["none", "ekf"])
+def test_a_single_outlier_fix_does_not_end_a_run(monkeypatch, estimator):
+    sc = load_scenario("path1_rear").with_changes(gnss={"rate": 20.0}, estimator={"kind": estimator})
     original = GNSSReceiver.latest
     calls = {"n": 0}
 
@@ -238,7 +239,8 @@ def test_a_single_outlier_fix_does_not_end_a_run(monkeypatch):
     monkeypatch.setattr(GNSSReceiver, "latest", latest)
     run = simulate(sc)
     assert run.termination == "end"
-    assert run.statuses.get("lost_path") == 1
+    # raw: the law is told it is lost for that one step; the estimator refuses the outlier (gate)
+    assert run.statuses.get("lost_path") == (1 if estimator == "none" else None)
     assert run.metrics["all"]["max_abs"] < 0.3
 
 

@@ -76,8 +76,9 @@ def test_gnss_bias_is_a_gauss_markov_process():
 
 
 def test_gnss_noise_reaches_the_controller_with_its_statistics():
+    # the raw fixes (no estimator between the sensors and the law)
     sc = STRAIGHT.with_changes(implement={"lateral": 0.0}, gnss={"rate": 20, "position_noise": 0.015,
-                                                                 "heading_noise": 0.005})
+                                                                 "heading_noise": 0.005}, estimator={"kind": "none"})
     log = simulate(sc).log
     seen = log["implement_error_measured"] - log["implement_error"]
     expected = math.hypot(0.015, 2.0 * 0.005)  # lateral noise, plus I_s times the heading noise

@@ -148,8 +148,8 @@ def reference():
     cache = {}
 
     def get(name: str):
-        if name not in cache:
-            cache[name] = simulate(load_scenario(name))
+        if name not in cache:  # the node runs no estimator
+            cache[name] = simulate(load_scenario(name).with_changes(estimator={"kind": "none"}))
         return cache[name]
     return get
 
@@ -198,7 +198,7 @@ def test_closed_loop_over_dds_on_the_field_plant_with_navsatfix_and_imu(graph, r
     path = scenario.build_path()
     samples = path.sample(np.append(np.arange(0.0, path.length, 0.1), path.length))
     refit, _ = path_from_points(np.column_stack([samples["x"], samples["y"]]))
-    same_path = simulate(scenario.build(path=refit))
+    same_path = simulate(scenario.with_changes(estimator={"kind": "none"}).build(path=refit))
     _report("  ... in process on the node's refitted path", result, same_path)
 
 

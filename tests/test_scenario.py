@@ -224,6 +224,7 @@ def test_docs_scenario_md_shows_every_field_of_every_table():
     missing), each in its own table."""
     from pathlib import Path
 
+    from offset_tracking.estimation import EstimatorParams
     from offset_tracking.plant.actuator import ActuatorParams
     from offset_tracking.plant.sensors import GNSSParams, IMUParams
     from offset_tracking.plant.slip import SlipParams
@@ -233,7 +234,7 @@ def test_docs_scenario_md_shows_every_field_of_every_table():
     text = (Path(__file__).resolve().parents[1] / "docs" / "scenario.md").read_text(encoding="utf-8")
     example = text.split("```toml", 1)[1].split("```", 1)[0]
     tables = {"path": PathSpec, "vehicle": VehicleGeometry, "actuator": ActuatorParams, "gnss": GNSSParams,
-              "slip": SlipParams, "imu": IMUParams, "implement": Implement, "initial": InitialSpec, "simulation": SimulationSettings}
+              "slip": SlipParams, "imu": IMUParams, "estimator": EstimatorParams, "implement": Implement, "initial": InitialSpec, "simulation": SimulationSettings}
     sections = {}
     current = ""
     for line in example.splitlines():

@@ -423,7 +423,7 @@ def test_an_estimator_plugged_into_the_core_decides_what_the_law_sees():
 def _run_with_core(name):
     """The simulated robot's plant and the tracking core in one process: the DDS loop of
     test_ros_live.py without the transport."""
-    scenario = load_scenario(name)
+    scenario = load_scenario(name).with_changes(estimator={"kind": "none"})  # the core has no estimator
     parts = scenario.build()
     runner = PlantRunner(parts)
     core = TrackingCore(parts.path, scenario.build_controller(), cruise_speed=scenario.simulation.speed)

@@ -2,11 +2,15 @@
 
 One control step, every ``control_period`` seconds::
 
-    latest GNSS fix, encoder reading ──► Observer (projections of the *measured* O and I) ──► Observation
-              ──► controller ──► steering command, held for the control period, during which
+    latest GNSS fix, encoder reading, IMU ──► estimator (if any: the state at now) ──►
+              Observer (projections of the *measured* or estimated O and I) ──► Observation
+              ──► controller ──► steering command (told to the estimator), held for the control period, during which
     the robot (:class:`~offset_tracking.plant.robot.Robot`: actuator, sideslip, kinematic bicycle)
     advances by ``integration_step``, and its GNSS receiver takes its fixes of the true pose.
 
+The estimator (``[estimator]``, :mod:`offset_tracking.estimation`; on by default whenever the
+plant is not ideal) sits between the sensors and the observation: the law then sees the filtered
+pose and steering angle brought to now (age 0) and the estimate itself (``Observation.estimate``).
 The log records the *true* errors (the exact implement error of the true pose, for the metrics)
 beside what the controller saw. Every random effect draws from its own stream of one seed
 (``simulation.seed``), so switching one effect on does not change the noise of another.
@@ -28,6 +32,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .controllers import Controller, LawParams, Observer, Status
+from .estimation import STATE_NAMES, Estimate
 from .geometry.geo import LocalFrame
 from .geometry.path import Path
 from .io.rosbag import write_bag
@@ -35,6 +40,7 @@ from .io.run import LoggedRun
 from .io.tables import LOG_COLUMNS, write_log_csv
 from .metrics import Verdict, VerdictParams, assess_run, segment_statistics
 from .plant.robot import Robot
+from .plant.vehicle import Pose
 from .scenario import RunParts, Scenario
 
 __all__ = ["RunResult", "simulate", "run_to_bag"]
@@ -61,6 +67,10 @@ class RunResult:
         (:func:`~offset_tracking.metrics.segment_statistics`).
     controller_seconds : numpy.ndarray, default empty
         Wall time (s) of each ``controller.compute`` call.
+    estimates : dict of numpy.ndarray, default {}
+        The estimator's output per control step (empty without one): ``t``, the state
+        (:data:`~offset_tracking.estimation.STATE_NAMES`), ``covariance`` (n × 8 × 8), the true
+        ``actuator_angle`` and ``seconds``, the wall time of each step of the estimator.
     """
 
     scenario: Scenario
@@ -70,6 +80,7 @@ class RunResult:
     statuses: dict[str, int]
     metrics: dict[str, dict[str, float]] = field(default_factory=dict)
     controller_seconds: np.ndarray = field(default_factory=lambda: np.empty(0))
+    estimates: dict[str, np.ndarray] = field(default_factory=dict)
 
     def assess(self, params: VerdictParams | None = None) -> Verdict:
         """The run's verdict (:func:`~offset_tracking.metrics.assess_run`): its termination, or
@@ -133,6 +144,14 @@ def run_to_bag(result: RunResult, file: str | FilePath, *, storage: str = "sqlit
     return write_bag(file, run, errors=result.log, frame=frame, storage=storage, **kwargs)
 
 
+def _log_estimate(log: dict[str, list], estimate: Estimate, actuator_angle: float, seconds: float) -> None:
+    values = (estimate.x, estimate.y, estimate.heading, estimate.steering, estimate.rear_offset,
+              estimate.rear_gain, estimate.front_offset, estimate.front_gain)
+    for key, value in (("t", estimate.time), *zip(STATE_NAMES, values), ("covariance", estimate.covariance()),
+                       ("actuator_angle", actuator_angle), ("seconds", seconds)):
+        log.setdefault(key, []).append(value)
+
+
 def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None = None,
              progress: Callable[[float], None] | None = None) -> RunResult:
     """Run a scenario in closed loop.
@@ -163,16 +182,18 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
         parts = run if controller is None else run.scenario.build(controller, path=run.path)
     else:
         raise TypeError(f"simulate takes a Scenario or the RunParts of Scenario.build(), got {type(run).__name__}")
-    scenario, path, controller = parts.scenario, parts.path, parts.controller
+    scenario, path, controller, estimator = parts.scenario, parts.path, parts.controller, parts.estimator
     implement, sim = parts.implement, parts.settings
     controller.reset()
+    if estimator is not None:
+        estimator.reset()
     robot = Robot(parts.geometry, scenario.actuator, scenario.gnss, scenario.slip, parts.start, sim.speed,
                   sim.integration_step, sim.seed, imu=scenario.imu)
     s_i0 = scenario.initial.implement_s
     s_o0 = s_i0 - implement.longitudinal
     # what the controller sees (the measured pose) and the truth (for the log)
     observer = Observer(path, implement, sim.lost_distance, rear_s=s_o0, implement_s=s_i0)
-    ideal_sensors = scenario.gnss.ideal
+    ideal_sensors = scenario.gnss.ideal and estimator is None  # the law sees the true pose
     truth = observer if ideal_sensors else Observer(path, implement, math.inf, rear_s=s_o0, implement_s=s_i0)
     substeps = int(round(sim.control_period / sim.integration_step))
     v = sim.speed
@@ -185,20 +206,36 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     lost_since: float | None = None
     termination = "timeout"
     stale_after = scenario.gnss.stale_after
+    est_log: dict[str, list] = {}
+    last_fix = None
     while t <= t_max + 1e-9:
         fix = robot.fix()
         measured = fix.pose
         age = t - fix.time
         steering_measured = robot.encoder()
+        estimate, seen_steering, seen_age = None, steering_measured, age
+        if estimator is not None:  # between the sensors and the observation
+            attitude = robot.imu_reading()
+            tic = time.perf_counter()
+            estimate = estimator.step(t, v, steering_measured, None if fix is last_fix else (
+                fix.time, fix.pose.x, fix.pose.y, fix.pose.heading), attitude)
+            est_seconds = time.perf_counter() - tic
+            last_fix = fix
+            if estimate is not None:
+                measured, seen_steering, seen_age = Pose(estimate.x, estimate.y, estimate.heading), estimate.steering, 0.0
         p_o, p_i = observer.project(measured)
         t_o, t_i = (p_o, p_i) if ideal_sensors else truth.project(robot.pose)
         if t_i.s >= path.length:
             termination = "end"
             break
-        obs = observer.observation(p_o, p_i, measured, steering_measured, v, t, age, age > stale_after)
+        obs = observer.observation(p_o, p_i, measured, seen_steering, v, t, seen_age, age > stale_after, estimate)
+        if estimate is not None:
+            _log_estimate(est_log, estimate, robot.actuator.angle, est_seconds)
         tic = time.perf_counter()
         cmd = controller.compute(obs)
         call_times.append(time.perf_counter() - tic)
+        if estimator is not None:
+            estimator.command(t, cmd.steering_angle)
         statuses[cmd.status.value] += 1
         pose = robot.pose
         ix, iy = implement.position(pose)
@@ -225,6 +262,7 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
         if progress is not None and step % 100 == 0:
             progress(min(max(t_i.s / path.length, 0.0), 1.0))
     log = {c: np.array(vals, dtype=object if c == "status" else float) for c, vals in cols.items()}
-    result = RunResult(scenario, path, log, termination, dict(statuses), controller_seconds=np.array(call_times))
+    result = RunResult(scenario, path, log, termination, dict(statuses), controller_seconds=np.array(call_times),
+                       estimates={k: np.array(v) for k, v in est_log.items()})
     result.metrics = segment_statistics(log["implement_s"], log["implement_error"], path.segments)
     return result

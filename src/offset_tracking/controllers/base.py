@@ -19,6 +19,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Callable, ClassVar, Mapping
 
+from ..estimation import Estimate
 from ..geometry.path import Path
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
@@ -107,6 +108,10 @@ class Observation:
         s since the pose measurement was taken (GNSS latency and rate).
     stale : bool, default False
         The pose measurement is older than the sensor allows.
+    estimate : Estimate, optional
+        The state estimator's :class:`~offset_tracking.estimation.Estimate` the pose and steering
+        angle above come from (then filtered and brought to ``time``), or None (raw measurements):
+        the slip model and the prediction over the dead time, for the laws that use them.
     """
 
     lateral_error: float
@@ -127,6 +132,7 @@ class Observation:
     path: Path | None = None
     measurement_age: float = 0.0
     stale: bool = False
+    estimate: Estimate | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from ..estimation import Estimate
 from ..geometry.path import Path
 from ..geometry.tracker import PathTracker, Projection
 from ..plant.vehicle import Implement, Pose, implement_error
@@ -20,7 +21,8 @@ __all__ = ["Observer", "make_observation"]
 
 
 def make_observation(path: Path, rear: Projection, implement: Projection, pose: Pose, steering_measured: float,
-                     speed: float, time: float, measurement_age: float = 0.0, stale: bool = False) -> Observation:
+                     speed: float, time: float, measurement_age: float = 0.0, stale: bool = False,
+                     estimate: Estimate | None = None) -> Observation:
     """What a controller sees at one step.
 
     Parameters
@@ -42,6 +44,8 @@ def make_observation(path: Path, rear: Projection, implement: Projection, pose: 
         s since the pose measurement was taken.
     stale : bool
         The pose measurement is too old to act on.
+    estimate : Estimate, optional
+        The state estimator's estimate that ``pose`` and ``steering_measured`` come from, if any.
 
     Returns
     -------
@@ -70,6 +74,7 @@ def make_observation(path: Path, rear: Projection, implement: Projection, pose: 
         path=path,
         measurement_age=measurement_age,
         stale=stale,
+        estimate=estimate,
     )
 
 
@@ -137,7 +142,8 @@ class Observer:
                 implement_error(self.implement_tracker, pose, self.implement))
 
     def observation(self, rear: Projection, implement: Projection, pose: Pose, steering_measured: float,
-                    speed: float, time: float, measurement_age: float = 0.0, stale: bool = False) -> Observation:
+                    speed: float, time: float, measurement_age: float = 0.0, stale: bool = False,
+                    estimate: Estimate | None = None) -> Observation:
         """:func:`make_observation` on this observer's path.
 
         Parameters
@@ -156,6 +162,8 @@ class Observer:
             s since the pose measurement was taken.
         stale : bool
             The pose measurement is too old to act on.
+        estimate : Estimate, optional
+            The state estimator's estimate that ``pose`` and ``steering_measured`` come from.
 
         Returns
         -------
@@ -163,10 +171,10 @@ class Observer:
             What the controller sees at this step.
         """
         return make_observation(self.path, rear, implement, pose, steering_measured, speed, time,
-                                measurement_age, stale)
+                                measurement_age, stale, estimate)
 
     def observe(self, pose: Pose, steering_measured: float, speed: float, time: float,
-                measurement_age: float = 0.0, stale: bool = False) -> Observation:
+                measurement_age: float = 0.0, stale: bool = False, estimate: Estimate | None = None) -> Observation:
         """Project ``pose`` and build the observation in one call (:meth:`project`, then
         :meth:`observation`).
 
@@ -184,6 +192,8 @@ class Observer:
             s since the pose measurement was taken.
         stale : bool
             The pose measurement is too old to act on.
+        estimate : Estimate, optional
+            The state estimator's estimate that ``pose`` and ``steering_measured`` come from.
 
         Returns
         -------
@@ -191,4 +201,5 @@ class Observer:
             What the controller sees at this step.
         """
         rear, implement = self.project(pose)
-        return self.observation(rear, implement, pose, steering_measured, speed, time, measurement_age, stale)
+        return self.observation(rear, implement, pose, steering_measured, speed, time, measurement_age, stale,
+                                estimate)

@@ -23,6 +23,7 @@ from pydantic import Field, ValidationError, ValidationInfo, field_validator, mo
 
 from ..controllers import LAWS, ControllerParams, Controller, LawParams, default_params, make_controller
 from ..controllers.delay import DelayCompensated
+from ..estimation import Estimator, EstimatorParams
 from ..geometry.path import MAX_PIECES, Path, Primitive, Segment, arc, clothoid, straight
 from ..io.paths import load_path
 from ..metrics import VerdictParams
@@ -210,6 +211,9 @@ class Scenario(_Strict):
         The ground's sideslip (default none).
     imu : IMUParams, default IMUParams()
         The IMU's roll and pitch (default none).
+    estimator : EstimatorParams, default EstimatorParams()
+        The state estimator between the sensors and the law (default ``kind = "auto"``: on
+        whenever the plant is not ideal, :meth:`plant_is_ideal`).
     delay_compensation : bool, default False
         Feed the law the state predicted over the dead time and the measurement's age.
     verdict : VerdictParams, default VerdictParams()
@@ -233,6 +237,7 @@ class Scenario(_Strict):
     gnss: GNSSParams = GNSSParams()
     slip: SlipParams = SlipParams()
     imu: IMUParams = IMUParams()
+    estimator: EstimatorParams = EstimatorParams()
     delay_compensation: bool = Field(False, description="feed the law the state predicted over the dead time "
                                                         "and the measurement's age")
     verdict: VerdictParams = VerdictParams()
@@ -363,6 +368,53 @@ class Scenario(_Strict):
         except ValueError as exc:  # PathFormatError, PathDataError
             raise ScenarioError(f"path.points_file: {exc}") from None
 
+    def plant_is_ideal(self) -> bool:
+        """Whether the plant has no sensor, actuator or ground effect beyond the steering lag and
+        rate limit: an ideal GNSS (and no raised antenna), no dead time, dead band, steering bias or
+        encoder noise, no sideslip.
+
+        Returns
+        -------
+        bool
+            True for the ideal plant (``estimator.kind = "auto"`` runs no estimator on it).
+        """
+        act, gnss = self.actuator, self.gnss
+        return (gnss.ideal and gnss.antenna_height == 0 and act.dead_time == 0 and act.dead_band == 0
+                and act.bias == 0 and act.encoder_noise == 0 and not self.slip.active)
+
+    def estimator_params(self) -> EstimatorParams | None:
+        """The estimator's parameters, completed from the plant's sections
+        (:meth:`EstimatorParams.for_plant`), or None when it is off (``estimator.kind``).
+
+        Returns
+        -------
+        EstimatorParams or None
+            None for ``kind = "none"``, and for ``"auto"`` on the ideal plant.
+        """
+        est = self.estimator
+        if est.kind == "none" or (est.kind == "auto" and self.plant_is_ideal()):
+            return None
+        return est.for_plant(self.gnss, self.actuator, self.simulation.integration_step)
+
+    def build_estimator(self, initial_steering: float = 0.0) -> Estimator | None:
+        """The scenario's estimator, with the scenario's actuator and vehicle as its models.
+
+        Parameters
+        ----------
+        initial_steering : float, default 0.0
+            The actuator's angle at the start (rad).
+
+        Returns
+        -------
+        Estimator or None
+            None when it is off (:meth:`estimator_params`).
+        """
+        params = self.estimator_params()
+        if params is None:
+            return None
+        return Estimator(params, self.vehicle.wheelbase, self.actuator, initial_steering,
+                         limit=self.vehicle.steering_limit)
+
     def build_controller(self, params: LawParams | None = None) -> Controller:
         """The scenario's controller, or one of ``params`` for this robot; wrapped in the delay
         compensation when the scenario asks for it. A model-based law believes the scenario's
@@ -411,7 +463,7 @@ class Scenario(_Strict):
         path = self.check(path)
         if not isinstance(controller, Controller):
             controller = self.build_controller(controller)
-        return RunParts(self, path, controller, self.start_pose(path))
+        return RunParts(self, path, controller, self.start_pose(path), self.build_estimator())
 
     def start_pose(self, path: Path) -> Pose:
         """The pose of O at the start: the implement at ``initial.implement_s`` moved
@@ -563,12 +615,16 @@ class RunParts:
         The controller that steers.
     start : Pose
         The pose of the rear-axle centre O at time 0.
+    estimator : Estimator, optional
+        The state estimator between the sensors and the controller (None: the controller sees the
+        raw sensors).
     """
 
     scenario: Scenario
     path: Path
     controller: Controller
     start: Pose
+    estimator: Estimator | None = None
 
     @property
     def geometry(self) -> VehicleGeometry:
