@@ -98,3 +98,99 @@ def test_carry_over_gives_the_estimator_fields_of_a_pass():
     assert fields["prior_rear_gain"] == run.estimates["rear_gain"][-1]
     second = FIELD.with_changes(estimator=fields)  # a valid [estimator] table
     assert second.estimator.prior_rear_gain == fields["prior_rear_gain"]
+
+
+NOISELESS = {"gnss": {"preset": None, "rate": 10.0, "latency": 0.05, "antenna_height": 0.0},
+             "slip": {"ground": "none", "slope": 0.0, "patch_sigma": 0.0}, "imu": {"preset": "none"},
+             "actuator": {"preset": "hydraulic_tractor", "bias": 0.0, "encoder_noise": 0.0},
+             "estimator": {"kind": "ekf"}}
+
+
+def test_delay_compensation_is_an_exact_prediction_on_a_noise_free_plant():
+    # the state the preview law acts on (the estimate propagated over the dead time) is the plant's
+    # state when the command reaches the wheels, 0.25 s later
+    sc = FIELD.with_changes(**NOISELESS)
+    ctrl = sc.build_controller(sc.params_for("optimal_preview"))
+    seen = []
+    original = ctrl._predicted_state
+    ctrl._predicted_state = lambda obs: seen.append((obs.time, original(obs))) or seen[-1][1]
+    run = simulate(sc, ctrl)
+    assert run.termination == "end"
+    log = run.log
+    steps = int(round(0.25 / 0.05))
+    checked = 0
+    for t, (x, y, th, d) in seen[20:-steps]:
+        i = int(round(t / 0.05)) + steps
+        assert (x, y, th) == pytest.approx((log["x"][i], log["y"][i], log["heading"][i]), abs=1e-8)
+        assert d == pytest.approx(run.estimates["actuator_angle"][i], abs=1e-9)
+        checked += 1
+    assert checked > 1000
+
+
+def test_slip_converges_on_a_steady_circle_on_a_slope():
+    # a 20 m circle on the 0.1 rad grass slope, RTK 10 Hz, IMU: the heading sweeps the slope, so the
+    # gains and the offsets are told apart; the slip model then predicts each axle's sideslip
+    sc = FIELD.with_changes(path={"segments": [{"type": "straight", "length": 10.0, "name": "L"},
+                                               {"type": "arc", "radius": 20.0, "length": 130.0,
+                                                "direction": "left", "name": "C"}]},
+                            imu={"preset": "mems"}, gnss={"bias_sigma": 0.0})
+    run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+    assert run.termination == "end"
+    e, log = run.estimates, run.log
+    last = e["t"] > 0.5 * e["t"][-1]  # the second half of the circle
+    slip = sc.slip
+    # true gains: the ground's; the steering bias (0.005 rad) is a front offset
+    assert np.median(e["rear_gain"][last]) == pytest.approx(slip.rear_gain, abs=0.006)
+    assert np.median(e["front_gain"][last]) == pytest.approx(slip.front_gain, abs=0.008)
+    assert np.median(e["front_offset"][last]) == pytest.approx(0.005, abs=0.003)
+    # the sideslip angles the model gives, against the plant's, over the second half
+    a = 9.81 * math.sin(0.1) * np.sin(-math.pi / 2 - e["heading"]) - np.tan(e["steering"]) / 1.5
+    beta_r = e["rear_offset"] + e["rear_gain"] * a
+    beta_f = e["front_offset"] + e["front_gain"] * a
+    assert np.sqrt(np.mean((beta_r - log["rear_slip"])[last] ** 2)) < 0.002
+    assert np.sqrt(np.mean((beta_f - (log["front_slip"] + 0.005))[last] ** 2)) < 0.003
+
+
+def test_covariance_is_consistent():
+    # NEES of (x, y, θ) over 20 seeds at 10 times: the filter's noise model is the plant's (white
+    # GNSS noise, a constant slip on the slope (no patches), no process noise), so the average NEES
+    # over the seeds must lie in its two-sided 95 % χ² band (3 × 20 degrees of freedom) at (nearly)
+    # every time
+    from scipy.stats import chi2
+
+    base = FIELD.with_changes(gnss={"bias_sigma": 0.0, "dropout": 0.0}, imu={"preset": "ideal"},
+                              slip={**FIELD.slip.model_dump(), "patch_sigma": 0.0},
+                              actuator={"bias": 0.0, "dead_band": 0.0}, simulation={"max_time": 30.0},
+                              estimator={"process_position": 0.0, "process_heading": 0.0, "process_steering": 1e-4,
+                                         "process_slip_offset": 0.0, "process_slip_gain": 0.0})
+    seeds, times = 20, np.arange(5.0, 30.0, 2.5)
+    nees = np.zeros((seeds, len(times)))
+    for seed in range(seeds):
+        sc = base.with_changes(simulation={**base.simulation.model_dump(), "seed": seed})
+        run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+        e, log = run.estimates, run.log
+        for j, t in enumerate(times):
+            i = int(np.argmin(np.abs(e["t"] - t)))
+            err = np.array([e["x"][i] - log["x"][i], e["y"][i] - log["y"][i], e["heading"][i] - log["heading"][i]])
+            nees[seed, j] = err @ np.linalg.solve(e["covariance"][i][:3, :3], err)
+            # the actuator model is exact here: its angle is within the (conservative) 3 σ
+            assert abs(e["steering"][i] - e["actuator_angle"][i]) < 3 * math.sqrt(e["covariance"][i][3, 3])
+    lo, hi = chi2.ppf([0.025, 0.975], 3 * seeds) / seeds
+    inside = (nees.mean(axis=0) > lo) & (nees.mean(axis=0) < hi)
+    assert inside.mean() >= 0.8, nees.mean(axis=0)
+    assert lo < nees.mean() < hi
+
+
+def test_the_field_grade_is_off_on_the_ideal_plant_and_warns_without_a_margin():
+    ideal = load_scenario("path1_rear")
+    law = ideal.build_controller(ideal.params_for("optimal_preview"))
+    law._steer_field = None  # never called: no estimate, no dead time
+    assert simulate(ideal, law).termination == "end"
+    field = FIELD.build_controller(FIELD.params_for("optimal_preview"))
+    margins = field.margins(1.0)
+    assert margins["uncompensated_delay"] == 0.0 and margins["delay_margin"] > 0.05
+    assert margins["rate_weight"] == pytest.approx(10.0 * (0.5 / 0.25) ** 2)  # the hydraulic 0.25 rad/s
+    tight = FIELD.with_changes(controller={"law": "optimal_preview", "margin_error": 5.0})
+    with pytest.warns(RuntimeWarning, match="no stability margin guaranteed"):
+        run = simulate(tight.with_changes(simulation={"max_time": 0.2}))
+    assert run.termination == "timeout"

@@ -32,18 +32,37 @@ integrator in the model cannot wind up), with Δu limited to the rate limit over
 With ``preview = 0`` only the current curvature is used (the law degrades to an LQ regulator with
 curvature feed-forward at s); with ``use_curvature = false`` there is no curvature at all (a plain
 LQ regulator of the linear model).
+
+**Field grade** (``docs/field.md``), on whenever the observation carries a state estimate
+(:class:`~offset_tracking.estimation.Estimate`) or the actuator the law believes has dead time
+(``delay_compensation = "auto"``); with neither, the law above is unchanged, bit for bit:
+
+- it acts on the state predicted over the dead time (and the fix's age) through the estimator's
+  models with the commands still in the pipeline (:meth:`Estimate.ahead`; without an estimator,
+  from the raw fix by a :class:`~offset_tracking.estimation.Predictor` of its own), projected on
+  the path by a local Newton step;
+- it previews the estimated slip along the path as a known disturbance (``slip_preview``):
+  β_R, β_F = b + k a at each preview sample, entering the model as y' = θ̃ + β_R and
+  θ̃' = δ/L − c + (β_F − β_R)/L, with gains from the same LQ problem (:func:`slip_gains`); every
+  window sum is precomputed along the path;
+- its rate weight is scaled to the actuator's rate limit, ρ (0.5 / δ̇_max)²;
+- at its first field step it checks its margins (:meth:`OptimalPreview.margins`: the delay margin
+  and the largest error corrected within the rate limit) and warns when they do not hold.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import warnings
 from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
 from scipy.linalg import expm, solve_discrete_are
 
+from ..estimation import Predictor
+from ..plant.slip import GRAVITY
 from ..plant.vehicle import Implement
 from .base import Law, LawParams, Observation, Status
 
@@ -60,6 +79,15 @@ class PreviewParams(LawParams):
     heading_weight: float = Field(1e-4, ge=0.0, le=1e3, description="weight of θ̃² (rad⁻²·m²), regularisation")
     use_curvature: bool = Field(True, description="false: a plain LQ regulator, no curvature at all")
     output_correction: bool = Field(True, description="correct the model's e_I by the measured one (offset-free)")
+    slip_preview: bool = Field(True, description="with an estimator: its slip model as a known disturbance, "
+                                                 "previewed along the path")
+    crab_weight: float = Field(0.0, ge=0.0, le=1e3, description="field grade: weight of (θ̃ + β_R)², the heading "
+                                                            "off the steady crab (rad⁻²·m²)")
+    margin_error: float = Field(0.05, ge=0.0, le=10.0, description="field grade: m of implement error the loop must "
+                                                                 "correct within the rate limit, else it warns at start")
+    delay_compensation: Literal["auto", "off"] = Field(
+        "auto", description="auto: act on the state predicted over the actuator's dead time (and the fix's age), "
+                            "wherever the plant has dead time or an estimator runs")
 
 
 def _model(wheelbase: float, implement: Implement, speed: float, tau: float, step: float):
@@ -145,6 +173,62 @@ def preview_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: f
     return K, n0, g, const, float(np.sum(f_r)), P
 
 
+@functools.lru_cache(maxsize=64)
+def slip_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float,
+               preview: float, rate_weight: float, heading_weight: float, crab_weight: float = 0.0):
+    """Preview gains of the slip (same LQ problem as :func:`preview_gains` with the heading weight
+    ``heading_weight + crab_weight``): (f_w, f_y, f_θ) over the samples s + i h, i = 0..n, of a
+    disturbance w on θ̃' (entering as the curvature does, x⁺ = … + E w: w = (β_R − β_F)/L), of β_R
+    on y' (x⁺ = … + E_y β_R), and of the heading reference r_θ = −β_R (the steady crab) weighted by
+    ``crab_weight``. Beyond the window they are held at their last value (tails on the last gains)."""
+    K, _, _, _, _, P = preview_gains(wheelbase, i_s, i_y, speed, tau, step, preview, rate_weight,
+                                     heading_weight + crab_weight, True)
+    A, B, E, _ = _model(wheelbase, Implement(i_s, i_y), speed, tau, step)
+    tau_s = max(speed * tau, 1e-3)
+    M = np.zeros((4, 4))
+    M[:3, :3] = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / wheelbase], [0.0, 0.0, -1.0 / tau_s]]
+    M[0, 3] = 1.0  # a unit input on y'
+    E_y = np.append(expm(M * step)[:3, 3], 0.0)
+    G = 1.0 / (rate_weight + B @ P @ B)
+    Acl_T = (A - np.outer(B, K)).T
+    inv = np.linalg.inv(np.eye(4) - Acl_T)
+    n_prev = int(round(preview / step))
+    out = []
+    for Ed in (E, E_y):
+        f = np.zeros(n_prev + 1)
+        power = np.eye(4)
+        f[0] = G * (B @ P @ Ed)
+        for i in range(n_prev):
+            power = Acl_T @ power
+            f[i + 1] = G * (B @ power @ P @ Ed)
+        f[-1] += G * (B @ power @ Acl_T @ inv @ P @ Ed)
+        out.append(f)
+    e_th = np.array([0.0, crab_weight, 0.0, 0.0])
+    f_th = np.zeros(n_prev + 1)
+    power = np.eye(4)
+    for i in range(n_prev):
+        f_th[i + 1] = -G * (B @ power @ e_th)
+        power = Acl_T @ power
+    f_th[-1] += -G * (B @ power @ inv @ e_th)
+    return out[0], out[1], f_th
+
+
+def _local_projection(path, x: float, y: float, s: float) -> tuple[float, float, float, float]:
+    """Foot point of (x, y) near ``s`` by Newton's method on (P − Γ(s))·t(s) = 0 (a point that moved
+    a few decimetres from a known foot point): (s, lateral error, path heading, curvature)."""
+    for _ in range(4):
+        px, py, th, c = path.pose(s)
+        dx, dy = x - px, y - py
+        cos_t, sin_t = math.cos(th), math.sin(th)
+        along = dx * cos_t + dy * sin_t
+        lat = dy * cos_t - dx * sin_t
+        if abs(along) < 1e-9:
+            return s, lat, th, c
+        s += along / max(1.0 - c * lat, 0.1)
+    px, py, th, c = path.pose(s)
+    return s, (y - py) * math.cos(th) - (x - px) * math.sin(th), th, c
+
+
 class OptimalPreview(Law):
     """Optimal preview control of the implement point (see the module docstring)."""
 
@@ -158,10 +242,20 @@ class OptimalPreview(Law):
         self._grid: tuple[float, np.ndarray] = (0.0, np.zeros(0))
         self._bend_step = None
         self._bend_weights = (0, np.zeros(1))
+        self._predictor = None
+        self._heading_key = None
+        self._heading_grid: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
+        self._tables_key = None
+        self._tables: dict = {}
+        self._field_gains = None
+        self._primed = False
 
     def reset(self) -> None:
         super().reset()
         self._grid_key = None
+        self._primed = False
+        if self._predictor is not None:
+            self._predictor.reset()
 
     def gains(self, speed: float):
         p = self.params
@@ -203,6 +297,14 @@ class OptimalPreview(Law):
         return (1.0 - f) * float(weights @ grid[i:i + n]) + f * float(weights @ grid[i + 1:i + n + 1])
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
+        field_grade = obs.estimate is not None or (self.actuator.dead_time > 0
+                                                    and self.params.delay_compensation == "auto")
+        if field_grade and obs.path is not None:
+            return self._steer_field(obs)
+        return self._steer_plain(obs)
+
+    def _steer_plain(self, obs: Observation) -> tuple[float, Status, str]:
+        """The law on the observation as it is (no estimator, no dead time to compensate)."""
         try:
             (K, n0, g, const, f_r_sum, _), step = self.gains(obs.speed)
         except np.linalg.LinAlgError as exc:
@@ -223,3 +325,205 @@ class OptimalPreview(Law):
             du = math.copysign(max_du, du)
             detail = "command change limited to the steering rate"
         return self._last + du, Status.OK, detail
+
+    # ---- field grade: an estimator's slip model previewed, the dead time compensated ------------
+
+    def _heading_samples(self, path, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of the path's heading on the curvature grid (cached per path)."""
+        start, grid = self._curvature_grid(path, step)
+        key = (id(path), step)
+        if self._heading_key != key:
+            heading = path.sample(start + step * np.arange(len(grid)))["heading"]
+            self._heading_grid = (np.cos(heading), np.sin(heading))
+            self._heading_key = key
+        return self._heading_grid
+
+    def _predicted_state(self, obs: Observation) -> tuple[float, float, float, float]:
+        """(X, Y, θ, δ) of O when the command computed now reaches the wheels."""
+        est = obs.estimate
+        compensate = self.params.delay_compensation == "auto"
+        if est is not None:
+            return est.ahead() if compensate else (est.x, est.y, est.heading, est.steering)
+        # no estimator: from the raw fix over its age and the dead time, with the commands sent
+        if self._predictor is None:
+            self._predictor = Predictor(self.geometry.wheelbase, self.actuator, limit=self.geometry.steering_limit)
+        t_fix = obs.time - min(max(obs.measurement_age, 0.0), 2.0)
+        return self._predictor.run(obs.position_x, obs.position_y, obs.heading, obs.steering_measured, t_fix,
+                                   obs.time + self.actuator.dead_time, obs.speed, None, (0.0, 0.0))
+
+    def field_rate_weight(self) -> float:
+        """ρ of the field path: ``rate_weight`` is for a 0.5 rad/s actuator; a slower one gets
+        ρ (0.5 / δ̇_max)², the same command rates relative to its limit (0.25 rad/s: 4 ρ)."""
+        return self.params.rate_weight * max(1.0, (0.5 / self.actuator.rate_limit) ** 2)
+
+    def margins(self, speed: float = 1.0) -> dict[str, float]:
+        """Stability margins of the field path's loop (the LQ loop broken at the command, on the
+        state predicted over the dead time), computed from its model:
+
+        - ``delay_margin`` (s): the extra delay the loop stands before it goes unstable (phase
+          margin / crossover); the dead time itself is compensated, so this is what a wrong dead
+          time, a late fix or a prediction error may add;
+        - ``uncompensated_delay`` (s): what the law does not compensate (all of the dead time when
+          ``delay_compensation = "off"``);
+        - ``rate_safe_error`` (m): the largest initial implement error the linear loop corrects
+          without asking more than the rate limit (beyond it the loop is not linear any more)."""
+        (K, *_), _, step = self.field_gains(speed)
+        v = round(min(max(abs(speed), 0.05), 25.0), 3)
+        A, B, _, C = _model(self.geometry.wheelbase, self.implement, v, self.actuator.time_constant, step)
+        period = step / v  # s per step
+        # loop gain L(e^{jω}) = K (e^{jω} I − A)⁻¹ B over the Nyquist band
+        w = np.linspace(1e-4, math.pi, 4000)
+        loop = np.array([K @ np.linalg.solve(np.exp(1j * wk) * np.eye(4) - A, B) for wk in w])
+        mag = np.abs(loop)
+        cross = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
+        if cross.size:
+            k = cross[0]
+            phase_margin = math.pi + float(np.angle(loop[k]))
+            phase_margin = (phase_margin + math.pi) % (2 * math.pi) - math.pi
+            delay_margin = max(phase_margin, 0.0) / w[k] * period
+        else:
+            delay_margin = math.inf
+        Acl = A - np.outer(B, K)
+        x = np.array([1.0, 0.0, 0.0, 0.0])  # 1 m of implement error (y = 1)
+        peak_du = 0.0
+        for _ in range(int(60.0 / step)):
+            du = -float(K @ x)
+            peak_du = max(peak_du, abs(du))
+            x = Acl @ x
+        rate_safe = self.actuator.rate_limit * self.control_period / peak_du if peak_du > 0 else math.inf
+        compensate = self.params.delay_compensation == "auto"
+        return {"delay_margin": delay_margin, "uncompensated_delay": 0.0 if compensate else self.actuator.dead_time,
+                "rate_safe_error": rate_safe, "rate_weight": self.field_rate_weight()}
+
+    def _start_up_check(self, speed: float) -> str:
+        """'' if the margins hold, else what does not (said once, at the first field step)."""
+        m = self.margins(speed)
+        problems = []
+        if m["delay_margin"] <= m["uncompensated_delay"] + 0.05:
+            problems.append(f"delay margin {m['delay_margin']:.2f} s does not cover the uncompensated "
+                            f"{m['uncompensated_delay']:.2f} s plus a 0.05 s fix age")
+        if m["rate_safe_error"] < self.params.margin_error:
+            problems.append(f"the rate limit binds for implement errors over {m['rate_safe_error']:.3f} m")
+        if not problems:
+            return ""
+        text = "optimal_preview: no stability margin guaranteed: " + "; ".join(problems)
+        warnings.warn(text, RuntimeWarning, stacklevel=4)
+        return text
+
+    def field_gains(self, speed: float):
+        """The field path's gains (heading weight + crab weight) and the slip gains, per speed."""
+        cached = self._field_gains
+        if cached is not None and cached[0] == speed:
+            return cached[1]
+        p = self.params
+        v = round(min(max(abs(speed), 0.05), 25.0), 3)
+        step = round(v * self.control_period, 6)
+        if self._bend_step != step:
+            self._bend_weights = _bend_weights(self.implement.longitudinal, step)
+            self._bend_step = step
+        args = (self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, v,
+                self.actuator.time_constant, step, p.preview, self.field_rate_weight())
+        gains = preview_gains(*args, p.heading_weight + p.crab_weight, p.use_curvature)
+        out = (gains, slip_gains(*args, p.heading_weight, p.crab_weight), step)
+        self._field_gains = (speed, out)
+        return out
+
+    def _steer_field(self, obs: Observation) -> tuple[float, Status, str]:
+        try:
+            (K, n0, g, const, f_r_sum, _), slip, step = self.field_gains(obs.speed)
+        except np.linalg.LinAlgError as exc:
+            return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
+        est = obs.estimate
+        start_up = ""
+        if not self._primed:  # the command in force when the law takes over (a moving start)
+            self._primed = True
+            if est is not None:
+                self._last = min(max(est.last_command, -self.geometry.steering_limit), self.geometry.steering_limit)
+            start_up = self._start_up_check(obs.speed)
+        path, i_s, i_y = obs.path, self.implement.longitudinal, self.implement.lateral
+        x, y_w, heading, d = self._predicted_state(obs)
+        # the foot points moved by the displacement along the path's tangent at the current one
+        th_now = obs.heading - obs.heading_error
+        ahead = (x - obs.position_x) * math.cos(th_now) + (y_w - obs.position_y) * math.sin(th_now)
+        s_o, y, th_path, _ = _local_projection(path, x, y_w, obs.s + ahead)
+        th = math.remainder(heading - th_path, math.tau)
+        cos_h, sin_h = math.cos(heading), math.sin(heading)
+        s_i, e_i, _, _ = _local_projection(path, x + i_s * cos_h - i_y * sin_h, y_w + i_s * sin_h + i_y * cos_h,
+                                           obs.implement_s + ahead)
+        tables = self._field_tables(path, step, g, slip)
+        u = self._last
+        du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
+        if self.params.use_curvature:
+            du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
+        if est is not None and self.params.slip_preview:
+            du -= self._slip_term(est, tables, s_o, step)
+        if self.params.output_correction:
+            j0, omega = self._bend_weights
+            bend = self._table_at(tables, "bend", path, s_o, step, j0, omega) if omega.any() else 0.0
+            du -= f_r_sum * (y + i_s * th + i_y - bend - e_i)
+        max_du = self.actuator.rate_limit * self.control_period
+        detail = ""
+        if abs(du) > max_du:
+            du = math.copysign(max_du, du)
+            detail = "command change limited to the steering rate"
+        command = self._last + du
+        detail = start_up or detail
+        if self._predictor is not None and est is None:
+            limit = self.geometry.steering_limit
+            self._predictor.command(obs.time, min(max(command, -limit), limit))
+            self._predictor.forget_before(obs.time - 3.0)
+        return command, Status.OK, detail
+
+    def _field_tables(self, path, step: float, g: np.ndarray, slip) -> dict:
+        """Every sum the field path needs, precomputed along the path's grid (cached per path and
+        gains): T[i] = Σ_k w_k q[i + k] for the curvature preview (w = g), the bend (w = ω) and the
+        slip channels (w = f_w, f_y, f_θ; q = c, cos θ_Γ, sin θ_Γ). A step then reads two entries
+        per sum instead of a dot product over the window; the interpolated read is the same sum."""
+        key = (id(path), step, id(g))
+        if self._tables_key == key:
+            return self._tables
+        start, grid = self._curvature_grid(path, step)
+        cos_g, sin_g = self._heading_samples(path, step)
+
+        def corr(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+            return np.correlate(values, weights, "valid") if len(weights) <= len(values) else np.zeros(0)
+
+        tables = {"start": start, "curvature": corr(grid, g).tolist(),
+                  "bend": corr(grid, self._bend_weights[1]).tolist()}
+        # per grid point, the nine slip sums (c, cos, sin for each channel) as plain floats
+        columns = [corr(q, f) for f in slip for q in (grid, cos_g, sin_g)]
+        n = min(len(c) for c in columns)
+        tables["slip"] = list(zip(*(c[:n].tolist() for c in columns)))
+        tables["slip_sums"] = tuple(float(np.sum(f)) for f in slip)
+        self._tables, self._tables_key = tables, key
+        return tables
+
+    def _table_at(self, tables: dict, name: str, path, s: float, step: float, first: int,
+                  weights: np.ndarray) -> float:
+        """Σ_k w_k c(s + (first + k) h), read from a table (linear interpolation in s, as
+        ``_weighted_curvature``); summed directly off the grid."""
+        table = tables[name]
+        pos = (s + first * step - tables["start"]) / step
+        i = int(pos)
+        if i < 0 or i + 1 >= len(table):
+            return float(weights @ path.curvature_array(s + step * np.arange(first, first + len(weights))))
+        f = pos - i
+        return (1.0 - f) * table[i] + f * table[i + 1]
+
+    def _slip_term(self, est, tables: dict, s: float, step: float) -> float:
+        """Σ f_w,i (β_R − β_F)_i / L + Σ f_y,i β_R,i − Σ f_θ,i β_R,i over the preview, β_i from the
+        estimator's slip model b + k a(s_i), a = g (n_y cos θ_Γ − n_x sin θ_Γ) − v² c along the path."""
+        rows = tables["slip"]
+        i = int(round((s - tables["start"]) / step))
+        if i < 0 or i >= len(rows):
+            return 0.0
+        wc, wcos, wsin, yc, ycos, ysin, tc, tcos, tsin = rows[i]
+        sum_w, sum_y, sum_t = tables["slip_sums"]
+        nx, ny = est.terrain
+        g_ny, g_nx, v2 = GRAVITY * ny, GRAVITY * nx, est.speed * est.speed
+        a_w = g_ny * wcos - g_nx * wsin - v2 * wc  # Σ f_w,i a_i
+        a_y = g_ny * ycos - g_nx * ysin - v2 * yc
+        a_t = g_ny * tcos - g_nx * tsin - v2 * tc
+        b_r, k_r, b_f, k_f = est.rear_offset, est.rear_gain, est.front_offset, est.front_gain
+        w_term = ((b_r - b_f) * sum_w + (k_r - k_f) * a_w) / self.geometry.wheelbase
+        return w_term + (b_r * sum_y + k_r * a_y) - (b_r * sum_t + k_r * a_t)

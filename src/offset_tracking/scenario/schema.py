@@ -418,7 +418,8 @@ class Scenario(_Strict):
     def build_controller(self, params: LawParams | None = None) -> Controller:
         """The scenario's controller, or one of ``params`` for this robot; wrapped in the delay
         compensation when the scenario asks for it. A model-based law believes the scenario's
-        actuator (without its dead time, which the delay compensation handles).
+        actuator, without its dead time (which the delay compensation handles), except the preview
+        law, which compensates it itself unless the wrapper does.
 
         Parameters
         ----------
@@ -431,8 +432,12 @@ class Scenario(_Strict):
             The law, or a :class:`~offset_tracking.controllers.delay.DelayCompensated` around it when
             ``delay_compensation`` is set.
         """
-        law = make_controller(params or self.controller, self.vehicle, self.implement, self.actuator.ideal_timing(),
-                              self.simulation.control_period)
+        params = params or self.controller
+        # the preview law compensates the dead time itself (through the estimator's models) unless the
+        # wrapper does; the other laws see an actuator without it
+        own = params.law == "optimal_preview" and not self.delay_compensation
+        law = make_controller(params, self.vehicle, self.implement,
+                              self.actuator if own else self.actuator.ideal_timing(), self.simulation.control_period)
         if self.delay_compensation:
             return DelayCompensated(law, self.actuator)
         return law
