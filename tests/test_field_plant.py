@@ -95,3 +95,23 @@ def test_the_robots_imu_reads_the_slope():
     assert robot.imu_reading() == pytest.approx(robot.attitude()) and robot.attitude()[0] == pytest.approx(0.1)
     none = Robot(parts.geometry, sc.actuator, sc.gnss, sc.slip, parts.start, 1.0, 0.01)
     assert none.imu_reading() is None
+
+
+def test_the_crab_start_is_the_slopes_equilibrium():
+    # started in the steady crab and held at its steering, the robot runs along the straight
+    from offset_tracking.controllers import CommandReplay
+
+    sc = load_scenario("path1_rear_field").with_changes(
+        path={"segments": [{"type": "straight", "length": 12.0, "name": "L1"}]}, initial={"crab": True},
+        slip={"ground": "grass", "slope": 0.1, "downhill": -1.5708, "patch_sigma": 0.0},
+        gnss={"preset": "ideal", "antenna_height": 0.0}, imu={"preset": "none"},
+        actuator={"preset": "hydraulic_tractor", "encoder_noise": 0.0}, estimator={"kind": "none"})
+    heading_error, angle = sc.steady_crab(0.0)
+    assert heading_error == pytest.approx(-sc.slip.sideslip(1.0, angle + 0.005, heading_error, 1.5)[0])
+    parts = sc.build(CommandReplay(np.full(400, angle), 0.05, sc.vehicle, sc.implement))
+    assert parts.start_steering == angle and parts.start.heading == pytest.approx(heading_error)
+    run = simulate(parts)
+    assert run.termination == "end"
+    assert np.max(np.abs(run.log["implement_error"])) < 1e-3
+    assert run.log["heading_error"][0] == pytest.approx(heading_error, abs=1e-9)
+    assert run.log["steering_measured"][0] == angle

@@ -188,7 +188,7 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     if estimator is not None:
         estimator.reset()
     robot = Robot(parts.geometry, scenario.actuator, scenario.gnss, scenario.slip, parts.start, sim.speed,
-                  sim.integration_step, sim.seed, imu=scenario.imu)
+                  sim.integration_step, sim.seed, imu=scenario.imu, steering=parts.start_steering)
     s_i0 = scenario.initial.implement_s
     s_o0 = s_i0 - implement.longitudinal
     # what the controller sees (the measured pose) and the truth (for the log)

@@ -100,7 +100,7 @@ class PlantRunner:
         self.max_time = default_max if max_time is None else float(max_time)
         self.ideal_gnss = scenario.gnss.ideal
         self.robot = Robot(parts.geometry, scenario.actuator, scenario.gnss, scenario.slip, parts.start, sim.speed,
-                           sim.integration_step, sim.seed, imu=scenario.imu)
+                           sim.integration_step, sim.seed, imu=scenario.imu, steering=parts.start_steering)
         s_i0 = scenario.initial.implement_s
         self._truth = Observer(self.path, self.implement, math.inf, rear_s=s_i0 - self.implement.longitudinal,
                                implement_s=s_i0)

@@ -30,7 +30,7 @@ from ..metrics import VerdictParams
 from ..parameters import Parameters, problem_lines
 from ..plant.actuator import ActuatorParams
 from ..plant.sensors import GNSSParams, IMUParams
-from ..plant.slip import SlipParams
+from ..plant.slip import SlipParams, steady_crab
 from ..plant.vehicle import Implement, Pose, VehicleGeometry
 
 __all__ = ["Scenario", "ScenarioError", "RunParts", "PathSpec", "InitialSpec", "SimulationSettings",
@@ -146,11 +146,16 @@ class PathSpec(_Strict):
 
 class InitialSpec(_Strict):
     """The start: the implement at arc length ``implement_s``, moved ``lateral_offset`` to the left
-    of the path, with the robot's heading ``heading_error`` off the path's heading there."""
+    of the path, with the robot's heading ``heading_error`` off the path's heading there and the
+    actuator at ``steering``; with ``crab``, both counted from the slope's steady crab (a second
+    pass of a sloped field, :meth:`Scenario.steady_crab`)."""
 
     implement_s: float = Field(0.0, description="m")
     lateral_offset: float = Field(0.0, ge=-5, le=5, description="m, left-positive")
     heading_error: float = Field(0.0, ge=-math.pi, le=math.pi, description="rad")
+    steering: float = Field(0.0, ge=-1.5, le=1.5, description="rad, the actuator's angle at the start")
+    crab: bool = Field(False, description="start in the slope's steady crab (heading and steering of a robot that "
+                                          "runs along the path while it slides; heading_error and steering add to it)")
 
 
 class SimulationSettings(_Strict):
@@ -458,7 +463,8 @@ class Scenario(_Strict):
         Returns
         -------
         RunParts
-            The scenario, the path, the controller and the start pose of O.
+            The scenario, the path, the controller, the start pose of O and the actuator's angle,
+            and the estimator (None when it is off).
 
         Raises
         ------
@@ -468,13 +474,15 @@ class Scenario(_Strict):
         path = self.check(path)
         if not isinstance(controller, Controller):
             controller = self.build_controller(controller)
-        return RunParts(self, path, controller, self.start_pose(path), self.build_estimator())
+        steering = self.start_steering(path)
+        return RunParts(self, path, controller, self.start_pose(path), self.build_estimator(steering), steering)
 
     def start_pose(self, path: Path) -> Pose:
         """The pose of O at the start: the implement at ``initial.implement_s`` moved
         ``lateral_offset`` to the left of ``path``, the robot heading ``heading_error`` off the path's
-        heading there. With zero offsets this puts the implement on the path with zero heading
-        error (exactly so on a straight start, which is the usual case).
+        heading there (off the slope's steady crab with ``initial.crab``). With zero offsets this
+        puts the implement on the path with zero heading error (exactly so on a straight start,
+        which is the usual case).
 
         Parameters
         ----------
@@ -490,7 +498,43 @@ class Scenario(_Strict):
         px, py, th, _ = path.pose(ini.implement_s)
         ix = px - ini.lateral_offset * math.sin(th)
         iy = py + ini.lateral_offset * math.cos(th)
-        return self.implement.rear_axle_from(ix, iy, th + ini.heading_error)
+        crab = self.steady_crab(th)[0] if ini.crab else 0.0
+        return self.implement.rear_axle_from(ix, iy, th + crab + ini.heading_error)
+
+    def start_steering(self, path: Path) -> float:
+        """The actuator's angle at the start: ``initial.steering``, plus the steady crab's with
+        ``initial.crab``.
+
+        Parameters
+        ----------
+        path : Path
+            The scenario's reference path (:meth:`build_path`).
+
+        Returns
+        -------
+        float
+            rad, left-positive (what the encoder reads; the wheels point ``actuator.bias`` further).
+        """
+        ini = self.initial
+        crab = self.steady_crab(path.pose(ini.implement_s)[2])[1] if ini.crab else 0.0
+        return ini.steering + crab
+
+    def steady_crab(self, path_heading: float) -> tuple[float, float]:
+        """The slope's steady crab on a straight of heading ``path_heading``: the heading error and
+        the actuator's angle with which the robot runs along it while it slides, at the scenario's
+        speed, with its actuator's bias (:func:`~offset_tracking.plant.slip.steady_crab`).
+
+        Parameters
+        ----------
+        path_heading : float
+            rad, the straight's heading (world).
+
+        Returns
+        -------
+        heading_error, steering : float
+            θ̃ = −β_R (rad) and the actuator's angle (rad).
+        """
+        return steady_crab(self.slip, self.simulation.speed, self.vehicle.wheelbase, path_heading, self.actuator.bias)
 
     def params_for(self, law: str) -> LawParams:
         """Parameters of ``law`` here: the scenario's controller or alternatives if they name it,
@@ -623,6 +667,8 @@ class RunParts:
     estimator : Estimator, optional
         The state estimator between the sensors and the controller (None: the controller sees the
         raw sensors).
+    start_steering : float, default 0.0
+        The actuator's angle (rad) at time 0.
     """
 
     scenario: Scenario
@@ -630,6 +676,7 @@ class RunParts:
     controller: Controller
     start: Pose
     estimator: Estimator | None = None
+    start_steering: float = 0.0
 
     @property
     def geometry(self) -> VehicleGeometry:
