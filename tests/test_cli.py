@@ -189,6 +189,21 @@ def test_replay_against_a_path_file(tmp_path):
     assert len(rows) == len(run.log["t"]) and np.percentile(diff, 95) < 1e-3, np.percentile(diff, [50, 95, 100])
 
 
+def test_replay_runs_the_scenarios_estimator(tmp_path):
+    """A field scenario's logged run is replayed through its estimator unless --estimator none."""
+    from offset_tracking.scenario import load_scenario
+    from offset_tracking.simulation import simulate
+
+    simulate(load_scenario("path1_rear_field").with_changes(simulation={"max_time": 3.0})).write_csv(tmp_path / "log.csv")
+    args = ["replay", str(tmp_path / "log.csv"), "--scenario", "path1_rear_field", "--out", str(tmp_path / "out")]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0 and "through the estimator" in res.output, res.output
+    res = runner.invoke(app, [*args, "--estimator", "none"])
+    assert res.exit_code == 0 and "through the estimator" not in res.output, res.output
+    res = runner.invoke(app, [*args, "--estimator", "kalman"])
+    assert res.exit_code == 2 and "--estimator must be" in res.output, res.output
+
+
 # ---- bad input at the command line: refused before any work, with a message, exit 2 ---------------------
 
 @pytest.fixture

@@ -194,3 +194,20 @@ def test_the_field_grade_is_off_on_the_ideal_plant_and_warns_without_a_margin():
     with pytest.warns(RuntimeWarning, match="no stability margin guaranteed"):
         run = simulate(tight.with_changes(simulation={"max_time": 0.2}))
     assert run.termination == "timeout"
+
+
+def test_a_replay_through_the_estimator_retraces_the_closed_loop_on_a_noise_free_plant():
+    # the simulator's law saw the estimator's state; replayed on the run's log (the true poses, the
+    # encoder, the commands) through the same estimator, it commands what it did
+    from offset_tracking.field.replay import replay
+
+    sc = FIELD.with_changes(**NOISELESS)
+    run = simulate(sc, sc.params_for("optimal_preview"))
+    law = sc.build_controller(sc.params_for("optimal_preview"))
+    result = replay(run.logged_run(), run.path, sc.implement, law, period=sc.simulation.control_period,
+                    estimator=sc.build_estimator())
+    assert len(result.log["t"]) == len(run.log["t"])
+    np.testing.assert_allclose(result.log["steering_command"], run.log["steering_command"], rtol=0, atol=1e-12)
+    assert len(result.estimates["t"]) == len(run.log["t"]) and set(carry_over(result.estimates)) >= {"prior_rear_gain"}
+    raw = replay(run.logged_run(), run.path, sc.implement, law, period=sc.simulation.control_period)
+    assert raw.estimates == {}  # (on this noise-free log the law's own prediction from the raw poses is as exact)

@@ -148,8 +148,8 @@ def reference():
     cache = {}
 
     def get(name: str):
-        if name not in cache:  # the node runs no estimator
-            cache[name] = simulate(load_scenario(name).with_changes(estimator={"kind": "none"}))
+        if name not in cache:
+            cache[name] = simulate(load_scenario(name))
         return cache[name]
     return get
 
@@ -184,11 +184,13 @@ def test_closed_loop_over_dds_is_the_simulation_on_the_ideal_plant(graph, refere
 
 
 def test_closed_loop_over_dds_on_the_field_plant_with_navsatfix_and_imu(graph, reference):
-    """path1_rear_field (hydraulic steering with dead time, RTK GNSS 10 Hz with latency and
-    dropouts, grass on a slope), NavSatFix + Imu in, the path from the robot's nav_msgs/Path topic
-    (transient local): peak and median within 1 cm of the in-process simulation."""
+    """path1_rear_field (hydraulic steering with dead time, RTK GNSS 10 Hz on a 2 m mast with
+    latency and dropouts, an IMU, grass with patches on a slope), NavSatFix + Imu (heading) + the
+    IMU's attitude in, the scenario's estimator in the node, the path from the robot's
+    nav_msgs/Path topic (transient local): peak and median within 1 cm of the in-process
+    simulation, and within 1e-6 m of it on the path the node fitted from the topic."""
     graph.node(scenario="path1_rear_field", path_source="topic", pose_type="navsatfix",
-               origin_latitude=ORIGIN[0], origin_longitude=ORIGIN[1])
+               origin_latitude=ORIGIN[0], origin_longitude=ORIGIN[1], attitude_topic="/imu/attitude")
     result = graph.result(graph.robot(scenario="path1_rear_field"), 120)
     ref = reference("path1_rear_field")
     peak, median = _report("path1_rear_field (field plant, NavSatFix + Imu, path from the topic)", result, ref)
@@ -198,8 +200,9 @@ def test_closed_loop_over_dds_on_the_field_plant_with_navsatfix_and_imu(graph, r
     path = scenario.build_path()
     samples = path.sample(np.append(np.arange(0.0, path.length, 0.1), path.length))
     refit, _ = path_from_points(np.column_stack([samples["x"], samples["y"]]))
-    same_path = simulate(scenario.with_changes(estimator={"kind": "none"}).build(path=refit))
-    _report("  ... in process on the node's refitted path", result, same_path)
+    same_path = simulate(scenario.build(path=refit))
+    peak, median = _report("  ... in process on the node's refitted path", result, same_path)
+    assert peak < 1e-6 and median < 1e-6  # lock step: the simulator's run, estimator included
 
 
 def test_the_tracking_nodes_outputs(graph, ros_domain):

@@ -18,8 +18,8 @@ from offset_tracking.controllers.base import Observation
 from offset_tracking.field import commands
 from offset_tracking.field.node_params import (SIM_ROBOT_PARAMETERS, TRACKING_NODE_PARAMETERS, ParameterProblem,
                                                markdown_table, path_from_points, tracking_setup, unknown_parameters)
-from offset_tracking.field.sim_plant import PlantRunner, PoseSample
-from offset_tracking.field.tracking_core import Estimate, LatestInputs, TrackingCore, Watchdog
+from offset_tracking.field.sim_plant import AttitudeSample, PlantRunner, PoseSample
+from offset_tracking.field.tracking_core import Estimate, EstimatorInputs, LatestInputs, TrackingCore, Watchdog
 from offset_tracking.geometry import Path, arc, straight, wrap_angle
 from offset_tracking.geometry.geo import LocalFrame
 from offset_tracking.geometry.tracker import PathTracker
@@ -420,37 +420,43 @@ def test_an_estimator_plugged_into_the_core_decides_what_the_law_sees():
 # ---- the simulated robot's plant ---------------------------------------------------------------
 
 
-def _run_with_core(name):
+def _run_with_core(name, start_time=0.0):
     """The simulated robot's plant and the tracking core in one process: the DDS loop of
-    test_ros_live.py without the transport."""
-    scenario = load_scenario(name).with_changes(estimator={"kind": "none"})  # the core has no estimator
+    test_ros_live.py without the transport. The core is the node's (its setup: the scenario's law
+    and estimator); ``start_time`` (s) is added to every time it is told, as a node's clock does."""
+    scenario = load_scenario(name)
     parts = scenario.build()
     runner = PlantRunner(parts)
-    core = TrackingCore(parts.path, scenario.build_controller(), cruise_speed=scenario.simulation.speed)
+    core = tracking_setup({"scenario": name, "path_source": "scenario"}).core(parts.path)
 
     def feed(samples):
         for smp in samples:
+            t = start_time + smp.stamp
             if isinstance(smp, PoseSample):
-                core.on_pose(smp.stamp, smp.x, smp.y, smp.heading)
-                core.on_speed(smp.stamp, smp.speed)
+                core.on_pose(t, smp.x, smp.y, smp.heading)
+                core.on_speed(t, smp.speed)
+            elif isinstance(smp, AttitudeSample):
+                core.on_attitude(t, smp.roll, smp.pitch)
             else:
-                core.on_steering(smp.stamp, smp.angle)
+                core.on_steering(t, smp.angle)
 
     while True:
         samples = runner.begin_tick()
         if runner.termination is not None:
-            return runner, simulate(scenario)
+            return runner, simulate(scenario), core
         feed(samples)
-        cmd = core.step(runner.time)
+        cmd = core.step(start_time + runner.time)
         for _, delivered in runner.end_tick(cmd.steering_angle, cmd.speed, "stopped" if cmd.stopped else "driving"):
             feed(delivered)
 
 
 @pytest.mark.parametrize("name", ["path1_rear", "path1_rear_field"])
 def test_the_simulated_robots_plant_driven_by_the_core_is_the_simulator(name):
-    """Same random draws in the same order, fixes delivered late and stamped when taken: the plant
-    of the simulated robot and the core reproduce ``simulate`` to float round-off."""
-    runner, ref = _run_with_core(name)
+    """Same random draws in the same order, fixes delivered late and stamped when taken, the
+    estimator fed as the simulator feeds it: the plant of the simulated robot and the core
+    reproduce ``simulate`` to float round-off."""
+    runner, ref, core = _run_with_core(name)
+    assert isinstance(core.estimator, EstimatorInputs if name == "path1_rear_field" else LatestInputs)
     log = runner.arrays()
     assert runner.termination == ref.termination == "end" and len(log["t"]) == len(ref.log["t"])
     for column in ("x", "y", "implement_error", "steering_command", "steering_measured", "measurement_age"):
@@ -458,12 +464,51 @@ def test_the_simulated_robots_plant_driven_by_the_core_is_the_simulator(name):
     assert runner.metrics()["all"]["max_abs"] == pytest.approx(ref.metrics["all"]["max_abs"], abs=1e-12)
 
 
+def test_the_core_with_the_estimator_on_a_nodes_clock_is_the_simulator():
+    """The same run with every time 1.7e9 s later (a node's clock since the epoch, where a float
+    carries 0.2 µs): the estimator's inputs, counted from their first whole second and rounded to
+    the microsecond, give the simulator's run to 1e-9 m."""
+    runner, ref, core = _run_with_core("path1_rear_field", start_time=1_765_432_100.0)
+    log = runner.arrays()
+    assert runner.termination == ref.termination == "end" and len(log["t"]) == len(ref.log["t"])
+    for column in ("x", "y", "implement_error", "steering_command"):
+        np.testing.assert_allclose(log[column], ref.log[column], rtol=0, atol=1e-9, err_msg=column)
+    est = core.estimator.estimate(1_765_432_100.0 + runner.time - runner.period)  # asked again: the same
+    assert est is core.estimator.estimate(1_765_432_100.0 + runner.time - runner.period)
+
+
+def test_the_tracking_setup_chooses_the_estimator():
+    path = Path.from_primitives([straight(20.0, "L")])
+    for values, kind in (({"scenario": "path1_rear_field"}, EstimatorInputs), ({"scenario": "path1_rear"}, LatestInputs),
+                         ({"scenario": "path1_rear", "estimator": "ekf"}, EstimatorInputs),
+                         ({"scenario": "path1_rear_field", "estimator": "none"}, LatestInputs),
+                         ({}, LatestInputs), ({"estimator": "ekf"}, EstimatorInputs)):
+        assert isinstance(tracking_setup({"path_source": "topic", **values}).core(path).estimator, kind), values
+
+
+def test_the_estimator_behind_the_core_pairs_a_fix_with_the_latest_heading():
+    path = Path.from_primitives([straight(50.0, "L")])
+    scenario = load_scenario("path1_rear_field")
+    core = TrackingCore(path, law(), heading_timeout=0.5, estimator=EstimatorInputs(scenario.build_estimator()))
+    core.on_steering(0.0, 0.0)
+    core.on_pose(0.0, 5.0, 0.1, None)  # a NavSatFix: the heading comes apart
+    assert core.estimator.estimate(0.0) is None  # no heading yet: the fix waits for one
+    core.on_heading(0.0, 0.02)
+    cmd = core.step(0.0)
+    est = core.estimator.estimate(0.0)
+    assert not cmd.stopped and (est.pose.x, est.pose.y, est.pose.heading) == pytest.approx((5.0, 0.1, 0.02))
+    assert est.state is not None and est.pose_time == 0.0  # brought to now
+    assert core.estimator.last_command == (0.0, cmd.steering_angle)
+
+
 def test_the_plant_publishes_fixes_when_delivered_stamped_when_taken():
     scenario = load_scenario("path1_rear_field")  # RTK 10 Hz, 50 ms latency
     runner = PlantRunner(scenario.build())
     first = runner.begin_tick()
-    assert [type(s).__name__ for s in first] == ["PoseSample", "SteeringSample"] and first[0].stamp == 0.0
+    assert [type(s).__name__ for s in first] == ["PoseSample", "SteeringSample", "AttitudeSample"]
+    assert first[0].stamp == first[2].stamp == 0.0
     assert first[0].roll == pytest.approx(0.1, abs=1e-3)  # the 0.1 rad cross-slope, downhill to the right
+    assert first[2].roll == pytest.approx(0.1, abs=0.01) and first[2].roll != first[0].roll  # the IMU's reading
     fixes = []
     for _ in range(40):  # 2 s: 20 fixes, of which about 1 % lost
         for t, delivered in runner.end_tick(0.0, 1.0, "driving"):

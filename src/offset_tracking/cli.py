@@ -777,20 +777,28 @@ def replay_cmd(
     bag: Annotated[FilePath | None, typer.Option(help="Also write the replay as a rosbag2 folder (commands as "
                                                       "AckermannDriveStamped, errors as TrackingError).")] = None,
     storage: Annotated[str, typer.Option(help="Storage of --bag: 'mcap' or 'sqlite3'.")] = "mcap",
+    estimator: Annotated[str | None, typer.Option(help="The state estimator between the log and the law: 'auto' "
+                                                       "(on for a non-ideal plant), 'ekf' or 'none'; default the "
+                                                       "scenario's [estimator].")] = None,
 ) -> None:
     """Run a law open-loop on a logged run: what it would have commanded.
 
     Step by step, the law's command and its status; compares with the logged commands when the log
-    has them. Writes OUT/NAME_replay.csv (and, with --bag, a ROS 2 bag to view in Foxglove or
-    PlotJuggler)."""
+    has them. The scenario's state estimator (on for a non-ideal plant) stands between the logged
+    poses and the law, as in the simulator. Writes OUT/NAME_replay.csv (and, with --bag, a ROS 2 bag
+    to view in Foxglove or PlotJuggler)."""
     from .field.replay import replay
     from .io.logs import read_log
 
     _finite(period, "--period", 0.0, low_open=True)
     if storage not in ("mcap", "sqlite3"):
         _fail(f"--storage must be 'mcap' or 'sqlite3', got {storage!r}")
+    if estimator not in (None, "auto", "ekf", "none"):
+        _fail(f"--estimator must be 'auto', 'ekf' or 'none', got {estimator!r}")
     try:
         sc = load_scenario(scenario)
+        if estimator is not None:
+            sc = sc.with_changes(estimator={"kind": estimator})
         controller = sc.build_controller(sc.params_for(law) if law else None)
     except (ScenarioError, ValueError) as exc:
         _fail(exc)
@@ -808,7 +816,8 @@ def replay_cmd(
             reference = sc.build_path()
         run = read_log(log, frame=frame, topics=_topics(topic))
         result = replay(run, reference, sc.implement, controller, period=period,
-                        lost_distance=sc.simulation.lost_distance, stale_after=sc.gnss.stale_after)
+                        lost_distance=sc.simulation.lost_distance, stale_after=sc.gnss.stale_after,
+                        estimator=sc.build_estimator())
     except (ScenarioError, ValueError, OSError) as exc:
         _fail(exc)
     with _writing(out):
@@ -820,8 +829,8 @@ def replay_cmd(
             _fail(exc)
         except OSError as exc:
             _cannot_write(bag, exc)
-    console.print(f"replayed {result.law} on {escape(run.source)}: {len(result.log['t'])} steps; statuses "
-                  f"{result.statuses}", highlight=False)
+    console.print(f"replayed {result.law} on {escape(run.source)}{' through the estimator' if result.estimates else ''}: "
+                  f"{len(result.log['t'])} steps; statuses {result.statuses}", highlight=False)
     difference = result.command_difference()
     if np.isfinite(difference):
         console.print(f"max |replayed − logged command| = {difference:.3g} rad")

@@ -32,7 +32,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .controllers import Controller, LawParams, Observer, Status
-from .estimation import STATE_NAMES, Estimate
+from .estimation import Estimate
 from .geometry.geo import LocalFrame
 from .geometry.path import Path
 from .io.rosbag import write_bag
@@ -69,7 +69,8 @@ class RunResult:
         Wall time (s) of each ``controller.compute`` call.
     estimates : dict of numpy.ndarray, default {}
         The estimator's output per control step (empty without one): ``t``, the state
-        (:data:`~offset_tracking.estimation.STATE_NAMES`), ``covariance`` (n × 8 × 8), the true
+        (:data:`~offset_tracking.estimation.STATE_NAMES`), ``covariance`` (n × 8 × 8)
+        (:meth:`~offset_tracking.estimation.Estimate.row`), the true
         ``actuator_angle`` and ``seconds``, the wall time of each step of the estimator.
     """
 
@@ -145,10 +146,7 @@ def run_to_bag(result: RunResult, file: str | FilePath, *, storage: str = "sqlit
 
 
 def _log_estimate(log: dict[str, list], estimate: Estimate, actuator_angle: float, seconds: float) -> None:
-    values = (estimate.x, estimate.y, estimate.heading, estimate.steering, estimate.rear_offset,
-              estimate.rear_gain, estimate.front_offset, estimate.front_gain)
-    for key, value in (("t", estimate.time), *zip(STATE_NAMES, values), ("covariance", estimate.covariance()),
-                       ("actuator_angle", actuator_angle), ("seconds", seconds)):
+    for key, value in (*estimate.row().items(), ("actuator_angle", actuator_angle), ("seconds", seconds)):
         log.setdefault(key, []).append(value)
 
 

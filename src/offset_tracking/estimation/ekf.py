@@ -327,6 +327,21 @@ class Estimate:
             raise RuntimeError("this estimate has no estimator")
         return self.source.covariance(self.time, self.version)
 
+    def row(self) -> dict[str, Any]:
+        """The estimate as one row of a log of estimates (``RunResult.estimates``).
+
+        Returns
+        -------
+        dict
+            ``t``, the state (:data:`STATE_NAMES`) and, with its estimator, ``covariance`` (8 × 8).
+        """
+        out: dict[str, Any] = {"t": self.time}
+        out.update(zip(STATE_NAMES, (self.x, self.y, self.heading, self.steering, self.rear_offset,
+                                     self.rear_gain, self.front_offset, self.front_gain)))
+        if self.source is not None:
+            out["covariance"] = self.covariance()
+        return out
+
 
 class Estimator:
     """The extended Kalman filter of the module docstring.

@@ -20,12 +20,14 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..controllers import LAWS, Controller, default_params, make_controller
+from ..estimation import Estimator, EstimatorParams
 from ..geometry.geo import LocalFrame
 from ..geometry.path import Path
 from ..io.paths import FORMATS, clean_points, load_path
+from ..plant.actuator import ActuatorParams
 from ..plant.vehicle import Implement, VehicleGeometry
 from ..scenario import Scenario, load_scenario
-from .tracking_core import TrackingCore
+from .tracking_core import EstimatorInputs, LatestInputs, TrackingCore
 
 __all__ = ["Param", "TRACKING_NODE_PARAMETERS", "SIM_ROBOT_PARAMETERS", "ParameterProblem", "check_values",
            "markdown_table",
@@ -94,6 +96,9 @@ TRACKING_NODE_PARAMETERS: tuple[Param, ...] = (
           0.0, 100.0),
     Param("stop_steering", "hold", "steering angle while stopped: hold the last one, or zero",
           choices=("hold", "zero")),
+    Param("estimator", "auto", "the state estimator between the inputs and the law (docs/field.md): auto = the "
+          "scenario's [estimator] (on for a non-ideal plant, off without a scenario), ekf = always (the scenario's "
+          "plant models, else the law's), none = the latest inputs held", choices=("auto", "ekf", "none")),
     Param("path_source", "file", "where the path comes from: path_file, path_topic (nav_msgs/Path, reliable, "
           "transient local) or the scenario's own", choices=("file", "topic", "scenario")),
     Param("path_file", "", "the path file (CSV, NMEA, GeoJSON, Fields2Cover, rosbag2; docs/real-data.md)"),
@@ -155,6 +160,8 @@ SIM_ROBOT_PARAMETERS: tuple[Param, ...] = (
     Param("odom_topic", "/odom", "nav_msgs/Odometry: the GNSS pose of the rear-axle centre ('' = none)"),
     Param("fix_topic", "/fix", "sensor_msgs/NavSatFix of the rear-axle centre ('' = none)"),
     Param("imu_topic", "/imu", "sensor_msgs/Imu: heading (true east), roll and pitch, yaw rate ('' = none)"),
+    Param("attitude_topic", "/imu/attitude", "sensor_msgs/Imu: the scenario's IMU, its roll and pitch with their "
+          "noise and bias, at each control tick (only with an [imu]; '' = none)"),
     Param("joint_states_topic", "/joint_states", "sensor_msgs/JointState: the steering encoder ('' = none)"),
     Param("steering_joint", "steering_joint", "the steering joint's name"),
     Param("path_topic", "/path", "nav_msgs/Path of the scenario, reliable and transient local ('' = none)"),
@@ -272,14 +279,35 @@ class TrackingSetup:
         Returns
         -------
         TrackingCore
-            The core with this setup's law, speed, timeouts and frame.
+            The core with this setup's law, speed, timeouts, frame and estimator.
         """
         v = self.values
         navsat = v["pose_type"] == "navsatfix"
         return TrackingCore(path, self.controller, cruise_speed=self.cruise_speed, pose_timeout=v["pose_timeout"],
                             steering_timeout=v["steering_timeout"],
                             heading_timeout=v["heading_timeout"] if navsat else None,
-                            lost_distance=self.lost_distance, stop_steering=v["stop_steering"], frame=self.frame)
+                            lost_distance=self.lost_distance, stop_steering=v["stop_steering"], frame=self.frame,
+                            estimator=self.estimator())
+
+    def estimator(self) -> EstimatorInputs | LatestInputs:
+        """What the core puts between its inputs and the law (the ``estimator`` parameter).
+
+        Returns
+        -------
+        EstimatorInputs or LatestInputs
+            The scenario's state estimator (``auto``: when its plant is not ideal; ``ekf``: always,
+            with the law's robot and :class:`EstimatorParams` defaults without a scenario), or the
+            latest inputs held (``none``, or ``auto`` without a scenario or on an ideal plant).
+        """
+        kind, scenario, law = self.values["estimator"], self.scenario, self.controller
+        if kind == "none" or (kind == "auto" and scenario is None):
+            return LatestInputs()
+        if scenario is not None:
+            estimator = scenario.with_changes(estimator={"kind": kind}).build_estimator()
+            return LatestInputs() if estimator is None else EstimatorInputs(estimator)
+        actuator = getattr(law, "actuator", None) or ActuatorParams()
+        return EstimatorInputs(Estimator(EstimatorParams(), law.geometry.wheelbase, actuator,
+                                         limit=law.geometry.steering_limit))
 
 
 def _controller(values: Mapping[str, Any], scenario: Scenario | None, rate: float) -> Controller:

@@ -1,24 +1,27 @@
 """Replay a law open-loop on a logged run: what it would have commanded, observation by
-observation, built exactly as the simulator builds it (:class:`~offset_tracking.controllers.Observer`).
+observation, built exactly as the simulator builds it (:class:`~offset_tracking.controllers.Observer`),
+on the logged poses or, with a state estimator (:class:`~offset_tracking.estimation.Estimator`, the
+simulator's), on its estimates from them.
 """
 
 from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..controllers import LAWS, Controller, LawParams, Observer, default_params, make_controller
+from ..estimation import Estimator
 from ..geometry.path import Path
 from ..io.rosbag import write_bag
 from ..io.run import LoggedRun
 from ..io.tables import write_log_csv
 from ..plant.actuator import ActuatorParams
-from ..plant.vehicle import Implement, VehicleGeometry
+from ..plant.vehicle import Implement, Pose, VehicleGeometry
 from ..scenario.schema import MAX_CONTROL_STEPS
 from .evaluate import track
 
@@ -34,7 +37,10 @@ class ReplayResult:
     ``steering_command`` (rad, the law's), ``status``, ``detail``, the errors the law saw
     (``lateral_error``, ``heading_error``, ``implement_error``, ``s``, ``implement_s``), its inputs
     (``steering_measured``, ``speed``, ``measurement_age``), and ``logged_command`` (the run's own
-    command at that sample, NaN if none).
+    command at that sample, NaN if none). With an estimator, ``x``, ``y``, ``heading`` and
+    ``steering_measured`` are its estimate at the step, and ``estimates`` holds its output per step
+    (``t``, the state, ``covariance``; as ``RunResult.estimates``, e.g. for
+    :func:`~offset_tracking.estimation.carry_over`).
     """
 
     log: dict[str, np.ndarray]
@@ -42,6 +48,8 @@ class ReplayResult:
     law: str
     run: LoggedRun | None = None
     """The logged run replayed (its frame and start time go into a bag)."""
+    estimates: dict[str, np.ndarray] = field(default_factory=dict)
+    """The estimator's output per step (empty without one)."""
 
     def write_csv(self, file: str | FilePath) -> FilePath:
         """The replay's log as CSV, one row per control step (columns as in ``log``)."""
@@ -92,11 +100,11 @@ def _controller_for(controller: Controller | str | LawParams, implement: Impleme
 def replay(run: LoggedRun, path: Path, implement: Implement, controller: Controller | str | LawParams, *,
            geometry: VehicleGeometry | None = None, params: Mapping[str, Any] | None = None,
            actuator: ActuatorParams | None = None, period: float | None = None, lost_distance: float = 2.0,
-           stale_after: float = math.inf) -> ReplayResult:
+           stale_after: float = math.inf, estimator: Estimator | None = None) -> ReplayResult:
     """Run a law open-loop on a logged run: at each control step build the :class:`Observation`
     exactly as :func:`~offset_tracking.simulation.simulate` does (the logged pose projected by
-    trackers that follow it, the logged steering angle as δ_m, the logged speed) and record what
-    the law commands and its status.
+    trackers that follow it, the logged steering angle as δ_m, the logged speed; or, with an
+    ``estimator``, its estimate) and record what the law commands and its status.
 
     Parameters
     ----------
@@ -125,6 +133,13 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: Control
         m from the path beyond which the law is told it is lost.
     stale_after : float, default inf
         s; an older pose is flagged stale to the law.
+    estimator : Estimator, optional
+        The state estimator between the log and the law (reset first), fed as the simulator feeds
+        it: at each step the logged speed, steering angle and, once per sample, its pose as a fix
+        taken at the sample's time; the law then sees the estimate brought to the step (age 0), and
+        the estimator's actuator model is driven by the logged commands (the law's where the log has
+        none), since the robot did what those commands made it do. A log has no roll and pitch:
+        no terrain compensation.
 
     Returns
     -------
@@ -165,6 +180,11 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: Control
     log: dict[str, list] = {k: [] for k in (*keys, "status", "detail")}
     statuses: collections.Counter[str] = collections.Counter()
     observer = Observer(path, implement, lost_distance)
+    if estimator is not None:
+        estimates = _replay_estimated(run, ctrl, estimator, observer, times, indices, stale_after, keys, log, statuses)
+        out = {k: np.array(v, dtype=object if k in ("status", "detail") else float) for k, v in log.items()}
+        out["sample"] = out["sample"].astype(int)
+        return ReplayResult(out, dict(statuses), getattr(ctrl, "name", type(ctrl).__name__), run, estimates)
     for step, i, pose, rear, point in track(run, path, implement, lost_distance, indices, observer):
         t = float(times[step])
         age = t - float(run.t[i])
@@ -181,3 +201,41 @@ def replay(run: LoggedRun, path: Path, implement: Implement, controller: Control
     out = {k: np.array(v, dtype=object if k in ("status", "detail") else float) for k, v in log.items()}
     out["sample"] = out["sample"].astype(int)
     return ReplayResult(out, dict(statuses), getattr(ctrl, "name", type(ctrl).__name__), run)
+
+
+def _replay_estimated(run: LoggedRun, ctrl: Controller, estimator: Estimator, observer: Observer, times: np.ndarray,
+                      indices: np.ndarray, stale_after: float, keys: tuple[str, ...], log: dict[str, list],
+                      statuses: collections.Counter) -> dict[str, np.ndarray]:
+    """The replay's steps with ``estimator`` between the log and the law (see :func:`replay`)."""
+    estimator.reset()
+    rows: dict[str, list] = {}
+    fed = -1
+    for step, i in enumerate(indices):
+        t, i = float(times[step]), int(i)
+        speed, angle = float(run.speed[i]), float(run.steering[i])
+        estimator.speed(t, speed)  # non-finite values are ignored
+        estimator.encoder(t, angle)
+        if i != fed:  # a sample is one fix, taken at its time
+            fed = i
+            logged = run.pose(i)
+            estimator.fix(float(run.t[i]), logged.x, logged.y, logged.heading)
+        est = estimator.estimate(t)
+        if est is None:  # no finite pose yet
+            continue
+        pose = Pose(est.x, est.y, est.heading)
+        rear, point = observer.project(pose)
+        age = t - float(run.t[i])
+        obs = observer.observation(rear, point, pose, est.steering, speed, t, 0.0, age > stale_after, est)
+        cmd = ctrl.compute(obs)
+        logged_command = float(run.steering_command[i])
+        estimator.command(t, logged_command if math.isfinite(logged_command) else cmd.steering_angle)
+        statuses[cmd.status.value] += 1
+        for key, value in zip(keys, (t, i, pose.x, pose.y, pose.heading, cmd.steering_angle, rear.lateral_error,
+                                     rear.heading_error, point.lateral_error, rear.s, point.s, est.steering,
+                                     speed, age, logged_command)):
+            log[key].append(value)
+        log["status"].append(cmd.status.value)
+        log["detail"].append(cmd.detail)
+        for key, value in est.row().items():
+            rows.setdefault(key, []).append(value)
+    return {k: np.array(v) for k, v in rows.items()}

@@ -6,7 +6,9 @@ actuator, sideslip, kinematic bicycle, GNSS receiver, each from its own random s
 scenario's seed) stepped one control period at a time, with what a robot would publish and when:
 
 - at each control tick (t = k · control_period): the steering encoder's reading δ_m, read once per
-  tick as the simulator reads it, stamped t; with an ideal GNSS (rate 0) the true pose, stamped t;
+  tick as the simulator reads it, stamped t; with an IMU (``[imu]``), its reading of roll and pitch,
+  read once per tick as the simulator reads it for its estimator, stamped t; with an ideal GNSS
+  (rate 0) the true pose, stamped t;
 - with a real receiver, each fix when it is *delivered* (``latency`` after it was taken, at the
   end of an integration step), stamped with the time it was *taken*, so its age on arrival is the
   receiver's latency; the heading is the receiver's (dual antenna), the roll and pitch those of
@@ -34,7 +36,8 @@ from ..plant.robot import Robot
 from ..plant.vehicle import terrain_attitude
 from ..scenario import RunParts
 
-__all__ = ["PoseSample", "SteeringSample", "PlantRunner", "RUN_LOG_COLUMNS", "END_STOP_TIME", "END_DISTANCE"]
+__all__ = ["PoseSample", "SteeringSample", "AttitudeSample", "PlantRunner", "RUN_LOG_COLUMNS", "END_STOP_TIME",
+           "END_DISTANCE"]
 
 #: The simulated robot's log: the simulator's columns (the truth, and the command applied) and
 #: the commanded speed. ``status`` is the robot's view: ``driving``, ``stopped`` or ``no_command``.
@@ -69,7 +72,17 @@ class SteeringSample:
     angle: float
 
 
-Sample = PoseSample | SteeringSample
+@dataclass(frozen=True)
+class AttitudeSample:
+    """The IMU's reading of roll and pitch (rad, REP 103; with its noise and bias) at ``stamp`` (s
+    since the start)."""
+
+    stamp: float
+    roll: float
+    pitch: float
+
+
+Sample = PoseSample | SteeringSample | AttitudeSample
 
 
 class PlantRunner:
@@ -125,8 +138,8 @@ class PlantRunner:
 
     def begin_tick(self) -> list[Sample]:
         """Start the current tick: record the truth, decide whether the run is over
-        (:attr:`termination`), and return what is published at the tick (the encoder's reading;
-        the pose too with an ideal GNSS or for the first fix). Returns [] when the run is over."""
+        (:attr:`termination`), and return what is published at the tick (the encoder's reading, the
+        IMU's; the pose too with an ideal GNSS or for the first fix). Returns [] when the run is over."""
         t = self.time
         robot = self.robot
         fix = robot.fix()
@@ -154,6 +167,9 @@ class PlantRunner:
                      "implement_error_measured": math.nan, "steering_measured": steering,
                      "rear_slip": robot.rear_slip, "front_slip": robot.front_slip, "measurement_age": t - fix.time}
         out: list[Sample] = [SteeringSample(t, steering)]
+        attitude = robot.imu_reading()
+        if attitude is not None:
+            out.append(AttitudeSample(t, *attitude))
         if self.ideal_gnss or fix is not self._published_fix:
             self._published_fix = fix
             out.insert(0, self._pose_sample(fix))

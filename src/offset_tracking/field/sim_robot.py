@@ -4,8 +4,9 @@ stack can be tried without a machine. Topics, QoS and parameters are in ``docs/r
 
 It publishes the GNSS pose of the rear-axle centre (``nav_msgs/Odometry``, ``sensor_msgs/NavSatFix``
 and ``sensor_msgs/Imu``: heading from true east, roll and pitch of the slope) when each fix is
-delivered, stamped when it was taken; the steering encoder (``sensor_msgs/JointState``) at each
-control tick; the scenario's path (``nav_msgs/Path``, transient local); and ``/clock``. It applies
+delivered, stamped when it was taken; the steering encoder (``sensor_msgs/JointState``) and, with
+an IMU in the scenario, its roll and pitch (``sensor_msgs/Imu`` on ``attitude_topic``, with the
+IMU's noise and bias) at each control tick; the scenario's path (``nav_msgs/Path``, transient local); and ``/clock``. It applies
 the drive command it receives (``TwistStamped`` as ros2_control's steering controllers read it,
 or ``AckermannDriveStamped``).
 
@@ -49,7 +50,7 @@ from .node_params import SIM_ROBOT_PARAMETERS, ParameterProblem
 from .commands import LOCKSTEP_PROFILE
 from .ros_support import (CLOCK_QOS, LATCHED, RELIABLE, AckermannDriveStamped, Events, declare_parameters,
                           drive_command_type, run_node, stamp_msg, stamp_ns)
-from .sim_plant import RUN_LOG_COLUMNS, PlantRunner, PoseSample, SteeringSample
+from .sim_plant import RUN_LOG_COLUMNS, AttitudeSample, PlantRunner, PoseSample, SteeringSample
 
 __all__ = ["SimRobotNode", "main"]
 
@@ -100,6 +101,7 @@ class SimRobotNode(Node):
         self.odom_pub = publisher(Odometry, v["odom_topic"])
         self.fix_pub = publisher(NavSatFix, v["fix_topic"])
         self.imu_pub = publisher(Imu, v["imu_topic"])
+        self.attitude_pub = publisher(Imu, v["attitude_topic"])
         self.joint_pub = publisher(JointState, v["joint_states_topic"])
         self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.path_pub = self.create_publisher(PathMsg, v["path_topic"], LATCHED) if v["path_topic"] else None
@@ -165,6 +167,11 @@ class SimRobotNode(Node):
                     self.joint_pub.publish(msg)
                     used.append(self.joint_pub)
                 continue
+            if isinstance(smp, AttitudeSample):
+                if self.attitude_pub is not None and self.attitude_pub.get_subscription_count() > 0:
+                    self.attitude_pub.publish(self._attitude_message(smp))
+                    used.append(self.attitude_pub)
+                continue
             start = v["pose_outage_start"]
             if 0 <= start <= smp.stamp < start + v["pose_outage_duration"]:
                 continue
@@ -181,6 +188,18 @@ class SimRobotNode(Node):
             for pub in used:
                 pub.wait_for_all_acked(_ACK_TIMEOUT)
         return published_pose
+
+    def _attitude_message(self, smp: AttitudeSample) -> Imu:
+        """The IMU's roll and pitch (its yaw is left unknown: only the attitude is published)."""
+        imu = Imu()
+        imu.header.stamp, imu.header.frame_id = self._stamp(smp.stamp), self.values["child_frame_id"]
+        q = quaternion_from_euler(smp.roll, smp.pitch, 0.0)
+        imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = q
+        sigma = self.scenario.imu.attitude_noise ** 2 + self.scenario.imu.attitude_bias ** 2
+        imu.orientation_covariance = np.diag([sigma, sigma, -1.0]).ravel()  # REP 145: yaw not given
+        imu.angular_velocity_covariance[0] = -1.0
+        imu.linear_acceleration_covariance[0] = -1.0
+        return imu
 
     def _pose_messages(self, smp: PoseSample) -> list[tuple[Any, Any]]:
         stamp = self._stamp(smp.stamp)

@@ -15,6 +15,9 @@ rad counter-clockwise from +x, REP 103) go through three stages::
 The estimator is the seam for a state estimator (GNSS latency, slip, terrain compensation): any
 object with the methods of :class:`LatestInputs` can be given to :class:`TrackingCore`; it is told
 every measurement and every command sent, and returns the state the law acts on.
+:class:`EstimatorInputs` puts the simulator's own state estimator
+(:class:`~offset_tracking.estimation.Estimator`) there: fed the same inputs in the same order, the
+core then decides exactly as :func:`~offset_tracking.simulation.simulate` does.
 
 **Stopping.** The core commands a stop (speed 0) when the pose, the steering angle or (with a
 separate heading input) the heading has not been received for longer than its timeout, when an
@@ -38,11 +41,14 @@ from dataclasses import dataclass
 from typing import Mapping, Protocol
 
 from ..controllers import Controller, Observer, Status
+from ..estimation import Estimate as StateEstimate
+from ..estimation import Estimator as StateEstimator
 from ..geometry.geo import LocalFrame, true_to_grid_heading
 from ..geometry.path import Path
 from ..plant.vehicle import Pose
 
-__all__ = ["Watchdog", "DriveCommand", "Estimate", "Estimator", "LatestInputs", "TrackingCore", "STOP_STATUSES"]
+__all__ = ["Watchdog", "DriveCommand", "Estimate", "Estimator", "LatestInputs", "EstimatorInputs", "TrackingCore",
+           "STOP_STATUSES"]
 
 #: Controller statuses on which the core stops the robot.
 STOP_STATUSES = frozenset({Status.LOST_PATH, Status.INVALID_INPUT, Status.STALE_INPUT, Status.END_OF_PATH})
@@ -130,11 +136,14 @@ class DriveCommand:
 @dataclass(frozen=True)
 class Estimate:
     """The state the law acts on: the pose of O (m, m, rad; local frame), the time (s) that pose
-    was measured (its age is reported to the law), and the steering angle δ_m (rad)."""
+    was measured (its age is reported to the law), the steering angle δ_m (rad), and the state
+    estimator's own estimate (``Observation.estimate``: its slip model and prediction over the
+    dead time), if any."""
 
     pose: Pose
     pose_time: float
     steering: float
+    state: StateEstimate | None = None
 
 
 class Estimator(Protocol):
@@ -152,7 +161,7 @@ class Estimator(Protocol):
 
     def attitude(self, t: float, roll: float, pitch: float) -> None: ...  # noqa: D102
 
-    def command(self, t: float, angle: float) -> None: ...  # noqa: D102
+    def command(self, t: float, angle: float, speed: float | None = None) -> None: ...  # noqa: D102
 
     def estimate(self, now: float) -> Estimate | None: ...  # noqa: D102
 
@@ -199,8 +208,8 @@ class LatestInputs:
         """The body's roll and pitch (rad, REP 103) at time ``t`` (s), e.g. from an IMU on a slope."""
         self.last_attitude = (float(t), float(roll), float(pitch))
 
-    def command(self, t: float, angle: float) -> None:
-        """The steering command (rad) sent at time ``t`` (s)."""
+    def command(self, t: float, angle: float, speed: float | None = None) -> None:
+        """The steering command (rad) sent at time ``t`` (s), with the speed commanded (m/s)."""
         self.last_command = (float(t), float(angle))
 
     def estimate(self, now: float) -> Estimate | None:
@@ -209,6 +218,111 @@ class LatestInputs:
             return None
         t, x, y = self._position
         return Estimate(Pose(x, y, self._heading), t, self._steering)
+
+
+class EstimatorInputs:
+    """The state estimator of the simulator (:class:`~offset_tracking.estimation.Estimator`) behind
+    the methods of :class:`LatestInputs`, so that the core feeds it as the simulator does.
+
+    The inputs are kept as they come and handed to the estimator at the next :meth:`estimate`, in
+    the simulator's order: the latest speed (the speed commanded while none is measured: a
+    NavSatFix carries none), the roll and pitch readings, the encoder readings, then each new
+    position with the latest heading as a fix taken at its time (a position before any heading
+    waits for one); the commands go to it at once. Times are counted from the first
+    whole second an input came at and rounded to the microsecond (a node's clock, 1.7e9 s since the
+    epoch, carries only 0.2 µs as a float; the estimator matches times to better than that). The
+    estimate at ``now`` is kept: asking again at the same time returns it.
+
+    Parameters
+    ----------
+    estimator : Estimator
+        The state estimator (e.g. :meth:`Scenario.build_estimator`).
+    """
+
+    def __init__(self, estimator: StateEstimator) -> None:
+        self.estimator = estimator
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every input and the estimator's state."""
+        self.estimator.reset()
+        self._origin: float | None = None
+        self._positions: list[tuple[float, float, float]] = []
+        self._heading: tuple[float, float] | None = None
+        self._encoders: list[tuple[float, float]] = []
+        self._attitudes: list[tuple[float, float, float]] = []
+        self._speed: tuple[float, float] | None = None
+        self._measured = False
+        self._commanded_speed: float | None = None
+        self._last: tuple[float, Estimate] | None = None
+        self.last_speed: tuple[float, float] | None = None
+        self.last_attitude: tuple[float, float, float] | None = None
+        self.last_command: tuple[float, float] | None = None
+
+    def _time(self, t: float) -> float:
+        if self._origin is None:
+            self._origin = float(math.floor(t))
+        return round((t - self._origin) * 1e6) / 1e6
+
+    def position(self, t: float, x: float, y: float) -> None:
+        """A position of O (m, local frame) measured at time ``t`` (s): a fix taken then."""
+        self._positions.append((self._time(t), float(x), float(y)))
+
+    def heading(self, t: float, heading: float) -> None:
+        """A heading (rad, local frame) measured at time ``t`` (s)."""
+        self._heading = (self._time(t), float(heading))
+
+    def encoder(self, t: float, angle: float) -> None:
+        """The steering encoder's reading δ_m (rad) at time ``t`` (s)."""
+        self._encoders.append((self._time(t), float(angle)))
+
+    def speed(self, t: float, speed: float) -> None:
+        """The measured forward speed (m/s) at time ``t`` (s)."""
+        self._speed = (self._time(t), float(speed))
+        self._measured = True
+        self.last_speed = (float(t), float(speed))
+
+    def attitude(self, t: float, roll: float, pitch: float) -> None:
+        """The body's roll and pitch (rad, REP 103) at time ``t`` (s): the terrain compensation."""
+        self._attitudes.append((self._time(t), float(roll), float(pitch)))
+        self.last_attitude = (float(t), float(roll), float(pitch))
+
+    def command(self, t: float, angle: float, speed: float | None = None) -> None:
+        """The steering command (rad) sent at time ``t`` (s): it drives the estimator's actuator
+        model; the speed commanded (m/s) is the estimator's speed while none is measured."""
+        self.estimator.command(self._time(t), angle)
+        self.last_command = (float(t), float(angle))
+        if speed is not None and math.isfinite(speed):
+            self._commanded_speed = float(speed)
+
+    def estimate(self, now: float) -> Estimate | None:
+        """The estimator's state at ``now`` (the pose brought to now: its age is 0), or None before
+        the first fix."""
+        pending = self._positions or self._encoders or self._attitudes or self._speed is not None
+        if self._last is not None and self._last[0] == now and not pending:
+            return self._last[1]
+        est = self.estimator
+        if self._speed is not None:
+            est.speed(*self._speed)
+            self._speed = None
+        elif not self._measured and self._commanded_speed is not None:  # no speed input: the one commanded
+            est.speed(self._time(now), self._commanded_speed)
+        for reading in self._attitudes:
+            est.imu(*reading)
+        for reading in self._encoders:
+            est.encoder(*reading)
+        self._attitudes, self._encoders = [], []
+        if self._heading is not None:
+            heading = self._heading[1]
+            for t, x, y in self._positions:
+                est.fix(t, x, y, heading)
+            self._positions = []
+        state = est.estimate(self._time(now))
+        if state is None:
+            return None
+        out = Estimate(Pose(state.x, state.y, state.heading), float(now), state.steering, state)
+        self._last = (now, out)
+        return out
 
 
 class TrackingCore:
@@ -385,7 +499,7 @@ class TrackingCore:
         if self.picked_up is None:
             self.picked_up = self._observer.pick_up(est.pose)
         obs = self._observer.observe(est.pose, est.steering, self.cruise_speed, now - self._start,
-                                     now - est.pose_time)
+                                     now - est.pose_time, estimate=est.state)
         errors = {"implement_error": obs.implement_error, "lateral_error": obs.lateral_error,
                   "heading_error": obs.heading_error, "s": obs.s, "implement_s": obs.implement_s}
         cmd = self.controller.compute(obs)
@@ -397,6 +511,6 @@ class TrackingCore:
     def step(self, now: float) -> DriveCommand:
         """The command at time ``now`` (s, the node's clock); the estimator is told it."""
         out = self._decide(now)
-        self.estimator.command(now, out.steering_angle)
+        self.estimator.command(now, out.steering_angle, speed=out.speed)
         return out
 
