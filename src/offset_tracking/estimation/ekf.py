@@ -281,14 +281,13 @@ class Estimate:
         return GRAVITY * (ny * math.cos(heading) - nx * math.sin(heading)) - self.speed * self.speed * curvature
 
     def sideslip(self, heading: float, curvature: float) -> tuple[float, float]:
-        """(β_R, β_F) the slip model predicts at heading θ on curvature c.
+        """The sideslip angles of the slip model, β = b + k a per axle, a the
+        :meth:`lateral_acceleration` there.
 
         Parameters
         ----------
-        heading : float
-            θ (rad).
-        curvature : float
-            c (1/m, left-positive) of the motion.
+        heading, curvature : float
+            Where (rad; 1/m, left-positive).
 
         Returns
         -------
@@ -432,14 +431,13 @@ class Estimator:
     # ---- inputs ------------------------------------------------------------------------------
 
     def command(self, t: float, u: float) -> None:
-        """A steering command sent: it drives the actuator model.
+        """A steering command sent (in time order; rad at ``t`` s): the actuator model's input
+        (:meth:`Predictor.command`).
 
         Parameters
         ----------
-        t : float
-            s, when it was sent (commands come in time order).
-        u : float
-            rad, the command.
+        t, u : float
+            The time it was sent and the command.
         """
         self.predictor.command(t, u)
 

@@ -502,18 +502,19 @@ class Scenario(_Strict):
         return self.implement.rear_axle_from(ix, iy, th + crab + ini.heading_error)
 
     def start_steering(self, path: Path) -> float:
-        """The actuator's angle at the start: ``initial.steering``, plus the steady crab's with
-        ``initial.crab``.
+        """The actuator's angle at the start (rad, left-positive: what the encoder reads; the wheels
+        point ``actuator.bias`` further): ``initial.steering``, plus the steady crab's on ``path``
+        (at the implement's start) with ``initial.crab``.
 
         Parameters
         ----------
         path : Path
-            The scenario's reference path (:meth:`build_path`).
+            Where the run starts (:meth:`build_path`).
 
         Returns
         -------
         float
-            rad, left-positive (what the encoder reads; the wheels point ``actuator.bias`` further).
+            The angle (rad).
         """
         ini = self.initial
         crab = self.steady_crab(path.pose(ini.implement_s)[2])[1] if ini.crab else 0.0
