@@ -1,5 +1,5 @@
 """The three plants are defined once: ideal is the scenario as written, field_flat and
-field_slope are path1_rear_field's actuator, GNSS and ground, flat or on its cross slope; the
+field_slope are path1_rear_field's actuator, GNSS, ground and IMU, flat or on its cross slope; the
 paper's reproduction uses field_flat."""
 
 from __future__ import annotations
@@ -22,11 +22,13 @@ def test_the_three_plants():
         on = with_plant(sc, name)
         # the three tables whole: the library's explicit lag does not survive
         assert on.actuator == field.actuator and on.actuator.time_constant == 0.4 and on.actuator.dead_time == 0.25
-        assert on.gnss == field.gnss and on.gnss.rate == 10.0
+        assert on.gnss == field.gnss and on.gnss.rate == 10.0 and on.gnss.antenna_height == 2.0
+        assert on.imu == field.imu and on.imu.enabled  # the mast's lean taken out by the estimator
         assert on.slip.ground == "grass" and on.slip.slope == slope
         assert on.slip.downhill == pytest.approx(-math.pi / 2, abs=1e-4)  # to the south
         # nothing else changes
-        assert on.model_dump(exclude={"actuator", "gnss", "slip"}) == sc.model_dump(exclude={"actuator", "gnss", "slip"})
+        plant = {"actuator", "gnss", "slip", "imu"}
+        assert on.model_dump(exclude=plant) == sc.model_dump(exclude=plant)
     assert with_plant(sc, "field_slope").slip == field.slip
     assert plant_sections("ideal") == {}
     sections = plant_sections("field_flat")
@@ -48,3 +50,5 @@ def test_which_plants_are_random():
     assert is_deterministic(sc) and is_deterministic(with_plant(sc, "ideal"))
     assert not is_deterministic(with_plant(sc, "field_flat"))
     assert not is_deterministic(load_scenario("path1_rear_field"))
+    patches = sc.with_changes(slip={"ground": "grass", "patch_sigma": 0.1})
+    assert not is_deterministic(patches) and is_deterministic(patches.with_changes(slip={"patch_sigma": 0.0}))

@@ -1,19 +1,21 @@
 """The three plants every scenario of a scorecard runs on, defined once.
 
 A *plant* is what the robot is beyond its geometry: the steering actuator, the GNSS receiver and
-the ground (the scenario's ``[actuator]``, ``[gnss]`` and ``[slip]`` tables). :data:`PLANTS`:
+the ground, and the IMU that goes with a GNSS antenna on a mast (the scenario's ``[actuator]``,
+``[gnss]``, ``[slip]`` and ``[imu]`` tables). :data:`PLANTS`:
 
 * ``ideal``: the scenario as written. The library's scenarios are on the ideal plant (the default
   actuator: lag 0.3 s, rate limit 0.5 rad/s, no dead time; ideal GNSS; no slip), so on them a run
   is deterministic and one seed is enough.
-* ``field_flat``: the built-in ``path1_rear_field``'s three tables (hydraulic steering: lag 0.4 s,
+* ``field_flat``: the built-in ``path1_rear_field``'s four tables (hydraulic steering: lag 0.4 s,
   rate limit 0.25 rad/s, dead time 0.25 s, dead band, bias, encoder noise; RTK GNSS at 10 Hz with
-  noise, bias, latency and dropouts; grass sideslip) on flat ground (slope 0). This is the field
+  noise, bias, latency and dropouts on a 2 m mast; grass sideslip with ground patches; a MEMS IMU)
+  on flat ground (slope 0). This is the field
   plant of the paper's reproduction (:func:`offset_tracking.studies.reproduce.field_plant`).
 * ``field_slope``: the same on ``path1_rear_field``'s 0.1 rad cross slope, downhill to the south
   (−π/2 in the world frame).
 
-Each replaces the scenario's three tables whole (a library scenario's explicit ``time_constant``
+Each replaces the scenario's four tables whole (a library scenario's explicit ``time_constant``
 does not survive into the field plant).
 """
 
@@ -29,7 +31,7 @@ from .schema import Scenario, ScenarioError
 __all__ = ["Plant", "PLANTS", "plant_sections", "with_plant", "is_deterministic"]
 
 #: The plant sections of a scenario.
-SECTIONS = ("actuator", "gnss", "slip")
+SECTIONS = ("actuator", "gnss", "slip", "imu")
 
 
 @dataclass(frozen=True)
@@ -44,7 +46,7 @@ class Plant:
     description : str
         In words.
     source : str or None, default None
-        The built-in scenario whose ``[actuator]``, ``[gnss]`` and ``[slip]`` tables it takes;
+        The built-in scenario whose ``[actuator]``, ``[gnss]``, ``[slip]`` and ``[imu]`` tables it takes;
         None: the scenario's own (as written).
     slip : mapping, default {}
         Fields of ``[slip]`` changed from the source's.
@@ -62,7 +64,7 @@ class Plant:
         -------
         dict
             ``{}`` for the scenario as written; else every field of the source's ``actuator``,
-            ``gnss`` and ``slip`` (with :attr:`slip`'s changes), to replace the scenario's whole.
+            ``gnss``, ``slip`` (with :attr:`slip`'s changes) and ``imu``, to replace the scenario's whole.
         """
         if self.source is None:
             return {}
@@ -122,8 +124,8 @@ def with_plant(scenario: Scenario, name: str) -> Scenario:
     Returns
     -------
     Scenario
-        ``scenario`` itself for ``ideal``; else a copy with its ``[actuator]``, ``[gnss]`` and
-        ``[slip]`` tables replaced by the plant's.
+        ``scenario`` itself for ``ideal``; else a copy with its ``[actuator]``, ``[gnss]``,
+        ``[slip]`` and ``[imu]`` tables replaced by the plant's.
 
     Raises
     ------
@@ -135,8 +137,8 @@ def with_plant(scenario: Scenario, name: str) -> Scenario:
 
 
 def is_deterministic(scenario: Scenario) -> bool:
-    """Whether a run of ``scenario`` is the same for every seed (ideal GNSS and a noise-free
-    encoder: nothing random is drawn).
+    """Whether a run of ``scenario`` is the same for every seed (ideal GNSS, a noise-free encoder,
+    no ground patches, an IMU without noise or bias: nothing random is drawn).
 
     Parameters
     ----------
@@ -148,4 +150,6 @@ def is_deterministic(scenario: Scenario) -> bool:
     bool
         True when the seed changes nothing.
     """
-    return scenario.gnss.ideal and scenario.actuator.encoder_noise == 0
+    slip, imu = scenario.slip, scenario.imu
+    return (scenario.gnss.ideal and scenario.actuator.encoder_noise == 0 and not (slip.active and slip.patch_sigma > 0)
+            and not (imu.enabled and (imu.attitude_noise > 0 or imu.attitude_bias > 0)))
