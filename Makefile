@@ -23,6 +23,7 @@ reproduce: $(STAMP)  ## the paper's two experiments: out/reproduce/report.md (ab
 
 bench: $(STAMP)  ## speed benchmarks (prints a table)
 	$(BIN)/python benchmarks/bench.py
+	$(BIN)/python benchmarks/estimator_bench.py
 	$(BIN)/python benchmarks/ros_bench.py
 
 clean:

@@ -1,0 +1,89 @@
+"""Cost of a control step on the field plant: the estimator and the law, per step (median), beside
+the paper's law measured in the same runs; and, for the record, what a filterpy EKF predict/update
+of the same size costs (why the filter is written by hand).
+
+Each configuration runs path1_rear_field (1160 steps) ``REPEATS`` times; the table keeps the run
+with the lowest median (the least disturbed by other work on the machine). Prints a Markdown table.
+Run: python benchmarks/estimator_bench.py (``make bench`` runs it; BENCH_REPEATS sets the runs per
+configuration, default 5)
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import timeit
+import warnings
+
+import numpy as np
+
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
+
+REPEATS = int(os.environ.get("BENCH_REPEATS", "5"))
+
+
+def step_costs(sc, law: str) -> dict[str, float]:
+    best = None
+    for _ in range(REPEATS):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            run = simulate(sc, sc.build_controller(sc.params_for(law)))
+        est = run.estimates["seconds"] if run.estimates else np.zeros_like(run.controller_seconds)
+        total = est + run.controller_seconds
+        row = {"estimator": float(np.median(est) * 1e6), "law": float(np.median(run.controller_seconds) * 1e6),
+               "total": float(np.median(total) * 1e6), "p99": float(np.percentile(total, 99) * 1e6)}
+        if best is None or row["total"] < best["total"]:
+            best = row
+    return best
+
+
+def filterpy_cost() -> float | None:
+    try:
+        from filterpy.kalman import ExtendedKalmanFilter
+    except ImportError:
+        return None
+    ekf = ExtendedKalmanFilter(dim_x=8, dim_z=4)
+    ekf.P *= 0.01
+    ekf.R = np.eye(4) * 1e-4
+    ekf.Q = np.eye(8) * 1e-6
+    ekf.F = np.eye(8) + 0.01
+    H = np.zeros((4, 8))
+    H[:4, :4] = np.eye(4)
+    z = np.zeros(4)
+
+    def one():
+        ekf.predict()
+        ekf.update(z, lambda x: H, lambda x: H @ x)
+
+    n = 2000
+    return timeit.timeit(one, number=n) / n * 1e6
+
+
+def main() -> None:
+    field = load_scenario("path1_rear_field")
+    rows = {
+        "optimal_predictive, raw sensors (no estimator)": step_costs(field.with_changes(estimator={"kind": "none"}),
+                                                                    "optimal_predictive"),
+        "optimal_predictive + estimator": step_costs(field, "optimal_predictive"),
+        "optimal_preview (field grade) + estimator": step_costs(field, "optimal_preview"),
+        "optimal_preview (field grade) + estimator, front": step_costs(
+            field.with_changes(implement={"longitudinal": 2.0, "lateral": -0.5}), "optimal_preview"),
+    }
+    ref = rows["optimal_predictive, raw sensors (no estimator)"]["total"]
+    print(f"Per control step on path1_rear_field ({platform.machine()}, CPython {platform.python_version()}; "
+          f"median of the least disturbed of {REPEATS} runs, µs):\n")
+    print("| what | estimator | law | estimator + law (p99) | × paper's law alone |")
+    print("|---|---:|---:|---:|---:|")
+    for name, r in rows.items():
+        print(f"| {name} | {r['estimator']:.0f} | {r['law']:.0f} | {r['total']:.0f} ({r['p99']:.0f}) | "
+              f"{r['total'] / ref:.1f} |")
+    cost = filterpy_cost()
+    if cost is not None:
+        print(f"\nfilterpy ExtendedKalmanFilter, 8 states, 4 measurements: {cost:.0f} µs per predict + update "
+              "(one of the estimator's steps does a propagation over up to 10 model steps, an update and the "
+              "prediction over the dead time)")
+
+
+if __name__ == "__main__":
+    main()
