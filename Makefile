@@ -24,6 +24,7 @@ reproduce: $(STAMP)  ## the paper's two experiments: out/reproduce/report.md (ab
 bench: $(STAMP)  ## speed benchmarks (prints tables; the NMPC's solve time per step on the study paths)
 	$(BIN)/python benchmarks/bench.py
 	$(BIN)/python benchmarks/nmpc_bench.py
+	$(BIN)/python benchmarks/estimator_bench.py
 	$(BIN)/python benchmarks/ros_bench.py
 
 clean:

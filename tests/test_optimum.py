@@ -89,15 +89,20 @@ def test_windows_need_a_long_look_ahead_for_a_rear_implement_and_say_so():
 FIELD = load_scenario("path1_rear_field")
 
 
-def test_the_plan_model_is_the_field_plant_dead_band_bias_and_sideslip_included():
+def test_the_plan_model_is_the_field_plant_dead_band_bias_sideslip_and_patches_included():
     from offset_tracking.plant.actuator import SteeringActuator
     from offset_tracking.controllers.optimal_control import PlantModel, plant_interval_function
+    from offset_tracking.plant.robot import random_streams
+    from offset_tracking.plant.slip import GroundPatches
     from offset_tracking.plant.vehicle import Pose, bicycle_step
 
     exact = optimum.exact_measurements(FIELD)
     model = PlantModel.from_scenario(exact)
     assert (model.dead_time_steps, model.dead_band, model.bias) == (5, 0.005, 0.005) and model.slip_active
+    assert model.patch_sigma > 0
     F = plant_interval_function(model)
+    factors = model.patch_factors(300)
+    assert np.ptp(factors) > 0.1  # the patches vary the slip (σ 0.1)
     move, rate = model.gap_limits()
     q = model.dead_time_steps
     rng = np.random.default_rng(1)
@@ -112,23 +117,26 @@ def test_the_plan_model_is_the_field_plant_dead_band_bias_and_sideslip_included(
             gap = rng.uniform(-0.8, 0.8) * model.dead_band if hold else sign * rng.uniform(move, rate)
             target = float(x[3] + gap)
         targets.append(target)
-        x = np.asarray(F(x, target, float(hold))).ravel()
+        x = np.asarray(F(x, target, float(hold), factors[k])).ravel()
     # the simulator's actuator and sideslip, fed the commands q periods before they act
     act = SteeringActuator(exact.actuator, 0.0, 0.01)
     slip = exact.slip
+    patches = GroundPatches(slip, random_streams(exact.simulation.seed)[2])  # the plant's stream of the seed
     pose = Pose(0.0, 0.0, 0.3)
     for u in targets[q:] + [targets[-1]] * q:
         for _ in range(5):
-            delta = act.step(u)
-            beta_r, beta_f = slip.sideslip(1.0, delta, pose.heading, 1.5)
+            act.step(u)
+            delta = act.mean_wheel_angle  # the plant integrates the step's mean angle
+            beta_r, beta_f = slip.sideslip(1.0, delta, pose.heading, 1.5, patches.advance(0.01))
             pose = bicycle_step(pose, 1.0, delta, 1.5, 0.01, beta_r, beta_f)
     np.testing.assert_allclose([pose.x, pose.y, pose.heading], x[:3], atol=1e-9)
     assert act.angle == pytest.approx(x[3], abs=1e-12)
 
 
 def test_the_field_plant_is_deterministic_given_the_commands():
-    # Only the measurements are random: a law's commands on a noisy seed, replayed with exact
-    # measurements, give the same true trajectory. So one field reference bounds every seed.
+    # Only the measurements and the ground patches are random: a law's commands on a noisy seed,
+    # replayed with exact measurements on the same seed (its patches), give the same true
+    # trajectory. So the field reference of a seed bounds that seed.
     from offset_tracking.controllers import CommandReplay
     from offset_tracking.simulation import simulate
 
@@ -150,11 +158,11 @@ def test_the_field_reference_is_verified_and_no_worse_than_a_law_on_any_seed():
                                                   {"type": "arc", "radius": 20.0, "length": 12.0,
                                                    "direction": "left", "name": "C1"},
                                                   {"type": "straight", "length": 4.0, "name": "L2"}]})
-    ref = solve_offline_optimum(field)
-    assert ref.verified, ref.message
-    assert ref.replay_difference <= 1e-4  # the dead band's modes hold in the plant
-    for seed in (0, 1):
+    for seed in (0, 1):  # the reference of each seed: its ground patches
         sc = field.with_changes(simulation={"seed": seed})
+        ref = solve_offline_optimum(sc)
+        assert ref.verified, ref.message
+        assert ref.replay_difference <= 1e-4  # the dead band's modes and the patches hold in the plant
         for law in ("optimal_predictive_slip", "optimal_preview"):
             run = simulate(sc, sc.build_controller(sc.params_for(law)))
             assert run.metrics["all"]["max_abs"] >= ref.bound, (law, seed)

@@ -37,8 +37,10 @@ window's solution.
 Field reference. On a scenario with a realistic plant (dead time, dead band, lag, rate limit,
 bias, sideslip, cross-slope), the same plan, with the model of that plant and exact measurements,
 is the field reference. In this simulator the plant's effects are deterministic functions of the
-state and the commands (the random seed drives only the GNSS and the encoder), so the disturbance
-realisation of every seed is the same and the field reference bounds every seed at once; the replay
+state and the commands, except the ground patches (the random seed drives the GNSS, the encoder,
+the IMU and the patches): the plan takes the patches' realisation of the scenario's seed
+(:meth:`PlantModel.patch_factors`), so on a plant with patches the field reference is that of its
+seed (solve one per seed), and without patches it bounds every seed at once; the replay
 uses the scenario with exact measurements (:func:`exact_measurements`). The dead band is not
 smooth: the plan first solves without it, then fixes for each interval a mode read from that
 solution (hold: the target within the band, the angle does not move; move up or down: the target
@@ -135,14 +137,15 @@ class _Guess:
         self.states, self.targets, self.foot = states, targets, foot
 
     @classmethod
-    def from_run(cls, run: RunResult, model: PlantModel, implement, n: int) -> "_Guess":
+    def from_run(cls, run: RunResult, model: PlantModel, implement, n: int, factors: np.ndarray) -> "_Guess":
         """From a closed-loop run: its states, its commands shifted by the dead time, its foot
         points; past the end of the run, continued with the model (last target held) and the foot
         points projected onto the path's straight extension."""
         log = run.log
         q = model.dead_time_steps
         states = np.column_stack([log["x"], log["y"], log["heading"], log["steering_actual"] - model.bias])[1:]
-        targets = np.concatenate([np.zeros(q), log["steering_command"]])[: len(states)]
+        start = float(log["steering_actual"][0]) - model.bias  # the dead-time FIFO starts full of it
+        targets = np.concatenate([np.full(q, start), log["steering_command"]])[: len(states)]
         foot = log["implement_s"][1:]
         states, targets, foot = states[:n], targets[:n], foot[:n]
         if len(states) < n:
@@ -150,8 +153,8 @@ class _Guess:
             tracker = PathTracker(run.path, math.inf, initial_s=float(foot[-1]))
             x, v = states[-1], float(targets[-1]) if len(targets) else 0.0
             more_x, more_s = [], []
-            for _ in range(n - len(states)):
-                x = np.asarray(F(x, v, 0.0)).ravel()
+            for k in range(len(states), n):
+                x = np.asarray(F(x, v, 0.0, factors[k])).ravel()
                 more_x.append(x)
                 px = x[0] + implement.longitudinal * math.cos(x[2]) - implement.lateral * math.sin(x[2])
                 py = x[1] + implement.longitudinal * math.sin(x[2]) + implement.lateral * math.cos(x[2])
@@ -202,7 +205,7 @@ def _modes(model: PlantModel, x0: np.ndarray, plan: _Guess, use_dead_band: bool)
 def _windowed_solve(problem: PlanProblem, model: PlantModel, x0: np.ndarray, s0: float, guess: _Guess,
                     hold: np.ndarray, gap_lo: np.ndarray, gap_hi: np.ndarray, mask: np.ndarray, commit: int,
                     foot_margin: float, secondary: float, log: list,
-                    remarks: list[str]) -> tuple[_Guess, np.ndarray, list[str]]:
+                    remarks: list[str], factors: np.ndarray) -> tuple[_Guess, np.ndarray, list[str]]:
     """Solve the plan window by window (see the module docstring); returns the stitched plan, its
     predicted errors and the problems met (empty when every window solved); ``remarks`` collects
     what does not invalidate the plan (a foot point at its bound restricts the plan, the replay
@@ -226,10 +229,10 @@ def _windowed_solve(problem: PlanProblem, model: PlantModel, x0: np.ndarray, s0:
             g.foot[k:] += sol["foot"][-1] - guess.foot[a + k - 1]  # keep the guess's tail continuous
         t_lo, t_hi = np.full(w, -np.inf), np.full(w, np.inf)
         fixed = np.arange(a, b) < q  # targets of the first q intervals: the dead-time FIFO's initial angle
-        t_lo[fixed], t_hi[fixed] = 0.0, 0.0
+        t_lo[fixed], t_hi[fixed] = float(x0[3]), float(x0[3])
         m = mask[a:b]
         guess_errors = problem.evaluate(PlanProblem.pack(g.states, g.targets, g.foot, 0.0),
-                                        problem.parameters(x_a, v_prev, s_a, 0.0, hold[a:b], m))[0]
+                                        problem.parameters(x_a, v_prev, s_a, 0.0, hold[a:b], m, factors[a:b]))[0]
         peak0 = float(np.max(np.abs(guess_errors) * m, initial=0.0))
         # The squared term, normalised so that it is at most ``secondary`` × the peak (its mean e_I² over
         # the window divided by a peak scale): it settles the errors the peak leaves free without
@@ -238,7 +241,7 @@ def _windowed_solve(problem: PlanProblem, model: PlantModel, x0: np.ndarray, s0:
         weight = secondary / (w * ds * max(peak0, PEAK_SCALE_FLOOR)) if np.any(m) else 1.0
         sol = problem.solve(x_a, v_prev, s_a, PlanProblem.pack(g.states, g.targets, g.foot, peak0), hold[a:b], m,
                             gap_lo[a:b], gap_hi[a:b], g.foot - foot_margin, g.foot + foot_margin, t_lo, t_hi,
-                            weight)
+                            weight, factors=factors[a:b])
         log.append(sol)
         tag = f"window {len(log)} (steps {a}–{b})"
         if not sol["success"]:
@@ -324,8 +327,10 @@ def solve_offline_optimum(scenario: Scenario, objective: Literal["peak", "square
                           RuntimeWarning, stacklevel=2)
     if problem is None:
         problem = PlanProblem(splines, model, implement, window, rate_weight=rate_weight, ipopt_options=options)
-    guess = _Guess.from_run(warm, model, implement, n)
-    x0 = np.array([warm.log["x"][0], warm.log["y"][0], warm.log["heading"][0], 0.0])
+    factors = model.patch_factors(n)  # the ground patches of this seed (ones without them)
+    guess = _Guess.from_run(warm, model, implement, n, factors)
+    x0 = np.array([warm.log["x"][0], warm.log["y"][0], warm.log["heading"][0],
+                   warm.log["steering_actual"][0] - model.bias])  # the start's angle (a crab start's too)
     s0 = float(warm.log["implement_s"][0])
     # e_I counts in the peak where the implement is on the path (the replay ends at its end)
     mask = (guess.foot < path.length + 1.0).astype(float) if objective == "peak" else np.zeros(n)
@@ -333,13 +338,13 @@ def solve_offline_optimum(scenario: Scenario, objective: Literal["peak", "square
     remarks: list[str] = []
     hold, lo, hi = _modes(model, x0, guess, use_dead_band=False)
     plan, errors, problems = _windowed_solve(problem, model, x0, s0, guess, hold, lo, hi, mask, commit,
-                                             foot_margin, secondary, solves, remarks)
+                                             foot_margin, secondary, solves, remarks, factors)
     if model.dead_band > 0 and not any("IPOPT" in p for p in problems):
         # second pass: the dead band's modes from the first plan's angle profile (which the plant then
         # follows exactly)
         hold, lo, hi = _modes(model, x0, plan, use_dead_band=True)
         plan, errors, problems = _windowed_solve(problem, model, x0, s0, plan, hold, lo, hi, mask, commit,
-                                                 foot_margin, secondary, solves, remarks)
+                                                 foot_margin, secondary, solves, remarks, factors)
     q = model.dead_time_steps
     commands = np.concatenate([plan.targets[q:], np.full(q, plan.targets[-1])])
     status = "; ".join(sorted({s["status"] for s in solves}))

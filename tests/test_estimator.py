@@ -1,0 +1,213 @@
+"""The state estimator: its models against the plant's, the slip it identifies, the consistency of
+its covariance, the delay compensation it gives the preview law, and its use on plain inputs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from offset_tracking.estimation import Estimator, EstimatorParams, Predictor, carry_over
+from offset_tracking.plant.actuator import ActuatorParams, SteeringActuator
+from offset_tracking.plant.slip import SlipParams
+from offset_tracking.plant.vehicle import Pose, bicycle_step
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
+
+HYDRAULIC = ActuatorParams(time_constant=0.4, rate_limit=0.25, dead_time=0.25, dead_band=0.005)
+FIELD = load_scenario("path1_rear_field")
+
+
+def test_predictor_is_the_plant():
+    # the models' propagation against SteeringActuator + bicycle_step with the same commands and slip
+    rng = np.random.default_rng(4)
+    slip = SlipParams(rear_gain=0.03, front_gain=0.04, rear_offset=0.002, front_offset=-0.003, slope=0.1,
+                      downhill=-1.0)
+    pred = Predictor(1.5, HYDRAULIC)
+    act = SteeringActuator(HYDRAULIC, 0.0, 0.01)
+    pose = Pose(0.0, 0.0, 0.2)
+    commands = rng.uniform(-0.3, 0.3, 60)
+    for k, u in enumerate(commands):
+        pred.command(0.05 * k, u)
+        for _ in range(5):
+            act.step(u)
+            b_r, b_f = slip.sideslip(1.0, act.mean_angle, pose.heading, 1.5)
+            pose = bicycle_step(pose, 1.0, act.mean_angle, 1.5, 0.01, b_r, b_f)
+    nx, ny = math.sin(0.1) * math.cos(-1.0), math.sin(0.1) * math.sin(-1.0)
+    x, y, th, d = pred.run(0.0, 0.0, 0.2, 0.0, 0.0, 3.0, 1.0, (0.002, 0.03, -0.003, 0.04), (nx, ny))
+    assert (x, y, th, d) == pytest.approx((pose.x, pose.y, pose.heading, act.angle), abs=1e-9)
+
+
+def test_the_estimator_runs_where_the_plant_is_not_ideal():
+    assert load_scenario("path1_rear").estimator_params() is None  # ideal: the raw (true) pose
+    assert load_scenario("path1_rear").with_changes(estimator={"kind": "ekf"}).estimator_params() is not None
+    params = FIELD.estimator_params()  # the plant's sections fill what [estimator] does not give
+    assert params.position_noise == pytest.approx(math.hypot(0.015, 0.01))
+    assert params.encoder_noise == pytest.approx(math.radians(1.0)) and params.step == 0.01
+    assert FIELD.with_changes(estimator={"kind": "none"}).build().estimator is None
+    run = simulate(FIELD.with_changes(simulation={"max_time": 2.0}))
+    assert set(run.estimates) >= {"t", "x", "rear_gain", "covariance", "actuator_angle", "seconds"}
+    assert run.estimates["covariance"].shape == (len(run.estimates["t"]), 8, 8)
+
+
+def test_an_outlier_fix_is_refused_and_a_late_one_too():
+    est = Estimator(EstimatorParams(), 1.5, HYDRAULIC)
+    for k in range(40):
+        t = 0.05 * k
+        est.speed(t, 1.0)
+        est.encoder(t, 0.0)
+        if k % 2 == 0:
+            assert est.fix(t, t, 0.0, 0.0)
+        est.estimate(t)
+        est.command(t, 0.0)
+    assert not est.fix(2.0, 2.0, 5.0, 0.0)  # 5 m off: gated
+    assert not est.fix(1.0, 1.0, 0.0, 0.0)  # older than the last one used
+    assert not est.fix(2.0, math.nan, 0.0, 0.0)
+    assert est.fixes_refused == 3
+    e = est.estimate(2.0)
+    assert abs(e.y) < 0.01 and e.x == pytest.approx(2.0, abs=0.01)
+
+
+def test_plain_inputs_a_logged_run_offline():
+    # the estimator fed from a run's own inputs (as the replay of a log or the ROS node would):
+    # noisy fixes with their latency, the encoder, the commands; it tracks the truth to cm
+    sc = FIELD.with_changes(imu={"preset": "mems"}, simulation={"max_time": 25.0})
+    run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+    log = run.log
+    rng = np.random.default_rng(0)
+    est = sc.build_estimator()
+    errors = []
+    for i, t in enumerate(log["t"]):
+        est.speed(t, 1.0)
+        est.encoder(t, log["steering_measured"][i])
+        if i % 2 == 1 and i >= 3:  # a fix taken 0.05 s ago, delivered now
+            j = i - 1
+            est.fix(log["t"][j], log["x"][j] + rng.normal(0, 0.015), log["y"][j] + rng.normal(0, 0.015),
+                    log["heading"][j] + rng.normal(0, 0.005))
+        e = est.estimate(t)
+        est.command(t, log["steering_command"][i])
+        if t > 5.0:
+            errors.append(math.hypot(e.x - log["x"][i], e.y - log["y"][i]))
+    assert np.median(errors) < 0.01
+
+
+def test_carry_over_gives_the_estimator_fields_of_a_pass():
+    run = simulate(FIELD.with_changes(simulation={"max_time": 20.0}))
+    fields = carry_over(run.estimates)
+    assert set(fields) == {"prior_rear_offset", "prior_rear_gain", "prior_front_offset", "prior_front_gain",
+                           "prior_offset_sigma", "prior_gain_sigma"}
+    assert fields["prior_rear_gain"] == run.estimates["rear_gain"][-1]
+    second = FIELD.with_changes(estimator=fields)  # a valid [estimator] table
+    assert second.estimator.prior_rear_gain == fields["prior_rear_gain"]
+
+
+NOISELESS = {"gnss": {"preset": None, "rate": 10.0, "latency": 0.05, "antenna_height": 0.0},
+             "slip": {"ground": "none", "slope": 0.0, "patch_sigma": 0.0}, "imu": {"preset": "none"},
+             "actuator": {"preset": "hydraulic_tractor", "bias": 0.0, "encoder_noise": 0.0},
+             "estimator": {"kind": "ekf"}}
+
+
+def test_delay_compensation_is_an_exact_prediction_on_a_noise_free_plant():
+    # the state the preview law acts on (the estimate propagated over the dead time) is the plant's
+    # state when the command reaches the wheels, 0.25 s later
+    sc = FIELD.with_changes(**NOISELESS)
+    ctrl = sc.build_controller(sc.params_for("optimal_preview"))
+    seen = []
+    original = ctrl._predicted_state
+    ctrl._predicted_state = lambda obs: seen.append((obs.time, original(obs))) or seen[-1][1]
+    run = simulate(sc, ctrl)
+    assert run.termination == "end"
+    log = run.log
+    steps = int(round(0.25 / 0.05))
+    checked = 0
+    for t, (x, y, th, d) in seen[20:-steps]:
+        i = int(round(t / 0.05)) + steps
+        assert (x, y, th) == pytest.approx((log["x"][i], log["y"][i], log["heading"][i]), abs=1e-8)
+        assert d == pytest.approx(run.estimates["actuator_angle"][i], abs=1e-9)
+        checked += 1
+    assert checked > 1000
+
+
+def test_slip_converges_on_a_steady_circle_on_a_slope():
+    # a 20 m circle on the 0.1 rad grass slope, RTK 10 Hz, IMU: the heading sweeps the slope, so the
+    # gains and the offsets are told apart; the slip model then predicts each axle's sideslip
+    sc = FIELD.with_changes(path={"segments": [{"type": "straight", "length": 10.0, "name": "L"},
+                                               {"type": "arc", "radius": 20.0, "length": 130.0,
+                                                "direction": "left", "name": "C"}]},
+                            imu={"preset": "mems"}, gnss={"bias_sigma": 0.0})
+    run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+    assert run.termination == "end"
+    e, log = run.estimates, run.log
+    last = e["t"] > 0.5 * e["t"][-1]  # the second half of the circle
+    slip = sc.slip
+    # true gains: the ground's; the steering bias (0.005 rad) is a front offset
+    assert np.median(e["rear_gain"][last]) == pytest.approx(slip.rear_gain, abs=0.006)
+    assert np.median(e["front_gain"][last]) == pytest.approx(slip.front_gain, abs=0.008)
+    assert np.median(e["front_offset"][last]) == pytest.approx(0.005, abs=0.003)
+    # the sideslip angles the model gives, against the plant's, over the second half
+    a = 9.81 * math.sin(0.1) * np.sin(-math.pi / 2 - e["heading"]) - np.tan(e["steering"]) / 1.5
+    beta_r = e["rear_offset"] + e["rear_gain"] * a
+    beta_f = e["front_offset"] + e["front_gain"] * a
+    assert np.sqrt(np.mean((beta_r - log["rear_slip"])[last] ** 2)) < 0.002
+    assert np.sqrt(np.mean((beta_f - (log["front_slip"] + 0.005))[last] ** 2)) < 0.003
+
+
+def test_covariance_is_consistent():
+    # NEES of (x, y, θ) over 20 seeds at 10 times: the filter's noise model is the plant's (white
+    # GNSS noise, a constant slip on the slope (no patches), no process noise), so the average NEES
+    # over the seeds must lie in its two-sided 95 % χ² band (3 × 20 degrees of freedom) at (nearly)
+    # every time
+    from scipy.stats import chi2
+
+    base = FIELD.with_changes(gnss={"bias_sigma": 0.0, "dropout": 0.0}, imu={"preset": "ideal"},
+                              slip={**FIELD.slip.model_dump(), "patch_sigma": 0.0},
+                              actuator={"bias": 0.0, "dead_band": 0.0}, simulation={"max_time": 30.0},
+                              estimator={"process_position": 0.0, "process_heading": 0.0, "process_steering": 1e-4,
+                                         "process_slip_offset": 0.0, "process_slip_gain": 0.0})
+    seeds, times = 20, np.arange(5.0, 30.0, 2.5)
+    nees = np.zeros((seeds, len(times)))
+    for seed in range(seeds):
+        sc = base.with_changes(simulation={**base.simulation.model_dump(), "seed": seed})
+        run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+        e, log = run.estimates, run.log
+        for j, t in enumerate(times):
+            i = int(np.argmin(np.abs(e["t"] - t)))
+            err = np.array([e["x"][i] - log["x"][i], e["y"][i] - log["y"][i], e["heading"][i] - log["heading"][i]])
+            nees[seed, j] = err @ np.linalg.solve(e["covariance"][i][:3, :3], err)
+            # the actuator model is exact here: its angle is within the (conservative) 3 σ
+            assert abs(e["steering"][i] - e["actuator_angle"][i]) < 3 * math.sqrt(e["covariance"][i][3, 3])
+    lo, hi = chi2.ppf([0.025, 0.975], 3 * seeds) / seeds
+    inside = (nees.mean(axis=0) > lo) & (nees.mean(axis=0) < hi)
+    assert inside.mean() >= 0.8, nees.mean(axis=0)
+    assert lo < nees.mean() < hi
+
+
+def test_the_field_grade_is_off_on_the_ideal_plant_and_warns_without_a_margin():
+    ideal = load_scenario("path1_rear")
+    law = ideal.build_controller(ideal.params_for("optimal_preview"))
+    law._steer_field = None  # never called: no estimate, no dead time
+    assert simulate(ideal, law).termination == "end"
+    field = FIELD.build_controller(FIELD.params_for("optimal_preview"))
+    margins = field.margins(1.0)
+    assert margins["uncompensated_delay"] == 0.0 and margins["delay_margin"] > 0.05
+    assert margins["rate_weight"] == pytest.approx(10.0 * (0.5 / 0.25) ** 2)  # the hydraulic 0.25 rad/s
+    tight = FIELD.with_changes(controller={"law": "optimal_preview", "margin_error": 5.0})
+    with pytest.warns(RuntimeWarning, match="no stability margin guaranteed"):
+        run = simulate(tight.with_changes(simulation={"max_time": 0.2}))
+    assert run.termination == "timeout"
+
+
+def test_a_replay_through_the_estimator_retraces_the_closed_loop_on_a_noise_free_plant():
+    # the simulator's law saw the estimator's state; replayed on the run's log (the true poses, the
+    # encoder, the commands) through the same estimator, it commands what it did
+    from offset_tracking.field.replay import replay
+
+    sc = FIELD.with_changes(**NOISELESS)
+    run = simulate(sc, sc.params_for("optimal_preview"))
+    law = sc.build_controller(sc.params_for("optimal_preview"))
+    result = replay(run.logged_run(), run.path, sc.implement, law, period=sc.simulation.control_period,
+                    estimator=sc.build_estimator())
+    assert len(result.log["t"]) == len(run.log["t"])
+    np.testing.assert_allclose(result.log["steering_command"], run.log["steering_command"], rtol=0, atol=1e-12)
+    assert len(result.estimates["t"]) == len(run.log["t"]) and set(carry_over(result.estimates)) >= {"prior_rear_gain"}
+    raw = replay(run.logged_run(), run.path, sc.implement, law, period=sc.simulation.control_period)
+    assert raw.estimates == {}  # (on this noise-free log the law's own prediction from the raw poses is as exact)
