@@ -71,7 +71,8 @@ def test_windows_stitch_into_one_verified_plan():
     assert single.verified and windowed.verified, windowed.message
     # continuity at the seams: the replay of the stitched plan equals its prediction everywhere
     assert windowed.replay_difference <= 1e-4
-    assert windowed.bound <= single.bound + 1e-7
+    # both at the level of the path's spline approximation (~1e-6 m): the windows lose nothing above it
+    assert single.bound < 1e-5 and windowed.bound <= single.bound + 1e-6
 
 
 def test_windows_need_a_long_look_ahead_for_a_rear_implement_and_say_so():
