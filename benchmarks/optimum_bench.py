@@ -5,7 +5,7 @@ the largest difference between the replay and the prediction, the solve's wall t
 process's peak memory (each solve runs in its own process, so its memory is its own), the number
 of windows, the warm start; then the peak of each causal law on the same scenario, and whether the
 reference is no worse than all of them. With ``--field``: the field reference of
-``path1_rear_field`` and every law on each seed.
+``path1_rear_field`` of each seed (its ground patches) and every law on that seed.
 
     python benchmarks/optimum_bench.py                       # every study path, both sides, + laws
     python benchmarks/optimum_bench.py --paths longpass --sides rear --no-laws
@@ -30,12 +30,13 @@ from study_paths import NAMES, study_scenario  # noqa: E402
 LAWS = ["optimal_predictive", "optimal_preview", "nmpc", "lateral_servoing", "pure_pursuit_offset"]
 
 
-def _solve_case(name: str, side: str) -> dict:
+def _solve_case(name: str, side: str, seed: str = "0") -> dict:
     """In this process: solve one case; the JSON line carries this process's peak memory."""
     from offset_tracking.studies.optimum import solve_offline_optimum
     from offset_tracking.scenario import load_scenario
 
     sc = load_scenario(name) if side == "field" else study_scenario(name, side)
+    sc = sc.with_changes(simulation={"seed": int(seed)})
     tic = time.perf_counter()
     opt = solve_offline_optimum(sc)
     wall = time.perf_counter() - tic
@@ -46,8 +47,8 @@ def _solve_case(name: str, side: str) -> dict:
             "steps": len(opt.replay.log["t"]) if opt.replay is not None else 0}
 
 
-def solve_in_subprocess(name: str, side: str) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--case", f"{name}:{side}"], capture_output=True, text=True,
+def solve_in_subprocess(name: str, side: str, seed: int = 0) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--case", f"{name}:{side}:{seed}"], capture_output=True, text=True,
                          check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -116,23 +117,26 @@ def _field(seeds: int) -> dict:
     from offset_tracking.controllers import LAWS as ALL_LAWS
     from offset_tracking.scenario import load_scenario
 
-    r = solve_in_subprocess("path1_rear_field", "field")
-    print(f"field reference of path1_rear_field: verified {r['verified']}, peak {r['peak']:.4g} m, replay − "
-          f"prediction {r['replay_difference']:.1e} m, {r['wall_s']:.1f} s, {r['max_rss_mb']:.0f} MB "
-          f"(warm start {r['warm_start']}, {r['warm_peak']:.3g} m)\n")
+    # the ground patches are the seed's: one reference per seed
+    refs = [solve_in_subprocess("path1_rear_field", "field", seed) for seed in range(seeds)]
+    for seed, r in enumerate(refs):
+        print(f"seed {seed}: field reference of path1_rear_field: verified {r['verified']}, peak {r['peak']:.4g} m, "
+              f"replay − prediction {r['replay_difference']:.1e} m, {r['wall_s']:.1f} s, {r['max_rss_mb']:.0f} MB "
+              f"(warm start {r['warm_start']}, {r['warm_peak']:.3g} m)", flush=True)
     base = load_scenario("path1_rear_field")
-    print("| law | " + " | ".join(f"seed {s}" for s in range(seeds)) + " | all ≥ reference |")
+    print("\n| law | " + " | ".join(f"seed {s}" for s in range(seeds)) + " | all ≥ their seed's reference |")
     print("|---|" + "---:|" * seeds + "---|")
-    r["laws"] = {}
+    print("| **field reference** | " + " | ".join(f"{r['peak']:.4g}" for r in refs) + " | |")
+    laws = {}
     for law in ALL_LAWS:
         peaks = []
         for seed in range(seeds):
             sc = base.with_changes(simulation={"seed": seed})
             peaks.append(law_peaks(sc, [law])[law][0])
-        r["laws"][law] = peaks
-        print(f"| {law} | " + " | ".join(f"{p:.4g}" for p in peaks) + f" | {all(p >= r['peak'] for p in peaks)} |",
-              flush=True)
-    return r
+        laws[law] = peaks
+        print(f"| {law} | " + " | ".join(f"{p:.4g}" for p in peaks)
+              + f" | {all(p >= r['peak'] for p, r in zip(peaks, refs))} |", flush=True)
+    return {"references": refs, "laws": laws}
 
 
 if __name__ == "__main__":

@@ -5,8 +5,9 @@
 The model is the simulator's, written symbolically: over each control interval T the steering
 command u is held; in each of ``substeps`` integration steps h = T / substeps the actuator's
 first-order lag moves the angle (δ ← u + (δ − u) e^(−h/τ), exact) and the bicycle moves along its
-arc with that angle (exact chord formula, the sinc by its series, accurate to 1e-15 for the
-|Δθ| < 0.05 rad of one step). The actuator's rate limit is a hard constraint: the largest change
+arc with the angle's mean over the substep, u + (δ − u)(τ/h)(1 − e^(−h/τ)), as the simulator
+integrates it (exact chord formula, the sinc by its series, accurate to 1e-15 for the |Δθ| < 0.05
+rad of one step). The actuator's rate limit is a hard constraint: the largest change
 of δ in an interval is that of its first substep, |u − δ_k| (1 − e^(−h/τ)) ≤ δ̇_max h, so where it
 holds the simulator's clip is inactive and the model *is* the plant. Steering angle and command
 are bounded by ±δ_max.
@@ -33,6 +34,8 @@ import numpy as np
 
 from ..geometry.path import Path
 from ..plant.actuator import ActuatorParams
+from ..plant.robot import random_streams
+from ..plant.slip import GroundPatches, SlipParams
 from ..plant.vehicle import Implement, VehicleGeometry
 
 __all__ = ["PathSplines", "interval_function", "rate_bound", "TrackingOCP", "PlantModel",
@@ -130,10 +133,13 @@ def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed
     u = ca.SX.sym("u")
     h = period / substeps
     a = math.exp(-h / actuator.time_constant) if actuator.time_constant > 0 else 0.0
+    # the angle averaged over a substep (what the simulator's kinematics integrate)
+    m = actuator.time_constant / h * (1.0 - a) if actuator.time_constant > 0 else 0.0
     x, y, th, d = X[0], X[1], X[2], X[3]
     for _ in range(substeps):
+        d_mean = u + (d - u) * m
         d = u + (d - u) * a
-        half = 0.5 * speed * h * ca.tan(d) / geometry.wheelbase
+        half = 0.5 * speed * h * ca.tan(d_mean) / geometry.wheelbase
         h2 = half * half
         chord = speed * h * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
         x = x + chord * ca.cos(th + half)
@@ -169,10 +175,13 @@ class PlantModel:
     dead band, first-order lag, rate limit, saturation, bias) and the wheel sideslip (a function of
     the heading, through the cross-slope, and of the steering angle, through the lateral
     acceleration; :class:`~offset_tracking.vehicle.SlipParams`) are all functions of the state and
-    the command; only what the robot *measures* (GNSS, encoder) is random. So this model, with
-    ``substeps`` integration steps per control period, reproduces the plant's true trajectory for any
-    command sequence, except for the dead band, which the plan handles by fixing a mode per
-    interval (:meth:`PlanProblem.solve`).
+    the command; only what the robot *measures* (GNSS, encoder, IMU) is random, and the ground
+    patches, whose slip factor along the path (:class:`~offset_tracking.plant.slip.GroundPatches`)
+    depends on the seed and the distance travelled, not on the commands: the plan takes that
+    realisation as a parameter (a factor per integration step, :meth:`patch_factors`). So this
+    model, with ``substeps`` integration steps per control period, reproduces the plant's true
+    trajectory for any command sequence, except for the dead band, which the plan handles by fixing
+    a mode per interval (:meth:`PlanProblem.solve`).
 
     ``dead_time_steps`` is the dead time in control periods (the dead time must be a whole number of
     them): the command issued at step k is the actuator's target during interval k + q. The state is
@@ -196,6 +205,9 @@ class PlantModel:
     front_slip_offset: float = 0.0
     slope: float = 0.0
     downhill: float = 0.0
+    patch_sigma: float = 0.0
+    patch_length: float = 5.0
+    seed: int = 0
 
     @classmethod
     def from_scenario(cls, scenario) -> "PlantModel":
@@ -210,7 +222,21 @@ class PlantModel:
                              f"(got {act.dead_time} s for a period of {sim.control_period} s)")
         return cls(scenario.vehicle.wheelbase, scenario.vehicle.steering_limit, sim.speed, sim.control_period,
                    substeps, act.time_constant, act.rate_limit, delay_steps // substeps, act.dead_band, act.bias,
-                   slip.rear_gain, slip.front_gain, slip.rear_offset, slip.front_offset, slip.slope, slip.downhill)
+                   slip.rear_gain, slip.front_gain, slip.rear_offset, slip.front_offset, slip.slope, slip.downhill,
+                   slip.patch_sigma, slip.patch_length, sim.seed)
+
+    def patch_factors(self, intervals: int) -> np.ndarray:
+        """The ground patches' slip factor of each integration step of the first ``intervals``
+        control intervals, (intervals, substeps): the realisation of the simulator's run of this
+        seed (the same random stream, advanced by v h per step as the plant advances it); ones
+        without patches."""
+        if self.patch_sigma <= 0 or not self.slip_active:
+            return np.ones((intervals, self.substeps))
+        patches = GroundPatches(SlipParams(patch_sigma=self.patch_sigma, patch_length=self.patch_length),
+                                random_streams(self.seed)[2])
+        ds = self.speed * self.period / self.substeps
+        return np.array([patches.advance(ds) for _ in range(intervals * self.substeps)]).reshape(intervals,
+                                                                                                 self.substeps)
 
     @property
     def slip_active(self) -> bool:
@@ -235,30 +261,36 @@ class PlantModel:
 
 
 def plant_interval_function(model: PlantModel) -> ca.Function:
-    """F(X, v, hold) → X⁺: one control interval of the plant of ``model`` with the actuator's target
-    ``v`` held; ``hold`` = 1 for an interval in the dead band (the angle does not move), else 0.
+    """F(X, v, hold, factors) → X⁺: one control interval of the plant of ``model`` with the
+    actuator's target ``v`` held; ``hold`` = 1 for an interval in the dead band (the angle does not
+    move), else 0; ``factors`` the ground patches' slip factor of each integration step (ones
+    without patches).
 
     Per integration step h, in the simulator's order: the lag δ ← v + (δ − v) a (a = e^(−h/τ), or 1
-    when held), the wheels at δ + bias, the sideslip (β_R, β_F) = offsets + gains × (g sin(slope)
+    when held), the wheels at the step's mean angle v + (δ − v)(τ/h)(1 − a) (δ when held) + bias, the sideslip (β_R, β_F) = offsets + gains × (g sin(slope)
     sin(downhill − θ) − v² tan(δ_w)/L), then the bicycle along its arc: Δθ = v h cos β_R
     (tan(δ_w + β_F) − tan β_R)/L, chord v h sinc(Δθ/2) along θ + β_R + Δθ/2."""
     X = ca.SX.sym("X", 4)
     v = ca.SX.sym("v")
     hold = ca.SX.sym("hold")
+    factors = ca.SX.sym("factors", model.substeps)
     h = model.period / model.substeps
     a = model.lag_factor
     a_eff = a + hold * (1.0 - a)
+    # the angle averaged over a step (what the simulator's kinematics integrate): (τ/h)(1 − a)
+    m = model.time_constant / h * (1.0 - a) if model.time_constant > 0 else 0.0
+    m_eff = m + hold * (1.0 - m)
     ds = model.speed * h
     L = model.wheelbase
     x, y, th, d = X[0], X[1], X[2], X[3]
-    for _ in range(model.substeps):
+    for j in range(model.substeps):
+        wheel = v + (d - v) * m_eff + model.bias
         d = v + (d - v) * a_eff
-        wheel = d + model.bias
         if model.slip_active:
             lateral = (GRAVITY * math.sin(model.slope) * ca.sin(model.downhill - th)
                        - model.speed ** 2 * ca.tan(wheel) / L)
-            b_r = model.rear_slip_offset + model.rear_slip_gain * lateral
-            b_f = model.front_slip_offset + model.front_slip_gain * lateral
+            b_r = factors[j] * (model.rear_slip_offset + model.rear_slip_gain * lateral)
+            b_f = factors[j] * (model.front_slip_offset + model.front_slip_gain * lateral)
             dth = ds * ca.cos(b_r) * (ca.tan(wheel + b_f) - ca.tan(b_r)) / L
             direction = th + b_r
         else:
@@ -270,7 +302,7 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
         x = x + chord * ca.cos(direction + half)
         y = y + chord * ca.sin(direction + half)
         th = th + dth
-    return ca.Function("plant_interval", [X, v, hold], [ca.vertcat(x, y, th, d)])
+    return ca.Function("plant_interval", [X, v, hold, factors], [ca.vertcat(x, y, th, d)])
 
 
 def implement_speed_bound(model: PlantModel, implement: Implement) -> float:
@@ -316,6 +348,8 @@ class PlanProblem:
         F = plant_interval_function(model)
         xp, xk = ca.SX.sym("xp", 4), ca.SX.sym("x", 4)
         vp, vk, sp, sk, hk, mk, pk = (ca.SX.sym(name) for name in ("vp", "v", "sp", "s", "hold", "mask", "peak"))
+        q = model.substeps
+        fk = ca.SX.sym("factors", q)
         c, s = ca.cos(xk[2]), ca.sin(xk[2])
         i_s, i_y = implement.longitudinal, implement.lateral
         pix = xk[0] + i_s * c - i_y * s
@@ -327,20 +361,22 @@ class PlanProblem:
         err = -dx * ca.sin(th_p) + dy * ca.cos(th_p)
         ds = model.speed * model.period
         cost = ds * (err * err + rate_weight * ((vk - vp) / model.period) ** 2)
-        g_stage = ca.vertcat(xk - F(xp, vk, hk), vk - xp[3], ortho, sk - sp, pk - mk * err, pk + mk * err)
-        stage = ca.Function("plan_stage", [xp, xk, vp, vk, sp, sk, hk, mk, pk], [g_stage, cost, err, ortho])
+        g_stage = ca.vertcat(xk - F(xp, vk, hk, fk), vk - xp[3], ortho, sk - sp, pk - mk * err, pk + mk * err)
+        stage = ca.Function("plan_stage", [xp, xk, vp, vk, sp, sk, hk, mk, pk, fk], [g_stage, cost, err, ortho])
         stages = stage.map(n)
         w = ca.MX.sym("w", 6 * n + 1)
         X = ca.reshape(w[: 4 * n], 4, n)
         V = w[4 * n: 5 * n].T
         S = w[5 * n: 6 * n].T
         peak = w[6 * n]
-        p = ca.MX.sym("p", 7 + 2 * n)
+        p = ca.MX.sym("p", 7 + 2 * n + q * n)
         x0, v_prev, s0, weight = p[0:4], p[4], p[5], p[6]
         hold = p[7: 7 + n].T
         mask = p[7 + n: 7 + 2 * n].T
+        factors = ca.reshape(p[7 + 2 * n:], q, n)
         g_all, costs, errs, orthos = stages(ca.horzcat(x0, X[:, : n - 1]), X, ca.horzcat(v_prev, V[:, : n - 1]), V,
-                                             ca.horzcat(s0, S[:, : n - 1]), S, hold, mask, ca.repmat(peak, 1, n))
+                                             ca.horzcat(s0, S[:, : n - 1]), S, hold, mask, ca.repmat(peak, 1, n),
+                                             factors)
         objective = peak + weight * ca.sum2(costs)
         g = ca.vec(g_all)  # per interval: dynamics (4), gap, orthogonality, foot step, peak (2)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 1000,
@@ -372,11 +408,12 @@ class PlanProblem:
 
     def solve(self, x0, v_prev: float, s0: float, guess: np.ndarray, hold: np.ndarray, mask: np.ndarray,
               gap_lo: np.ndarray, gap_hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndarray,
-              target_lo: np.ndarray, target_hi: np.ndarray, weight: float, floor: float = 0.0) -> dict:
+              target_lo: np.ndarray, target_hi: np.ndarray, weight: float, floor: float = 0.0,
+              factors: np.ndarray | None = None) -> dict:
         """Solve the window from X_0 = ``x0``; ``guess`` packs (X, v, s, P) as :meth:`pack` does;
-        ``weight`` is that of the squared term."""
+        ``weight`` is that of the squared term; ``factors`` the ground patches' (W, substeps)."""
         n = self.n
-        p = self.parameters(x0, v_prev, s0, weight, hold, mask)
+        p = self.parameters(x0, v_prev, s0, weight, hold, mask, factors)
         lbx, ubx, lbg, ubg = self.bounds(gap_lo, gap_hi, foot_lo, foot_hi, target_lo, target_hi, floor)
         guess = np.clip(guess, lbx, ubx)
         tic = time.perf_counter()
@@ -397,9 +434,13 @@ class PlanProblem:
             "foot_at_bound": int(np.sum((foot - foot_lo < 1e-6) | (foot_hi - foot < 1e-6))),
         }
 
-    def parameters(self, x0, v_prev: float, s0: float, weight: float, hold: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """The NLP's parameter vector."""
-        return np.concatenate([np.asarray(x0, float), [v_prev, s0, weight], hold, mask])
+    def parameters(self, x0, v_prev: float, s0: float, weight: float, hold: np.ndarray, mask: np.ndarray,
+                   factors: np.ndarray | None = None) -> np.ndarray:
+        """The NLP's parameter vector (``factors``: the ground patches' (W, substeps), default ones)."""
+        if factors is None:
+            factors = np.ones((self.n, self.model.substeps))
+        return np.concatenate([np.asarray(x0, float), [v_prev, s0, weight], hold, mask,
+                               np.asarray(factors, float).reshape(-1)])
 
     def evaluate(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(e_I, orthogonality residual) at each node of the decision vector ``w``."""
