@@ -339,9 +339,12 @@ def _run_comparison(scenario, laws: list[str], optimum: bool):
 
 def _comparison_table(title: str, comparison, segments: bool = True) -> Table:
     table = Table(title=title, title_justify="left")
+    longest = max((len(r["method"]) for r in comparison.rows()), default=6)
     for col in ("method", "segment", "end", "max |e_I|", "median |e_I|", "IQR |e_I|", "RMS", "excess mm", "peak/ref",
                 "µs/call", "statuses"):
-        table.add_column(col, justify="left" if col in ("method", "segment", "end", "statuses") else "right")
+        # the method's name whole (three laws begin with "optimal"); the other columns fold
+        table.add_column(col, justify="left" if col in ("method", "segment", "end", "statuses") else "right",
+                         no_wrap=col == "method", min_width=longest if col == "method" else None)
     for r in comparison.rows():
         if not segments and r["segment"] != "all":
             continue
