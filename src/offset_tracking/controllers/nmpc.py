@@ -38,6 +38,27 @@ shifted previous plan with ``solver_failed``.
 The model's actuator (τ, δ̇_max) is the one given at construction (by default the scenario's own:
 the NMPC knows its plant). The speed of the model is the speed of the first observation; the
 problem is rebuilt when the speed changes by more than 5 %.
+
+**Field grade** (``docs/field.md``). When the observation carries a state estimate
+(:class:`~offset_tracking.estimation.Estimate`, ``Observation.estimate``), the NMPC gets what the
+field-grade ``optimal_preview`` gets from it, so that the two are compared on equal terms:
+
+- delay compensation: it plans from the state predicted over the dead time (and the fix's age)
+  with the commands still in the pipeline (:meth:`Estimate.ahead`), the state when the command
+  computed now reaches the wheels; the foot points of O and I are projected near the current ones
+  (a local Newton step, as the preview law does);
+- the slip as a known disturbance: the estimate's slip model (b_R, k_R, b_F, k_F) and terrain
+  normal (n_x, n_y) are the parameters of the problem's disturbance model
+  (:class:`~offset_tracking.controllers.optimal_control.TrackingOCP`), entering the plan's bicycle
+  as the plant's sideslip does (β = b + k a per axle, a evaluated along the plan at its own heading
+  and steering: the preview law's "slip previewed along the path", without its linearisation);
+- the previous command is the estimator's latest command at the first step (a moving start).
+
+The problem is the same for every estimate (the slip model is a parameter of each solve, not of the
+build), so the problem cache and the CPU budget work as without it. Without an estimate the NMPC
+is unchanged: it plans from the observation with the disturbance model at zero, which gives the
+model without slip bit for bit. The slip parameters are clipped to the estimator's plausible ranges
+(|b| ≤ 0.3 rad, |k| ≤ 1 rad per m/s², |n| ≤ 0.5); a non-finite estimate holds the last command.
 """
 
 from __future__ import annotations
@@ -55,6 +76,9 @@ from ..parameters import step_count_validator
 from .base import Law, LawParams, Observation, Status
 
 __all__ = ["NMPCParams", "NMPC", "MAX_INTERVALS"]
+
+#: Bounds of the disturbance model passed to the problem: offsets (rad), gains (rad per m/s²), terrain.
+_DISTURBANCE_LIMITS = np.array([0.3, 1.0, 0.3, 1.0, 0.5, 0.5])
 
 #: The most intervals of the prediction, round(horizon_time / step) (the optimiser's size).
 MAX_INTERVALS = 300
@@ -106,10 +130,12 @@ class NMPC(Law):
         self.solve_cpu_seconds: list[float] = []
         self.build_seconds = math.nan
         self.compiled = False
+        self._primed = False
 
     def reset(self) -> None:
         super().reset()
         self._plan = self._warm = None
+        self._primed = False
         self.solve_seconds = []
         self.solve_cpu_seconds = []
 
@@ -174,7 +200,7 @@ class NMPC(Law):
         self._plan = self._warm = None
         return self._problem
 
-    def _guess(self, obs: Observation, problem) -> np.ndarray:
+    def _guess(self, obs: Observation, problem, s_o: float, s_i: float) -> np.ndarray:
         n, step = self.params.intervals, self.params.step
         v = self._key[1]
         if self._warm is not None:
@@ -184,21 +210,51 @@ class NMPC(Law):
                 return problem.initial_guess(self._warm["states"][idx], self._warm["commands"][idx],
                                              self._warm["foot"][idx])
         path = obs.path
-        ahead = obs.s + v * step * np.arange(1, n + 1)
+        ahead = s_o + v * step * np.arange(1, n + 1)
         poses = np.array([path.pose(s) for s in ahead])
         states = np.column_stack([poses[:, 0], poses[:, 1], poses[:, 2],
                                   np.clip(np.arctan(self.geometry.wheelbase * poses[:, 3]),
                                           -self.geometry.steering_limit, self.geometry.steering_limit)])
-        return problem.initial_guess(states, states[:, 3], obs.implement_s + v * step * np.arange(1, n + 1))
+        return problem.initial_guess(states, states[:, 3], s_i + v * step * np.arange(1, n + 1))
+
+    def _field_state(self, obs: Observation, est) -> tuple[np.ndarray, float, float, np.ndarray]:
+        """(X_0, s_O, s_I, d): the state predicted over the dead time, the foot points of O and I
+        there, and the disturbance model of the estimate (clipped)."""
+        from .preview import _local_projection
+
+        limit = self.geometry.steering_limit
+        x, y, heading, d = est.ahead()
+        x0 = np.array([x, y, heading, min(max(d, -limit), limit)])
+        path, i_s, i_y = obs.path, self.implement.longitudinal, self.implement.lateral
+        # the foot points moved by the displacement along the path's tangent at the current one
+        th_now = obs.heading - obs.heading_error
+        ahead = (x - obs.position_x) * math.cos(th_now) + (y - obs.position_y) * math.sin(th_now)
+        s_o = _local_projection(path, x, y, obs.s + ahead)[0]
+        c, s = math.cos(heading), math.sin(heading)
+        s_i = _local_projection(path, x + i_s * c - i_y * s, y + i_s * s + i_y * c, obs.implement_s + ahead)[0]
+        disturbance = np.clip([est.rear_offset, est.rear_gain, est.front_offset, est.front_gain, *est.terrain],
+                              -_DISTURBANCE_LIMITS, _DISTURBANCE_LIMITS)
+        return x0, s_o, s_i, disturbance
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         if obs.path is None or not all(map(math.isfinite, (obs.position_x, obs.position_y, obs.heading,
                                                             obs.implement_s))):
             return self._last, Status.INVALID_INPUT, "nmpc needs the measured pose, the implement's foot and the path"
         problem = self._build(obs)
-        x0 = np.array([obs.position_x, obs.position_y, obs.heading,
-                       min(max(obs.steering_measured, -self.geometry.steering_limit), self.geometry.steering_limit)])
-        out = problem.solve(x0, self._last, self._guess(obs, problem), s0=obs.implement_s)
+        limit = self.geometry.steering_limit
+        est = obs.estimate
+        if est is None:
+            x0 = np.array([obs.position_x, obs.position_y, obs.heading, min(max(obs.steering_measured, -limit), limit)])
+            s_o, s_i, disturbance = obs.s, obs.implement_s, None
+        else:
+            if not self._primed:  # the command in force when the law takes over (a moving start)
+                self._primed = True
+                if math.isfinite(est.last_command):
+                    self._last = min(max(est.last_command, -limit), limit)
+            x0, s_o, s_i, disturbance = self._field_state(obs, est)
+            if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(disturbance)) and math.isfinite(s_i)):
+                return self._last, Status.INVALID_INPUT, "nmpc: non-finite state estimate; holding last command"
+        out = problem.solve(x0, self._last, self._guess(obs, problem, s_o, s_i), s0=s_i, disturbance=disturbance)
         self.solve_seconds.append(out["seconds"])
         self.solve_cpu_seconds.append(out["cpu_seconds"])
         usable = out["success"] and np.all(np.isfinite(out["w"]))

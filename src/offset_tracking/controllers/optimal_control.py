@@ -38,7 +38,7 @@ from ..plant.robot import random_streams
 from ..plant.slip import GroundPatches, SlipParams
 from ..plant.vehicle import Implement, VehicleGeometry
 
-__all__ = ["PathSplines", "interval_function", "rate_bound", "TrackingOCP", "PlantModel",
+__all__ = ["PathSplines", "interval_function", "DISTURBANCE_NAMES", "rate_bound", "TrackingOCP", "PlantModel",
            "plant_interval_function", "PlanProblem", "COMPILE_OPTIONS", "in_build_folder", "building"]
 
 #: CasADi options that generate an NLP's functions as C and compile them when the solver is built
@@ -126,25 +126,76 @@ class PathSplines:
         return self._mean_curvature[key]
 
 
+#: The disturbance model's parameters of :func:`interval_function` and :class:`TrackingOCP`, in order:
+#: the estimator's slip model (rad, rad per m/s²) and the terrain normal's horizontal part.
+DISTURBANCE_NAMES = ("rear_offset", "rear_gain", "front_offset", "front_gain", "terrain_x", "terrain_y")
+
+
 def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed: float, period: float,
-                      substeps: int) -> ca.Function:
-    """F(X, u) → X⁺ for X = (x, y, θ, δ): one control interval of the simulator's plant."""
+                      substeps: int, disturbance: bool = False) -> ca.Function:
+    """One control interval of the simulator's plant: F(X, u) → X⁺ for X = (x, y, θ, δ), or with
+    ``disturbance`` F(X, u, d) → X⁺ with the disturbance model d = (b_R, k_R, b_F, k_F, n_x, n_y)
+    (:data:`DISTURBANCE_NAMES`), the estimator's slip model.
+
+    Per integration step h: the angle's mean over the step δ̄ = u + (δ − u)(τ/h)(1 − e^(−h/τ)) and
+    its end value u + (δ − u) e^(−h/τ); with ``disturbance``, the sideslip β_R = b_R + k_R a,
+    β_F = b_F + k_F a, a = g (n_y cos θ − n_x sin θ) − v² tan δ̄ / L (the plant's
+    g sin(slope) sin(downhill − θ) for n = sin(slope) (cos, sin)(downhill)), then the bicycle along
+    its arc as the plant's ``bicycle_step`` moves it: Δθ = v h cos β_R (tan(δ̄ + β_F) − tan β_R)/L,
+    the chord v h sinc(Δθ/2) along θ + β_R + Δθ/2. With d = 0 every slip term is an exact 0 or 1
+    in floating point (cos 0 = 1, tan(δ̄ + 0) = tan δ̄, θ + 0 = θ), so the model is that without
+    ``disturbance``, bit for bit.
+
+    Parameters
+    ----------
+    geometry : VehicleGeometry
+        The wheelbase L.
+    actuator : ActuatorParams
+        The lag τ.
+    speed : float
+        v (m/s).
+    period : float
+        s, the control interval T.
+    substeps : int
+        Integration steps per interval (h = T / substeps).
+    disturbance : bool, default False
+        Whether the function takes the disturbance model d as a third input.
+
+    Returns
+    -------
+    casadi.Function
+        ``interval``: (X, u) or (X, u, d) → X⁺.
+    """
     X = ca.SX.sym("X", 4)
     u = ca.SX.sym("u")
+    dist = ca.SX.sym("d", len(DISTURBANCE_NAMES))
     h = period / substeps
     a = math.exp(-h / actuator.time_constant) if actuator.time_constant > 0 else 0.0
     # the angle averaged over a substep (what the simulator's kinematics integrate)
     m = actuator.time_constant / h * (1.0 - a) if actuator.time_constant > 0 else 0.0
     x, y, th, d = X[0], X[1], X[2], X[3]
+    L = geometry.wheelbase
     for _ in range(substeps):
         d_mean = u + (d - u) * m
         d = u + (d - u) * a
-        half = 0.5 * speed * h * ca.tan(d_mean) / geometry.wheelbase
+        if disturbance:
+            b_r0, k_r, b_f0, k_f, n_x, n_y = (dist[i] for i in range(len(DISTURBANCE_NAMES)))
+            lateral = GRAVITY * (n_y * ca.cos(th) - n_x * ca.sin(th)) - speed * speed * ca.tan(d_mean) / L
+            b_r = b_r0 + k_r * lateral
+            b_f = b_f0 + k_f * lateral
+            # the same operations as below with cos β_R = 1, tan(δ̄ + β_F) = tan δ̄, tan β_R = 0 at d = 0
+            half = 0.5 * speed * h * ca.cos(b_r) * (ca.tan(d_mean + b_f) - ca.tan(b_r)) / L
+            direction = th + b_r
+        else:
+            half = 0.5 * speed * h * ca.tan(d_mean) / L
+            direction = th
         h2 = half * half
         chord = speed * h * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
-        x = x + chord * ca.cos(th + half)
-        y = y + chord * ca.sin(th + half)
+        x = x + chord * ca.cos(direction + half)
+        y = y + chord * ca.sin(direction + half)
         th = th + 2 * half
+    if disturbance:
+        return ca.Function("interval", [X, u, dist], [ca.vertcat(x, y, th, d)])
     return ca.Function("interval", [X, u], [ca.vertcat(x, y, th, d)])
 
 
@@ -467,7 +518,10 @@ class TrackingOCP:
     Stage k = 0..N−1 has the state x_k = (x, y, θ, δ, s_I, u_prev) (the pose of O, the steering
     angle, the implement's foot point, the previous command) and the control u_k = (u, Δs) (the
     command held over the interval, the foot point's advance); x_(k+1) = (F(X_k, u), s_I + Δs, u),
-    F the :func:`interval_function`. The foot point satisfies the orthogonality condition at every
+    F the :func:`interval_function` with the disturbance model d (``disturbance``, the default: the
+    NLP's parameter vector p = d, :data:`DISTURBANCE_NAMES`, one for the whole horizon; the sideslip
+    it gives varies along the plan with the heading and the steering, as the plant's does; with
+    d = 0 the model and so the solution are those built without it, bit for bit). The foot point satisfies the orthogonality condition at every
     node after the first (whose state is measured), 0 ≤ Δs ≤ ``foot_step_max``; the rate limit is
     |u − δ_k|(1 − e^(−h/τ)) ≤ δ̇_max h; steering angle and command within ±δ_max. The cost is
     Σ_(k=1..N) e_I,k² Δs + w_rate Σ ((u_k − u_(k−1))/T)² Δs + ``terminal_weight`` [e_I,N² + (ℓ Δθ_N)²],
@@ -487,11 +541,12 @@ class TrackingOCP:
                  actuator: ActuatorParams, speed: float, period: float, substeps: int, intervals: int,
                  rate_weight: float = 0.01, terminal_weight: float = 1.0, solver: str = "ipopt",
                  solver_options: dict | None = None, foot_step_max: float | None = None,
-                 smooth_terminal: bool = True) -> None:
+                 smooth_terminal: bool = True, disturbance: bool = True) -> None:
         n, nx, nu = intervals, self.NX, self.NU
         self.n, self.period, self.splines = n, period, splines
         self.geometry, self.implement = geometry, implement
-        F = interval_function(geometry, actuator, speed, period, substeps)
+        self.disturbance = disturbance
+        F = interval_function(geometry, actuator, speed, period, substeps, disturbance)
         factor, bound = rate_bound(actuator, period, substeps)
         self._rate = bound / factor
         ds = speed * period
@@ -503,6 +558,8 @@ class TrackingOCP:
         i_s, i_y = implement.longitudinal, implement.lateral
 
         x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        nd = len(DISTURBANCE_NAMES) if disturbance else 0
+        dist = ca.SX.sym("d", nd)
 
         def error_terms(state):
             c, s = ca.cos(state[2]), ca.sin(state[2])
@@ -513,11 +570,11 @@ class TrackingOCP:
             return -dx * ca.sin(th_p) + dy * ca.cos(th_p), dx * ca.cos(th_p) + dy * ca.sin(th_p)
 
         e, ortho = error_terms(x)
-        nxt = ca.vertcat(F(x[:4], u[0]), x[4] + u[1], u[0])
+        nxt = ca.vertcat(F(x[:4], u[0], dist) if disturbance else F(x[:4], u[0]), x[4] + u[1], u[0])
         rate = u[0] - x[3]
         stage_cost = ds * rate_weight * ((u[0] - x[5]) / period) ** 2
         node_cost = ds * e * e
-        f_dyn = ca.Function("dyn", [x, u], [nxt])
+        f_dyn = ca.Function("dyn", [x, u, dist], [nxt])
         f_rate = ca.Function("rate", [x, u], [rate])
         f_node = ca.Function("node", [x], [ortho, node_cost, e])
         f_stage = ca.Function("stage_cost", [x, u], [stage_cost])
@@ -535,7 +592,8 @@ class TrackingOCP:
         Z = ca.reshape(w[: (nx + nu) * n], nx + nu, n)
         Xs = ca.horzcat(Z[:nx, :], w[(nx + nu) * n:])  # x_0..x_N
         Us = Z[nx:, :]
-        nxt_all = f_dyn.map(n)(Xs[:, :n], Us)
+        p = ca.MX.sym("p", nd)  # the disturbance model, one for the horizon (the slip varies with the state)
+        nxt_all = f_dyn.map(n)(Xs[:, :n], Us, ca.repmat(p, 1, n))
         rate_all = f_rate.map(n)(Xs[:, :n], Us)
         ortho_all, node_all, err_all = f_node.map(n)(Xs[:, 1:])
         dyn = Xs[:, 1:] - nxt_all  # x_(k+1) − f(x_k, u_k)
@@ -558,7 +616,7 @@ class TrackingOCP:
             opts.update({"structure_detection": "manual", "N": n, "nx": nxs, "nu": nus, "ng": ngs,
                          "fatrop.print_level": 0, "fatrop.tol": 1e-6})
         opts.update(solver_options or {})
-        self.solver = ca.nlpsol("tracking_ocp", solver, {"x": w, "p": ca.MX.sym("p", 0), "f": cost, "g": g}, opts)
+        self.solver = ca.nlpsol("tracking_ocp", solver, {"x": w, "p": p, "f": cost, "g": g}, opts)
         self.errors = ca.Function("errors", [w], [err_all.T])
         lim = geometry.steering_limit
         lbz = np.full((nx + nu, n), -np.inf)
@@ -588,12 +646,19 @@ class TrackingOCP:
         Z = np.hstack([X[:n], U])
         return np.concatenate([Z.ravel(), X[n]])
 
-    def solve(self, x0: np.ndarray, previous_command: float, guess: dict, s0: float | None = None) -> dict:
+    def solve(self, x0: np.ndarray, previous_command: float, guess: dict, s0: float | None = None,
+              disturbance=None) -> dict:
         """Solve from the measured state ``x0`` = (x, y, θ, δ), the implement's foot point ``s0`` and
-        the previous command. Returns the raw solution ``w`` and its parts: ``states`` X_1..X_N,
-        ``commands``, ``foot``, ``errors`` e_I,1..e_I,N, and ``success``, ``status``, ``iterations``,
-        ``seconds`` (wall) and ``cpu_seconds`` (this thread's CPU) of the solve."""
+        the previous command; ``disturbance`` is the disturbance model (:data:`DISTURBANCE_NAMES`;
+        default zeros, no slip) of a problem built with one. Returns the raw solution ``w`` and its
+        parts: ``states`` X_1..X_N, ``commands``, ``foot``, ``errors`` e_I,1..e_I,N, and
+        ``success``, ``status``, ``iterations``, ``seconds`` (wall) and ``cpu_seconds`` (this
+        thread's CPU) of the solve."""
         n, nx, nu = self.n, self.NX, self.NU
+        nd = len(DISTURBANCE_NAMES) if self.disturbance else 0
+        p = np.zeros(nd) if disturbance is None else np.asarray(disturbance, float).reshape(-1)
+        if p.size != nd:
+            raise ValueError(f"the disturbance model has {nd} parameters here, got {p.size}")
         s0 = float(guess["foot"][0] - (guess["foot"][1] - guess["foot"][0])) if s0 is None else float(s0)
         w0 = self._pack(np.asarray(x0, float), s0, previous_command, guess)
         lbw, ubw = self._lbw.copy(), self._ubw.copy()
@@ -601,7 +666,7 @@ class TrackingOCP:
         lbw[:nx], ubw[:nx] = fixed, fixed
         w0 = np.clip(w0, lbw, ubw)
         tic, cpu = time.perf_counter(), time.thread_time()
-        sol = self.solver(x0=w0, lbx=lbw, ubx=ubw, lbg=self._g_lo, ubg=self._g_hi)
+        sol = self.solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=self._g_lo, ubg=self._g_hi)
         elapsed, cpu = time.perf_counter() - tic, time.thread_time() - cpu
         w = np.asarray(sol["x"]).ravel()
         stats = self.solver.stats()
