@@ -54,6 +54,8 @@ field-grade ``optimal_preview`` gets from it, so that the two are compared on eq
   and steering: the preview law's "slip previewed along the path", without its linearisation);
 - the previous command is the estimator's latest command at the first step (a moving start).
 
+``slip_model = false`` keeps the delay compensation and drops the slip (for comparisons).
+
 The problem is the same for every estimate (the slip model is a parameter of each solve, not of the
 build), so the problem cache and the CPU budget work as without it. Without an estimate the NMPC
 is unchanged: it plans from the observation with the disturbance model at zero, which gives the
@@ -74,6 +76,7 @@ from pydantic import Field
 
 from ..parameters import step_count_validator
 from .base import Law, LawParams, Observation, Status
+from .observation import local_projection
 
 __all__ = ["NMPCParams", "NMPC", "MAX_INTERVALS"]
 
@@ -101,6 +104,8 @@ class NMPCParams(LawParams):
     max_iterations: int = Field(30, ge=1, le=1000, description="solver iterations per solve")
     solver: Literal["fatrop", "ipopt"] = Field("fatrop", description="NLP solver (both on the stage-wise problem)")
     compile: bool = Field(True, description="generate and compile the problem's functions as C (needs a C compiler)")
+    slip_model: bool = Field(True, description="with an estimator: its slip model as the plan's known disturbance "
+                                               "(false: the plan's bicycle does not slip)")
     time_budget: float = Field(0.04, gt=0.0, le=10.0, description="s of CPU time per solve; a later one is "
                                                                   "'solver_late'")
 
@@ -164,7 +169,8 @@ class NMPC(Law):
         # A problem built (and compiled) for the same path, robot and parameters serves again: runs
         # of one path in a process (seeds, sweeps, tests) compile once.
         cache_key = (obs.path.fingerprint(), round(speed, 9), self.geometry, self.implement, self.actuator,
-                     p.model_dump_json(exclude={"time_budget"} if p.solver == "fatrop" else set()),
+                     p.model_dump_json(exclude={"time_budget", "slip_model"} if p.solver == "fatrop"
+                                       else {"slip_model"}),  # (neither changes a fatrop problem)
                      repr(COMPILE_OPTIONS) if p.compile else "")
         if cache_key in _PROBLEMS:
             self._problem, self.compiled = _PROBLEMS[cache_key]
@@ -220,8 +226,6 @@ class NMPC(Law):
     def _field_state(self, obs: Observation, est) -> tuple[np.ndarray, float, float, np.ndarray]:
         """(X_0, s_O, s_I, d): the state predicted over the dead time, the foot points of O and I
         there, and the disturbance model of the estimate (clipped)."""
-        from .preview import _local_projection
-
         limit = self.geometry.steering_limit
         x, y, heading, d = est.ahead()
         x0 = np.array([x, y, heading, min(max(d, -limit), limit)])
@@ -229,11 +233,13 @@ class NMPC(Law):
         # the foot points moved by the displacement along the path's tangent at the current one
         th_now = obs.heading - obs.heading_error
         ahead = (x - obs.position_x) * math.cos(th_now) + (y - obs.position_y) * math.sin(th_now)
-        s_o = _local_projection(path, x, y, obs.s + ahead)[0]
+        s_o = local_projection(path, x, y, obs.s + ahead)[0]
         c, s = math.cos(heading), math.sin(heading)
-        s_i = _local_projection(path, x + i_s * c - i_y * s, y + i_s * s + i_y * c, obs.implement_s + ahead)[0]
+        s_i = local_projection(path, x + i_s * c - i_y * s, y + i_s * s + i_y * c, obs.implement_s + ahead)[0]
         disturbance = np.clip([est.rear_offset, est.rear_gain, est.front_offset, est.front_gain, *est.terrain],
                               -_DISTURBANCE_LIMITS, _DISTURBANCE_LIMITS)
+        if not self.params.slip_model:
+            disturbance = np.zeros_like(disturbance)
         return x0, s_o, s_i, disturbance
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:

@@ -17,7 +17,7 @@ from ..geometry.tracker import PathTracker, Projection
 from ..plant.vehicle import Implement, Pose, implement_error
 from .base import Observation
 
-__all__ = ["Observer", "make_observation"]
+__all__ = ["Observer", "make_observation", "local_projection"]
 
 
 def make_observation(path: Path, rear: Projection, implement: Projection, pose: Pose, steering_measured: float,
@@ -203,3 +203,35 @@ class Observer:
         rear, implement = self.project(pose)
         return self.observation(rear, implement, pose, steering_measured, speed, time, measurement_age, stale,
                                 estimate)
+
+
+def local_projection(path: Path, x: float, y: float, s: float) -> tuple[float, float, float, float]:
+    """Foot point of (x, y) near ``s`` by Newton's method on (P − Γ(s))·t(s) = 0, for a point that
+    moved a few decimetres from a known foot point (what the field-grade laws use for the state
+    predicted over the dead time).
+
+    Parameters
+    ----------
+    path : Path
+        The reference path.
+    x, y : float
+        The point (m, world frame).
+    s : float
+        m, arc length to start from (a foot point near it).
+
+    Returns
+    -------
+    tuple of float
+        (s, lateral error, path heading, curvature) at the foot point: m, m (left-positive), rad, 1/m.
+    """
+    for _ in range(4):
+        px, py, th, c = path.pose(s)
+        dx, dy = x - px, y - py
+        cos_t, sin_t = math.cos(th), math.sin(th)
+        along = dx * cos_t + dy * sin_t
+        lat = dy * cos_t - dx * sin_t
+        if abs(along) < 1e-9:
+            return s, lat, th, c
+        s += along / max(1.0 - c * lat, 0.1)
+    px, py, th, c = path.pose(s)
+    return s, (y - py) * math.cos(th) - (x - px) * math.sin(th), th, c

@@ -65,6 +65,7 @@ from ..estimation import Predictor
 from ..plant.slip import GRAVITY
 from ..plant.vehicle import Implement
 from .base import Law, LawParams, Observation, Status
+from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains"]
 
@@ -211,22 +212,6 @@ def slip_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: floa
         power = Acl_T @ power
     f_th[-1] += -G * (B @ power @ inv @ e_th)
     return out[0], out[1], f_th
-
-
-def _local_projection(path, x: float, y: float, s: float) -> tuple[float, float, float, float]:
-    """Foot point of (x, y) near ``s`` by Newton's method on (P − Γ(s))·t(s) = 0 (a point that moved
-    a few decimetres from a known foot point): (s, lateral error, path heading, curvature)."""
-    for _ in range(4):
-        px, py, th, c = path.pose(s)
-        dx, dy = x - px, y - py
-        cos_t, sin_t = math.cos(th), math.sin(th)
-        along = dx * cos_t + dy * sin_t
-        lat = dy * cos_t - dx * sin_t
-        if abs(along) < 1e-9:
-            return s, lat, th, c
-        s += along / max(1.0 - c * lat, 0.1)
-    px, py, th, c = path.pose(s)
-    return s, (y - py) * math.cos(th) - (x - px) * math.sin(th), th, c
 
 
 class OptimalPreview(Law):
