@@ -101,3 +101,40 @@ def test_the_slip_model_removes_the_slopes_steady_error():
     assert without > 0.1
     assert with_model < 0.012
     assert with_model < 0.1 * without
+
+
+class _FakeEstimate:
+    """What the NMPC reads of an estimate, with chosen values."""
+
+    def __init__(self, pose, **slip):
+        self._pose = pose
+        self.rear_offset = self.front_offset = 0.0
+        self.rear_gain = self.front_gain = 0.0
+        self.terrain = (0.0, 0.0)
+        self.last_command = 0.0
+        self.__dict__.update(slip)
+
+    def ahead(self):
+        return (*self._pose, 0.0)
+
+
+@pytest.mark.parametrize("slip, status", [
+    ({"rear_gain": math.nan}, Status.INVALID_INPUT),
+    ({"rear_offset": 5.0, "front_offset": -5.0, "rear_gain": 50.0, "terrain": (3.0, -3.0)}, None),  # clipped
+])
+def test_an_absurd_estimate_never_reaches_the_wheels(slip, status):
+    from offset_tracking.controllers import NMPC, Observer
+
+    sc = NOISE_FREE_SLOPE
+    path = sc.build_path()
+    nmpc = NMPC(NMPCParams(time_budget=10.0), sc.vehicle, sc.implement, sc.actuator)
+    nmpc.prepare(path, 1.0)
+    pose = sc.start_pose(path)
+    observer = Observer(path, sc.implement, rear_s=-sc.implement.longitudinal, implement_s=0.0)
+    estimate = _FakeEstimate((pose.x, pose.y + 0.1, pose.heading), **slip)
+    cmd = nmpc.compute(observer.observe(pose, 0.0, 1.0, 0.0, estimate=estimate))
+    assert math.isfinite(cmd.steering_angle) and abs(cmd.steering_angle) <= sc.vehicle.steering_limit
+    if status is not None:
+        assert cmd.status is status and cmd.steering_angle == 0.0
+    else:  # solved with the clipped model, or held
+        assert cmd.status in (Status.OK, Status.SATURATED, Status.SOLVER_FAILED)
