@@ -78,7 +78,7 @@ NOISE_FREE_SLOPE = FIELD.with_changes(
     estimator={"kind": "ekf"})
 
 
-def _steady_error(slip_model: bool) -> float:
+def _steady_error(slip_model: bool):
     sc = NOISE_FREE_SLOPE
     ctrl = sc.build_controller(NMPCParams(slip_model=slip_model, time_budget=10.0))
     run = simulate(sc, ctrl)
@@ -89,7 +89,7 @@ def _steady_error(slip_model: bool) -> float:
     last = run.log["implement_s"] > 25.0  # the last 10 m
     steady = float(np.median(np.abs(run.log["implement_error"][last])))
     print(f"slip_model={slip_model}: steady median |e_I| {steady:.4f} m")
-    return steady
+    return steady, ctrl._problem
 
 
 def test_the_slip_model_removes_the_slopes_steady_error():
@@ -97,7 +97,8 @@ def test_the_slip_model_removes_the_slopes_steady_error():
     # estimator (delay compensation in both), measured: 0.150 m without the slip model (the plan's
     # bicycle does not slip: the robot crabs downhill), 0.0060 m with it (still converging: 0.004 m
     # 15 m further on, as the preview law on the same plant)
-    without, with_model = _steady_error(False), _steady_error(True)
+    (without, plain), (with_model, problem) = _steady_error(False), _steady_error(True)
+    assert problem is plain  # one problem serves both: the slip model is a parameter of each solve
     assert without > 0.1
     assert with_model < 0.012
     assert with_model < 0.1 * without
