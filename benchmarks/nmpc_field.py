@@ -5,7 +5,8 @@ I_y = −0.5 m), SEEDS seeds each. Prints a Markdown table (medians over seeds, 
 brackets) and the NMPC's solve time per step over all its runs (CPU and wall, median / p99 / max),
 and writes out/nmpc_field.json.
 
-Run: python benchmarks/nmpc_field.py [SEEDS]   (one process; the NMPC takes 10–15 s per run)
+Run: python benchmarks/nmpc_field.py [SEEDS] [--scenarios=a,b] [--laws=nmpc]   (one process; the NMPC
+takes 10–15 s per run: about 15 minutes for 20 seeds)
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ def measure(name: str, side: str, law: str, seed: int) -> tuple[dict, dict]:
     row = {"termination": run.termination, "peak": m["all"]["max_abs"],
            "peak_after_first": max(m[k]["max_abs"] for k in ("C1", "C2", "L2")),
            "median": m["all"]["median_abs"], "degraded": bool(degraded),
-           "not_ok": int(sum(v for k, v in run.statuses.items() if k != "ok"))}
+           "not_ok": {k: int(v) for k, v in run.statuses.items() if k != "ok"}}
     times = {}
     if law == "nmpc":
         times = {"cpu": list(controller.solve_cpu_seconds), "wall": list(controller.solve_seconds)}
@@ -51,7 +52,10 @@ def measure(name: str, side: str, law: str, seed: int) -> tuple[dict, dict]:
 
 def summary(rows: list[dict]) -> dict:
     out = {"runs": len(rows), "lost": sum(r["termination"] == "lost_path" for r in rows),
-           "degraded": sum(r["degraded"] for r in rows), "not_ok": sum(r["not_ok"] for r in rows)}
+           "degraded": sum(r["degraded"] for r in rows), "not_ok": {}}
+    for r in rows:
+        for k, v in r["not_ok"].items():
+            out["not_ok"][k] = out["not_ok"].get(k, 0) + v
     for key in ("peak", "peak_after_first", "median"):
         values = np.array([r[key] for r in rows])
         out[key], out[key + "_worst"] = float(np.median(values)), float(values.max())
@@ -61,7 +65,7 @@ def summary(rows: list[dict]) -> dict:
 def table(results: dict, seeds: int) -> str:
     lines = [f"Field plant, {seeds} seeds (medians over seeds; worst seed in brackets):", "",
              "| scenario | side | law | lost / degraded | peak \\|e_I\\| (m) | peak C1, C2, L2 (m) "
-             "| median \\|e_I\\| (m) | steps not ok |",
+             "| median \\|e_I\\| (m) | steps not ok (all seeds) |",
              "|---|---|---|---:|---:|---:|---:|---:|"]
     for key, r in results.items():
         if key == "solve_ms":
@@ -70,7 +74,7 @@ def table(results: dict, seeds: int) -> str:
         lines.append(f"| {name} | {side} | {law} | {r['lost']} / {r['degraded']} "
                      f"| {r['peak']:.3f} ({r['peak_worst']:.3f}) | {r['peak_after_first']:.3f} "
                      f"({r['peak_after_first_worst']:.3f}) | {r['median']:.4f} ({r['median_worst']:.4f}) "
-                     f"| {r['not_ok']} |")
+                     f"| {', '.join(f'{k} {v}' for k, v in sorted(r['not_ok'].items())) or '—'} |")
     t = results.get("solve_ms")
     if t:
         lines += ["", f"NMPC solve per step over {t['steps']} steps (ms, median / p99 / max): "
@@ -79,16 +83,16 @@ def table(results: dict, seeds: int) -> str:
     return "\n".join(lines)
 
 
-def main(seeds: int = 10) -> None:
+def main(seeds: int = 10, scenarios: tuple[str, ...] = SCENARIOS, laws: tuple[str, ...] = LAWS) -> None:
     store = Path("out/nmpc_field.json")
     store.parent.mkdir(exist_ok=True)
     results: dict = {}
     cpu: list[float] = []
     wall: list[float] = []
     t0 = time.perf_counter()
-    for name in SCENARIOS:
+    for name in scenarios:
         for side in SIDES:
-            for law in LAWS:
+            for law in laws:
                 rows = []
                 for seed in range(seeds):
                     row, times = measure(name, side, law, seed)
@@ -107,4 +111,7 @@ def main(seeds: int = 10) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 10)
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    options = dict(a[2:].split("=", 1) for a in sys.argv[1:] if a.startswith("--") and "=" in a)
+    main(int(args[0]) if args else 10, tuple(options["scenarios"].split(",")) if "scenarios" in options else SCENARIOS,
+         tuple(options["laws"].split(",")) if "laws" in options else LAWS)

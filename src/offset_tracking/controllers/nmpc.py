@@ -54,7 +54,11 @@ field-grade ``optimal_preview`` gets from it, so that the two are compared on eq
   and steering: the preview law's "slip previewed along the path", without its linearisation);
 - the previous command is the estimator's latest command at the first step (a moving start).
 
-``slip_model = false`` keeps the delay compensation and drops the slip (for comparisons).
+``slip_model = false`` keeps the delay compensation and drops the slip (for comparisons). Measured
+(``benchmarks/nmpc_field.py``, ``docs/field.md``): on a noise-free straight across a 0.1 rad slope
+the slip model takes the steady |e_I| from 0.150 m to 0.006 m; on ``path1_rear_field``, 20 seeds,
+rear, the median |e_I| from 0.122 m (the NMPC before this grade) to 0.0154 m (the preview law's
+field grade: 0.0166 m), at 3.4 / 6.5 / 30.7 ms of CPU per solve (median / p99 / max).
 
 The problem is the same for every estimate (the slip model is a parameter of each solve, not of the
 build), so the problem cache and the CPU budget work as without it. Without an estimate the NMPC
