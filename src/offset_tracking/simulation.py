@@ -32,7 +32,7 @@ from .geometry.geo import LocalFrame
 from .geometry.path import Path
 from .io.rosbag import write_bag
 from .io.run import LoggedRun
-from .io.tables import LOG_COLUMNS, write_log_csv
+from .io.tables import IMPLEMENT_LOG_COLUMNS, LOG_COLUMNS, write_log_csv
 from .metrics import Verdict, VerdictParams, assess_run, segment_statistics
 from .plant.robot import Robot
 from .scenario import RunParts, Scenario
@@ -104,7 +104,8 @@ class RunResult:
         file : str or pathlib.Path
             The CSV file written.
         """
-        write_log_csv(self.log, file)
+        columns = [*LOG_COLUMNS, *(c for c in IMPLEMENT_LOG_COLUMNS if c in self.log)]
+        write_log_csv(self.log, file, columns)
 
     def logged_run(self) -> LoggedRun:
         """The run a simulation would have logged on a robot: its true pose, the encoder's steering
@@ -166,18 +167,20 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     scenario, path, controller = parts.scenario, parts.path, parts.controller
     implement, sim = parts.implement, parts.settings
     controller.reset()
+    moving = implement.towed is not None or implement.side_shift is not None  # towed or side-shifted
     robot = Robot(parts.geometry, scenario.actuator, scenario.gnss, scenario.slip, parts.start, sim.speed,
-                  sim.integration_step, sim.seed)
+                  sim.integration_step, sim.seed, implement if moving else None)
     s_i0 = scenario.initial.implement_s
     s_o0 = s_i0 - implement.longitudinal
     # what the controller sees (the measured pose) and the truth (for the log)
     observer = Observer(path, implement, sim.lost_distance, rear_s=s_o0, implement_s=s_i0)
-    ideal_sensors = scenario.gnss.ideal
+    ideal_sensors = scenario.gnss.ideal and (not moving or robot.ideal_implement_sensors)
     truth = observer if ideal_sensors else Observer(path, implement, math.inf, rear_s=s_o0, implement_s=s_i0)
     substeps = int(round(sim.control_period / sim.integration_step))
     v = sim.speed
     t_max = sim.max_time if sim.max_time is not None else 3.0 * path.length / v + 30.0
-    cols = {c: [] for c in LOG_COLUMNS}
+    cols = {c: [] for c in (*LOG_COLUMNS, *(IMPLEMENT_LOG_COLUMNS if moving else ()))}
+    hitch_m = shift_m = math.nan
     statuses: collections.Counter[str] = collections.Counter()
     call_times: list[float] = []
     t = 0.0
@@ -190,18 +193,24 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
         measured = fix.pose
         age = t - fix.time
         steering_measured = robot.encoder()
-        p_o, p_i = observer.project(measured)
-        t_o, t_i = (p_o, p_i) if ideal_sensors else truth.project(robot.pose)
+        if moving:
+            hitch_m, shift_m = robot.hitch_sensor(), robot.shift_sensor()
+            p_o, p_i = observer.project(measured, robot.measured_working_point(fix, hitch_m, shift_m))
+            t_o, t_i = (p_o, p_i) if ideal_sensors else truth.project(robot.pose, robot.working_point())
+        else:
+            p_o, p_i = observer.project(measured)
+            t_o, t_i = (p_o, p_i) if ideal_sensors else truth.project(robot.pose)
         if t_i.s >= path.length:
             termination = "end"
             break
         obs = observer.observation(p_o, p_i, measured, steering_measured, v, t, age, age > stale_after)
+        obs.hitch_angle, obs.shift_position = hitch_m, shift_m
         tic = time.perf_counter()
         cmd = controller.compute(obs)
         call_times.append(time.perf_counter() - tic)
         statuses[cmd.status.value] += 1
         pose = robot.pose
-        ix, iy = implement.position(pose)
+        ix, iy = robot.working_point()[:2] if moving else implement.position(pose)
         for key, value in (
             ("t", t), ("s", t_o.s), ("x", pose.x), ("y", pose.y), ("heading", pose.heading),
             ("steering_command", cmd.steering_angle), ("steering_actual", robot.actuator.wheel_angle),
@@ -212,6 +221,15 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
             ("front_slip", robot.front_slip), ("measurement_age", age), ("status", cmd.status.value),
         ):
             cols[key].append(value)
+        if moving:
+            towed = robot.towed
+            for key, value in (
+                ("hitch_angle", towed.hitch_angle(pose) if towed else math.nan), ("hitch_angle_measured", hitch_m),
+                ("implement_heading", robot.implement_heading if towed else math.nan),
+                ("shift_position", robot.shift if robot.side_shift else math.nan), ("shift_measured", shift_m),
+                ("shift_command", (cmd.shift or 0.0) if robot.side_shift else math.nan),
+            ):
+                cols[key].append(value)
         if cmd.status is Status.LOST_PATH:
             lost_since = t if lost_since is None else lost_since
             if t - lost_since >= sim.lost_timeout - 1e-9:
@@ -219,7 +237,7 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
                 break
         else:
             lost_since = None
-        robot.advance(cmd.steering_angle, step * sim.control_period, substeps)
+        robot.advance(cmd.steering_angle, step * sim.control_period, substeps, cmd.shift)
         step += 1
         t = step * sim.control_period
         if progress is not None and step % 100 == 0:

@@ -13,6 +13,10 @@
 | ``optimal_predictive_slip`` | implement | the paper's law with sideslip observer (named variant) |
 | ``backstepping_slip`` | implement | backstepping with sideslip observer (named variant) |
 | ``optimal_preview`` | implement | LQ optimal preview control (beyond the paper, this project's law) |
+| ``towed_path_shift`` | towed implement | rear axle offset by the implement's steady-turning offset (practitioner's baseline) |
+| ``towed_preview`` | towed implement | the preview law on the tractor–implement model (this project's) |
+| ``sideshift_coordinated`` | implement + side-shift | steering on the centred point, the shift on the rest (this project's) |
+| ``sideshift_only`` | implement + side-shift | path-shift steering, the shift alone corrects (comparison) |
 
 Adding a law is one entry in :data:`_LAW_CLASSES`: a :class:`~.base.Law` subclass with a ``name``
 and a ``params_type`` (a :class:`~.base.LawParams` with a ``law`` literal field). The registry
@@ -43,8 +47,10 @@ from .observation import Observer, make_observation
 from .optimal_predictive import OptimalPredictive, OptimalPredictiveParams, horizon_sums
 from .preview import OptimalPreview, PreviewParams
 from .replay import CommandReplay
+from .sideshift import SideShiftCoordinated, SideShiftCoordinatedParams, SideShiftOnly, SideShiftOnlyParams
 from .slip import (BacksteppingSlip, BacksteppingSlipParams, OptimalPredictiveSlip, OptimalPredictiveSlipParams,
                    SlipObserver)
+from .towed import TowedPathShift, TowedPathShiftParams, TowedPreview, TowedPreviewParams
 
 __all__ = [
     "Controller", "Law", "Observation", "Observer", "make_observation", "Status", "SteeringCommand", "LawParams",
@@ -52,14 +58,17 @@ __all__ = [
     "Backstepping", "BacksteppingParams", "LateralServoing", "LateralServoingParams", "RearAxle", "RearAxleParams",
     "PurePursuit", "PurePursuitParams", "OffsetPurePursuit", "OffsetPurePursuitParams", "Stanley", "StanleyParams",
     "NMPC", "NMPCParams", "CommandReplay", "SlipObserver", "OptimalPredictiveSlip", "OptimalPredictiveSlipParams",
-    "BacksteppingSlip", "BacksteppingSlipParams", "OptimalPreview", "PreviewParams", "LAWS", "ControllerParams",
+    "BacksteppingSlip", "BacksteppingSlipParams", "OptimalPreview", "PreviewParams", "TowedPathShift",
+    "TowedPathShiftParams", "TowedPreview", "TowedPreviewParams", "SideShiftCoordinated", "SideShiftCoordinatedParams",
+    "SideShiftOnly", "SideShiftOnlyParams", "LAWS", "ControllerParams",
     "make_controller", "default_params", "parameter_reference",
 ]
 
 #: Every law of the registry, in the order tables list them.
 _LAW_CLASSES: tuple[type[Law], ...] = (
     OptimalPredictive, Backstepping, LateralServoing, RearAxle, PurePursuit, OffsetPurePursuit, Stanley, NMPC,
-    OptimalPredictiveSlip, BacksteppingSlip, OptimalPreview,
+    OptimalPredictiveSlip, BacksteppingSlip, OptimalPreview, TowedPathShift, TowedPreview, SideShiftCoordinated,
+    SideShiftOnly,
 )
 
 #: law name → (parameter model, controller class)

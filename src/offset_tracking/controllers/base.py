@@ -107,6 +107,11 @@ class Observation:
         s since the pose measurement was taken (GNSS latency and rate).
     stale : bool, default False
         The pose measurement is older than the sensor allows.
+    hitch_angle : float, default NaN
+        ψ (rad), the measured hitch angle of a towed implement (tractor heading minus implement
+        heading, + the tractor to the left of the implement); NaN for a mounted implement.
+    shift_position : float, default NaN
+        σ_m (m, + left), the measured side-shift position; NaN without a side-shift.
     """
 
     lateral_error: float
@@ -127,6 +132,8 @@ class Observation:
     path: Path | None = None
     measurement_age: float = 0.0
     stale: bool = False
+    hitch_angle: float = math.nan
+    shift_position: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,11 +149,15 @@ class SteeringCommand:
         The health of the step.
     detail : str, default ""
         Why, in words (e.g. the angle asked and the limit); empty when there is nothing to say.
+    shift : float or None, default None
+        The side-shift command (m, + left) of a law that commands one; None: the shift is held
+        at the centre of its stroke.
     """
 
     steering_angle: float
     status: Status = Status.OK
     detail: str = ""
+    shift: float | None = None
 
 
 class Controller(ABC):

@@ -117,7 +117,8 @@ class Observer:
         self.implement_tracker.reset(implement_s)
         return rear_s, implement_s
 
-    def project(self, pose: Pose) -> tuple[Projection, Projection]:
+    def project(self, pose: Pose, working_point: tuple[float, float, float] | None = None
+                ) -> tuple[Projection, Projection]:
         """(projection of O, projection of I) for the pose of O; the latter's ``lateral_error`` is
         the exact e_I and its ``s`` the implement's foot point.
 
@@ -125,6 +126,9 @@ class Observer:
         ----------
         pose : Pose
             The (measured) pose of the rear-axle centre O: x, y (m, world frame), heading (rad).
+        working_point : tuple of float, optional
+            (x, y, heading) (m, m, rad, world) of an implement that moves (towed, side-shifted),
+            projected instead of the rigid point I of ``pose``.
 
         Returns
         -------
@@ -133,8 +137,10 @@ class Observer:
         implement : Projection
             I projected at its own foot point by the implement's tracker.
         """
-        return (self.rear_tracker.project(pose.x, pose.y, pose.heading),
-                implement_error(self.implement_tracker, pose, self.implement))
+        rear = self.rear_tracker.project(pose.x, pose.y, pose.heading)
+        if working_point is not None:
+            return rear, self.implement_tracker.project(*working_point)
+        return rear, implement_error(self.implement_tracker, pose, self.implement)
 
     def observation(self, rear: Projection, implement: Projection, pose: Pose, steering_measured: float,
                     speed: float, time: float, measurement_age: float = 0.0, stale: bool = False) -> Observation:

@@ -47,7 +47,7 @@ from scipy.linalg import expm, solve_discrete_are
 from ..plant.vehicle import Implement
 from .base import Law, LawParams, Observation, Status
 
-__all__ = ["PreviewParams", "OptimalPreview", "preview_gains"]
+__all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains"]
 
 
 class PreviewParams(LawParams):
@@ -102,6 +102,53 @@ def _bend_weights(i_s: float, step: float) -> tuple[int, np.ndarray]:
     return j0, omega
 
 
+def lq_preview(A: np.ndarray, B: np.ndarray, E: np.ndarray, C: np.ndarray, Q: np.ndarray, rate_weight: float,
+               n_prev: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The LQ preview gains of a discrete model x⁺ = A x + B Δu + E c, output e = C x − r (any
+    state size): (K, f_w, f_r, P), truncated after ``n_prev`` steps, the tails of the sums on the
+    last gains (the disturbance and the reference held at their last previewed values)."""
+    n = A.shape[0]
+    R = np.array([[rate_weight]])
+    P = solve_discrete_are(A, B[:, None], Q, R)
+    G = 1.0 / (rate_weight + B @ P @ B)
+    K = G * (B @ P @ A)
+    Acl_T = (A - np.outer(B, K)).T
+    f_w = np.zeros(n_prev + 1)
+    f_r = np.zeros(n_prev + 1)
+    f_w[0] = G * (B @ P @ E)
+    power = np.eye(n)  # (A_cᵀ)^i
+    for i in range(n_prev):
+        f_r[i + 1] = -G * (B @ power @ C)
+        power = Acl_T @ power
+        f_w[i + 1] = G * (B @ power @ P @ E)
+    # Beyond the window the disturbance and the reference are taken to stay at their last previewed
+    # values: the tails of the (convergent) sums go onto the last gains. A constant reference (the
+    # −I_y part, an output offset) thus gets the exact infinite-horizon gain Σ f_r.
+    inv = np.linalg.inv(np.eye(n) - Acl_T)
+    f_w[-1] += G * (B @ power @ Acl_T @ inv @ P @ E)
+    f_r[-1] += -G * (B @ power @ inv @ C)
+    return K, f_w, f_r, P
+
+
+def fold_curvature_gains(f_w: np.ndarray, f_r: np.ndarray, lever: float, lateral: float, step: float,
+                         use_curvature: bool) -> tuple[int, np.ndarray, float, float]:
+    """The feed-forward as gains on the curvature: with r_i = Δ(s_i) − I_y and Δ the bend over the
+    lever ``lever`` (:func:`_bend_weights`), returns (n0, g over c(s + (n0 + n) h), constant term,
+    Σ f_r)."""
+    n_prev = len(f_w) - 1
+    if not use_curvature:
+        f_w = np.zeros_like(f_w)
+    j0, omega = _bend_weights(lever, step) if use_curvature else (0, np.zeros(1))
+    n0 = min(0, j0)
+    n1 = n_prev + max(0, j0 + len(omega) - 1)
+    g = np.zeros(n1 - n0 + 1)
+    g[-n0:-n0 + n_prev + 1] += f_w
+    for i in range(n_prev + 1):
+        start = i + j0 - n0
+        g[start:start + len(omega)] += f_r[i] * omega
+    return n0, g, -lateral * float(np.sum(f_r)), float(np.sum(f_r))
+
+
 @functools.lru_cache(maxsize=64)
 def preview_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float,
                   preview: float, rate_weight: float, heading_weight: float, use_curvature: bool):
@@ -110,39 +157,10 @@ def preview_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: f
     imp = Implement(i_s, i_y)
     A, B, E, C = _model(wheelbase, imp, speed, tau, step)
     Q = np.outer(C, C) + heading_weight * np.diag([0.0, 1.0, 0.0, 0.0]) + 1e-9 * np.eye(4)
-    R = np.array([[rate_weight]])
-    P = solve_discrete_are(A, B[:, None], Q, R)
-    G = 1.0 / (rate_weight + B @ P @ B)
-    K = G * (B @ P @ A)
-    Acl_T = (A - np.outer(B, K)).T
-    n_prev = int(round(preview / step))
-    f_w = np.zeros(n_prev + 1)
-    f_r = np.zeros(n_prev + 1)
-    f_w[0] = G * (B @ P @ E)
-    power = np.eye(4)  # (A_cᵀ)^i
-    for i in range(n_prev):
-        f_r[i + 1] = -G * (B @ power @ C)
-        power = Acl_T @ power
-        f_w[i + 1] = G * (B @ power @ P @ E)
-    # Beyond the window the disturbance and the reference are taken to stay at their last previewed
-    # values: the tails of the (convergent) sums go onto the last gains. A constant reference (the
-    # −I_y part, an output offset) thus gets the exact infinite-horizon gain Σ f_r.
-    inv = np.linalg.inv(np.eye(4) - Acl_T)
-    f_w[-1] += G * (B @ power @ Acl_T @ inv @ P @ E)
-    f_r[-1] += -G * (B @ power @ inv @ C)
-    if not use_curvature:
-        f_w[:] = 0.0
+    K, f_w, f_r, P = lq_preview(A, B, E, C, Q, rate_weight, int(round(preview / step)))
     # r_i = Δ(s_i) − I_y, Δ(s_i) = Σ_j ω_j c(s + (i + j0 + j) h): fold into gains on c
-    j0, omega = _bend_weights(i_s, step) if use_curvature else (0, np.zeros(1))
-    n0 = min(0, j0)
-    n1 = n_prev + max(0, j0 + len(omega) - 1)
-    g = np.zeros(n1 - n0 + 1)
-    g[-n0:-n0 + n_prev + 1] += f_w
-    for i in range(n_prev + 1):
-        start = i + j0 - n0
-        g[start:start + len(omega)] += f_r[i] * omega
-    const = -i_y * float(np.sum(f_r))
-    return K, n0, g, const, float(np.sum(f_r)), P
+    n0, g, const, f_r_sum = fold_curvature_gains(f_w, f_r, i_s, i_y, step, use_curvature)
+    return K, n0, g, const, f_r_sum, P
 
 
 class OptimalPreview(Law):

@@ -16,7 +16,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["LOG_COLUMNS", "Delimited", "read_text", "split_delimited", "write_log_csv", "read_log_columns",
+__all__ = ["IMPLEMENT_LOG_COLUMNS", "LOG_COLUMNS", "Delimited", "read_text", "split_delimited", "write_log_csv", "read_log_columns",
            "write_table", "read_table", "parse_number", "json_ready", "json_text"]
 
 #: Columns of the simulator's run log, with units.
@@ -40,6 +40,17 @@ LOG_COLUMNS = {
     "front_slip": "rad, β_F of the plant",
     "measurement_age": "s, age of the GNSS fix the controller used",
     "status": "controller status of the step",
+}
+
+#: The columns of an implement that moves (towed, or on a side-shift), after :data:`LOG_COLUMNS`
+#: in the logs of such runs (NaN where the implement has no such part).
+IMPLEMENT_LOG_COLUMNS = {
+    "hitch_angle": "rad, ψ = θ − θ_2 of a towed implement (true)",
+    "hitch_angle_measured": "rad, ψ as the hitch-angle sensor read it",
+    "implement_heading": "rad, θ_2: the towed implement's heading, CCW from +x",
+    "shift_position": "m, the side-shift's position σ (true, + left)",
+    "shift_measured": "m, σ as its sensor read it",
+    "shift_command": "m, the side-shift command",
 }
 
 #: Text columns of a tidy table (the others are read back as numbers where they are numbers).
@@ -136,10 +147,14 @@ def write_log_csv(log: Mapping[str, np.ndarray], file: str | FilePath, columns: 
 
 
 def read_log_columns(file: str | FilePath) -> dict[str, np.ndarray]:
-    """Read a log written by :func:`write_log_csv` back as its columns (``status`` as text)."""
+    """Read a log written by :func:`write_log_csv` back as its columns (``status`` as text; the
+    :data:`IMPLEMENT_LOG_COLUMNS` too when the file has them)."""
     with FilePath(file).open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
-    return {c: np.array([r[c] for r in rows], dtype=object if c == "status" else float) for c in LOG_COLUMNS}
+        reader = csv.DictReader(fh)
+        rows = list(reader)
+        header = reader.fieldnames or []
+    columns = [*LOG_COLUMNS, *(c for c in IMPLEMENT_LOG_COLUMNS if c in header)]
+    return {c: np.array([r[c] for r in rows], dtype=object if c == "status" else float) for c in columns}
 
 
 def write_table(file: str | FilePath, rows: Sequence[Mapping[str, Any]],

@@ -6,20 +6,29 @@ Each integration step of ``dt`` seconds, with the steering command held::
     δ, speed, heading ─► SlipParams.sideslip ─► (β_R, β_F)
     pose, δ, β ─► bicycle_step (exact arc) ─► new true pose ─► GNSSReceiver (fixes of it)
 
+With an implement that moves (``implement.towed``, ``implement.side_shift``), each step also
+advances the towed implement along the tractor's arc (:class:`~.towed.TowedImplement`) and the
+side-shift actuator (:class:`~.sideshift.SideShift`) holding its command.
+
 Every random effect draws from its own stream of one seed (the actuator's encoder noise from the
-first child of ``numpy.random.SeedSequence(seed)``, the GNSS receiver from the second), so
-switching one effect on does not change the noise of another. The same robot serves the
+first child of ``numpy.random.SeedSequence(seed)``, the GNSS receiver from the second, the
+side-shift's sensor from the third, the hitch-angle sensor from the fourth, the implement's GNSS
+antenna from the fifth), so switching one effect on does not change the noise of another. The same robot serves the
 closed-loop simulator and the simulated robot of the ROS 2 graph.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .actuator import ActuatorParams, SteeringActuator
 from .sensors import Fix, GNSSParams, GNSSReceiver
+from .sideshift import SideShift
 from .slip import SlipParams
-from .vehicle import Pose, VehicleGeometry, bicycle_step
+from .towed import TowedImplement, working_point_from_antenna
+from .vehicle import Implement, Pose, VehicleGeometry, bicycle_step
 
 __all__ = ["Robot"]
 
@@ -45,11 +54,14 @@ class Robot:
         Integration step (s).
     seed : int
         Seed of every random effect.
+    implement : Implement, optional
+        The implement, when it moves (towed, or on a side-shift); a towed one starts in line with
+        the tractor.
     """
 
     def __init__(self, geometry: VehicleGeometry, actuator: ActuatorParams, gnss: GNSSParams, slip: SlipParams,
-                 pose: Pose, speed: float, dt: float, seed: int = 0) -> None:
-        streams = np.random.SeedSequence(seed).spawn(2)
+                 pose: Pose, speed: float, dt: float, seed: int = 0, implement: Implement | None = None) -> None:
+        streams = np.random.SeedSequence(seed).spawn(5)
         self.geometry = geometry
         self.slip = slip
         self.speed = float(speed)
@@ -60,7 +72,109 @@ class Robot:
         self.pose = pose
         self.rear_slip = 0.0
         self.front_slip = 0.0
+        self.implement = implement
+        self.side_shift = (SideShift(implement.side_shift, dt, np.random.default_rng(streams[2]))
+                           if implement is not None and implement.side_shift is not None else None)
+        towed = implement.towed if implement is not None else None
+        self.towed = TowedImplement(towed, pose.heading, np.random.default_rng(streams[3])) if towed else None
+        self.implement_gnss = (GNSSReceiver(gnss, np.random.default_rng(streams[4]))
+                               if towed is not None and towed.antenna else None)
         self.gnss.update(0.0, pose)
+        if self.implement_gnss is not None:
+            self.implement_gnss.update(0.0, Pose(*self.towed.antenna_pose(pose)))
+
+    @property
+    def shift(self) -> float:
+        """σ (m, + left), the side-shift's true position (0 without one)."""
+        return self.side_shift.position if self.side_shift is not None else 0.0
+
+    def shift_sensor(self) -> float:
+        """The side-shift's position sensor σ_m (m); NaN without a side-shift.
+
+        Returns
+        -------
+        float
+            The measured shift (m, + left).
+        """
+        return self.side_shift.measure() if self.side_shift is not None else math.nan
+
+    def hitch_sensor(self) -> float:
+        """The hitch-angle sensor's reading ψ_m (rad); NaN for a mounted implement.
+
+        Returns
+        -------
+        float
+            The measured hitch angle (rad).
+        """
+        return self.towed.measure_hitch_angle(self.pose) if self.towed is not None else math.nan
+
+    @property
+    def implement_heading(self) -> float:
+        """θ_2 (rad): the towed implement's heading; the tractor's for a mounted implement."""
+        return self.towed.heading if self.towed is not None else self.pose.heading
+
+    def working_point(self, pose: Pose | None = None, hitch_angle: float | None = None,
+                      shift: float | None = None) -> tuple[float, float, float]:
+        """The implement's working point (m, world) and the heading of what carries it (rad).
+
+        Parameters
+        ----------
+        pose : Pose, optional
+            The tractor's pose; default the true one.
+        hitch_angle : float, optional
+            ψ (rad) of a towed implement; default the true one.
+        shift : float, optional
+            σ (m); default the true one.
+
+        Returns
+        -------
+        tuple of float
+            (x, y, heading): the working point and the implement's heading (the tractor's when
+            mounted).
+        """
+        pose = self.pose if pose is None else pose
+        shift = self.shift if shift is None else shift
+        if self.towed is not None:
+            heading = self.towed.heading if hitch_angle is None else pose.heading - hitch_angle
+            x, y = TowedImplement(self.towed.params, heading).points(pose, shift)["working"]
+            return x, y, heading
+        imp = self.implement
+        x, y = (Implement(imp.longitudinal, imp.lateral + shift).position(pose) if imp is not None
+                else (pose.x, pose.y))
+        return x, y, pose.heading
+
+    def measured_working_point(self, fix: Fix, hitch_angle: float, shift: float) -> tuple[float, float, float]:
+        """The working point as the robot measures it: from the implement's own GNSS antenna if it
+        has one, else from the tractor's fix and the hitch-angle sensor.
+
+        Parameters
+        ----------
+        fix : Fix
+            The tractor's latest fix.
+        hitch_angle : float
+            The measured hitch angle ψ_m (rad; NaN for a mounted implement).
+        shift : float
+            The measured shift σ_m (m; 0 or NaN without a side-shift).
+
+        Returns
+        -------
+        tuple of float
+            (x, y, heading) as :meth:`working_point`.
+        """
+        shift = 0.0 if not math.isfinite(shift) else shift
+        if self.implement_gnss is not None:
+            p = self.implement_gnss.latest().pose
+            x, y = working_point_from_antenna(p.x, p.y, p.heading, self.towed.params, shift)
+            return x, y, p.heading
+        return self.working_point(fix.pose, hitch_angle if self.towed is not None else None, shift)
+
+    @property
+    def ideal_implement_sensors(self) -> bool:
+        """Whether the implement's own sensors (hitch angle, shift position) are noise-free."""
+        towed_ok = self.towed is None or (self.towed.params.hitch_angle_noise == 0
+                                          and self.towed.params.hitch_angle_bias == 0
+                                          and self.implement_gnss is None)
+        return towed_ok and (self.side_shift is None or self.side_shift.params.sensor_noise == 0)
 
     def fix(self) -> Fix:
         """The latest GNSS fix delivered.
@@ -83,11 +197,11 @@ class Robot:
         """
         return self.actuator.measure()
 
-    def advance(self, command: float, start_time: float, steps: int) -> None:
+    def advance(self, command: float, start_time: float, steps: int, shift_command: float | None = None) -> None:
         """Hold ``command`` (rad) for ``steps`` integration steps from ``start_time`` (s).
 
-        Each step moves the actuator, the sideslip and the true pose, and gives the GNSS receiver
-        the new pose at its time.
+        Each step moves the actuator, the sideslip and the true pose, the towed implement and the
+        side-shift, and gives the GNSS receivers the new poses at their time.
 
         Parameters
         ----------
@@ -97,15 +211,26 @@ class Robot:
             Time (s) at the start of the first step; step ``j`` ends at ``start_time + (j + 1) dt``.
         steps : int
             Number of integration steps of ``dt``.
+        shift_command : float, optional
+            The side-shift command (m, + left); None: the centre.
         """
         actuator, slip, gnss = self.actuator, self.slip, self.gnss
         v, dt, wheelbase = self.speed, self.dt, self.geometry.wheelbase
         pose, beta_r, beta_f = self.pose, self.rear_slip, self.front_slip
         active = slip.active
+        towed, side_shift, implement_gnss = self.towed, self.side_shift, self.implement_gnss
+        shift_target = 0.0 if shift_command is None else float(shift_command)
         for j in range(steps):
             delta = actuator.step(command)
             if active:
                 beta_r, beta_f = slip.sideslip(v, delta, pose.heading, wheelbase)
+            if towed is not None:  # along the arc bicycle_step takes: its yaw rate and sideslip
+                omega = v * math.cos(beta_r) * (math.tan(delta + beta_f) - math.tan(beta_r)) / wheelbase
+                towed.step(pose, v, omega, dt, beta_r)
+            if side_shift is not None:
+                side_shift.step(shift_target)
             pose = bicycle_step(pose, v, delta, wheelbase, dt, beta_r, beta_f)
             gnss.update(start_time + (j + 1) * dt, pose)
+            if implement_gnss is not None:
+                implement_gnss.update(start_time + (j + 1) * dt, Pose(*towed.antenna_pose(pose)))
         self.pose, self.rear_slip, self.front_slip = pose, beta_r, beta_f

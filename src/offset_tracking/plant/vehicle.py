@@ -10,10 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from pydantic import Field
+from typing import Any
+
+from pydantic import Field, model_validator
 
 from ..geometry.tracker import PathTracker, Projection
 from ..parameters import Parameters
+from .sideshift import SideShiftParams
+from .towed import TowedParams
 
 __all__ = [
     "Pose",
@@ -99,11 +103,44 @@ class Implement(Parameters):
         I_s (m), + in front of the rear axle; in [−10, 10]. Required.
     lateral : float, default 0.0
         I_y (m), + to the left; in [−5, 5].
+    towed : TowedParams, optional
+        The implement is towed on a drawbar (:mod:`offset_tracking.plant.towed`): (I_s, I_y) is
+        then where its working point is with the implement in line with the tractor,
+        (h_x − d + w_x, h_y + w_y), and may be left out (it is filled in; a different value is
+        refused).
+    side_shift : SideShiftParams, optional
+        A side-shift frame moves the working point sideways (:mod:`offset_tracking.plant.sideshift`):
+        (I_s, I_y) is the working point with the shift at the centre of its stroke.
     """
 
     positional = ("longitudinal", "lateral")
     longitudinal: float = Field(ge=-10, le=10, description="I_s (m), + in front of the rear axle")
     lateral: float = Field(0.0, ge=-5, le=5, description="I_y (m), + to the left")
+    towed: TowedParams | None = Field(None, description="a towed implement (hitch, drawbar, working point, sensors)")
+    side_shift: SideShiftParams | None = Field(None, description="a side-shift frame moving the working point "
+                                                                 "sideways")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _in_line_with_the_tractor(cls, data: Any) -> Any:
+        """A towed implement's (I_s, I_y): filled in when not given, refused when different."""
+        if not isinstance(data, dict) or not isinstance(data.get("towed"), (dict, TowedParams)):
+            return data
+        try:
+            towed = data["towed"] if isinstance(data["towed"], TowedParams) else TowedParams(**data["towed"])
+        except (ValueError, TypeError):
+            return data  # refused by the field itself, with its own message
+        i_s, i_y = towed.straight_equivalent
+        data = dict(data)
+        for name, value in (("longitudinal", i_s), ("lateral", i_y)):
+            given = data.get(name)
+            if given is None:
+                data[name] = value
+            elif isinstance(given, (int, float)) and not isinstance(given, bool) and abs(given - value) > 1e-9:
+                raise ValueError(f"{name} {given:g} m: with a towed implement the working point in line with the "
+                                 f"tractor is at ({i_s:g}, {i_y:g}) m (hitch − drawbar + working point); leave "
+                                 "longitudinal and lateral out")
+        return data
 
     def position(self, pose: Pose) -> tuple[float, float]:
         """World position of I: P_O + I_s (cos θ, sin θ) + I_y (−sin θ, cos θ).
