@@ -6,7 +6,9 @@ Writes, under src/offset_tracking/scenario/library/:
   with seeded Gaussian RTK-like noise (σ = 1.5 cm per axis);
 - data/coverage.f2c: a coverage planner's output in Fields2Cover's text format (``x y z angle
   velocity len dir type`` per state): three 40 m swaths 10 m apart joined by R 5 m semicircles;
-- one TOML file per kind, implement side and speed (``<kind>_<side>[_v<speed>].toml``).
+- one TOML file per kind, implement side and speed (``<kind>_<side>[_v<speed>].toml``);
+- one TOML file per moving arrangement and path (``<kind>_towed.toml``: a towed implement on a
+  drawbar; ``<kind>_sideshift.toml``: the rear implement on a side-shift frame), docs/implements.md.
 
 Everything is deterministic (fixed seed, fixed formatting): running it again rewrites the same
 bytes, which tests/test_library.py checks. Run from the repository root:
@@ -363,6 +365,80 @@ lost_distance = {kind.lost_distance}              # m{lost_note}
     return name, text
 
 
+# ---- implements that move (docs/implements.md) ---------------------------------------------------
+
+#: The towed implement: hitch 0.5 m behind the rear axle, 3 m drawbar, working point on the
+#: implement's axle, in line 3.5 m behind the rear axle.
+TOWED = {"hitch_longitudinal": -0.5, "hitch_lateral": 0.0, "drawbar": 3.0, "working_longitudinal": 0.0,
+         "working_lateral": 0.0}
+#: The side-shift frame (a camera-guided hoe's): ±0.15 m, lag 0.1 s, 0.3 m/s, 1 mm dead band.
+SIDE_SHIFT = {"stroke": 0.15, "time_constant": 0.1, "rate_limit": 0.3, "dead_band": 0.001}
+PATH1 = _segments([straight(10.0, "L1"), arc(20.0, 20.0, "left", "C1"), arc(15.0, 20.0, "right", "C2"),
+                   straight(8.0, "L2")])
+#: The paths of the moving arrangements: path 1 and four kinds of the library.
+MOVING_PATHS = {"path1": ("Paper-like validation path 1 (L1 10, C1 R 20 left 20 m, C2 R 15 right 20 m, L2 8)", PATH1),
+                **{k.name: (k.summary, k.path) for k in KINDS if k.name in ("uturn", "s_bends", "sinuous_row",
+                                                                         "long_pass")}}
+ARRANGEMENTS = {
+    "towed": ("towed implement (hitch 0.5 m behind the rear axle, drawbar 3 m)", "towed_preview",
+              ("towed_path_shift", "optimal_preview")),
+    "sideshift": ("rear implement (-2, -0.5) m on a side-shift frame (±0.15 m, lag 0.1 s)", "sideshift_coordinated",
+                  ("sideshift_only", "optimal_preview")),
+}
+
+
+def _table(fields: dict[str, float]) -> str:
+    return "".join(f"{k} = {v!r}\n" for k, v in fields.items())
+
+
+def moving_toml(kind: str, arrangement: str) -> tuple[str, str]:
+    name = f"{kind}_{arrangement}"
+    summary, path = MOVING_PATHS[kind]
+    what, law, alternatives = ARRANGEMENTS[arrangement]
+    start = "" if "points_file" in path else "start = [0.0, 0.0, 0.0]          # x (m), y (m), heading (rad)\n"
+    if arrangement == "towed":
+        implement = ("# (I_s, I_y) is filled in: the working point in line with the tractor, (-3.5, 0) m\n"
+                     "[implement.towed]\n" + _table(TOWED))
+    else:
+        i_s, i_y = IMPLEMENT["rear"]
+        implement = (f"longitudinal = {i_s}              # I_s (m): the working point, shift centred\n"
+                     f"lateral = {i_y}\n\n[implement.side_shift]\n" + _table(SIDE_SHIFT))
+    alts = "".join(f'\n[[alternatives]]\nlaw = "{a}"\n' for a in alternatives)
+    text = f"""# Built-in scenario library (docs/implements.md): '{kind}' with a {what}.
+# Written by benchmarks/make_library_data.py; edit that script, not this file.
+name = "{name}"
+description = "{summary}; {what}, 1 m/s, law {law}"
+
+[path]
+{start}{path}
+
+[vehicle]
+wheelbase = {WHEELBASE}                  # L (m)
+steering_limit = {STEERING_LIMIT}             # δ_max (rad)
+
+[actuator]
+time_constant = 0.3              # τ (s), first-order steering lag
+rate_limit = 0.5                 # δ̇_max (rad/s)
+
+[implement]
+{implement}
+[controller]
+law = "{law}"
+{alts}
+[simulation]
+speed = 1.0                      # v (m/s)
+control_period = 0.05            # s
+integration_step = 0.01          # s
+lost_distance = 2.0              # m
+"""
+    return name, text
+
+
+def moving_names() -> list[str]:
+    """Names of the library's scenarios with an implement that moves."""
+    return sorted(f"{k}_{a}" for k in MOVING_PATHS for a in ARRANGEMENTS)
+
+
 def all_files() -> dict[Path, str]:
     files = {DATA / "sinuous_row.csv": sinuous_csv(), DATA / "coverage.f2c": coverage_f2c()}
     for kind in KINDS:
@@ -371,6 +447,10 @@ def all_files() -> dict[Path, str]:
             for v in speeds:
                 name, text = scenario_toml(kind, side, v)
                 files[SCENARIOS / f"{name}.toml"] = text
+    for kind in MOVING_PATHS:
+        for arrangement in ARRANGEMENTS:
+            name, text = moving_toml(kind, arrangement)
+            files[SCENARIOS / f"{name}.toml"] = text
     return files
 
 

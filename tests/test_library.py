@@ -19,6 +19,8 @@ sys.modules.setdefault("make_library_data", gen)
 _spec.loader.exec_module(gen)
 
 NAMES = gen.library_names()
+MOVING = gen.moving_names()  # a towed implement or a side-shift (tests/test_implements.py)
+RIGID = [n for n in NAMES if n not in MOVING]
 BASE = [f"{kind.name}_{side}" for kind in gen.KINDS for side in ("rear", "front")]
 POINTS_FILE = [n for n in BASE if n.startswith(("sinuous_row", "coverage"))]
 
@@ -48,13 +50,14 @@ def test_files_are_what_the_generator_writes():
 
 def test_library_is_built_in():
     assert set(NAMES) <= set(builtin_scenarios())
-    assert len(NAMES) == 2 * len(gen.KINDS) + 2 * 2 * len(gen.SPEED_KINDS)
+    assert len(RIGID) == 2 * len(gen.KINDS) + 2 * 2 * len(gen.SPEED_KINDS)
+    assert len(MOVING) == len(gen.MOVING_PATHS) * len(gen.ARRANGEMENTS) and set(MOVING) <= set(NAMES)
     for kind in gen.SPEED_KINDS:
         for side in ("rear", "front"):
             assert [_load(f"{kind}_{side}{tag}").simulation.speed for tag in ("_v0p5", "", "_v2")] == [0.5, 1.0, 2.0]
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", RIGID)
 def test_scenario_loads_with_the_documented_robot_and_gains(name):
     sc = _load(name)
     assert sc.name == name

@@ -38,12 +38,17 @@ from ..scenario import PLANTS, Scenario, ScenarioError, builtin_scenarios, load_
 from ..scenario.plants import is_deterministic
 from .sweep import STAT_COLUMNS, Sweep, run_sweeps
 
-__all__ = ["DEFAULT_LAWS", "QUICK_LAWS", "QUICK_SCENARIOS", "DEFAULT_SEEDS", "COLUMNS", "Cell", "Scorecard",
+__all__ = ["DEFAULT_LAWS", "IMPLEMENT_LAWS", "implement_scenarios", "QUICK_LAWS", "QUICK_SCENARIOS", "DEFAULT_SEEDS", "COLUMNS", "Cell", "Scorecard",
            "scorecard", "library_scenarios", "resolve_laws", "resolve_scenarios", "resolve_plants"]
 
+#: The laws for an implement that moves (towed, side-shift; docs/implements.md): ``laws="implements"``
+#: with the steering-only comparison, ``optimal_preview``. On a mounted implement they fall back to
+#: a law already in the default set, so the default scorecard leaves them out.
+IMPLEMENT_LAWS = ("towed_path_shift", "towed_preview", "sideshift_coordinated", "sideshift_only", "optimal_preview")
 #: The laws of the default scorecard: every law but the NMPC (~10 ms per step today: the library
-#: on one plant and seed would take it about 9 minutes); ``laws="all"`` adds it.
-DEFAULT_LAWS = tuple(law for law in LAWS if law != "nmpc")
+#: on one plant and seed would take it about 9 minutes) and the moving implements' own;
+#: ``laws="all"`` adds them.
+DEFAULT_LAWS = tuple(law for law in LAWS if law != "nmpc" and law not in IMPLEMENT_LAWS[:-1])
 #: ``quick``: the paper's law, ours, the paper's with the sideslip observer, and the
 #: predecessor's backstepping with it (which oscillates and loses paths: the verdicts get tested).
 QUICK_LAWS = ("optimal_predictive", "optimal_preview", "optimal_predictive_slip", "backstepping_slip")
@@ -73,7 +78,23 @@ def library_scenarios() -> list[str]:
     list of str
         Scenario names, sorted.
     """
-    return [n for n in builtin_scenarios() if not n.startswith(("path1_", "path2_"))]
+    return [n for n in builtin_scenarios() if not n.startswith(("path1_", "path2_")) and not n.endswith(_MOVING)]
+
+
+#: Name endings of the built-in scenarios with an implement that moves.
+_MOVING = ("_towed", "_sideshift")
+
+
+def implement_scenarios() -> list[str]:
+    """The built-in scenarios with an implement that moves (``*_towed``, ``*_sideshift``;
+    docs/implements.md), path 1's included.
+
+    Returns
+    -------
+    list of str
+        Scenario names, sorted.
+    """
+    return [n for n in builtin_scenarios() if n.endswith(_MOVING)]
 
 
 def _resolve(spec: str | Sequence[str] | None, what: str, aliases: Mapping[str, Sequence[str]],
@@ -97,15 +118,18 @@ def _resolve(spec: str | Sequence[str] | None, what: str, aliases: Mapping[str, 
 
 def resolve_laws(spec: str | Sequence[str] | None) -> list[str]:
     """Law names from a list or a comma-separated text, in the order given; None or ``"default"``
-    is :data:`DEFAULT_LAWS`, ``"all"`` every law (the NMPC too), ``"quick"`` :data:`QUICK_LAWS`.
-    An unknown law raises ValueError."""
-    return _resolve(spec, "law", {"default": DEFAULT_LAWS, "all": tuple(LAWS), "quick": QUICK_LAWS}, list(LAWS))
+    is :data:`DEFAULT_LAWS`, ``"all"`` every law (the NMPC too), ``"quick"`` :data:`QUICK_LAWS`,
+    ``"implements"`` :data:`IMPLEMENT_LAWS`. An unknown law raises ValueError."""
+    return _resolve(spec, "law", {"default": DEFAULT_LAWS, "all": tuple(LAWS), "quick": QUICK_LAWS,
+                                  "implements": IMPLEMENT_LAWS}, list(LAWS))
 
 
 def resolve_scenarios(spec: str | Sequence[str] | None) -> list[str]:
     """Built-in scenario names or TOML files from a list or a comma-separated text, in the order
-    given; None or ``"library"`` is :func:`library_scenarios`, ``"quick"`` :data:`QUICK_SCENARIOS`."""
-    return _resolve(spec, "scenario", {"library": library_scenarios(), "quick": QUICK_SCENARIOS}, None)
+    given; None or ``"library"`` is :func:`library_scenarios`, ``"quick"`` :data:`QUICK_SCENARIOS`,
+    ``"implements"`` :func:`implement_scenarios`."""
+    return _resolve(spec, "scenario", {"library": library_scenarios(), "quick": QUICK_SCENARIOS,
+                                       "implements": implement_scenarios()}, None)
 
 
 def resolve_plants(spec: str | Sequence[str] | None) -> list[str]:

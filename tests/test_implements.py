@@ -1,0 +1,163 @@
+"""Implements that move: the laws for a towed implement and a side-shift, their scenarios and runs."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from offset_tracking.controllers import LAWS, Observation, Status, default_params, make_controller
+from offset_tracking.controllers.towed import steady_state_shift, towed_preview_gains
+from offset_tracking.geometry import Path, arc, straight
+from offset_tracking.io.tables import IMPLEMENT_LOG_COLUMNS, read_log_columns
+from offset_tracking.plant.towed import TowedParams, steady_offset
+from offset_tracking.plant.vehicle import Implement, VehicleGeometry
+from offset_tracking.scenario import Scenario, ScenarioError, load_scenario
+from offset_tracking.simulation import simulate
+
+GEOM = VehicleGeometry(1.5, 0.6)
+PATH = Path.from_primitives([straight(10), arc(15, 20, "left"), straight(10)])
+MOVING_LAWS = ("towed_path_shift", "towed_preview", "sideshift_coordinated", "sideshift_only")
+TOWED = Implement(towed={"hitch_longitudinal": -0.5, "drawbar": 3.0})
+SHIFTED = Implement(-2.0, -0.5, side_shift={"stroke": 0.15})
+BOTH = Implement(towed={"hitch_longitudinal": -0.5, "drawbar": 3.0, "working_lateral": 0.3},
+                 side_shift={"stroke": 0.2})
+nasty = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e6, 1e6), st.floats(-3, 3),
+                  st.just(0.0))
+
+
+@settings(max_examples=150, deadline=None)
+@given(law=st.sampled_from(MOVING_LAWS), implement=st.sampled_from([TOWED, SHIFTED, BOTH, Implement(-2.0, -0.5)]),
+       y=nasty, th=nasty, c=nasty, e=nasty, dm=nasty, psi=nasty, sigma=nasty, v=st.floats(0.0, 5.0),
+       ch=st.floats(-0.5, 0.5), lost=st.booleans())
+def test_no_input_makes_a_moving_implement_law_return_nan_or_leave_its_limits(law, implement, y, th, c, e, dm, psi,
+                                                                             sigma, v, ch, lost):
+    ctrl = make_controller(default_params(law, implement), GEOM, implement)
+    obs = Observation(y, th, c, e, dm, speed=v, s=5.0, curvature_ahead=lambda d: ch, lost=lost, path=PATH,
+                      position_x=5.0, position_y=0.0, heading=0.0, implement_s=2.0, hitch_angle=psi,
+                      shift_position=sigma)
+    for _ in range(3):
+        cmd = ctrl.compute(obs)
+        assert math.isfinite(cmd.steering_angle) and abs(cmd.steering_angle) <= GEOM.steering_limit
+        if implement.side_shift is not None and law.startswith("sideshift"):
+            assert cmd.shift is not None and math.isfinite(cmd.shift)
+            assert abs(cmd.shift) <= implement.side_shift.stroke
+        else:
+            assert cmd.shift is None
+        if lost:
+            assert cmd.status is Status.LOST_PATH
+
+
+def test_the_towed_preview_needs_the_hitch_angle_and_holds_without_it():
+    ctrl = make_controller(default_params("towed_preview", TOWED), GEOM, TOWED)
+    good = Observation(0.1, 0.0, 0.0, 0.1, 0.0, s=2.0, path=PATH, hitch_angle=0.0)
+    first = ctrl.compute(good)
+    assert first.status is Status.OK and first.steering_angle < 0  # e_I > 0 (left): steer right
+    cmd = ctrl.compute(Observation(0.1, 0.0, 0.0, 0.1, 0.0, s=2.0, path=PATH))
+    assert cmd.status is Status.INVALID_INPUT and "hitch angle" in cmd.detail
+    assert cmd.steering_angle == first.steering_angle
+
+
+@pytest.mark.parametrize("law", ["sideshift_coordinated", "sideshift_only"])
+def test_the_shift_corrects_at_once_and_is_held_with_the_steering(law):
+    ctrl = make_controller(LAWS[law][0](filter_time=0.0), GEOM, SHIFTED)
+    obs = dict(lateral_error=0.0, heading_error=0.0, curvature=0.0, implement_error=0.05, steering_measured=0.0,
+               s=2.0, path=PATH, shift_position=0.02)
+    cmd = ctrl.compute(Observation(**obs))
+    # the working point is 5 cm left with the shift at 2 cm: centred it would be 3 cm left
+    assert cmd.shift == pytest.approx(-0.03)
+    held = ctrl.compute(Observation(**{**obs, "lateral_error": math.nan}))
+    assert held.status is Status.INVALID_INPUT and held.shift == cmd.shift
+    far = ctrl.compute(Observation(**{**obs, "implement_error": 0.5}))
+    assert far.shift == pytest.approx(-SHIFTED.side_shift.stroke)  # clipped to the stroke
+    end = ctrl.compute(Observation(**{**obs, "past_end": True}))
+    assert end.status is Status.END_OF_PATH and end.shift == 0.0
+
+
+def test_the_towed_laws_fall_back_to_the_mounted_ones_without_a_towed_implement():
+    imp = Implement(-2.0, -0.5)
+    obs = Observation(0.1, 0.05, 0.02, 0.08, 0.01, s=5.0, path=PATH, curvature_ahead=lambda d: 0.05)
+    pairs = (("towed_path_shift", "lateral_servoing"),
+             ("towed_preview", "optimal_preview"))
+    for towed_law, mounted_law in pairs:
+        params = LAWS[towed_law][0](**{k: v for k, v in LAWS[mounted_law][0]().model_dump().items() if k != "law"})
+        a = make_controller(params, GEOM, imp).compute(obs)
+        b = make_controller(LAWS[mounted_law][0](), GEOM, imp).compute(obs)
+        assert a.steering_angle == pytest.approx(b.steering_angle, abs=1e-12)
+
+
+@given(hx=st.floats(-1.5, 0.0), d=st.floats(1.0, 5.0), wx=st.floats(-1.0, 0.5), wy=st.floats(-0.5, 0.5))
+@settings(max_examples=40, deadline=None)
+def test_the_linear_model_agrees_with_the_exact_steady_state_to_first_order(hx, d, wx, wy):
+    towed = TowedParams(hitch_longitudinal=hx, drawbar=d, working_longitudinal=wx, working_lateral=wy)
+    assert steady_state_shift(0.0, 1.5, towed) == (0.0, 0.0, 0.0)
+    small = [np.abs(steady_state_shift(c, 1.5, towed)) for c in (1e-3, 2e-3)]
+    # the shifts are of second order in c or higher: doubling c multiplies them by 4 or more (a first
+    # order disagreement would double them), and they are tiny
+    for a in small[0]:
+        assert a < 1e-4
+    for a, b in zip(*small):
+        assert b >= 3.9 * a - 1e-15
+
+
+def test_the_towed_gains_are_cached_and_stable():
+    towed = TOWED.towed
+    K, n0, g, const, f_r_sum = towed_preview_gains(1.5, towed, 1.0, 0.3, 0.05, 10.0, 30.0, 1e-4, True)
+    assert K.shape == (5,) and np.all(np.isfinite(g)) and n0 < 0  # the lever behind the rear axle
+    assert towed_preview_gains(1.5, towed, 1.0, 0.3, 0.05, 10.0, 30.0, 1e-4, True)[0] is K
+
+
+def test_a_towed_implement_scenario_fills_in_its_working_point_and_refuses_another():
+    sc = load_scenario("uturn_towed")
+    assert (sc.implement.longitudinal, sc.implement.lateral) == (-3.5, 0.0)
+    data = sc.model_dump()
+    data["implement"] = {"longitudinal": -2.0, "towed": {"drawbar": 3.0}}
+    with pytest.raises(ScenarioError, match=r"working point in line with the tractor is at \(-3.5, 0\) m"):
+        Scenario.from_dict(data)
+    data["implement"] = {"towed": {"drawbar": 0.0}}
+    with pytest.raises(ScenarioError, match="drawbar: must be > 0"):
+        Scenario.from_dict(data)
+
+
+@pytest.mark.parametrize("name", ["uturn_towed", "s_bends_towed"])
+def test_the_towed_preview_beats_the_path_shift_five_times_on_the_ideal_plant(name):
+    sc = load_scenario(name)
+    peaks = {law: np.max(np.abs(simulate(sc, sc.params_for(law)).log["implement_error"]))
+             for law in ("towed_preview", "towed_path_shift")}
+    assert peaks["towed_path_shift"] > 0.2  # the corner cut is real
+    assert peaks["towed_preview"] * 5 <= peaks["towed_path_shift"]
+
+
+def test_a_towed_run_logs_the_implement_and_its_working_point(tmp_path):
+    sc = load_scenario("path1_towed").with_changes(implement={"towed": {**load_scenario("path1_towed").implement.towed
+                                                                          .model_dump(), "hitch_angle_noise": 0.003}})
+    run = simulate(sc)
+    log = run.log
+    assert run.termination == "end" and set(IMPLEMENT_LOG_COLUMNS) <= set(log)
+    towed = sc.implement.towed
+    c2, s2 = np.cos(log["implement_heading"]), np.sin(log["implement_heading"])
+    ch, sh = np.cos(log["heading"]), np.sin(log["heading"])
+    hitch = (log["x"] + towed.hitch_longitudinal * ch, log["y"] + towed.hitch_longitudinal * sh)
+    assert np.allclose(log["implement_x"], hitch[0] - towed.drawbar * c2, atol=1e-12)
+    assert np.allclose(log["implement_y"], hitch[1] - towed.drawbar * s2, atol=1e-12)
+    psi = log["hitch_angle"]
+    assert psi.max() > 0.1 and psi.min() < -0.1  # C1 left, C2 right
+    assert np.std(log["hitch_angle_measured"] - psi) == pytest.approx(0.003, rel=0.15)
+    # the measured error is not the true one (the sensor's noise goes through the lever)
+    assert not np.allclose(log["implement_error"], log["implement_error_measured"])
+    run.write_csv(tmp_path / "run.csv")
+    back = read_log_columns(tmp_path / "run.csv")
+    assert np.allclose(back["hitch_angle"], psi)
+
+
+def test_a_side_shift_run_corrects_the_steering_law_and_stays_in_its_stroke():
+    sc = load_scenario("s_bends_sideshift")
+    runs = {law: simulate(sc, sc.params_for(law)) for law in ("sideshift_coordinated", "optimal_preview")}
+    coordinated, steering = runs["sideshift_coordinated"], runs["optimal_preview"]
+    peak = {law: np.max(np.abs(r.log["implement_error"])) for law, r in runs.items()}
+    assert peak["sideshift_coordinated"] < 0.5 * peak["optimal_preview"]
+    shift = coordinated.log["shift_position"]
+    assert np.max(np.abs(shift)) <= 0.15 + 1e-12 and np.max(np.abs(shift)) > 0.005  # it did work
+    assert np.all(steering.log["shift_position"] == 0.0)  # a steering-only law: the shift stays centred
+    # the centring: the shift ends back near the centre of its stroke
+    assert abs(shift[-1]) < 0.01
