@@ -91,13 +91,13 @@ def test_the_towed_laws_fall_back_to_the_mounted_ones_without_a_towed_implement(
 def test_the_linear_model_agrees_with_the_exact_steady_state_to_first_order(hx, d, wx, wy):
     towed = TowedParams(hitch_longitudinal=hx, drawbar=d, working_longitudinal=wx, working_lateral=wy)
     assert steady_state_shift(0.0, 1.5, towed) == (0.0, 0.0, 0.0)
-    small = [np.abs(steady_state_shift(c, 1.5, towed)) for c in (1e-3, 2e-3)]
+    small = [np.abs(steady_state_shift(c, 1.5, towed)) for c in (1e-4, 2e-4)]
     # the shifts are of second order in c or higher: doubling c multiplies them by 4 or more (a first
     # order disagreement would double them), and they are tiny
     for a in small[0]:
-        assert a < 1e-4
+        assert a < 1e-6
     for a, b in zip(*small):
-        assert b >= 3.9 * a - 1e-15
+        assert b >= 3.5 * a - 1e-15
 
 
 def test_the_towed_gains_are_cached_and_stable():

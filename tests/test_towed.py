@@ -186,6 +186,7 @@ def test_side_shift_lag_rate_limit_and_stroke():
     for _ in range(2000):
         shift.step(1.0)  # asks beyond the stroke
     assert shift.position == pytest.approx(0.15) and shift.at_limit
+    assert not SideShift(SideShiftParams(stroke=0.15), dt).at_limit
     slow = SideShift(SideShiftParams(time_constant=0.0, rate_limit=0.05), dt)
     for _ in range(1000):
         slow.step(0.15)

@@ -586,10 +586,13 @@ def scorecard_cmd(
     = FilePath("out/scorecard"),
     quick: Annotated[bool, typer.Option(help="A token amount of work (4 laws, one scenario of each kind, one seed; "
                                              "under 2 minutes on 2 cores), for tests.")] = False,
-    laws: Annotated[str | None, typer.Option(help="Comma-separated laws, 'default' (every law but the NMPC) or "
-                                                  "'all' (the NMPC too: slow).")] = None,
-    scenarios: Annotated[str | None, typer.Option(help="Comma-separated built-in names or TOML files, or "
-                                                       "'library' (default: the built-in library).")] = None,
+    laws: Annotated[str | None, typer.Option(help="Comma-separated laws, 'default' (every law but the NMPC and "
+                                                  "the moving implements' own), 'all' (the NMPC too: slow) or "
+                                                  "'implements' (the laws for a towed implement or a side-shift, "
+                                                  "docs/implements.md).")] = None,
+    scenarios: Annotated[str | None, typer.Option(help="Comma-separated built-in names or TOML files, "
+                                                       "'library' (default: the built-in library) or 'implements' "
+                                                       "(its towed and side-shift scenarios).")] = None,
     plants: Annotated[str | None, typer.Option(help="Comma-separated plants: ideal, field_flat, field_slope "
                                                     "(default: all three).")] = None,
     seeds: Annotated[int | None, typer.Option(min=1, max=MAX_SEEDS, help="Seeds per cell on the field plants "

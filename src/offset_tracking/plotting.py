@@ -25,7 +25,8 @@ class RunResult(Protocol):
     log: Mapping[str, np.ndarray]
     metrics: Mapping[str, Mapping[str, float]]
 
-__all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories", "plot_peaks", "plot_scorecard"]
+__all__ = ["shade_segments", "plot_run", "plot_validation", "plot_trajectories", "plot_peaks", "plot_scorecard",
+           "plot_implement"]
 
 _SEGMENT_COLOURS = ("#dbe9f6", "#fde7cf", "#dff2df", "#f3dff2", "#eeeeee", "#fff6c8")
 
@@ -285,6 +286,75 @@ def plot_scorecard(grids: Mapping[str, Mapping[tuple[str, str], tuple[float, str
                loc="outside lower center", ncol=2, fontsize=8, frameon=False)
     if title:
         fig.suptitle(title, fontsize=10)
+    return _save(fig, file)
+
+
+def plot_implement(runs: Mapping[str, RunResult], file: str | FilePath, title: str | None = None) -> FilePath:
+    """Runs of an implement that moves, law by law: the plan view with the tractor's rear axle (dashed)
+    and the implement's working point (solid); e_I against the working point's arc length; and the
+    hitch angle (towed) or the shift's position over its stroke (side-shift, the stroke's ends drawn),
+    against the same arc length.
+
+    Parameters
+    ----------
+    runs : mapping of str to RunResult
+        Label → run (the simulator's, whose log has the columns of
+        :data:`~offset_tracking.io.tables.IMPLEMENT_LOG_COLUMNS`), on one path.
+    file : str or pathlib.Path
+        The image file written.
+    title : str, optional
+        The figure's title; default the first run's scenario name.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        When ``runs`` is empty.
+    """
+    if not runs:
+        raise ValueError("no run to draw")
+    first = next(iter(runs.values()))
+    path, log0 = first.path, first.log
+    shift = "shift_position" in log0 and np.isfinite(log0["shift_position"]).any()
+    hitch = "hitch_angle" in log0 and np.isfinite(log0["hitch_angle"]).any()
+    extra = [name for name, present in (("hitch", hitch), ("shift", shift)) if present]
+    fig, axes = plt.subplots(2 + len(extra), 1, figsize=(9, 9 + 2.5 * len(extra)),
+                             gridspec_kw={"height_ratios": [1.6, 1] + [1] * len(extra)})
+    _plan_view(axes[0], path, list(runs.items()))
+    ax_e = axes[1]
+    shade_segments(ax_e, path)
+    ax_e.axhline(0, color="k", lw=0.6)
+    for i, (label, run) in enumerate(runs.items()):
+        peak = np.max(np.abs(run.log["implement_error"]))
+        ax_e.plot(run.log["implement_s"], run.log["implement_error"], lw=1.3, color=f"C{i}",
+                  label=f"{label} (max |e_I| {peak:.3f} m)")
+    ax_e.set_ylabel("working point's error e_I (m)")
+    ax_e.legend(fontsize=8, loc="best")
+    for ax, kind in zip(axes[2:], extra):
+        shade_segments(ax, path, label=False)
+        for i, (label, run) in enumerate(runs.items()):
+            column = "hitch_angle" if kind == "hitch" else "shift_position"
+            if column in run.log:
+                ax.plot(run.log["implement_s"], run.log[column], lw=1.2, color=f"C{i}", label=label)
+        if kind == "shift":
+            stroke = first.scenario.implement.side_shift.stroke
+            for end in (-stroke, stroke):
+                ax.axhline(end, color="k", lw=1.0, ls=":")
+            ax.set_ylim(-1.15 * stroke, 1.15 * stroke)
+            ax.set_ylabel(f"shift σ (m), stroke ±{stroke:g}")
+        else:
+            ax.set_ylabel("hitch angle ψ (rad)")
+        ax.axhline(0, color="k", lw=0.6)
+    for ax in axes[1:]:
+        ax.set_xlim(0, path.length)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("arc length of the working point's foot point s_I (m)")
+    fig.suptitle(title or first.scenario.name, fontsize=10)
+    fig.tight_layout()
     return _save(fig, file)
 
 

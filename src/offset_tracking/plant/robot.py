@@ -28,7 +28,7 @@ from .sensors import Fix, GNSSParams, GNSSReceiver
 from .sideshift import SideShift
 from .slip import SlipParams
 from .towed import TowedImplement, working_point_from_antenna
-from .vehicle import Implement, Pose, VehicleGeometry, bicycle_step
+from .vehicle import Implement, Pose, VehicleGeometry, bicycle_step, working_point
 
 __all__ = ["Robot"]
 
@@ -134,14 +134,11 @@ class Robot:
         """
         pose = self.pose if pose is None else pose
         shift = self.shift if shift is None else shift
-        if self.towed is not None:
-            heading = self.towed.heading if hitch_angle is None else pose.heading - hitch_angle
-            x, y = TowedImplement(self.towed.params, heading).points(pose, shift)["working"]
-            return x, y, heading
-        imp = self.implement
-        x, y = (Implement(imp.longitudinal, imp.lateral + shift).position(pose) if imp is not None
-                else (pose.x, pose.y))
-        return x, y, pose.heading
+        if self.implement is None:
+            return pose.x, pose.y, pose.heading
+        if self.towed is not None and hitch_angle is None:
+            hitch_angle = pose.heading - self.towed.heading
+        return working_point(self.implement, pose, math.nan if hitch_angle is None else hitch_angle, shift)
 
     def measured_working_point(self, fix: Fix, hitch_angle: float, shift: float) -> tuple[float, float, float]:
         """The working point as the robot measures it: from the implement's own GNSS antenna if it

@@ -17,7 +17,26 @@ from pydantic import Field
 from ..parameters import Parameters
 from .actuator import ActuatorParams, SteeringActuator
 
-__all__ = ["SideShiftParams", "SideShift"]
+__all__ = ["SideShiftParams", "SideShift", "at_stroke_end"]
+
+
+def at_stroke_end(position, stroke: float):
+    """Whether a shift ``position`` (m; a float or an array) is at either end of a ±``stroke`` (m):
+    within 1 % of the stroke of it.
+
+    Parameters
+    ----------
+    position : float or numpy.ndarray
+        σ (m).
+    stroke : float
+        The stroke (m, > 0).
+
+    Returns
+    -------
+    bool or numpy.ndarray
+        True where |σ| ≥ 0.99 stroke.
+    """
+    return np.abs(position) >= 0.99 * stroke
 
 
 class SideShiftParams(Parameters):
@@ -83,8 +102,9 @@ class SideShift:
 
     @property
     def at_limit(self) -> bool:
-        """Whether the shift is at either end of its stroke (within 0.1 mm)."""
-        return abs(self._actuator.angle) >= self.params.stroke - 1e-4
+        """Whether the shift is at either end of its stroke: within 1 % of the stroke of it (a dead
+        band stops the lagged approach short of the end)."""
+        return at_stroke_end(self._actuator.angle, self.params.stroke)
 
     def measure(self) -> float:
         """The position sensor's reading σ_m (m).

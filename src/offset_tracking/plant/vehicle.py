@@ -17,7 +17,7 @@ from pydantic import Field, model_validator
 from ..geometry.tracker import PathTracker, Projection
 from ..parameters import Parameters
 from .sideshift import SideShiftParams
-from .towed import TowedParams
+from .towed import TowedParams, towed_points
 
 __all__ = [
     "Pose",
@@ -25,6 +25,7 @@ __all__ = [
     "Implement",
     "bicycle_step",
     "implement_error",
+    "working_point",
     "terrain_attitude",
     "implement_error_straight",
     "implement_error_osculating",
@@ -216,6 +217,47 @@ def terrain_attitude(slope: float, downhill: float, heading: float) -> tuple[flo
     roll = math.asin(-s * math.sin(rel))
     pitch = math.asin(min(max(s * math.cos(rel) / math.cos(roll), -1.0), 1.0))
     return roll, pitch
+
+
+def working_point(implement: Implement, pose: Pose, hitch_angle: float = math.nan,
+                  shift: float = 0.0) -> tuple[float, float, float]:
+    """Where the implement's working point is (m, world) and the heading of what carries it (rad),
+    for the tractor's ``pose``: the rigid point I shifted sideways by ``shift``, or, for a towed
+    implement, the working point of :func:`~offset_tracking.plant.towed.towed_points` with the
+    implement's heading θ − ``hitch_angle``.
+
+    Parameters
+    ----------
+    implement : Implement
+        The implement (mounted or towed).
+    pose : Pose
+        The tractor's rear-axle pose (m, m, rad).
+    hitch_angle : float, default NaN
+        ψ (rad) of a towed implement; NaN (or any value) for a mounted one.
+    shift : float, default 0.0
+        σ (m, + left), the side-shift's position.
+
+    Returns
+    -------
+    tuple of float
+        (x, y, heading): the working point and the heading of the implement (the tractor's when
+        mounted).
+
+    Raises
+    ------
+    ValueError
+        For a towed implement without a finite hitch angle.
+    """
+    if implement.towed is not None:
+        if not math.isfinite(hitch_angle):
+            raise ValueError(f"a towed implement's working point needs the hitch angle, got {hitch_angle}")
+        heading = pose.heading - hitch_angle
+        x, y = towed_points(pose, heading, implement.towed, shift)["working"]
+        return x, y, heading
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    lat = implement.lateral + shift
+    return (pose.x + implement.longitudinal * c - lat * s, pose.y + implement.longitudinal * s + lat * c,
+            pose.heading)
 
 
 def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:

@@ -1,0 +1,162 @@
+"""Measure the laws for implements that move (docs/implements.md): the tables and the figures.
+
+* Towed implement (``*_towed``): every law of the scenario on the ideal plant, five paths (peak and
+  median |e_I|, the path shift's peak over the preview law's); on the field plants (flat, slope)
+  over seeds, with a hitch-angle sensor of σ 0.005 rad, the U-turn, the S-bends and path 1 (peak
+  and median over the seeds, the worst run, the verdicts).
+* Side-shift (``*_sideshift``): path 1 on the field plants over seeds (median |e_I|, the peak after
+  the first straight, the share of steps with the shift at its stroke's end), the same with an
+  ideal GNSS (what the measurement costs), and the five paths on the ideal plant.
+* The controller's median time per step of each law (µs, this machine).
+
+Run from the repository root (about 4 minutes with 20 seeds on one core)::
+
+    python benchmarks/implements.py --seeds 20 --out out/implements   # tables.md and the figures
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from offset_tracking.plant.sideshift import at_stroke_end
+from offset_tracking.plotting import plot_implement
+from offset_tracking.scenario import load_scenario
+from offset_tracking.scenario.plants import with_plant
+from offset_tracking.simulation import simulate
+
+PATHS = ("path1", "uturn", "s_bends", "sinuous_row", "long_pass")
+TOWED_LAWS = ("towed_path_shift", "towed_preview", "optimal_preview")
+SHIFT_LAWS = ("sideshift_coordinated", "sideshift_only", "optimal_preview")
+HITCH_NOISE = 0.005  # rad, σ of the hitch-angle sensor on the field plants
+
+
+def _runs(scenario, law, seeds):
+    out = []
+    for seed in seeds:
+        sc = scenario.with_changes(simulation={"seed": seed})
+        out.append(simulate(sc, sc.params_for(law)))
+    return out
+
+
+def _stats(run, after=0.0):
+    e = np.abs(run.log["implement_error"])
+    s = run.log["implement_s"]
+    shift = run.log.get("shift_position")
+    at_limit = (float(np.mean(at_stroke_end(shift, run.scenario.implement.side_shift.stroke)))
+                if shift is not None and run.scenario.implement.side_shift is not None else float("nan"))
+    return {"peak": float(e.max()), "peak_after": float(e[s > after].max()), "median": float(np.median(e)),
+            "limit": at_limit, "us": 1e6 * float(np.median(run.controller_seconds)), "verdict": run.verdict}
+
+
+def towed_tables(seeds: list[int]) -> tuple[list[str], dict]:
+    lines = ["## Towed implement, ideal plant", "",
+             "| path | " + " | ".join(f"{law} peak / median (m)" for law in TOWED_LAWS) + " | path shift ÷ preview |",
+             "|---|" + "---:|" * (len(TOWED_LAWS) + 1)]
+    timing: dict[str, list[float]] = {}
+    for path in PATHS:
+        sc = load_scenario(f"{path}_towed")
+        st = {law: _stats(_runs(sc, law, [0])[0]) for law in TOWED_LAWS}
+        for law in TOWED_LAWS:
+            timing.setdefault(law, []).append(st[law]["us"])
+        ratio = st["towed_path_shift"]["peak"] / st["towed_preview"]["peak"]
+        lines.append(f"| {path} | " + " | ".join(f"{st[law]['peak']:.3f} / {st[law]['median']:.2g}"
+                                                  for law in TOWED_LAWS) + f" | {ratio:.1f}× |")
+    lines += ["", f"## Towed implement, field plants ({len(seeds)} seeds, hitch-angle sensor σ {HITCH_NOISE} rad)", "",
+              "| path | plant | law | peak (median over seeds) | worst peak | median | verdicts |",
+              "|---|---|---|---:|---:|---:|---|"]
+    for path in ("uturn", "s_bends", "path1"):
+        base = load_scenario(f"{path}_towed")
+        base = base.with_changes(implement={"towed": {**base.implement.towed.model_dump(),
+                                                      "hitch_angle_noise": HITCH_NOISE}})
+        for plant in ("field_flat", "field_slope"):
+            sc = with_plant(base, plant)
+            for law in ("towed_path_shift", "towed_preview"):
+                st = [_stats(r) for r in _runs(sc, law, seeds)]
+                verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
+                lines.append(f"| {path} | {plant} | {law} | {np.median([x['peak'] for x in st]):.3f} | "
+                             f"{max(x['peak'] for x in st):.3f} | {np.median([x['median'] for x in st]):.4f} | "
+                             + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
+    return lines, timing
+
+
+def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
+    lines = [f"## Side-shift, path 1 on the field plants ({len(seeds)} seeds)", "",
+             "Median over the seeds of each run's median |e_I| and of its peak after the first straight (L1, "
+             "10 m); the largest share of steps with the shift at either end of its stroke.", "",
+             "| plant | law | median (m) | peak after L1 (m) | worst peak after L1 (m) | at stroke's end | verdicts |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    timing: dict[str, list[float]] = {}
+    base = load_scenario("path1_sideshift")
+    for plant, label in (("field_slope", "field_slope"), ("field_flat", "field_flat"),
+                         ("field_slope", "field_slope, ideal GNSS")):
+        sc = with_plant(base, plant)
+        if "ideal GNSS" in label:
+            sc = sc.with_changes(gnss={"preset": "ideal"})
+        for law in SHIFT_LAWS:
+            st = [_stats(r, after=10.0) for r in _runs(sc, law, seeds)]
+            timing.setdefault(law, []).extend(x["us"] for x in st)
+            verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
+            lines.append(f"| {label} | {law} | {np.median([x['median'] for x in st]):.4f} | "
+                         f"{np.median([x['peak_after'] for x in st]):.3f} | {max(x['peak_after'] for x in st):.3f} | "
+                         f"{100 * max(x['limit'] for x in st):.2f} % | "
+                         + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
+    lines += ["", "## Side-shift, ideal plant", "",
+              "| path | " + " | ".join(f"{law} peak / median (m)" for law in SHIFT_LAWS) + " |",
+              "|---|" + "---:|" * len(SHIFT_LAWS)]
+    for path in PATHS:
+        sc = load_scenario(f"{path}_sideshift")
+        st = {law: _stats(_runs(sc, law, [0])[0]) for law in SHIFT_LAWS}
+        lines.append(f"| {path} | " + " | ".join(f"{st[law]['peak']:.3f} / {st[law]['median']:.2g}"
+                                                  for law in SHIFT_LAWS) + " |")
+    return lines, timing
+
+
+def figures(out: Path) -> list[Path]:
+    sc = load_scenario("uturn_towed")
+    towed = plot_implement({law: simulate(sc, sc.params_for(law)) for law in TOWED_LAWS[:2]},
+                           out / "implements_towed.png", "uturn_towed, ideal plant: the tractor's rear axle (dashed) "
+                           "and the towed implement's working point (solid)")
+    sc = with_plant(load_scenario("path1_sideshift"), "field_slope")
+    shift = plot_implement({law: simulate(sc, sc.params_for(law)) for law in SHIFT_LAWS},
+                           out / "implements_sideshift.png", "path1_sideshift on the field plant with the slope "
+                           "(seed 0): the shift over its stroke")
+    return [towed, shift]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20, help="seeds on the field plants (default 20)")
+    ap.add_argument("--out", type=Path, default=Path("out/implements"), help="folder written")
+    ap.add_argument("--only", choices=("towed", "shift", "figures"), default=None, help="one part only")
+    args = ap.parse_args(argv)
+    if args.seeds < 1:
+        ap.error("--seeds must be at least 1")
+    args.out.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(args.seeds))
+    lines: list[str] = ["# Implements that move: measured by benchmarks/implements.py", ""]
+    timing: dict[str, list[float]] = {}
+    for part, fn in (("towed", towed_tables), ("shift", shift_tables)):
+        if args.only in (None, part):
+            more, t = fn(seeds)
+            lines += more + [""]
+            for law, us in t.items():
+                timing.setdefault(law, []).extend(us)
+    if timing:
+        lines += ["## Time per control step (median µs, this machine)", "", "| law | µs |", "|---|---:|"]
+        lines += [f"| {law} | {np.median(us):.0f} |" for law, us in timing.items()]
+    if args.only in (None, "figures"):
+        for file in figures(args.out):
+            print(f"wrote {file}")
+    table = args.out / "tables.md"
+    table.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+    print(f"wrote {table}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
