@@ -86,8 +86,10 @@ def towed_tables(seeds: list[int]) -> tuple[list[str], dict]:
 def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
     lines = [f"## Side-shift, path 1 on the field plants ({len(seeds)} seeds)", "",
              "Median over the seeds of each run's median |e_I| and of its peak after the first straight (L1, "
-             "10 m); the largest share of steps with the shift at either end of its stroke.", "",
-             "| plant | law | median (m) | peak after L1 (m) | worst peak after L1 (m) | at stroke's end | verdicts |",
+             "10 m); the share of all the steps with the shift at either end of its stroke (within 1 % of it), "
+             "and the largest share in one run.", "",
+             "| plant | law | median (m) | peak after L1 (m) | worst peak after L1 (m) | at stroke's end: all / worst run "
+             "| verdicts |",
              "|---|---|---:|---:|---:|---:|---|"]
     timing: dict[str, list[float]] = {}
     base = load_scenario("path1_sideshift")
@@ -102,7 +104,7 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
             verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
             lines.append(f"| {label} | {law} | {np.median([x['median'] for x in st]):.4f} | "
                          f"{np.median([x['peak_after'] for x in st]):.3f} | {max(x['peak_after'] for x in st):.3f} | "
-                         f"{100 * max(x['limit'] for x in st):.2f} % | "
+                         f"{100 * np.mean([x['limit'] for x in st]):.2f} % / {100 * max(x['limit'] for x in st):.2f} % | "
                          + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
     lines += ["", "## Side-shift, ideal plant", "",
               "| path | " + " | ".join(f"{law} peak / median (m)" for law in SHIFT_LAWS) + " |",
