@@ -189,6 +189,21 @@ def test_replay_against_a_path_file(tmp_path):
     assert len(rows) == len(run.log["t"]) and np.percentile(diff, 95) < 1e-3, np.percentile(diff, [50, 95, 100])
 
 
+def test_replay_runs_the_scenarios_estimator(tmp_path):
+    """A field scenario's logged run is replayed through its estimator unless --estimator none."""
+    from offset_tracking.scenario import load_scenario
+    from offset_tracking.simulation import simulate
+
+    simulate(load_scenario("path1_rear_field").with_changes(simulation={"max_time": 3.0})).write_csv(tmp_path / "log.csv")
+    args = ["replay", str(tmp_path / "log.csv"), "--scenario", "path1_rear_field", "--out", str(tmp_path / "out")]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0 and "through the estimator" in res.output, res.output
+    res = runner.invoke(app, [*args, "--estimator", "none"])
+    assert res.exit_code == 0 and "through the estimator" not in res.output, res.output
+    res = runner.invoke(app, [*args, "--estimator", "kalman"])
+    assert res.exit_code == 2 and "--estimator must be" in res.output, res.output
+
+
 # ---- bad input at the command line: refused before any work, with a message, exit 2 ---------------------
 
 @pytest.fixture
@@ -363,7 +378,7 @@ def _scenario_text_with(old, new):
 
 def test_help_says_what_the_commands_do():
     """Each command's summary is one line (the list of commands shows no broken sentences); tune's
-    help keeps its [controller] and points to the list of laws; compare promises no logs; the demo's
+    help keeps its [controller] and points to the list of laws; compare promises logs only with --logs; the demo's
     optimum time is today's."""
     import typer.main
 
@@ -380,7 +395,8 @@ def test_help_says_what_the_commands_do():
         assert summary and "\n" not in summary and len(summary) < 110, (name, summary)
     tune = runner.invoke(app, ["tune", "--help"], env={"COLUMNS": "200"}).output
     assert "[controller] table" in tune and "offset-tracking laws" in tune
-    assert "log" not in next(p.help for p in group.commands["compare"].params if p.name == "out")
+    out_help = next(p.help for p in group.commands["compare"].params if p.name == "out")
+    assert "log" not in out_help.replace("with --logs, the logs", "")  # logs only when --logs asks for them
     assert "7–20 s" in next(p.help for p in group.commands["demo"].params if p.name == "optimum")
 
 

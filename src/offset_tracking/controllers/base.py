@@ -19,6 +19,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Callable, ClassVar, Mapping
 
+from ..estimation import Estimate
 from ..geometry.path import Path
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
@@ -47,6 +48,8 @@ class Status(str, enum.Enum):
         ``"stale_input"``: the pose measurement is too old; last command held.
     SOLVER_FAILED
         ``"solver_failed"``: a numerical optimiser did not converge; the previous plan is used.
+    SOLVER_LATE
+        ``"solver_late"``: a numerical optimiser overran its time budget; the previous plan is used.
     END_OF_PATH
         ``"end_of_path"``: the controlled point is past the end of the path; steering straight.
     """
@@ -58,6 +61,7 @@ class Status(str, enum.Enum):
     LOST_PATH = "lost_path"  # the robot is farther from the path than the tracker allows; held
     STALE_INPUT = "stale_input"  # the pose measurement is too old; last command held
     SOLVER_FAILED = "solver_failed"  # a numerical optimiser did not converge; the previous plan is used
+    SOLVER_LATE = "solver_late"  # a numerical optimiser overran its time budget; the previous plan is used
     END_OF_PATH = "end_of_path"  # the controlled point is past the end of the path; steering straight
 
 
@@ -112,6 +116,10 @@ class Observation:
         heading, + the tractor to the left of the implement); NaN for a mounted implement.
     shift_position : float, default NaN
         σ_m (m, + left), the measured side-shift position; NaN without a side-shift.
+    estimate : Estimate, optional
+        The state estimator's :class:`~offset_tracking.estimation.Estimate` the pose and steering
+        angle above come from (then filtered and brought to ``time``), or None (raw measurements):
+        the slip model and the prediction over the dead time, for the laws that use them.
     """
 
     lateral_error: float
@@ -134,6 +142,7 @@ class Observation:
     stale: bool = False
     hitch_angle: float = math.nan
     shift_position: float = math.nan
+    estimate: Estimate | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -185,6 +194,19 @@ class Controller(ABC):
     def reset(self) -> None:
         """Forget any internal state (the held command)."""
         self._last = 0.0
+
+    def prepare(self, path: Path, speed: float) -> None:
+        """Get ready to follow ``path`` at ``speed`` (m/s) before the first control step (a law that
+        builds a model of the path, the NMPC, builds it here, so that its first step is in real
+        time); by default nothing to do.
+
+        Parameters
+        ----------
+        path : Path
+            The reference path.
+        speed : float
+            The planned speed (m/s).
+        """
 
     def compute(self, obs: Observation) -> SteeringCommand:
         """One control step: the steering command for this observation. Never NaN, always within

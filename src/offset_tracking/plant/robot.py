@@ -2,19 +2,22 @@
 
 Each integration step of ``dt`` seconds, with the steering command held::
 
-    command ─► SteeringActuator (dead time, lag, rate limit, bias) ─► wheel angle δ
-    δ, speed, heading ─► SlipParams.sideslip ─► (β_R, β_F)
-    pose, δ, β ─► bicycle_step (exact arc) ─► new true pose ─► GNSSReceiver (fixes of it)
+    command ─► SteeringActuator (dead time, lag, rate limit, bias) ─► wheel angle δ, averaged over the step
+    δ, speed, heading, ground patches ─► SlipParams.sideslip ─► (β_R, β_F)
+    pose, δ, β ─► bicycle_step (exact arc) ─► new true pose ─► GNSSReceiver (fixes of it, the
+                                                              antenna leaning with the slope)
 
 With an implement that moves (``implement.towed``, ``implement.side_shift``), each step also
 advances the towed implement along the tractor's arc (:class:`~.towed.TowedImplement`) and the
 side-shift actuator (:class:`~.sideshift.SideShift`) holding its command.
 
-Every random effect draws from its own stream of one seed (the actuator's encoder noise from the
-first child of ``numpy.random.SeedSequence(seed)``, the GNSS receiver from the second, the
-side-shift's sensor from the third, the hitch-angle sensor from the fourth, the implement's GNSS
-antenna from the fifth), so switching one effect on does not change the noise of another. The same robot serves the
-closed-loop simulator and the simulated robot of the ROS 2 graph.
+The IMU reads the body's roll and pitch on the slope (:meth:`Robot.imu_reading`). Every random
+effect draws from its own stream of one seed (the children of ``numpy.random.SeedSequence(seed)``:
+the actuator's encoder noise the first, the GNSS receiver the second, the ground patches the
+third, the IMU the fourth; a side-shift's sensor the fifth, a hitch-angle sensor the sixth, an
+implement's GNSS antenna the seventh), so switching one effect on does not change the noise of
+another. The
+same robot serves the closed-loop simulator and the simulated robot of the ROS 2 graph.
 """
 
 from __future__ import annotations
@@ -24,13 +27,21 @@ import math
 import numpy as np
 
 from .actuator import ActuatorParams, SteeringActuator
-from .sensors import Fix, GNSSParams, GNSSReceiver
+from .sensors import IMU, Fix, GNSSParams, GNSSReceiver, IMUParams
 from .sideshift import SideShift
-from .slip import SlipParams
+from .slip import GroundPatches, SlipParams
 from .towed import TowedImplement, working_point_from_antenna
-from .vehicle import Implement, Pose, VehicleGeometry, bicycle_step, working_point
+from .vehicle import Implement, Pose, VehicleGeometry, bicycle_step, terrain_attitude, working_point
 
-__all__ = ["Robot"]
+__all__ = ["Robot", "random_streams"]
+
+
+def random_streams(seed: int) -> list[np.random.Generator]:
+    """The run's four random streams of ``seed``: the actuator's encoder, the GNSS receiver, the
+    ground patches and the IMU, in that order (each effect its own stream, so switching one on does
+    not change the noise of another; the offline plan draws the patches' realisation from the
+    third)."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
 
 
 class Robot:
@@ -54,34 +65,74 @@ class Robot:
         Integration step (s).
     seed : int
         Seed of every random effect.
+    imu : IMUParams, optional
+        The IMU (default none).
+    steering : float, default 0.0
+        The actuator's angle (rad) at time 0 (its dead-time pipeline is filled with it).
     implement : Implement, optional
         The implement, when it moves (towed, or on a side-shift); a towed one starts in line with
         the tractor.
     """
 
     def __init__(self, geometry: VehicleGeometry, actuator: ActuatorParams, gnss: GNSSParams, slip: SlipParams,
-                 pose: Pose, speed: float, dt: float, seed: int = 0, implement: Implement | None = None) -> None:
-        streams = np.random.SeedSequence(seed).spawn(5)
+                 pose: Pose, speed: float, dt: float, seed: int = 0, *, imu: IMUParams | None = None,
+                 steering: float = 0.0, implement: Implement | None = None) -> None:
+        streams = random_streams(seed)
+        # the moving implement's streams come after the four of random_streams (which they leave as they are)
+        more = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(7)[4:]]
         self.geometry = geometry
         self.slip = slip
         self.speed = float(speed)
         self.dt = float(dt)
-        self.actuator = SteeringActuator(actuator, 0.0, dt, np.random.default_rng(streams[0]),
+        self.actuator = SteeringActuator(actuator, steering, dt, streams[0],
                                          limit=geometry.steering_limit)
-        self.gnss = GNSSReceiver(gnss, np.random.default_rng(streams[1]))
+        self.gnss = GNSSReceiver(gnss, streams[1])
+        self.patches = GroundPatches(slip, streams[2])
+        self.imu = IMU(imu if imu is not None else IMUParams(), streams[3])
+        # the antenna leans with the body's attitude on a slope
+        self._tilted = gnss.antenna_height > 0 and slip.slope > 0
         self.pose = pose
         self.rear_slip = 0.0
         self.front_slip = 0.0
+        self.gnss.update(0.0, pose, self.attitude())
         self.implement = implement
-        self.side_shift = (SideShift(implement.side_shift, dt, np.random.default_rng(streams[2]))
+        self.side_shift = (SideShift(implement.side_shift, dt, more[0])
                            if implement is not None and implement.side_shift is not None else None)
         towed = implement.towed if implement is not None else None
-        self.towed = TowedImplement(towed, pose.heading, np.random.default_rng(streams[3])) if towed else None
-        self.implement_gnss = (GNSSReceiver(gnss, np.random.default_rng(streams[4]))
-                               if towed is not None and towed.antenna else None)
-        self.gnss.update(0.0, pose)
+        self.towed = TowedImplement(towed, pose.heading, more[1]) if towed else None
+        self.implement_gnss = GNSSReceiver(gnss, more[2]) if towed is not None and towed.antenna else None
         if self.implement_gnss is not None:
-            self.implement_gnss.update(0.0, Pose(*self.towed.antenna_pose(pose)))
+            self.implement_gnss.update(0.0, Pose(*self.towed.antenna_pose(pose)), self._implement_attitude())
+
+    def _implement_attitude(self) -> tuple[float, float]:
+        """The towed implement's roll and pitch on the slope (its heading's)."""
+        if not self._tilted:
+            return 0.0, 0.0
+        return terrain_attitude(self.slip.slope, self.slip.downhill, self.towed.heading)
+
+    def attitude(self) -> tuple[float, float]:
+        """The body's true roll and pitch on the slope, at the current pose.
+
+        Returns
+        -------
+        roll, pitch : float
+            rad, REP 103 (roll > 0 the right side down, pitch > 0 the nose down); (0, 0) on flat
+            ground.
+        """
+        slip = self.slip
+        return terrain_attitude(slip.slope, slip.downhill, self.pose.heading)
+
+    def imu_reading(self) -> tuple[float, float] | None:
+        """The IMU's reading of the body's roll and pitch now, or None without an IMU.
+
+        Returns
+        -------
+        tuple of float or None
+            (roll, pitch) (rad, REP 103) with the IMU's noise and bias.
+        """
+        if not self.imu.params.enabled:
+            return None
+        return self.imu.read(*self.attitude())
 
     @property
     def shift(self) -> float:
@@ -140,14 +191,14 @@ class Robot:
             hitch_angle = pose.heading - self.towed.heading
         return working_point(self.implement, pose, math.nan if hitch_angle is None else hitch_angle, shift)
 
-    def measured_working_point(self, fix: Fix, hitch_angle: float, shift: float) -> tuple[float, float, float]:
+    def measured_working_point(self, pose: Pose, hitch_angle: float, shift: float) -> tuple[float, float, float]:
         """The working point as the robot measures it: from the implement's own GNSS antenna if it
-        has one, else from the tractor's fix and the hitch-angle sensor.
+        has one, else from the tractor's measured pose and the hitch-angle sensor.
 
         Parameters
         ----------
-        fix : Fix
-            The tractor's latest fix.
+        pose : Pose
+            The tractor's measured pose (its latest fix, or the estimator's).
         hitch_angle : float
             The measured hitch angle ψ_m (rad; NaN for a mounted implement).
         shift : float
@@ -163,7 +214,7 @@ class Robot:
             p = self.implement_gnss.latest().pose
             x, y = working_point_from_antenna(p.x, p.y, p.heading, self.towed.params, shift)
             return x, y, p.heading
-        return self.working_point(fix.pose, hitch_angle if self.towed is not None else None, shift)
+        return self.working_point(pose, hitch_angle if self.towed is not None else None, shift)
 
     @property
     def ideal_implement_sensors(self) -> bool:
@@ -211,23 +262,27 @@ class Robot:
         shift_command : float, optional
             The side-shift command (m, + left); None: the centre.
         """
-        actuator, slip, gnss = self.actuator, self.slip, self.gnss
+        actuator, slip, gnss, patches = self.actuator, self.slip, self.gnss, self.patches
         v, dt, wheelbase = self.speed, self.dt, self.geometry.wheelbase
         pose, beta_r, beta_f = self.pose, self.rear_slip, self.front_slip
-        active = slip.active
+        active, tilted = slip.active, self._tilted
+        flat = (0.0, 0.0)
         towed, side_shift, implement_gnss = self.towed, self.side_shift, self.implement_gnss
         shift_target = 0.0 if shift_command is None else float(shift_command)
         for j in range(steps):
-            delta = actuator.step(command)
+            actuator.step(command)
+            delta = actuator.mean_wheel_angle  # the angle averaged over the step, not its end value
             if active:
-                beta_r, beta_f = slip.sideslip(v, delta, pose.heading, wheelbase)
+                beta_r, beta_f = slip.sideslip(v, delta, pose.heading, wheelbase, patches.advance(v * dt))
             if towed is not None:  # along the arc bicycle_step takes: its yaw rate and sideslip
                 omega = v * math.cos(beta_r) * (math.tan(delta + beta_f) - math.tan(beta_r)) / wheelbase
                 towed.step(pose, v, omega, dt, beta_r)
             if side_shift is not None:
                 side_shift.step(shift_target)
             pose = bicycle_step(pose, v, delta, wheelbase, dt, beta_r, beta_f)
-            gnss.update(start_time + (j + 1) * dt, pose)
+            gnss.update(start_time + (j + 1) * dt, pose,
+                        terrain_attitude(slip.slope, slip.downhill, pose.heading) if tilted else flat)
             if implement_gnss is not None:
-                implement_gnss.update(start_time + (j + 1) * dt, Pose(*towed.antenna_pose(pose)))
+                implement_gnss.update(start_time + (j + 1) * dt, Pose(*towed.antenna_pose(pose)),
+                                      self._implement_attitude() if tilted else flat)
         self.pose, self.rear_slip, self.front_slip = pose, beta_r, beta_f

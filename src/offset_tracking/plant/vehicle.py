@@ -27,6 +27,7 @@ __all__ = [
     "implement_error",
     "working_point",
     "terrain_attitude",
+    "antenna_offset",
     "implement_error_straight",
     "implement_error_osculating",
     "implement_error_rate",
@@ -258,6 +259,16 @@ def working_point(implement: Implement, pose: Pose, hitch_angle: float = math.na
     lat = implement.lateral + shift
     return (pose.x + implement.longitudinal * c - lat * s, pose.y + implement.longitudinal * s + lat * c,
             pose.heading)
+
+
+def antenna_offset(roll: float, pitch: float, height: float) -> tuple[float, float]:
+    """Horizontal offset (forward, left) (m, in the yaw frame) of an antenna ``height`` m up the
+    body's vertical axis above O, with the body at (roll, pitch) (rad, REP 103):
+    (h cos φ sin p, −h sin φ). On a plane it is h sin σ towards downhill, whatever the heading (a
+    3 m mast at 0.5° of roll: 2.6 cm)."""
+    if height == 0.0:
+        return 0.0, 0.0
+    return height * math.cos(roll) * math.sin(pitch), -height * math.sin(roll)
 
 
 def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> Projection:

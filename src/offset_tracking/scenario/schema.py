@@ -23,13 +23,14 @@ from pydantic import Field, ValidationError, ValidationInfo, field_validator, mo
 
 from ..controllers import LAWS, ControllerParams, Controller, LawParams, default_params, make_controller
 from ..controllers.delay import DelayCompensated
+from ..estimation import Estimator, EstimatorParams
 from ..geometry.path import MAX_PIECES, Path, Primitive, Segment, arc, clothoid, straight
 from ..io.paths import load_path
 from ..metrics import VerdictParams
 from ..parameters import Parameters, problem_lines
 from ..plant.actuator import ActuatorParams
-from ..plant.sensors import GNSSParams
-from ..plant.slip import SlipParams
+from ..plant.sensors import GNSSParams, IMUParams
+from ..plant.slip import SlipParams, steady_crab
 from ..plant.vehicle import Implement, Pose, VehicleGeometry
 
 __all__ = ["Scenario", "ScenarioError", "RunParts", "PathSpec", "InitialSpec", "SimulationSettings",
@@ -145,11 +146,16 @@ class PathSpec(_Strict):
 
 class InitialSpec(_Strict):
     """The start: the implement at arc length ``implement_s``, moved ``lateral_offset`` to the left
-    of the path, with the robot's heading ``heading_error`` off the path's heading there."""
+    of the path, with the robot's heading ``heading_error`` off the path's heading there and the
+    actuator at ``steering``; with ``crab``, both counted from the slope's steady crab (a second
+    pass of a sloped field, :meth:`Scenario.steady_crab`)."""
 
     implement_s: float = Field(0.0, description="m")
     lateral_offset: float = Field(0.0, ge=-5, le=5, description="m, left-positive")
     heading_error: float = Field(0.0, ge=-math.pi, le=math.pi, description="rad")
+    steering: float = Field(0.0, ge=-1.5, le=1.5, description="rad, the actuator's angle at the start")
+    crab: bool = Field(False, description="start in the slope's steady crab (heading and steering of a robot that "
+                                          "runs along the path while it slides; heading_error and steering add to it)")
 
 
 class SimulationSettings(_Strict):
@@ -208,6 +214,11 @@ class Scenario(_Strict):
         The GNSS receiver (default ideal: the true pose at every step).
     slip : SlipParams, default SlipParams()
         The ground's sideslip (default none).
+    imu : IMUParams, default IMUParams()
+        The IMU's roll and pitch (default none).
+    estimator : EstimatorParams, default EstimatorParams()
+        The state estimator between the sensors and the law (default ``kind = "auto"``: on
+        whenever the plant is not ideal, :meth:`plant_is_ideal`).
     delay_compensation : bool, default False
         Feed the law the state predicted over the dead time and the measurement's age.
     verdict : VerdictParams, default VerdictParams()
@@ -230,6 +241,8 @@ class Scenario(_Strict):
     simulation: SimulationSettings = SimulationSettings()
     gnss: GNSSParams = GNSSParams()
     slip: SlipParams = SlipParams()
+    imu: IMUParams = IMUParams()
+    estimator: EstimatorParams = EstimatorParams()
     delay_compensation: bool = Field(False, description="feed the law the state predicted over the dead time "
                                                         "and the measurement's age")
     verdict: VerdictParams = VerdictParams()
@@ -360,10 +373,58 @@ class Scenario(_Strict):
         except ValueError as exc:  # PathFormatError, PathDataError
             raise ScenarioError(f"path.points_file: {exc}") from None
 
+    def plant_is_ideal(self) -> bool:
+        """Whether the plant has no sensor, actuator or ground effect beyond the steering lag and
+        rate limit: an ideal GNSS (and no raised antenna), no dead time, dead band, steering bias or
+        encoder noise, no sideslip.
+
+        Returns
+        -------
+        bool
+            True for the ideal plant (``estimator.kind = "auto"`` runs no estimator on it).
+        """
+        act, gnss = self.actuator, self.gnss
+        return (gnss.ideal and gnss.antenna_height == 0 and act.dead_time == 0 and act.dead_band == 0
+                and act.bias == 0 and act.encoder_noise == 0 and not self.slip.active)
+
+    def estimator_params(self) -> EstimatorParams | None:
+        """The estimator's parameters, completed from the plant's sections
+        (:meth:`EstimatorParams.for_plant`), or None when it is off (``estimator.kind``).
+
+        Returns
+        -------
+        EstimatorParams or None
+            None for ``kind = "none"``, and for ``"auto"`` on the ideal plant.
+        """
+        est = self.estimator
+        if est.kind == "none" or (est.kind == "auto" and self.plant_is_ideal()):
+            return None
+        return est.for_plant(self.gnss, self.actuator, self.simulation.integration_step)
+
+    def build_estimator(self, initial_steering: float = 0.0) -> Estimator | None:
+        """The scenario's estimator, with the scenario's actuator and vehicle as its models.
+
+        Parameters
+        ----------
+        initial_steering : float, default 0.0
+            The actuator's angle at the start (rad).
+
+        Returns
+        -------
+        Estimator or None
+            None when it is off (:meth:`estimator_params`).
+        """
+        params = self.estimator_params()
+        if params is None:
+            return None
+        return Estimator(params, self.vehicle.wheelbase, self.actuator, initial_steering,
+                         limit=self.vehicle.steering_limit)
+
     def build_controller(self, params: LawParams | None = None) -> Controller:
         """The scenario's controller, or one of ``params`` for this robot; wrapped in the delay
         compensation when the scenario asks for it. A model-based law believes the scenario's
-        actuator (without its dead time, which the delay compensation handles).
+        actuator, without its dead time (which the delay compensation handles), except the preview
+        law, which compensates it itself unless the wrapper does.
 
         Parameters
         ----------
@@ -376,8 +437,12 @@ class Scenario(_Strict):
             The law, or a :class:`~offset_tracking.controllers.delay.DelayCompensated` around it when
             ``delay_compensation`` is set.
         """
-        law = make_controller(params or self.controller, self.vehicle, self.implement, self.actuator.ideal_timing(),
-                              self.simulation.control_period)
+        params = params or self.controller
+        # the preview law compensates the dead time itself (through the estimator's models) unless the
+        # wrapper does; the other laws see an actuator without it
+        own = params.law == "optimal_preview" and not self.delay_compensation
+        law = make_controller(params, self.vehicle, self.implement,
+                              self.actuator if own else self.actuator.ideal_timing(), self.simulation.control_period)
         if self.delay_compensation:
             return DelayCompensated(law, self.actuator)
         return law
@@ -398,7 +463,8 @@ class Scenario(_Strict):
         Returns
         -------
         RunParts
-            The scenario, the path, the controller and the start pose of O.
+            The scenario, the path, the controller, the start pose of O and the actuator's angle,
+            and the estimator (None when it is off).
 
         Raises
         ------
@@ -408,13 +474,15 @@ class Scenario(_Strict):
         path = self.check(path)
         if not isinstance(controller, Controller):
             controller = self.build_controller(controller)
-        return RunParts(self, path, controller, self.start_pose(path))
+        steering = self.start_steering(path)
+        return RunParts(self, path, controller, self.start_pose(path), self.build_estimator(steering), steering)
 
     def start_pose(self, path: Path) -> Pose:
         """The pose of O at the start: the implement at ``initial.implement_s`` moved
         ``lateral_offset`` to the left of ``path``, the robot heading ``heading_error`` off the path's
-        heading there. With zero offsets this puts the implement on the path with zero heading
-        error (exactly so on a straight start, which is the usual case).
+        heading there (off the slope's steady crab with ``initial.crab``). With zero offsets this
+        puts the implement on the path with zero heading error (exactly so on a straight start,
+        which is the usual case).
 
         Parameters
         ----------
@@ -430,7 +498,44 @@ class Scenario(_Strict):
         px, py, th, _ = path.pose(ini.implement_s)
         ix = px - ini.lateral_offset * math.sin(th)
         iy = py + ini.lateral_offset * math.cos(th)
-        return self.implement.rear_axle_from(ix, iy, th + ini.heading_error)
+        crab = self.steady_crab(th)[0] if ini.crab else 0.0
+        return self.implement.rear_axle_from(ix, iy, th + crab + ini.heading_error)
+
+    def start_steering(self, path: Path) -> float:
+        """The actuator's angle at the start (rad, left-positive: what the encoder reads; the wheels
+        point ``actuator.bias`` further): ``initial.steering``, plus the steady crab's on ``path``
+        (at the implement's start) with ``initial.crab``.
+
+        Parameters
+        ----------
+        path : Path
+            Where the run starts (:meth:`build_path`).
+
+        Returns
+        -------
+        float
+            The angle (rad).
+        """
+        ini = self.initial
+        crab = self.steady_crab(path.pose(ini.implement_s)[2])[1] if ini.crab else 0.0
+        return ini.steering + crab
+
+    def steady_crab(self, path_heading: float) -> tuple[float, float]:
+        """The slope's steady crab on a straight of heading ``path_heading``: the heading error and
+        the actuator's angle with which the robot runs along it while it slides, at the scenario's
+        speed, with its actuator's bias (:func:`~offset_tracking.plant.slip.steady_crab`).
+
+        Parameters
+        ----------
+        path_heading : float
+            rad, the straight's heading (world).
+
+        Returns
+        -------
+        heading_error, steering : float
+            θ̃ = −β_R (rad) and the actuator's angle (rad).
+        """
+        return steady_crab(self.slip, self.simulation.speed, self.vehicle.wheelbase, path_heading, self.actuator.bias)
 
     def params_for(self, law: str) -> LawParams:
         """Parameters of ``law`` here: the scenario's controller or alternatives if they name it,
@@ -560,12 +665,19 @@ class RunParts:
         The controller that steers.
     start : Pose
         The pose of the rear-axle centre O at time 0.
+    estimator : Estimator, optional
+        The state estimator between the sensors and the controller (None: the controller sees the
+        raw sensors).
+    start_steering : float, default 0.0
+        The actuator's angle (rad) at time 0.
     """
 
     scenario: Scenario
     path: Path
     controller: Controller
     start: Pose
+    estimator: Estimator | None = None
+    start_steering: float = 0.0
 
     @property
     def geometry(self) -> VehicleGeometry:
