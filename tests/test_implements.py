@@ -161,3 +161,17 @@ def test_a_side_shift_run_corrects_the_steering_law_and_stays_in_its_stroke():
     assert np.all(steering.log["shift_position"] == 0.0)  # a steering-only law: the shift stays centred
     # the centring: the shift ends back near the centre of its stroke
     assert abs(shift[-1]) < 0.01
+
+
+def test_the_offline_reference_plans_a_towed_implement_and_the_simulator_replays_it():
+    from offset_tracking.studies.optimum import solve_offline_optimum
+
+    sc = load_scenario("uturn_towed").with_changes(path={"segments": [
+        {"type": "straight", "length": 6.0}, {"type": "arc", "radius": 8.0, "length": 8.0, "direction": "left"},
+        {"type": "straight", "length": 6.0}]})
+    ref = solve_offline_optimum(sc)
+    assert ref.verified, ref.message  # the towed model (5 states) is the simulator's: replay = prediction
+    assert ref.replay_difference < 1e-5  # (the path's splines: ~1e-6 m next to a curvature jump)
+    preview = np.max(np.abs(simulate(sc).log["implement_error"]))
+    path_shift = np.max(np.abs(simulate(sc, sc.params_for("towed_path_shift")).log["implement_error"]))
+    assert ref.peak <= preview < path_shift

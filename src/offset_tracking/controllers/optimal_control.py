@@ -39,7 +39,7 @@ from ..plant.slip import GroundPatches, SlipParams
 from ..plant.vehicle import Implement, VehicleGeometry
 
 __all__ = ["PathSplines", "interval_function", "rate_bound", "TrackingOCP", "PlantModel",
-           "plant_interval_function", "PlanProblem", "COMPILE_OPTIONS", "in_build_folder", "building"]
+           "plant_interval_function", "working_point_expression", "PlanProblem", "COMPILE_OPTIONS", "in_build_folder", "building"]
 
 #: CasADi options that generate an NLP's functions as C and compile them when the solver is built
 #: (gcc -O1: solves as fast as -O2, which compiles twice as long). Evaluating the derivatives is
@@ -208,10 +208,20 @@ class PlantModel:
     patch_sigma: float = 0.0
     patch_length: float = 5.0
     seed: int = 0
+    #: A towed implement's (h_x, h_y, d) (m; :mod:`offset_tracking.plant.towed`), None when mounted:
+    #: the state is then X = (x, y, θ, δ, θ_2), θ_2 the implement's heading, integrated as the
+    #: simulator does (RK4 along each integration step's arc).
+    hitch: tuple[float, float, float] | None = None
+
+    @property
+    def state_size(self) -> int:
+        """4, or 5 with a towed implement (its heading θ_2)."""
+        return 4 if self.hitch is None else 5
 
     @classmethod
     def from_scenario(cls, scenario) -> "PlantModel":
-        """The plant of ``scenario`` (its actuator and slip; its speed and time steps)."""
+        """The plant of ``scenario`` (its actuator and slip; its speed and time steps; a towed
+        implement's hitch)."""
         sim = scenario.simulation
         act = scenario.actuator
         slip = scenario.slip
@@ -223,7 +233,7 @@ class PlantModel:
         return cls(scenario.vehicle.wheelbase, scenario.vehicle.steering_limit, sim.speed, sim.control_period,
                    substeps, act.time_constant, act.rate_limit, delay_steps // substeps, act.dead_band, act.bias,
                    slip.rear_gain, slip.front_gain, slip.rear_offset, slip.front_offset, slip.slope, slip.downhill,
-                   slip.patch_sigma, slip.patch_length, sim.seed)
+                   slip.patch_sigma, slip.patch_length, sim.seed, _hitch(scenario.implement))
 
     def patch_factors(self, intervals: int) -> np.ndarray:
         """The ground patches' slip factor of each integration step of the first ``intervals``
@@ -260,6 +270,27 @@ class PlantModel:
         return move, rate
 
 
+def _hitch(implement: Implement) -> tuple[float, float, float] | None:
+    towed = implement.towed
+    return None if towed is None else (towed.hitch_longitudinal, towed.hitch_lateral, towed.drawbar)
+
+
+def working_point_expression(implement: Implement, X):
+    """(x, y) of the working point for the state X (4 or 5 entries; symbolic or numeric): the rigid
+    point I, or a towed implement's working point from X[4] = θ_2."""
+    c, s = ca.cos(X[2]), ca.sin(X[2])
+    towed = implement.towed
+    if towed is None:
+        i_s, i_y = implement.longitudinal, implement.lateral
+        return X[0] + i_s * c - i_y * s, X[1] + i_s * s + i_y * c
+    hx, hy = towed.hitch_longitudinal, towed.hitch_lateral
+    c2, s2 = ca.cos(X[4]), ca.sin(X[4])
+    wx = X[0] + hx * c - hy * s - towed.drawbar * c2
+    wy = X[1] + hx * s + hy * c - towed.drawbar * s2
+    px, py = towed.working_longitudinal, towed.working_lateral
+    return wx + px * c2 - py * s2, wy + px * s2 + py * c2
+
+
 def plant_interval_function(model: PlantModel) -> ca.Function:
     """F(X, v, hold, factors) → X⁺: one control interval of the plant of ``model`` with the
     actuator's target ``v`` held; ``hold`` = 1 for an interval in the dead band (the angle does not
@@ -270,7 +301,7 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
     when held), the wheels at the step's mean angle v + (δ − v)(τ/h)(1 − a) (δ when held) + bias, the sideslip (β_R, β_F) = offsets + gains × (g sin(slope)
     sin(downhill − θ) − v² tan(δ_w)/L), then the bicycle along its arc: Δθ = v h cos β_R
     (tan(δ_w + β_F) − tan β_R)/L, chord v h sinc(Δθ/2) along θ + β_R + Δθ/2."""
-    X = ca.SX.sym("X", 4)
+    X = ca.SX.sym("X", model.state_size)
     v = ca.SX.sym("v")
     hold = ca.SX.sym("hold")
     factors = ca.SX.sym("factors", model.substeps)
@@ -283,6 +314,7 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
     ds = model.speed * h
     L = model.wheelbase
     x, y, th, d = X[0], X[1], X[2], X[3]
+    th2 = X[4] if model.hitch is not None else None
     for j in range(model.substeps):
         wheel = v + (d - v) * m_eff + model.bias
         d = v + (d - v) * a_eff
@@ -294,15 +326,30 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
             dth = ds * ca.cos(b_r) * (ca.tan(wheel + b_f) - ca.tan(b_r)) / L
             direction = th + b_r
         else:
+            b_r = 0.0
             dth = ds * ca.tan(wheel) / L
             direction = th
+        if th2 is not None:  # the towed implement, as TowedImplement.step: RK4 along the tractor's arc
+            hx, hy, dbar = model.hitch
+            omega = dth / h
+
+            def rate(t, a2, th0=th, omega=omega, b_r=b_r):
+                psi = th0 + omega * t - a2
+                return (model.speed * ca.sin(psi + b_r) - omega * hy * ca.sin(psi) + omega * hx * ca.cos(psi)) / dbar
+
+            k1 = rate(0.0, th2)
+            k2 = rate(0.5 * h, th2 + 0.5 * h * k1)
+            k3 = rate(0.5 * h, th2 + 0.5 * h * k2)
+            k4 = rate(h, th2 + h * k3)
+            th2 = th2 + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
         half = 0.5 * dth
         h2 = half * half
         chord = ds * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
         x = x + chord * ca.cos(direction + half)
         y = y + chord * ca.sin(direction + half)
         th = th + dth
-    return ca.Function("plant_interval", [X, v, hold, factors], [ca.vertcat(x, y, th, d)])
+    out = ca.vertcat(x, y, th, d) if th2 is None else ca.vertcat(x, y, th, d, th2)
+    return ca.Function("plant_interval", [X, v, hold, factors], [out])
 
 
 def implement_speed_bound(model: PlantModel, implement: Implement) -> float:
@@ -346,14 +393,12 @@ class PlanProblem:
         # n but its construction and derivatives are those of one stage (cheap to build, linear to
         # evaluate).
         F = plant_interval_function(model)
-        xp, xk = ca.SX.sym("xp", 4), ca.SX.sym("x", 4)
+        nx = self.nx = model.state_size
+        xp, xk = ca.SX.sym("xp", nx), ca.SX.sym("x", nx)
         vp, vk, sp, sk, hk, mk, pk = (ca.SX.sym(name) for name in ("vp", "v", "sp", "s", "hold", "mask", "peak"))
         q = model.substeps
         fk = ca.SX.sym("factors", q)
-        c, s = ca.cos(xk[2]), ca.sin(xk[2])
-        i_s, i_y = implement.longitudinal, implement.lateral
-        pix = xk[0] + i_s * c - i_y * s
-        piy = xk[1] + i_s * s + i_y * c
+        pix, piy = working_point_expression(implement, xk)
         th_p = splines.heading(sk)
         dx = pix - splines.x(sk)
         dy = piy - splines.y(sk)
@@ -364,21 +409,21 @@ class PlanProblem:
         g_stage = ca.vertcat(xk - F(xp, vk, hk, fk), vk - xp[3], ortho, sk - sp, pk - mk * err, pk + mk * err)
         stage = ca.Function("plan_stage", [xp, xk, vp, vk, sp, sk, hk, mk, pk, fk], [g_stage, cost, err, ortho])
         stages = stage.map(n)
-        w = ca.MX.sym("w", 6 * n + 1)
-        X = ca.reshape(w[: 4 * n], 4, n)
-        V = w[4 * n: 5 * n].T
-        S = w[5 * n: 6 * n].T
-        peak = w[6 * n]
-        p = ca.MX.sym("p", 7 + 2 * n + q * n)
-        x0, v_prev, s0, weight = p[0:4], p[4], p[5], p[6]
-        hold = p[7: 7 + n].T
-        mask = p[7 + n: 7 + 2 * n].T
-        factors = ca.reshape(p[7 + 2 * n:], q, n)
+        w = ca.MX.sym("w", (nx + 2) * n + 1)
+        X = ca.reshape(w[: nx * n], nx, n)
+        V = w[nx * n: (nx + 1) * n].T
+        S = w[(nx + 1) * n: (nx + 2) * n].T
+        peak = w[(nx + 2) * n]
+        p = ca.MX.sym("p", nx + 3 + 2 * n + q * n)
+        x0, v_prev, s0, weight = p[0:nx], p[nx], p[nx + 1], p[nx + 2]
+        hold = p[nx + 3: nx + 3 + n].T
+        mask = p[nx + 3 + n: nx + 3 + 2 * n].T
+        factors = ca.reshape(p[nx + 3 + 2 * n:], q, n)
         g_all, costs, errs, orthos = stages(ca.horzcat(x0, X[:, : n - 1]), X, ca.horzcat(v_prev, V[:, : n - 1]), V,
                                              ca.horzcat(s0, S[:, : n - 1]), S, hold, mask, ca.repmat(peak, 1, n),
                                              factors)
         objective = peak + weight * ca.sum2(costs)
-        g = ca.vec(g_all)  # per interval: dynamics (4), gap, orthogonality, foot step, peak (2)
+        g = ca.vec(g_all)  # per interval: dynamics (nx), gap, orthogonality, foot step, peak (2)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 1000,
                 "ipopt.tol": 1e-9, "ipopt.acceptable_iter": 0}
         opts.update(ipopt_options or {})
@@ -391,18 +436,18 @@ class PlanProblem:
     def bounds(self, gap_lo: np.ndarray, gap_hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndarray,
                target_lo: np.ndarray, target_hi: np.ndarray, floor: float):
         """(lbx, ubx, lbg, ubg) of the NLP from the per-interval bounds."""
-        n, lim = self.n, self.model.steering_limit
-        lbx = np.full(6 * n + 1, -np.inf)
-        ubx = np.full(6 * n + 1, np.inf)
-        lbx[3:4 * n:4], ubx[3:4 * n:4] = -lim, lim
-        lbx[4 * n:5 * n], ubx[4 * n:5 * n] = np.maximum(target_lo, -lim), np.minimum(target_hi, lim)
-        lbx[5 * n:6 * n], ubx[5 * n:6 * n] = foot_lo, foot_hi
+        n, lim, nx = self.n, self.model.steering_limit, self.nx
+        lbx = np.full((nx + 2) * n + 1, -np.inf)
+        ubx = np.full((nx + 2) * n + 1, np.inf)
+        lbx[3:nx * n:nx], ubx[3:nx * n:nx] = -lim, lim
+        lbx[nx * n:(nx + 1) * n], ubx[nx * n:(nx + 1) * n] = np.maximum(target_lo, -lim), np.minimum(target_hi, lim)
+        lbx[(nx + 1) * n:(nx + 2) * n], ubx[(nx + 1) * n:(nx + 2) * n] = foot_lo, foot_hi
         lbx[-1] = floor
-        lbg = np.zeros((9, n))
-        ubg = np.zeros((9, n))
-        lbg[4], ubg[4] = gap_lo, gap_hi
-        ubg[6] = self.foot_step_max
-        ubg[7:9] = np.inf
+        lbg = np.zeros((nx + 5, n))
+        ubg = np.zeros((nx + 5, n))
+        lbg[nx], ubg[nx] = gap_lo, gap_hi
+        ubg[nx + 2] = self.foot_step_max
+        ubg[nx + 3:nx + 5] = np.inf
         lbg, ubg = lbg.T.ravel(), ubg.T.ravel()
         return lbx, ubx, lbg, ubg
 
@@ -425,9 +470,10 @@ class PlanProblem:
                               np.max(lbx - w, initial=0.0), np.max(w - ubx, initial=0.0)))
         stats = self.solver.stats()
         err, ortho = self.evaluate(w, p)
-        foot = w[5 * n: 6 * n]
+        nx = self.nx
+        foot = w[(nx + 1) * n: (nx + 2) * n]
         return {
-            "w": w, "states": w[: 4 * n].reshape(n, 4), "targets": w[4 * n: 5 * n], "foot": foot,
+            "w": w, "states": w[: nx * n].reshape(n, nx), "targets": w[nx * n: (nx + 1) * n], "foot": foot,
             "peak": float(w[-1]), "errors": err, "orthogonality": float(np.max(np.abs(ortho))),
             "violation": violation, "success": bool(stats["success"]), "status": str(stats["return_status"]),
             "iterations": int(stats["iter_count"]), "seconds": elapsed,
@@ -448,7 +494,7 @@ class PlanProblem:
 
     @staticmethod
     def pack(states: np.ndarray, targets: np.ndarray, foot: np.ndarray, peak: float) -> np.ndarray:
-        """A guess: ``states`` (W, 4) of X_1..X_W, ``targets`` (W,), ``foot`` (W,), the peak."""
+        """A guess: ``states`` (W, 4 or 5) of X_1..X_W, ``targets`` (W,), ``foot`` (W,), the peak."""
         return np.concatenate([np.asarray(states, float).reshape(-1), np.asarray(targets, float),
                                np.asarray(foot, float), [float(peak)]])
 

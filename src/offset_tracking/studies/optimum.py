@@ -60,6 +60,7 @@ import numpy as np
 
 from ..controllers import CommandReplay
 from ..controllers.optimal_control import (COMPILE_OPTIONS, DEAD_BAND_MARGIN, PathSplines, PlanProblem, PlantModel,
+                                           working_point_expression,
                                            building, in_build_folder, plant_interval_function)
 from ..geometry.tracker import PathTracker
 from ..scenario import Scenario
@@ -143,7 +144,10 @@ class _Guess:
         points projected onto the path's straight extension."""
         log = run.log
         q = model.dead_time_steps
-        states = np.column_stack([log["x"], log["y"], log["heading"], log["steering_actual"] - model.bias])[1:]
+        columns = [log["x"], log["y"], log["heading"], log["steering_actual"] - model.bias]
+        if model.hitch is not None:  # a towed implement: its heading is the fifth state
+            columns.append(log["implement_heading"])
+        states = np.column_stack(columns)[1:]
         start = float(log["steering_actual"][0]) - model.bias  # the dead-time FIFO starts full of it
         targets = np.concatenate([np.full(q, start), log["steering_command"]])[: len(states)]
         foot = log["implement_s"][1:]
@@ -156,9 +160,8 @@ class _Guess:
             for k in range(len(states), n):
                 x = np.asarray(F(x, v, 0.0, factors[k])).ravel()
                 more_x.append(x)
-                px = x[0] + implement.longitudinal * math.cos(x[2]) - implement.lateral * math.sin(x[2])
-                py = x[1] + implement.longitudinal * math.sin(x[2]) + implement.lateral * math.cos(x[2])
-                more_s.append(tracker.project(px, py).s)
+                px, py = working_point_expression(implement, x)
+                more_s.append(tracker.project(float(px), float(py)).s)
             states = np.vstack([states, more_x])
             foot = np.concatenate([foot, more_s])
             targets = np.concatenate([targets, np.full(n - len(targets), v)])
@@ -212,7 +215,7 @@ def _windowed_solve(problem: PlanProblem, model: PlantModel, x0: np.ndarray, s0:
     still checks it)."""
     n_total, w = len(guess.targets), problem.n
     q = model.dead_time_steps
-    plan = _Guess(np.zeros((n_total, 4)), np.zeros(n_total), np.zeros(n_total))
+    plan = _Guess(np.zeros((n_total, model.state_size)), np.zeros(n_total), np.zeros(n_total))
     errors = np.zeros(n_total)
     problems: list[str] = []
     x_a, v_prev, s_a = np.asarray(x0, float), 0.0, float(s0)
@@ -331,6 +334,8 @@ def solve_offline_optimum(scenario: Scenario, objective: Literal["peak", "square
     guess = _Guess.from_run(warm, model, implement, n, factors)
     x0 = np.array([warm.log["x"][0], warm.log["y"][0], warm.log["heading"][0],
                    warm.log["steering_actual"][0] - model.bias])  # the start's angle (a crab start's too)
+    if model.hitch is not None:  # a towed implement's heading at the start
+        x0 = np.append(x0, warm.log["implement_heading"][0])
     s0 = float(warm.log["implement_s"][0])
     # e_I counts in the peak where the implement is on the path (the replay ends at its end)
     mask = (guess.foot < path.length + 1.0).astype(float) if objective == "peak" else np.zeros(n)
