@@ -175,3 +175,18 @@ def test_the_offline_reference_plans_a_towed_implement_and_the_simulator_replays
     preview = np.max(np.abs(simulate(sc).log["implement_error"]))
     path_shift = np.max(np.abs(simulate(sc, sc.params_for("towed_path_shift")).log["implement_error"]))
     assert ref.peak <= preview < path_shift
+
+
+def test_the_nmpc_steers_a_towed_implement_with_its_model():
+    sc = load_scenario("uturn_towed").with_changes(path={"segments": [
+        {"type": "straight", "length": 6.0}, {"type": "arc", "radius": 8.0, "length": 8.0, "direction": "left"},
+        {"type": "straight", "length": 6.0}]})
+    nmpc = simulate(sc, sc.params_for("nmpc"))
+    path_shift = simulate(sc, sc.params_for("towed_path_shift"))
+    assert nmpc.termination == "end"
+    peak = {name: np.max(np.abs(run.log["implement_error"])) for name, run in (("nmpc", nmpc), ("shift", path_shift))}
+    assert peak["nmpc"] * 5 <= peak["shift"]
+    ctrl = sc.build_controller(sc.params_for("nmpc"))
+    cmd = ctrl.compute(Observation(0.0, 0.0, 0.0, 0.0, 0.0, s=1.0, path=sc.build_path(), position_x=1.0,
+                                   position_y=0.0, heading=0.0, implement_s=-2.5))
+    assert cmd.status is Status.INVALID_INPUT and "hitch angle" in cmd.detail

@@ -186,18 +186,25 @@ class NMPC(Law):
         path = obs.path
         ahead = obs.s + v * step * np.arange(1, n + 1)
         poses = np.array([path.pose(s) for s in ahead])
-        states = np.column_stack([poses[:, 0], poses[:, 1], poses[:, 2],
-                                  np.clip(np.arctan(self.geometry.wheelbase * poses[:, 3]),
-                                          -self.geometry.steering_limit, self.geometry.steering_limit)])
+        columns = [poses[:, 0], poses[:, 1], poses[:, 2],
+                   np.clip(np.arctan(self.geometry.wheelbase * poses[:, 3]),
+                           -self.geometry.steering_limit, self.geometry.steering_limit)]
+        if self.implement.towed is not None:  # a towed implement: in line with the tractor
+            columns.append(poses[:, 2])
+        states = np.column_stack(columns)
         return problem.initial_guess(states, states[:, 3], obs.implement_s + v * step * np.arange(1, n + 1))
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         if obs.path is None or not all(map(math.isfinite, (obs.position_x, obs.position_y, obs.heading,
                                                             obs.implement_s))):
             return self._last, Status.INVALID_INPUT, "nmpc needs the measured pose, the implement's foot and the path"
+        towed = self.implement.towed is not None
+        if towed and not math.isfinite(obs.hitch_angle):
+            return self._last, Status.INVALID_INPUT, f"hitch angle {obs.hitch_angle}: not measured, holding"
         problem = self._build(obs)
         x0 = np.array([obs.position_x, obs.position_y, obs.heading,
-                       min(max(obs.steering_measured, -self.geometry.steering_limit), self.geometry.steering_limit)])
+                       min(max(obs.steering_measured, -self.geometry.steering_limit), self.geometry.steering_limit),
+                       *([obs.heading - obs.hitch_angle] if towed else [])])
         out = problem.solve(x0, self._last, self._guess(obs, problem), s0=obs.implement_s)
         self.solve_seconds.append(out["seconds"])
         self.solve_cpu_seconds.append(out["cpu_seconds"])

@@ -127,25 +127,47 @@ class PathSplines:
 
 
 def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed: float, period: float,
-                      substeps: int) -> ca.Function:
-    """F(X, u) → X⁺ for X = (x, y, θ, δ): one control interval of the simulator's plant."""
-    X = ca.SX.sym("X", 4)
+                      substeps: int, hitch: tuple[float, float, float] | None = None) -> ca.Function:
+    """F(X, u) → X⁺ for X = (x, y, θ, δ): one control interval of the simulator's plant; with a
+    towed implement's ``hitch`` (h_x, h_y, d), X = (x, y, θ, δ, θ_2), the implement integrated as
+    the simulator does (RK4 along each substep's arc)."""
+    X = ca.SX.sym("X", 4 if hitch is None else 5)
     u = ca.SX.sym("u")
     h = period / substeps
     a = math.exp(-h / actuator.time_constant) if actuator.time_constant > 0 else 0.0
     # the angle averaged over a substep (what the simulator's kinematics integrate)
     m = actuator.time_constant / h * (1.0 - a) if actuator.time_constant > 0 else 0.0
     x, y, th, d = X[0], X[1], X[2], X[3]
+    th2 = None if hitch is None else X[4]
     for _ in range(substeps):
         d_mean = u + (d - u) * m
         d = u + (d - u) * a
         half = 0.5 * speed * h * ca.tan(d_mean) / geometry.wheelbase
+        if th2 is not None:
+            th2 = _towed_rk4(th, th2, 2.0 * half / h, 0.0, speed, h, hitch)
         h2 = half * half
         chord = speed * h * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
         x = x + chord * ca.cos(th + half)
         y = y + chord * ca.sin(th + half)
         th = th + 2 * half
-    return ca.Function("interval", [X, u], [ca.vertcat(x, y, th, d)])
+    out = ca.vertcat(x, y, th, d) if th2 is None else ca.vertcat(x, y, th, d, th2)
+    return ca.Function("interval", [X, u], [out])
+
+
+def _towed_rk4(th0, th2, omega, rear_slip, speed: float, h: float, hitch: tuple[float, float, float]):
+    """θ_2 after one integration step h of the off-axle hitch (:meth:`TowedImplement.step`): the
+    tractor's heading θ0 + ω t, its speed's direction + β_R."""
+    hx, hy, dbar = hitch
+
+    def rate(t, a2):
+        psi = th0 + omega * t - a2
+        return (speed * ca.sin(psi + rear_slip) - omega * hy * ca.sin(psi) + omega * hx * ca.cos(psi)) / dbar
+
+    k1 = rate(0.0, th2)
+    k2 = rate(0.5 * h, th2 + 0.5 * h * k1)
+    k3 = rate(0.5 * h, th2 + 0.5 * h * k2)
+    k4 = rate(h, th2 + h * k3)
+    return th2 + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
 
 
 def rate_bound(actuator: ActuatorParams, period: float, substeps: int) -> tuple[float, float]:
@@ -330,18 +352,7 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
             dth = ds * ca.tan(wheel) / L
             direction = th
         if th2 is not None:  # the towed implement, as TowedImplement.step: RK4 along the tractor's arc
-            hx, hy, dbar = model.hitch
-            omega = dth / h
-
-            def rate(t, a2, th0=th, omega=omega, b_r=b_r):
-                psi = th0 + omega * t - a2
-                return (model.speed * ca.sin(psi + b_r) - omega * hy * ca.sin(psi) + omega * hx * ca.cos(psi)) / dbar
-
-            k1 = rate(0.0, th2)
-            k2 = rate(0.5 * h, th2 + 0.5 * h * k1)
-            k3 = rate(0.5 * h, th2 + 0.5 * h * k2)
-            k4 = rate(h, th2 + h * k3)
-            th2 = th2 + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+            th2 = _towed_rk4(th, th2, dth / h, b_r, model.speed, h, model.hitch)
         half = 0.5 * dth
         h2 = half * half
         chord = ds * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
@@ -527,17 +538,19 @@ class TrackingOCP:
     ``solver_options``.
     """
 
-    NX, NU = 6, 2
+    NX, NU = 6, 2  # (7 with a towed implement: its heading θ_2 appended to the state)
 
     def __init__(self, splines: PathSplines, geometry: VehicleGeometry, implement: Implement,
                  actuator: ActuatorParams, speed: float, period: float, substeps: int, intervals: int,
                  rate_weight: float = 0.01, terminal_weight: float = 1.0, solver: str = "ipopt",
                  solver_options: dict | None = None, foot_step_max: float | None = None,
                  smooth_terminal: bool = True) -> None:
-        n, nx, nu = intervals, self.NX, self.NU
+        towed = implement.towed is not None
+        n, nx, nu = intervals, self.NX + towed, self.NU
+        self.nx, self.towed = nx, towed
         self.n, self.period, self.splines = n, period, splines
         self.geometry, self.implement = geometry, implement
-        F = interval_function(geometry, actuator, speed, period, substeps)
+        F = interval_function(geometry, actuator, speed, period, substeps, _hitch(implement))
         factor, bound = rate_bound(actuator, period, substeps)
         self._rate = bound / factor
         ds = speed * period
@@ -550,16 +563,18 @@ class TrackingOCP:
 
         x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
 
+        def plant_state(state):  # (x, y, θ, δ[, θ_2]) of the stage's state
+            return ca.vertcat(state[:4], state[6]) if towed else state[:4]
+
         def error_terms(state):
-            c, s = ca.cos(state[2]), ca.sin(state[2])
-            pix = state[0] + i_s * c - i_y * s
-            piy = state[1] + i_s * s + i_y * c
+            pix, piy = working_point_expression(implement, plant_state(state))
             th_p = splines.heading(state[4])
             dx, dy = pix - splines.x(state[4]), piy - splines.y(state[4])
             return -dx * ca.sin(th_p) + dy * ca.cos(th_p), dx * ca.cos(th_p) + dy * ca.sin(th_p)
 
         e, ortho = error_terms(x)
-        nxt = ca.vertcat(F(x[:4], u[0]), x[4] + u[1], u[0])
+        moved = F(plant_state(x), u[0])
+        nxt = ca.vertcat(moved[:4], x[4] + u[1], u[0], *([moved[4]] if towed else []))
         rate = u[0] - x[3]
         stage_cost = ds * rate_weight * ((u[0] - x[5]) / period) ** 2
         node_cost = ds * e * e
@@ -625,11 +640,12 @@ class TrackingOCP:
 
     def _pack(self, x0: np.ndarray, s0: float, previous: float, guess: dict) -> np.ndarray:
         n = self.n
-        states = np.vstack([x0[None, :4], guess["states"]])
+        width = 5 if self.towed else 4
+        states = np.vstack([x0[None, :width], guess["states"][:, :width]])
         foot = np.concatenate([[s0], guess["foot"]])
         cmd = guess["commands"]
         prev = np.concatenate([[previous], cmd])
-        X = np.column_stack([states, foot, prev])  # (N+1, 6)
+        X = np.column_stack([states[:, :4], foot, prev, *([states[:, 4]] if self.towed else [])])  # (N+1, nx)
         U = np.column_stack([cmd, np.clip(np.diff(foot), 0.0, self.foot_step_max)])
         Z = np.hstack([X[:n], U])
         return np.concatenate([Z.ravel(), X[n]])
@@ -639,11 +655,12 @@ class TrackingOCP:
         the previous command. Returns the raw solution ``w`` and its parts: ``states`` X_1..X_N,
         ``commands``, ``foot``, ``errors`` e_I,1..e_I,N, and ``success``, ``status``, ``iterations``,
         ``seconds`` (wall) and ``cpu_seconds`` (this thread's CPU) of the solve."""
-        n, nx, nu = self.n, self.NX, self.NU
+        n, nx, nu = self.n, self.nx, self.NU
         s0 = float(guess["foot"][0] - (guess["foot"][1] - guess["foot"][0])) if s0 is None else float(s0)
-        w0 = self._pack(np.asarray(x0, float), s0, previous_command, guess)
+        x0 = np.asarray(x0, float)
+        w0 = self._pack(x0, s0, previous_command, guess)
         lbw, ubw = self._lbw.copy(), self._ubw.copy()
-        fixed = np.r_[np.asarray(x0, float), s0, previous_command]
+        fixed = np.r_[x0[:4], s0, previous_command, x0[4:5] if self.towed else []]
         lbw[:nx], ubw[:nx] = fixed, fixed
         w0 = np.clip(w0, lbw, ubw)
         tic, cpu = time.perf_counter(), time.thread_time()
@@ -655,7 +672,7 @@ class TrackingOCP:
         X = np.vstack([Z[:, :nx], w[(nx + nu) * n:][None, :]])
         return {
             "w": w,
-            "states": X[1:, :4],
+            "states": X[1:, [0, 1, 2, 3, 6]] if self.towed else X[1:, :4],
             "commands": Z[:, nx],
             "foot": X[1:, 4],
             "errors": np.asarray(self.errors(w)).ravel(),
