@@ -9,7 +9,10 @@
   ideal GNSS (what the measurement costs), and the five paths on the ideal plant.
 * The controller's median time per step of each law (µs, this machine).
 
-Run from the repository root (about 4 minutes with 20 seeds on one core)::
+* The towed implement against the offline reference (its towed model) and the NMPC on the towed
+  model (U-turn, S-bends, path 1; ideal plant).
+
+Run from the repository root (about 10 minutes with 20 seeds on one core)::
 
     python benchmarks/implements.py --seeds 20 --out out/implements   # tables.md and the figures
 """
@@ -117,6 +120,30 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
     return lines, timing
 
 
+def reference_table() -> tuple[list[str], dict]:
+    """The towed implement on the ideal plant against the offline reference (its towed model), with
+    the NMPC on the towed model: the U-turn, the S-bends and path 1."""
+    from offset_tracking.studies.optimum import solve_offline_optimum
+
+    lines = ["## Towed implement, ideal plant: the NMPC and the offline reference", "",
+             "| path | offline reference peak (m) | towed_preview peak (m) (× ref.) | nmpc peak (m) (× ref.) | "
+             "towed_path_shift peak (m) | nmpc steps not ok |", "|---|---:|---:|---:|---:|---|"]
+    timing: dict[str, list[float]] = {}
+    for path in ("uturn", "s_bends", "path1"):
+        sc = load_scenario(f"{path}_towed")
+        ref = solve_offline_optimum(sc)
+        runs = {law: simulate(sc, sc.params_for(law)) for law in ("towed_preview", "nmpc", "towed_path_shift")}
+        peak = {law: float(np.max(np.abs(r.log["implement_error"]))) for law, r in runs.items()}
+        timing.setdefault("nmpc", []).append(1e6 * float(np.median(runs["nmpc"].controller_seconds)))
+        bad = {k: v for k, v in runs["nmpc"].statuses.items() if k != "ok"}
+        bound = ref.bound if ref.verified else float("nan")
+        lines.append(f"| {path} | {bound:.2g}{'' if ref.verified else ' (not verified)'} | "
+                     f"{peak['towed_preview']:.3f} ({peak['towed_preview'] / bound:.3g}×) | "
+                     f"{peak['nmpc']:.3f} ({peak['nmpc'] / bound:.3g}×) | {peak['towed_path_shift']:.3f} | "
+                     + (", ".join(f"{k} {v}" for k, v in bad.items()) or "none") + " |")
+    return lines, timing
+
+
 def figures(out: Path) -> list[Path]:
     sc = load_scenario("uturn_towed")
     towed = plot_implement({law: simulate(sc, sc.params_for(law)) for law in TOWED_LAWS[:2]},
@@ -133,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds on the field plants (default 20)")
     ap.add_argument("--out", type=Path, default=Path("out/implements"), help="folder written")
-    ap.add_argument("--only", choices=("towed", "shift", "figures"), default=None, help="one part only")
+    ap.add_argument("--only", choices=("towed", "reference", "shift", "figures"), default=None,
+                    help="one part only")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         ap.error("--seeds must be at least 1")
@@ -141,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.seeds))
     lines: list[str] = ["# Implements that move: measured by benchmarks/implements.py", ""]
     timing: dict[str, list[float]] = {}
-    for part, fn in (("towed", towed_tables), ("shift", shift_tables)):
+    for part, fn in (("towed", towed_tables), ("reference", lambda _: reference_table()), ("shift", shift_tables)):
         if args.only in (None, part):
             more, t = fn(seeds)
             lines += more + [""]

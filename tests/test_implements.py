@@ -190,3 +190,36 @@ def test_the_nmpc_steers_a_towed_implement_with_its_model():
     cmd = ctrl.compute(Observation(0.0, 0.0, 0.0, 0.0, 0.0, s=1.0, path=sc.build_path(), position_x=1.0,
                                    position_y=0.0, heading=0.0, implement_s=-2.5))
     assert cmd.status is Status.INVALID_INPUT and "hitch angle" in cmd.detail
+
+
+def test_the_tracking_core_feeds_a_towed_side_shifted_implement_and_sends_the_shift():
+    from offset_tracking.field.tracking_core import TrackingCore
+
+    implement = Implement(towed={"hitch_longitudinal": -0.5, "drawbar": 3.0}, side_shift={"stroke": 0.15})
+    path = Path.from_primitives([straight(30.0)])
+    core = TrackingCore(path, make_controller(LAWS["sideshift_coordinated"][0](filter_time=0.0), GEOM, implement))
+    core.on_pose(0.0, 10.0, 0.0, 0.0)
+    core.on_steering(0.0, 0.0)
+    first = core.step(0.0)
+    assert first.stopped and "hitch_angle: no message received yet" in first.reason and "shift" in first.reason
+    assert first.shift == 0.0  # held at the centre
+    core.on_hitch_angle(0.0, 0.0)
+    core.on_shift(0.0, 0.0)
+    core.on_pose(0.05, 10.05, 0.04, 0.0)  # 4 cm to the left; the implement in line behind
+    cmd = core.step(0.05)
+    assert not cmd.stopped and cmd.implement_error == pytest.approx(0.04, abs=1e-9)
+    assert cmd.shift == pytest.approx(-0.04, abs=1e-9)  # the shift cancels it at once
+    # a hitch angle moves the working point: ψ = 0.1 rad, the implement pointing to the right of the
+    # tractor, so its axle 3 m behind the hitch swings to the left
+    core.on_hitch_angle(0.1, 0.1)
+    core.on_shift(0.1, cmd.shift)
+    core.on_pose(0.1, 10.1, 0.04, 0.0)
+    again = core.step(0.1)
+    assert again.implement_error == pytest.approx(0.04 + 3.0 * math.sin(0.1) + cmd.shift * math.cos(0.1), abs=2e-3)
+    # no hitch angle for longer than the timeout: a stop, the shift held
+    core.on_pose(1.0, 11.0, 0.04, 0.0)
+    core.on_steering(1.0, 0.0)
+    core.on_shift(1.0, cmd.shift)
+    late = core.step(1.0)
+    assert late.stopped and late.status == "stale_input" and "hitch_angle" in late.reason
+    assert late.shift == again.shift

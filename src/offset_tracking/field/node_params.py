@@ -136,6 +136,12 @@ TRACKING_NODE_PARAMETERS: tuple[Param, ...] = (
     Param("command_topic", "", "the drive command topic ('' = /cmd_ackermann or /cmd_vel)"),
     Param("steering_command_topic", "/steering/command", "the commanded steering angle as std_msgs/Float64 "
           "(held while stopped)"),
+    Param("hitch_angle_topic", "/hitch_angle", "with a towed implement (the scenario's implement.towed): its hitch "
+          "angle as std_msgs/Float64, rad, tractor heading minus implement heading (docs/implements.md)"),
+    Param("shift_topic", "/shift/measured", "with a side-shift (implement.side_shift): its measured position as "
+          "std_msgs/Float64, m, + left"),
+    Param("shift_command_topic", "/shift/command", "with a side-shift: the shift command as std_msgs/Float64, m, + "
+          "left (held while stopped)"),
     Param("diagnostics_period", 1.0, "period of /diagnostics (also published on every change)", "s", 0.05, 60.0),
     Param("markers_period", 1.0, "period of the implement track markers", "s", 0.05, 60.0),
     Param("print_events", False, "print one JSON line per event on stdout (ready, path, pick-up, stop, drive), "

@@ -104,6 +104,9 @@ class TrackingNode(Node):
         self.command_pub = self.create_publisher(command_msg, command_topic, RELIABLE,
                                                  event_callbacks=event_callbacks(self, command_topic, True))
         self.steering_pub = self.create_publisher(Float64, v["steering_command_topic"], RELIABLE)
+        implement = self.setup.controller.implement
+        self.shift_pub = (self.create_publisher(Float64, v["shift_command_topic"], RELIABLE)
+                          if implement.side_shift is not None else None)
         self.error_pub = self.create_publisher(Vector3Stamped, "~/tracking_error", RELIABLE)
         self.status_pub = self.create_publisher(String, "~/status", RELIABLE)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
@@ -135,6 +138,10 @@ class TrackingNode(Node):
         self.joint_state = v["steering_type"] == "joint_state"
         steering_topic = v["steering_topic"] or _DEFAULT_TOPICS[v["steering_type"]]
         subscribe(steering_types[v["steering_type"]], steering_topic, self._on_steering, v["steering_reliability"])
+        if implement.towed is not None:  # an implement that moves: its own inputs (docs/implements.md)
+            subscribe(Float64, v["hitch_angle_topic"], self._on_hitch_angle, v["steering_reliability"])
+        if implement.side_shift is not None:
+            subscribe(Float64, v["shift_topic"], self._on_shift, v["steering_reliability"])
         if v["path_source"] == "topic":
             self.create_subscription(PathMsg, v["path_topic"], self._on_path, LATCHED,
                                      event_callbacks=event_callbacks(self, v["path_topic"]))
@@ -220,6 +227,14 @@ class TrackingNode(Node):
         if self.core is not None:
             self._refused(self.core.on_steering(self._stamp(msg), angle), "steering angle")
 
+    def _on_hitch_angle(self, msg: Float64) -> None:
+        if self.core is not None:
+            self._refused(self.core.on_hitch_angle(self._now(), float(msg.data)), "hitch angle")
+
+    def _on_shift(self, msg: Float64) -> None:
+        if self.core is not None:
+            self._refused(self.core.on_shift(self._now(), float(msg.data)), "shift position")
+
     def _on_path(self, msg: PathMsg) -> None:
         points = path_points_from_message(msg)
         if self._path_points is not None and points.shape == self._path_points.shape \
@@ -269,6 +284,8 @@ class TrackingNode(Node):
             cmd = self.core.step(now)
         stamp = stamp_msg(now_ns)
         self.steering_pub.publish(Float64(data=float(cmd.steering_angle)))
+        if self.shift_pub is not None and math.isfinite(cmd.shift):
+            self.shift_pub.publish(Float64(data=float(cmd.shift)))
         if self.command_type == "ackermann":
             out = AckermannDriveStamped()
             for name, value in ackermann_fields(cmd.steering_angle, cmd.speed).items():

@@ -29,6 +29,12 @@ command was sent, e.g. by a node restarted mid-run, the measured angle) or set t
 It drives again as soon as every input is fresh and the law is back to a driving status; every
 command says why it is what it is.
 
+**Implements that move** (docs/implements.md). With a towed implement the core also needs the
+hitch angle (:meth:`on_hitch_angle`), with a side-shift its position (:meth:`on_shift`), each
+watched with ``implement_timeout``; the working point is then computed from the estimated pose,
+the hitch angle and the shift (:func:`~offset_tracking.plant.vehicle.working_point`), and the
+command carries the side-shift law's shift (:attr:`DriveCommand.shift`, held while stopped).
+
 **Picking the path up.** The first pose after a (re)start or a new path is placed on the path by
 :meth:`Observer.pick_up`: the nearest foot point in the robot's own direction, so a node restarted
 mid-run resumes where the robot is, never on a parallel pass.
@@ -45,7 +51,7 @@ from ..estimation import Estimate as StateEstimate
 from ..estimation import Estimator as StateEstimator
 from ..geometry.geo import LocalFrame, true_to_grid_heading
 from ..geometry.path import Path
-from ..plant.vehicle import Pose
+from ..plant.vehicle import Pose, working_point
 
 __all__ = ["Watchdog", "DriveCommand", "Estimate", "Estimator", "LatestInputs", "EstimatorInputs", "TrackingCore",
            "STOP_STATUSES"]
@@ -119,6 +125,9 @@ class DriveCommand:
         no observation was made (a stop on the inputs).
     s, implement_s : float
         Arc lengths (m) of the rear axle's and the implement's foot points; NaN likewise.
+    shift : float
+        The side-shift command (m, + left; docs/implements.md); NaN without a side-shift, held
+        while stopped.
     """
 
     steering_angle: float
@@ -131,6 +140,7 @@ class DriveCommand:
     heading_error: float = math.nan
     s: float = math.nan
     implement_s: float = math.nan
+    shift: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -352,12 +362,16 @@ class TrackingCore:
         For :meth:`on_fix` (latitude/longitude) and true headings.
     estimator : Estimator, optional
         What turns the measurements into the state the law acts on; default :class:`LatestInputs`.
+    implement_timeout : float, default 0.5
+        With an implement that moves (the controller's ``implement.towed`` or ``.side_shift``), s
+        without a hitch angle (:meth:`on_hitch_angle`) or a shift position (:meth:`on_shift`)
+        before stopping.
     """
 
     def __init__(self, path: Path, controller: Controller, *, cruise_speed: float = 1.0,
                  pose_timeout: float = 0.5, steering_timeout: float = 0.5, heading_timeout: float | None = None,
                  lost_distance: float = 2.0, stop_steering: str = "hold", frame: LocalFrame | None = None,
-                 estimator: Estimator | None = None) -> None:
+                 estimator: Estimator | None = None, implement_timeout: float = 0.5) -> None:
         if not (math.isfinite(cruise_speed) and cruise_speed > 0):
             raise ValueError(f"cruise_speed must be > 0 m/s, got {cruise_speed}")
         if stop_steering not in ("hold", "zero"):
@@ -375,6 +389,10 @@ class TrackingCore:
         self.separate_heading = heading_timeout is not None
         if self.separate_heading:
             timeouts["heading"] = heading_timeout
+        if self.implement.towed is not None:
+            timeouts["hitch_angle"] = implement_timeout
+        if self.implement.side_shift is not None:
+            timeouts["shift"] = implement_timeout
         self.watchdog = Watchdog(timeouts)
         self.path = path
         self.reset()
@@ -389,6 +407,9 @@ class TrackingCore:
         self._invalid: dict[str, str] = {}
         self._held: float | None = None
         self._measured_steering = 0.0
+        self._hitch_angle = math.nan
+        self._shift = math.nan
+        self._held_shift = math.nan if self.implement.side_shift is None else 0.0
         self._start: float | None = None
         #: (rear_s, implement_s) where the path was picked up (m), None until the first pose.
         self.picked_up: tuple[float, float] | None = None
@@ -474,6 +495,22 @@ class TrackingCore:
         if math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(t):
             self.estimator.attitude(t, roll, pitch)
 
+    def on_hitch_angle(self, t: float, angle: float) -> bool:
+        """A towed implement's measured hitch angle ψ (rad, tractor heading minus implement heading)
+        at time ``t``. Returns whether it was accepted (finite)."""
+        if not self._accept("hitch_angle", t, (angle,), "hitch angle"):
+            return False
+        self._hitch_angle = float(angle)
+        return True
+
+    def on_shift(self, t: float, position: float) -> bool:
+        """The side-shift's measured position σ (m, + left) at time ``t``. Returns whether it was
+        accepted (finite)."""
+        if not self._accept("shift", t, (position,), "shift position"):
+            return False
+        self._shift = float(position)
+        return True
+
     # ---- one control step -----------------------------------------------------------------
 
     def _stop(self, status: str, reason: str, **errors: float) -> DriveCommand:
@@ -482,7 +519,7 @@ class TrackingCore:
             angle = self._held
             if angle is None:  # nothing sent while driving yet (a node restarted mid-run): the wheels' angle
                 angle = self._measured_steering
-        return DriveCommand(angle, 0.0, status, reason, True, **errors)
+        return DriveCommand(angle, 0.0, status, reason, True, **errors, shift=self._held_shift)
 
     def _decide(self, now: float) -> DriveCommand:
         if self._start is None:
@@ -496,17 +533,36 @@ class TrackingCore:
         est = self.estimator.estimate(now)
         if est is None or not math.isfinite(est.pose.heading):
             return self._stop(Status.INVALID_INPUT.value, "heading: no value yet")
+        implement = self.implement
+        moving = implement.towed is not None or implement.side_shift is not None
+        if moving:
+            missing = [name for name, value, needed in (("hitch angle", self._hitch_angle, implement.towed),
+                                                        ("shift position", self._shift, implement.side_shift))
+                       if needed is not None and not math.isfinite(value)]
+            if missing:
+                return self._stop(Status.INVALID_INPUT.value, " and ".join(missing) + ": no value yet")
         if self.picked_up is None:
             self.picked_up = self._observer.pick_up(est.pose)
-        obs = self._observer.observe(est.pose, est.steering, self.cruise_speed, now - self._start,
-                                     now - est.pose_time, estimate=est.state)
+        if moving:  # the working point from the pose, the hitch angle and the shift
+            point = working_point(implement, est.pose, self._hitch_angle,
+                                  self._shift if implement.side_shift is not None else 0.0)
+            rear, imp = self._observer.project(est.pose, point)
+            obs = self._observer.observation(rear, imp, est.pose, est.steering, self.cruise_speed, now - self._start,
+                                             now - est.pose_time, estimate=est.state)
+            obs.hitch_angle, obs.shift_position = self._hitch_angle, self._shift
+        else:
+            obs = self._observer.observe(est.pose, est.steering, self.cruise_speed, now - self._start,
+                                         now - est.pose_time, estimate=est.state)
         errors = {"implement_error": obs.implement_error, "lateral_error": obs.lateral_error,
                   "heading_error": obs.heading_error, "s": obs.s, "implement_s": obs.implement_s}
         cmd = self.controller.compute(obs)
+        if cmd.shift is not None and implement.side_shift is not None:
+            self._held_shift = cmd.shift
         if cmd.status in STOP_STATUSES:
             return self._stop(cmd.status.value, cmd.detail or cmd.status.value, **errors)
         self._held = cmd.steering_angle
-        return DriveCommand(cmd.steering_angle, self.cruise_speed, cmd.status.value, cmd.detail, False, **errors)
+        return DriveCommand(cmd.steering_angle, self.cruise_speed, cmd.status.value, cmd.detail, False, **errors,
+                            shift=self._held_shift)
 
     def step(self, now: float) -> DriveCommand:
         """The command at time ``now`` (s, the node's clock); the estimator is told it."""
