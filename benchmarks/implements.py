@@ -49,10 +49,13 @@ def _stats(run, after=0.0):
     e = np.abs(run.log["implement_error"])
     s = run.log["implement_s"]
     shift = run.log.get("shift_position")
-    at_limit = (float(np.mean(at_stroke_end(shift, run.scenario.implement.side_shift.stroke)))
-                if shift is not None and run.scenario.implement.side_shift is not None else float("nan"))
+    ends = (at_stroke_end(shift, run.scenario.implement.side_shift.stroke)
+            if shift is not None and run.scenario.implement.side_shift is not None else None)
+    at_limit = float(np.mean(ends)) if ends is not None else float("nan")
+    limit_after = float(np.mean(ends[s > after])) if ends is not None else float("nan")
     return {"peak": float(e.max()), "peak_after": float(e[s > after].max()), "median": float(np.median(e)),
-            "limit": at_limit, "us": 1e6 * float(np.median(run.controller_seconds)), "verdict": run.verdict}
+            "limit": at_limit, "limit_after": limit_after, "us": 1e6 * float(np.median(run.controller_seconds)),
+            "verdict": run.verdict}
 
 
 def towed_tables(seeds: list[int]) -> tuple[list[str], dict]:
@@ -90,10 +93,10 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
     lines = [f"## Side-shift, path 1 on the field plants ({len(seeds)} seeds)", "",
              "Median over the seeds of each run's median |e_I| and of its peak after the first straight (L1, "
              "10 m); the share of all the steps with the shift at either end of its stroke (within 1 % of it), "
-             "and the largest share in one run.", "",
+             "and the largest share in one run; the same after L1.", "",
              "| plant | law | median (m) | peak after L1 (m) | worst peak after L1 (m) | at stroke's end: all / worst run "
-             "| verdicts |",
-             "|---|---|---:|---:|---:|---:|---|"]
+             "| after L1: all / worst run | verdicts |",
+             "|---|---|---:|---:|---:|---:|---:|---|"]
     timing: dict[str, list[float]] = {}
     base = load_scenario("path1_sideshift")
     for plant, label in (("field_slope", "field_slope"), ("field_flat", "field_flat"),
@@ -108,6 +111,8 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
             lines.append(f"| {label} | {law} | {np.median([x['median'] for x in st]):.4f} | "
                          f"{np.median([x['peak_after'] for x in st]):.3f} | {max(x['peak_after'] for x in st):.3f} | "
                          f"{100 * np.mean([x['limit'] for x in st]):.2f} % / {100 * max(x['limit'] for x in st):.2f} % | "
+                         f"{100 * np.mean([x['limit_after'] for x in st]):.2f} % / "
+                         f"{100 * max(x['limit_after'] for x in st):.2f} % | "
                          + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
     lines += ["", "## Side-shift, ideal plant", "",
               "| path | " + " | ".join(f"{law} peak / median (m)" for law in SHIFT_LAWS) + " |",
