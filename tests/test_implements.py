@@ -223,3 +223,29 @@ def test_the_tracking_core_feeds_a_towed_side_shifted_implement_and_sends_the_sh
     late = core.step(1.0)
     assert late.stopped and late.status == "stale_input" and "hitch_angle" in late.reason
     assert late.shift == again.shift
+
+
+@pytest.mark.parametrize("name", ["path1_towed", "path1_sideshift"])
+def test_a_logged_run_of_a_moving_implement_is_evaluated_as_it_was_simulated(name, tmp_path):
+    from offset_tracking.field.evaluate import evaluate
+    from offset_tracking.io.logs import read_log
+
+    sc = load_scenario(name)
+    run = simulate(sc)
+    run.write_csv(tmp_path / "run.csv")
+    logged = read_log(tmp_path / "run.csv")  # the hitch angle and the shift columns are read back
+    for evaluated in (evaluate(run.logged_run(), run.path, sc.implement),
+                      evaluate(logged, run.path, sc.implement)):
+        assert np.allclose(evaluated.log["implement_error"], run.log["implement_error"], atol=1e-9)
+        assert np.allclose(evaluated.log["implement_x"], run.log["implement_x"], atol=1e-9)
+    # without the hitch angle a towed implement's error is not made up
+    if sc.implement.towed is not None:
+        blind = evaluate(dataclasses_replace(logged, hitch_angle=None), run.path, sc.implement)
+        assert np.all(np.isnan(blind.log["implement_error"]))
+        assert any("without a hitch angle" in w for w in blind.warnings)
+
+
+def dataclasses_replace(run, **changes):
+    import dataclasses
+
+    return dataclasses.replace(run, **changes)

@@ -751,10 +751,15 @@ def evaluate_cmd(
                                                  "latitude, longitude) or a rosbag2 (folder, .db3 or .mcap).")],
     path: Annotated[FilePath, typer.Option("--path", help="The reference path file (CSV, NMEA, GeoJSON, "
                                                           "Fields2Cover, rosbag2 nav_msgs/Path).")],
-    implement: Annotated[str, typer.Option("--implement", help="I_s,I_y (m, robot frame: I_s > 0 in front, "
-                                                               "I_y > 0 to the left), e.g. --implement=-2.0,-0.5.")],
+    implement: Annotated[str | None, typer.Option("--implement", help="I_s,I_y (m, robot frame: I_s > 0 in front, "
+                                                                      "I_y > 0 to the left), e.g. "
+                                                                      "--implement=-2.0,-0.5.")] = None,
     out: Annotated[FilePath, typer.Option(help="Folder for the evaluated log (CSV), the figure (PNG) and the "
                                                "metrics (JSON).")] = FilePath("out/evaluate"),
+    scenario: Annotated[str | None, typer.Option(help="Take the implement from this scenario (file or built-in "
+                                                      "name) instead of --implement: a towed implement or a "
+                                                      "side-shift then reads the log's hitch angle and shift "
+                                                      "(docs/implements.md).")] = None,
     topic: Annotated[list[str] | None, typer.Option(help="ROLE=TOPIC for a bag (roles: pose, heading, steering, "
                                                          "speed, command; an empty TOPIC means none); repeatable.")] = None,
     pose_offset: Annotated[str | None, typer.Option(help="a_x,a_y (m, robot frame) of the logged point when it "
@@ -770,12 +775,21 @@ def evaluate_cmd(
     from .field.evaluate import evaluate_files
     from .plant.vehicle import Implement
 
-    i_s, i_y = _numbers(implement, "--implement", 2)
+    if (implement is None) == (scenario is None):
+        _fail("give exactly one of --implement and --scenario")
     offset = _numbers(pose_offset, "--pose-offset", 2) if pose_offset else None
-    try:
-        point = Implement(i_s, i_y)
-    except ValidationError as exc:
-        _fail(exc, "--implement: ")
+    if scenario is not None:
+        from .scenario import ScenarioError, load_scenario
+        try:
+            point = load_scenario(scenario).implement
+        except ScenarioError as exc:
+            _fail(exc)
+    else:
+        i_s, i_y = _numbers(implement, "--implement", 2)
+        try:
+            point = Implement(i_s, i_y)
+        except ValidationError as exc:
+            _fail(exc, "--implement: ")
     _planned(out, [f"{log.stem}_{x}" for x in ("evaluated.csv", "evaluation.json", "evaluation.png")], [log, path])
     try:
         evaluation = evaluate_files(log, path, point, topics=_topics(topic), pose_offset=offset)

@@ -132,7 +132,8 @@ class RunResult:
         n = len(log["t"])
         return LoggedRun(log["t"], log["x"], log["y"], log["heading"], steering=log["steering_measured"],
                          speed=np.full(n, self.scenario.simulation.speed), steering_command=log["steering_command"],
-                         status=log["status"], source=f"simulation {self.scenario.name}")
+                         status=log["status"], source=f"simulation {self.scenario.name}",
+                         hitch_angle=log.get("hitch_angle"), shift=log.get("shift_position"))
 
 
 def run_to_bag(result: RunResult, file: str | FilePath, *, storage: str = "sqlite3",

@@ -20,7 +20,7 @@ from ..io.paths import load_path
 from ..io.run import LoggedRun
 from ..io.tables import LOG_COLUMNS, json_text, write_log_csv
 from ..metrics import segment_statistics
-from ..plant.vehicle import Implement, Pose
+from ..plant.vehicle import Implement, Pose, working_point
 from ..plotting import plot_run
 
 __all__ = ["Evaluation", "evaluate", "evaluate_files", "track", "FAR_FROM_PATH"]
@@ -33,11 +33,19 @@ def track(run: LoggedRun, path: Path, implement: Implement, lost_distance: float
     sample) whose pose is finite, with one tracker per point following the robot as the
     simulator's do (those of ``observer``, default a new one)."""
     observer = observer or Observer(path, implement, lost_distance)
+    moving = implement.towed is not None or implement.side_shift is not None
     for k, i in enumerate(range(len(run)) if indices is None else indices):
         pose = run.pose(int(i))
         if not (math.isfinite(pose.x) and math.isfinite(pose.y) and math.isfinite(pose.heading)):
             continue
-        yield (k, int(i), pose, *observer.project(pose))
+        if moving:  # the working point from the logged hitch angle and shift (docs/implements.md)
+            psi, shift = float(run.hitch_angle[i]), float(run.shift[i])
+            if implement.towed is not None and not math.isfinite(psi):
+                continue
+            point = working_point(implement, pose, psi, shift if math.isfinite(shift) else 0.0)
+            yield (k, int(i), pose, *observer.project(pose, point))
+        else:
+            yield (k, int(i), pose, *observer.project(pose))
 
 
 @dataclass
@@ -70,7 +78,8 @@ class Evaluation:
     def write_csv(self, file: str | FilePath) -> FilePath:
         """The evaluated log as CSV (the simulator's columns, plus ``speed``); readable by
         :func:`offset_tracking.io.logs.read_log` and :func:`offset_tracking.io.tables.read_log_columns`."""
-        write_log_csv(self.log, file, [*LOG_COLUMNS, "speed"])
+        write_log_csv(self.log, file, [*LOG_COLUMNS, "speed", *(c for c in ("hitch_angle", "shift_position")
+                                                                  if c in self.log)])
         return FilePath(file)
 
     def plot(self, file: str | FilePath, title: str | None = None) -> FilePath:
@@ -144,15 +153,26 @@ def evaluate(run: LoggedRun, path: Path, implement: Implement, *, name: str = "l
     log.update(t=run.t.copy(), x=run.x.copy(), y=run.y.copy(), heading=run.heading.copy(),
                steering_command=run.steering_command.copy(), steering_measured=run.steering.copy(),
                speed=run.speed.copy())
+    moving = implement.towed is not None or implement.side_shift is not None
+    if moving:
+        log.update(hitch_angle=run.hitch_angle.copy(), shift_position=run.shift.copy())
     for _, i, pose, rear, point in track(run, path, implement, lost_distance):
         log["s"][i], log["lateral_error"][i], log["heading_error"][i] = rear.s, rear.lateral_error, rear.heading_error
         log["implement_error"][i], log["implement_s"][i] = point.lateral_error, point.s
-        log["implement_x"][i], log["implement_y"][i] = implement.position(pose)
+        if moving:
+            shift = float(run.shift[i])
+            log["implement_x"][i], log["implement_y"][i], _ = working_point(
+                implement, pose, float(run.hitch_angle[i]), shift if math.isfinite(shift) else 0.0)
+        else:
+            log["implement_x"][i], log["implement_y"][i] = implement.position(pose)
     s_i, e_i = log["implement_s"], log["implement_error"]
     finite = np.isfinite(s_i) & np.isfinite(e_i)
     with np.errstate(invalid="ignore"):
         on_path = finite & (s_i >= -tolerance) & (s_i <= path.length + tolerance)
     warnings = list(run.warnings)
+    if implement.towed is not None and (n_psi := int(np.sum(~np.isfinite(run.hitch_angle)))):
+        warnings.append(f"{n_psi} sample(s) without a hitch angle: a towed implement's working point needs it "
+                        "(no e_I)")
     if (n_bad := int(n - finite.sum())):
         warnings.append(f"{n_bad} sample(s) without a finite pose: no e_I")
     if (n_off := int(finite.sum() - on_path.sum())):

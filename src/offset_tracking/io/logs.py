@@ -32,6 +32,8 @@ steering            ``steering_measured``, ``steering``, ``steering_angle``, ``d
 speed               ``speed``, ``v``, ``velocity``                                          m/s
 steering command    ``steering_command``, ``command``, ``steering_cmd`` (kept for replay)  rad
 status              ``status`` (kept as text)                                               –
+hitch angle         ``hitch_angle``, ``hitch_angle_measured`` (a towed implement's ψ)       rad
+shift               ``shift_position``, ``shift_measured``, ``shift`` (a side-shift's σ)    m
 ==================  ====================================================================  ======
 
 The simulator's own log (``offset-tracking simulate``) is read as is: its ``steering_measured``
@@ -95,6 +97,8 @@ CSV_COLUMNS: dict[str, tuple[str, ...]] = {
     "speed": ("speed", "v", "velocity"),
     "steering_command": ("steering_command", "command", "steering_cmd"),
     "status": ("status",),
+    "hitch_angle": ("hitch_angle", "hitch_angle_measured"),
+    "shift": ("shift_position", "shift_measured", "shift"),
 }
 
 #: File suffixes read as rosbag2.
@@ -223,7 +227,8 @@ def _read_csv(file: FilePath, frame: LocalFrame | None, overrides: Mapping[str, 
     fields = dict(steering=numbers("steering"), speed=numbers("speed"),
                   steering_command=numbers("steering_command"),
                   status=None if status_col is None else [r[status_col] if status_col < len(r) else "" for r in body],
-                  source=str(file), warnings=warnings, start_time=float(t[0]))
+                  source=str(file), warnings=warnings, start_time=float(t[0]),
+                  hitch_angle=numbers("hitch_angle"), shift=numbers("shift"))
     t = t - t[0]
     if use_geo:
         run = LoggedRun.from_geographic(t, lat, lon, heading, frame=frame, **fields)

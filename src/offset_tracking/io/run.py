@@ -41,6 +41,9 @@ class LoggedRun:
     source: where the run was read from (for messages).
     warnings: what the reader had to guess or drop.
     start_time: the absolute time (s, e.g. since the Unix epoch for a bag) of ``t = 0``.
+    hitch_angle: a towed implement's hitch angle ψ (rad, tractor heading minus implement heading),
+        when the log has it (docs/implements.md).
+    shift: a side-shift's position σ (m, + left), when the log has it.
     """
 
     t: np.ndarray
@@ -55,11 +58,13 @@ class LoggedRun:
     source: str = "log"
     warnings: list[str] = field(default_factory=list)
     start_time: float = 0.0
+    hitch_angle: np.ndarray | None = None
+    shift: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=float)
         n = self.t.size
-        for name in ("x", "y", "heading", "steering", "speed", "steering_command"):
+        for name in ("x", "y", "heading", "steering", "speed", "steering_command", "hitch_angle", "shift"):
             value = getattr(self, name)
             arr = np.full(n, math.nan) if value is None else np.asarray(value, dtype=float)
             if arr.shape != (n,):
