@@ -94,6 +94,7 @@ class TowedPathShift(RearAxle):
 class TowedPreviewParams(PreviewParams):
     """Parameters of the optimal preview law on the tractor–implement model."""
 
+    tuning_ranges: ClassVar[dict[str, tuple[float, float]]] = {"rate_weight": (1.0, 300.0), "preview": (1.0, 15.0)}
     law: Literal["towed_preview"] = "towed_preview"
     rate_weight: float = Field(30.0, gt=0.0, le=1e4, description="ρ (m²/rad²): weight of Δu² against e_I² (more than "
                                                                 "the mounted law's: the train amplifies a late steering)")
