@@ -249,3 +249,43 @@ def dataclasses_replace(run, **changes):
     import dataclasses
 
     return dataclasses.replace(run, **changes)
+
+
+@pytest.mark.parametrize("name", ["path1_towed", "path1_sideshift"])
+def test_the_simulated_robots_plant_with_a_moving_implement_driven_by_the_core_is_the_simulator(name):
+    from offset_tracking.field.node_params import tracking_setup
+    from offset_tracking.field.sim_plant import AttitudeSample, ImplementSample, PlantRunner, PoseSample
+
+    sc = load_scenario(name)
+    parts = sc.build()
+    runner = PlantRunner(parts)
+    core = tracking_setup({"scenario": name, "path_source": "scenario"}).core(parts.path)
+
+    def feed(samples):
+        for smp in samples:
+            if isinstance(smp, PoseSample):
+                core.on_pose(smp.stamp, smp.x, smp.y, smp.heading)
+                core.on_speed(smp.stamp, smp.speed)
+            elif isinstance(smp, ImplementSample):
+                if sc.implement.towed is not None:
+                    core.on_hitch_angle(smp.stamp, smp.hitch_angle)
+                if sc.implement.side_shift is not None:
+                    core.on_shift(smp.stamp, smp.shift)
+            elif not isinstance(smp, AttitudeSample):
+                core.on_steering(smp.stamp, smp.angle)
+
+    while True:
+        samples = runner.begin_tick()
+        if runner.termination is not None:
+            break
+        feed(samples)
+        cmd = core.step(runner.time)
+        for _, delivered in runner.end_tick(cmd.steering_angle, cmd.speed, "stopped" if cmd.stopped else "driving",
+                                            cmd.shift):
+            feed(delivered)
+    ref = simulate(sc)
+    log = runner.arrays()
+    assert runner.termination == ref.termination == "end" and len(log["t"]) == len(ref.log["t"])
+    for column in ("x", "y", "implement_error", "implement_x", "steering_command", "hitch_angle",
+                   "shift_position", "shift_command"):
+        np.testing.assert_allclose(log[column], ref.log[column], rtol=0, atol=1e-12, err_msg=column)

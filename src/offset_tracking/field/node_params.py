@@ -171,6 +171,12 @@ SIM_ROBOT_PARAMETERS: tuple[Param, ...] = (
     Param("joint_states_topic", "/joint_states", "sensor_msgs/JointState: the steering encoder ('' = none)"),
     Param("steering_joint", "steering_joint", "the steering joint's name"),
     Param("path_topic", "/path", "nav_msgs/Path of the scenario, reliable and transient local ('' = none)"),
+    Param("hitch_angle_topic", "/hitch_angle", "std_msgs/Float64: a towed implement's hitch-angle sensor (rad), at "
+          "each control tick (only with implement.towed; '' = none)"),
+    Param("shift_topic", "/shift/measured", "std_msgs/Float64: a side-shift's position sensor (m, + left), at each "
+          "control tick (only with implement.side_shift; '' = none)"),
+    Param("shift_command_topic", "/shift/command", "std_msgs/Float64: the side-shift command taken (its latest "
+          "value, held; the centre before the first)"),
     Param("command_type", "auto", "the drive command taken (auto = Ackermann when ackermann_msgs is installed)",
           choices=_COMMAND_TYPES),
     Param("command_topic", "", "the drive command topic ('' = /cmd_ackermann or /cmd_vel)"),

@@ -9,6 +9,9 @@ scenario's seed) stepped one control period at a time, with what a robot would p
   tick as the simulator reads it, stamped t; with an IMU (``[imu]``), its reading of roll and pitch,
   read once per tick as the simulator reads it for its estimator, stamped t; with an ideal GNSS
   (rate 0) the true pose, stamped t;
+- with an implement that moves (docs/implements.md), a towed implement's hitch-angle sensor and a
+  side-shift's position sensor, read once per tick, stamped t (:class:`ImplementSample`); the
+  side-shift command is held over the period as the steering command is;
 - with a real receiver, each fix when it is *delivered* (``latency`` after it was taken, at the
   end of an integration step), stamped with the time it was *taken*, so its age on arrival is the
   receiver's latency; the heading is the receiver's (dual antenna), the roll and pitch those of
@@ -30,14 +33,14 @@ from typing import Iterator
 import numpy as np
 
 from ..controllers import Observer
-from ..io.tables import LOG_COLUMNS
+from ..io.tables import IMPLEMENT_LOG_COLUMNS, LOG_COLUMNS
 from ..metrics import segment_statistics
 from ..plant.robot import Robot
 from ..plant.vehicle import terrain_attitude
 from ..scenario import RunParts
 
-__all__ = ["PoseSample", "SteeringSample", "AttitudeSample", "PlantRunner", "RUN_LOG_COLUMNS", "END_STOP_TIME",
-           "END_DISTANCE"]
+__all__ = ["PoseSample", "SteeringSample", "AttitudeSample", "ImplementSample", "PlantRunner", "RUN_LOG_COLUMNS",
+           "END_STOP_TIME", "END_DISTANCE"]
 
 #: The simulated robot's log: the simulator's columns (the truth, and the command applied) and
 #: the commanded speed. ``status`` is the robot's view: ``driving``, ``stopped`` or ``no_command``.
@@ -82,7 +85,18 @@ class AttitudeSample:
     pitch: float
 
 
-Sample = PoseSample | SteeringSample | AttitudeSample
+@dataclass(frozen=True)
+class ImplementSample:
+    """An implement that moves (docs/implements.md), read once per tick at ``stamp`` (s since the
+    start): a towed implement's hitch-angle sensor (rad) and a side-shift's position sensor (m), NaN
+    for the part it does not have."""
+
+    stamp: float
+    hitch_angle: float
+    shift: float
+
+
+Sample = PoseSample | SteeringSample | AttitudeSample | ImplementSample
 
 
 class PlantRunner:
@@ -112,8 +126,10 @@ class PlantRunner:
         default_max = sim.max_time if sim.max_time is not None else 3.0 * self.path.length / self.speed + 30.0
         self.max_time = default_max if max_time is None else float(max_time)
         self.ideal_gnss = scenario.gnss.ideal
+        self.moving = self.implement.towed is not None or self.implement.side_shift is not None
         self.robot = Robot(parts.geometry, scenario.actuator, scenario.gnss, scenario.slip, parts.start, sim.speed,
-                           sim.integration_step, sim.seed, imu=scenario.imu, steering=parts.start_steering)
+                           sim.integration_step, sim.seed, imu=scenario.imu, steering=parts.start_steering,
+                           implement=self.implement if self.moving else None)
         s_i0 = scenario.initial.implement_s
         self._truth = Observer(self.path, self.implement, math.inf, rear_s=s_i0 - self.implement.longitudinal,
                                implement_s=s_i0)
@@ -122,7 +138,7 @@ class PlantRunner:
         self._published_fix = None
         self._lost_since: float | None = None
         self._row: dict[str, float | str] = {}
-        self.log: dict[str, list] = {c: [] for c in RUN_LOG_COLUMNS}
+        self.log: dict[str, list] = {c: [] for c in (*RUN_LOG_COLUMNS, *(IMPLEMENT_LOG_COLUMNS if self.moving else ()))}
 
     @property
     def time(self) -> float:
@@ -144,7 +160,10 @@ class PlantRunner:
         robot = self.robot
         fix = robot.fix()
         steering = robot.encoder()
-        rear, implement = self._truth.project(robot.pose)
+        if self.moving:
+            rear, implement = self._truth.project(robot.pose, robot.working_point())
+        else:
+            rear, implement = self._truth.project(robot.pose)
         if implement.s >= self.path.length or self._stopped_at_end(t, implement.s):
             self.termination = "end"
             return []
@@ -159,7 +178,7 @@ class PlantRunner:
             self.termination = "timeout"
             return []
         pose = robot.pose
-        ix, iy = self.implement.position(pose)
+        ix, iy = robot.working_point()[:2] if self.moving else self.implement.position(pose)
         self._row = {"t": t, "s": rear.s, "x": pose.x, "y": pose.y, "heading": pose.heading,
                      "steering_actual": robot.actuator.wheel_angle, "lateral_error": rear.lateral_error,
                      "heading_error": rear.heading_error, "implement_error": implement.lateral_error,
@@ -167,6 +186,13 @@ class PlantRunner:
                      "implement_error_measured": math.nan, "steering_measured": steering,
                      "rear_slip": robot.rear_slip, "front_slip": robot.front_slip, "measurement_age": t - fix.time}
         out: list[Sample] = [SteeringSample(t, steering)]
+        if self.moving:  # each sensor its own random stream: the order of the readings does not matter
+            hitch, shift = robot.hitch_sensor(), robot.shift_sensor()
+            out.append(ImplementSample(t, hitch, shift))
+            self._row.update(hitch_angle=robot.towed.hitch_angle(pose) if robot.towed else math.nan,
+                             hitch_angle_measured=hitch,
+                             implement_heading=robot.implement_heading if robot.towed else math.nan,
+                             shift_position=robot.shift if robot.side_shift else math.nan, shift_measured=shift)
         attitude = robot.imu_reading()
         if attitude is not None:
             out.append(AttitudeSample(t, *attitude))
@@ -185,17 +211,23 @@ class PlantRunner:
             return False
         return all(status == "stopped" for status in log["status"][-n:])
 
-    def end_tick(self, steering_command: float, speed: float, status: str) -> Iterator[tuple[float, list[Sample]]]:
+    def end_tick(self, steering_command: float, speed: float, status: str,
+                 shift_command: float | None = None) -> Iterator[tuple[float, list[Sample]]]:
         """Log the tick with the command applied, then hold it over the control period: yields, for
-        each integration step, its end time (s) and the fixes delivered then (with a real GNSS)."""
+        each integration step, its end time (s) and the fixes delivered then (with a real GNSS).
+        ``shift_command`` (m) is a side-shift's (None or NaN: the centre)."""
         robot = self.robot
+        if shift_command is not None and not math.isfinite(shift_command):
+            shift_command = None
         self._row.update(steering_command=steering_command, speed_command=speed, status=status)
+        if self.moving:
+            self._row["shift_command"] = ((shift_command or 0.0) if robot.side_shift is not None else math.nan)
         for name, value in self._row.items():
             self.log[name].append(value)
         robot.speed = float(speed)
         start = self.time
         for j in range(self.substeps):
-            robot.advance(steering_command, start + j * self.dt, 1)
+            robot.advance(steering_command, start + j * self.dt, 1, shift_command)
             delivered: list[Sample] = []
             if not self.ideal_gnss and (fix := robot.fix()) is not self._published_fix:
                 self._published_fix = fix
@@ -204,7 +236,8 @@ class PlantRunner:
         self.tick += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The log as arrays (one entry per tick; columns :data:`RUN_LOG_COLUMNS`)."""
+        """The log as arrays (one entry per tick; columns :data:`RUN_LOG_COLUMNS`, and
+        :data:`~offset_tracking.io.tables.IMPLEMENT_LOG_COLUMNS` with an implement that moves)."""
         return {c: np.array(v, dtype=object if c == "status" else float) for c, v in self.log.items()}
 
     def metrics(self) -> dict[str, dict[str, float]]:

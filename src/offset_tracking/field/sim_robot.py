@@ -43,14 +43,14 @@ from std_msgs.msg import Float64
 
 from ..geometry.geo import LocalFrame, true_to_grid_heading
 from ..io.ros_messages import quaternion_from_euler, quaternion_from_yaw, steering_from_twist
-from ..io.tables import write_log_csv
+from ..io.tables import IMPLEMENT_LOG_COLUMNS, write_log_csv
 from ..plant.slip import GRAVITY
 from ..scenario import load_scenario
 from .node_params import SIM_ROBOT_PARAMETERS, ParameterProblem
 from .commands import LOCKSTEP_PROFILE
 from .ros_support import (CLOCK_QOS, LATCHED, RELIABLE, AckermannDriveStamped, Events, declare_parameters,
                           drive_command_type, run_node, stamp_msg, stamp_ns)
-from .sim_plant import RUN_LOG_COLUMNS, AttitudeSample, PlantRunner, PoseSample, SteeringSample
+from .sim_plant import RUN_LOG_COLUMNS, AttitudeSample, ImplementSample, PlantRunner, PoseSample, SteeringSample
 
 __all__ = ["SimRobotNode", "main"]
 
@@ -105,6 +105,12 @@ class SimRobotNode(Node):
         self.joint_pub = publisher(JointState, v["joint_states_topic"])
         self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.path_pub = self.create_publisher(PathMsg, v["path_topic"], LATCHED) if v["path_topic"] else None
+        implement = self.runner.implement  # an implement that moves: its sensors and the shift command
+        self.hitch_pub = publisher(Float64, v["hitch_angle_topic"]) if implement.towed is not None else None
+        self.shift_pub = publisher(Float64, v["shift_topic"]) if implement.side_shift is not None else None
+        self._shift_command: float | None = None
+        if implement.side_shift is not None:
+            self.create_subscription(Float64, v["shift_command_topic"], self._on_shift_command, RELIABLE)
         self._commands: dict[int, tuple[float, float | None]] = {}  # stamp (ns) → (speed, steering or None)
         self._arrivals: dict[int, float] = {}  # stamp (ns) → wall time of arrival (perf_counter)
         self._float_steering: float | None = None
@@ -134,6 +140,9 @@ class SimRobotNode(Node):
             self._commands[ns] = (v, steering_from_twist(v, msg.twist.angular.z, self.wheelbase))
         self._arrivals[ns] = time.perf_counter()
         self._command_count += 1
+
+    def _on_shift_command(self, msg: Float64) -> None:
+        self._shift_command = float(msg.data)
 
     def _on_float_steering(self, msg: Float64) -> None:
         self._float_steering = float(msg.data)
@@ -171,6 +180,12 @@ class SimRobotNode(Node):
                 if self.attitude_pub is not None and self.attitude_pub.get_subscription_count() > 0:
                     self.attitude_pub.publish(self._attitude_message(smp))
                     used.append(self.attitude_pub)
+                continue
+            if isinstance(smp, ImplementSample):
+                for pub, value in ((self.hitch_pub, smp.hitch_angle), (self.shift_pub, smp.shift)):
+                    if pub is not None and pub.get_subscription_count() > 0:
+                        pub.publish(Float64(data=float(value)))
+                        used.append(pub)
                 continue
             start = v["pose_outage_start"]
             if 0 <= start <= smp.stamp < start + v["pose_outage_duration"]:
@@ -360,7 +375,7 @@ class SimRobotNode(Node):
                 self._spin(0.0)
             steering, speed, status = self._command_at(t_ns, steering)
             previous_ns = t_ns
-            for t_end, delivered in runner.end_tick(steering, speed, status):
+            for t_end, delivered in runner.end_tick(steering, speed, status, self._shift_command):
                 if not locked:
                     pace(t_end)
                     self._publish_clock(t_end)
@@ -387,7 +402,9 @@ class SimRobotNode(Node):
                   "latency_ms_p99": float(np.percentile(lat, 99)) if len(lat) else None,
                   "latency_samples": int(len(lat))}
         if self.values["log_file"]:
-            write_log_csv(runner.arrays(), self.values["log_file"], list(RUN_LOG_COLUMNS))
+            arrays = runner.arrays()
+            write_log_csv(arrays, self.values["log_file"],
+                          [*RUN_LOG_COLUMNS, *(c for c in IMPLEMENT_LOG_COLUMNS if c in arrays)])
         self.get_logger().info(
             f"{self.scenario.name}: {runner.termination} after {sim_time:.2f} s of sim time in {wall:.2f} s; "
             f"peak |e_I| {result['max_abs']:.4f} m, median {result['median_abs']:.4f} m")
