@@ -97,7 +97,9 @@ def test_the_linear_model_agrees_with_the_exact_steady_state_to_first_order(hx, 
     for a in small[0]:
         assert a < 1e-6
     for a, b in zip(*small):
-        assert b >= 3.5 * a - 1e-11  # (rounding: the shifts are ~1e-8 here)
+        # (the steady state is solved to ~1e-10: below that the ratio is rounding; a first-order
+        # disagreement would be ~c = 1e-4, caught above)
+        assert b >= 3.5 * a - 1e-9
 
 
 def test_the_towed_gains_are_cached_and_stable():
