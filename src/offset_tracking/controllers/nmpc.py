@@ -79,6 +79,7 @@ import numpy as np
 from pydantic import Field
 
 from ..parameters import step_count_validator
+from ..plant.vehicle import Pose, working_point
 from .base import Law, LawParams, Observation, Status
 from .observation import local_projection
 
@@ -222,9 +223,12 @@ class NMPC(Law):
         path = obs.path
         ahead = s_o + v * step * np.arange(1, n + 1)
         poses = np.array([path.pose(s) for s in ahead])
-        states = np.column_stack([poses[:, 0], poses[:, 1], poses[:, 2],
-                                  np.clip(np.arctan(self.geometry.wheelbase * poses[:, 3]),
-                                          -self.geometry.steering_limit, self.geometry.steering_limit)])
+        columns = [poses[:, 0], poses[:, 1], poses[:, 2],
+                   np.clip(np.arctan(self.geometry.wheelbase * poses[:, 3]),
+                           -self.geometry.steering_limit, self.geometry.steering_limit)]
+        if self.implement.towed is not None:  # a towed implement: in line with the tractor
+            columns.append(poses[:, 2])
+        states = np.column_stack(columns)
         return problem.initial_guess(states, states[:, 3], s_i + v * step * np.arange(1, n + 1))
 
     def _field_state(self, obs: Observation, est) -> tuple[np.ndarray, float, float, np.ndarray]:
@@ -238,8 +242,13 @@ class NMPC(Law):
         th_now = obs.heading - obs.heading_error
         ahead = (x - obs.position_x) * math.cos(th_now) + (y - obs.position_y) * math.sin(th_now)
         s_o = local_projection(path, x, y, obs.s + ahead)[0]
-        c, s = math.cos(heading), math.sin(heading)
-        s_i = local_projection(path, x + i_s * c - i_y * s, y + i_s * s + i_y * c, obs.implement_s + ahead)[0]
+        if self.implement.towed is not None:  # the working point with θ_2 as measured now
+            th2 = obs.heading - obs.hitch_angle
+            ix, iy, _ = working_point(self.implement, Pose(x, y, heading), heading - th2)
+        else:
+            c, s = math.cos(heading), math.sin(heading)
+            ix, iy = x + i_s * c - i_y * s, y + i_s * s + i_y * c
+        s_i = local_projection(path, ix, iy, obs.implement_s + ahead)[0]
         disturbance = np.clip([est.rear_offset, est.rear_gain, est.front_offset, est.front_gain, *est.terrain],
                               -_DISTURBANCE_LIMITS, _DISTURBANCE_LIMITS)
         if not self.params.slip_model:
@@ -250,11 +259,19 @@ class NMPC(Law):
         if obs.path is None or not all(map(math.isfinite, (obs.position_x, obs.position_y, obs.heading,
                                                             obs.implement_s))):
             return self._last, Status.INVALID_INPUT, "nmpc needs the measured pose, the implement's foot and the path"
+        towed = self.implement.towed is not None
+        if towed and not math.isfinite(obs.hitch_angle):
+            return self._last, Status.INVALID_INPUT, f"hitch angle {obs.hitch_angle}: not measured, holding"
         problem = self._build(obs)
         limit = self.geometry.steering_limit
         est = obs.estimate
+        # a towed implement: its heading θ_2 = θ − ψ from the measured hitch angle (with an estimate,
+        # the tractor's pose is predicted over the dead time and θ_2 is taken as measured now: it
+        # changes with the implement's own time constant, d / v, slower than the dead time)
+        hitch = [obs.heading - obs.hitch_angle] if towed else []
         if est is None:
-            x0 = np.array([obs.position_x, obs.position_y, obs.heading, min(max(obs.steering_measured, -limit), limit)])
+            x0 = np.array([obs.position_x, obs.position_y, obs.heading, min(max(obs.steering_measured, -limit), limit),
+                           *hitch])
             s_o, s_i, disturbance = obs.s, obs.implement_s, None
         else:
             if not self._primed:  # the command in force when the law takes over (a moving start)
@@ -262,6 +279,7 @@ class NMPC(Law):
                 if math.isfinite(est.last_command):
                     self._last = min(max(est.last_command, -limit), limit)
             x0, s_o, s_i, disturbance = self._field_state(obs, est)
+            x0 = np.concatenate([x0, hitch])
             if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(disturbance)) and math.isfinite(s_i)):
                 return self._last, Status.INVALID_INPUT, "nmpc: non-finite state estimate; holding last command"
         out = problem.solve(x0, self._last, self._guess(obs, problem, s_o, s_i), s0=s_i, disturbance=disturbance)

@@ -39,7 +39,8 @@ from ..plant.slip import GroundPatches, SlipParams
 from ..plant.vehicle import Implement, VehicleGeometry
 
 __all__ = ["PathSplines", "interval_function", "DISTURBANCE_NAMES", "rate_bound", "TrackingOCP", "PlantModel",
-           "plant_interval_function", "PlanProblem", "COMPILE_OPTIONS", "in_build_folder", "building"]
+           "plant_interval_function", "working_point_expression", "PlanProblem", "COMPILE_OPTIONS", "in_build_folder",
+           "building"]
 
 #: CasADi options that generate an NLP's functions as C and compile them when the solver is built
 #: (gcc -O1: solves as fast as -O2, which compiles twice as long). Evaluating the derivatives is
@@ -132,10 +133,13 @@ DISTURBANCE_NAMES = ("rear_offset", "rear_gain", "front_offset", "front_gain", "
 
 
 def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed: float, period: float,
-                      substeps: int, disturbance: bool = False) -> ca.Function:
+                      substeps: int, hitch: tuple[float, float, float] | None = None,
+                      disturbance: bool = False) -> ca.Function:
     """One control interval of the simulator's plant: F(X, u) → X⁺ for X = (x, y, θ, δ), or with
     ``disturbance`` F(X, u, d) → X⁺ with the disturbance model d = (b_R, k_R, b_F, k_F, n_x, n_y)
-    (:data:`DISTURBANCE_NAMES`), the estimator's slip model.
+    (:data:`DISTURBANCE_NAMES`), the estimator's slip model; with a towed implement's ``hitch``
+    (h_x, h_y, d), X = (x, y, θ, δ, θ_2), the implement integrated as the simulator does (RK4
+    along each substep's arc, the tractor's velocity turned by β_R).
 
     Per integration step h: the angle's mean over the step δ̄ = u + (δ − u)(τ/h)(1 − e^(−h/τ)) and
     its end value u + (δ − u) e^(−h/τ); with ``disturbance``, the sideslip β_R = b_R + k_R a,
@@ -158,6 +162,8 @@ def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed
         s, the control interval T.
     substeps : int
         Integration steps per interval (h = T / substeps).
+    hitch : tuple of float, optional
+        A towed implement's (h_x, h_y, d) (m): the state then has θ_2, the implement's heading.
     disturbance : bool, default False
         Whether the function takes the disturbance model d as a third input.
 
@@ -166,7 +172,7 @@ def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed
     casadi.Function
         ``interval``: (X, u) or (X, u, d) → X⁺.
     """
-    X = ca.SX.sym("X", 4)
+    X = ca.SX.sym("X", 4 if hitch is None else 5)
     u = ca.SX.sym("u")
     dist = ca.SX.sym("d", len(DISTURBANCE_NAMES))
     h = period / substeps
@@ -174,10 +180,12 @@ def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed
     # the angle averaged over a substep (what the simulator's kinematics integrate)
     m = actuator.time_constant / h * (1.0 - a) if actuator.time_constant > 0 else 0.0
     x, y, th, d = X[0], X[1], X[2], X[3]
+    th2 = None if hitch is None else X[4]
     L = geometry.wheelbase
     for _ in range(substeps):
         d_mean = u + (d - u) * m
         d = u + (d - u) * a
+        b_r = 0.0
         if disturbance:
             b_r0, k_r, b_f0, k_f, n_x, n_y = (dist[i] for i in range(len(DISTURBANCE_NAMES)))
             lateral = GRAVITY * (n_y * ca.cos(th) - n_x * ca.sin(th)) - speed * speed * ca.tan(d_mean) / L
@@ -189,14 +197,33 @@ def interval_function(geometry: VehicleGeometry, actuator: ActuatorParams, speed
         else:
             half = 0.5 * speed * h * ca.tan(d_mean) / L
             direction = th
+        if th2 is not None:
+            th2 = _towed_rk4(th, th2, 2.0 * half / h, b_r, speed, h, hitch)
         h2 = half * half
         chord = speed * h * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
         x = x + chord * ca.cos(direction + half)
         y = y + chord * ca.sin(direction + half)
         th = th + 2 * half
+    out = ca.vertcat(x, y, th, d) if th2 is None else ca.vertcat(x, y, th, d, th2)
     if disturbance:
-        return ca.Function("interval", [X, u, dist], [ca.vertcat(x, y, th, d)])
-    return ca.Function("interval", [X, u], [ca.vertcat(x, y, th, d)])
+        return ca.Function("interval", [X, u, dist], [out])
+    return ca.Function("interval", [X, u], [out])
+
+
+def _towed_rk4(th0, th2, omega, rear_slip, speed: float, h: float, hitch: tuple[float, float, float]):
+    """θ_2 after one integration step h of the off-axle hitch (:meth:`TowedImplement.step`): the
+    tractor's heading θ0 + ω t, its speed's direction + β_R."""
+    hx, hy, dbar = hitch
+
+    def rate(t, a2):
+        psi = th0 + omega * t - a2
+        return (speed * ca.sin(psi + rear_slip) - omega * hy * ca.sin(psi) + omega * hx * ca.cos(psi)) / dbar
+
+    k1 = rate(0.0, th2)
+    k2 = rate(0.5 * h, th2 + 0.5 * h * k1)
+    k3 = rate(0.5 * h, th2 + 0.5 * h * k2)
+    k4 = rate(h, th2 + h * k3)
+    return th2 + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
 
 
 def rate_bound(actuator: ActuatorParams, period: float, substeps: int) -> tuple[float, float]:
@@ -259,10 +286,20 @@ class PlantModel:
     patch_sigma: float = 0.0
     patch_length: float = 5.0
     seed: int = 0
+    #: A towed implement's (h_x, h_y, d) (m; :mod:`offset_tracking.plant.towed`), None when mounted:
+    #: the state is then X = (x, y, θ, δ, θ_2), θ_2 the implement's heading, integrated as the
+    #: simulator does (RK4 along each integration step's arc).
+    hitch: tuple[float, float, float] | None = None
+
+    @property
+    def state_size(self) -> int:
+        """4, or 5 with a towed implement (its heading θ_2)."""
+        return 4 if self.hitch is None else 5
 
     @classmethod
     def from_scenario(cls, scenario) -> "PlantModel":
-        """The plant of ``scenario`` (its actuator and slip; its speed and time steps)."""
+        """The plant of ``scenario`` (its actuator and slip; its speed and time steps; a towed
+        implement's hitch)."""
         sim = scenario.simulation
         act = scenario.actuator
         slip = scenario.slip
@@ -274,7 +311,7 @@ class PlantModel:
         return cls(scenario.vehicle.wheelbase, scenario.vehicle.steering_limit, sim.speed, sim.control_period,
                    substeps, act.time_constant, act.rate_limit, delay_steps // substeps, act.dead_band, act.bias,
                    slip.rear_gain, slip.front_gain, slip.rear_offset, slip.front_offset, slip.slope, slip.downhill,
-                   slip.patch_sigma, slip.patch_length, sim.seed)
+                   slip.patch_sigma, slip.patch_length, sim.seed, _hitch(scenario.implement))
 
     def patch_factors(self, intervals: int) -> np.ndarray:
         """The ground patches' slip factor of each integration step of the first ``intervals``
@@ -311,6 +348,27 @@ class PlantModel:
         return move, rate
 
 
+def _hitch(implement: Implement) -> tuple[float, float, float] | None:
+    towed = implement.towed
+    return None if towed is None else (towed.hitch_longitudinal, towed.hitch_lateral, towed.drawbar)
+
+
+def working_point_expression(implement: Implement, X):
+    """(x, y) of the working point for the state X (4 or 5 entries; symbolic or numeric): the rigid
+    point I, or a towed implement's working point from X[4] = θ_2."""
+    c, s = ca.cos(X[2]), ca.sin(X[2])
+    towed = implement.towed
+    if towed is None:
+        i_s, i_y = implement.longitudinal, implement.lateral
+        return X[0] + i_s * c - i_y * s, X[1] + i_s * s + i_y * c
+    hx, hy = towed.hitch_longitudinal, towed.hitch_lateral
+    c2, s2 = ca.cos(X[4]), ca.sin(X[4])
+    wx = X[0] + hx * c - hy * s - towed.drawbar * c2
+    wy = X[1] + hx * s + hy * c - towed.drawbar * s2
+    px, py = towed.working_longitudinal, towed.working_lateral
+    return wx + px * c2 - py * s2, wy + px * s2 + py * c2
+
+
 def plant_interval_function(model: PlantModel) -> ca.Function:
     """F(X, v, hold, factors) → X⁺: one control interval of the plant of ``model`` with the
     actuator's target ``v`` held; ``hold`` = 1 for an interval in the dead band (the angle does not
@@ -321,7 +379,7 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
     when held), the wheels at the step's mean angle v + (δ − v)(τ/h)(1 − a) (δ when held) + bias, the sideslip (β_R, β_F) = offsets + gains × (g sin(slope)
     sin(downhill − θ) − v² tan(δ_w)/L), then the bicycle along its arc: Δθ = v h cos β_R
     (tan(δ_w + β_F) − tan β_R)/L, chord v h sinc(Δθ/2) along θ + β_R + Δθ/2."""
-    X = ca.SX.sym("X", 4)
+    X = ca.SX.sym("X", model.state_size)
     v = ca.SX.sym("v")
     hold = ca.SX.sym("hold")
     factors = ca.SX.sym("factors", model.substeps)
@@ -334,6 +392,7 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
     ds = model.speed * h
     L = model.wheelbase
     x, y, th, d = X[0], X[1], X[2], X[3]
+    th2 = X[4] if model.hitch is not None else None
     for j in range(model.substeps):
         wheel = v + (d - v) * m_eff + model.bias
         d = v + (d - v) * a_eff
@@ -345,15 +404,19 @@ def plant_interval_function(model: PlantModel) -> ca.Function:
             dth = ds * ca.cos(b_r) * (ca.tan(wheel + b_f) - ca.tan(b_r)) / L
             direction = th + b_r
         else:
+            b_r = 0.0
             dth = ds * ca.tan(wheel) / L
             direction = th
+        if th2 is not None:  # the towed implement, as TowedImplement.step: RK4 along the tractor's arc
+            th2 = _towed_rk4(th, th2, dth / h, b_r, model.speed, h, model.hitch)
         half = 0.5 * dth
         h2 = half * half
         chord = ds * (1 - h2 / 6 * (1 - h2 / 20 * (1 - h2 / 42)))
         x = x + chord * ca.cos(direction + half)
         y = y + chord * ca.sin(direction + half)
         th = th + dth
-    return ca.Function("plant_interval", [X, v, hold, factors], [ca.vertcat(x, y, th, d)])
+    out = ca.vertcat(x, y, th, d) if th2 is None else ca.vertcat(x, y, th, d, th2)
+    return ca.Function("plant_interval", [X, v, hold, factors], [out])
 
 
 def implement_speed_bound(model: PlantModel, implement: Implement) -> float:
@@ -397,14 +460,12 @@ class PlanProblem:
         # n but its construction and derivatives are those of one stage (cheap to build, linear to
         # evaluate).
         F = plant_interval_function(model)
-        xp, xk = ca.SX.sym("xp", 4), ca.SX.sym("x", 4)
+        nx = self.nx = model.state_size
+        xp, xk = ca.SX.sym("xp", nx), ca.SX.sym("x", nx)
         vp, vk, sp, sk, hk, mk, pk = (ca.SX.sym(name) for name in ("vp", "v", "sp", "s", "hold", "mask", "peak"))
         q = model.substeps
         fk = ca.SX.sym("factors", q)
-        c, s = ca.cos(xk[2]), ca.sin(xk[2])
-        i_s, i_y = implement.longitudinal, implement.lateral
-        pix = xk[0] + i_s * c - i_y * s
-        piy = xk[1] + i_s * s + i_y * c
+        pix, piy = working_point_expression(implement, xk)
         th_p = splines.heading(sk)
         dx = pix - splines.x(sk)
         dy = piy - splines.y(sk)
@@ -415,21 +476,21 @@ class PlanProblem:
         g_stage = ca.vertcat(xk - F(xp, vk, hk, fk), vk - xp[3], ortho, sk - sp, pk - mk * err, pk + mk * err)
         stage = ca.Function("plan_stage", [xp, xk, vp, vk, sp, sk, hk, mk, pk, fk], [g_stage, cost, err, ortho])
         stages = stage.map(n)
-        w = ca.MX.sym("w", 6 * n + 1)
-        X = ca.reshape(w[: 4 * n], 4, n)
-        V = w[4 * n: 5 * n].T
-        S = w[5 * n: 6 * n].T
-        peak = w[6 * n]
-        p = ca.MX.sym("p", 7 + 2 * n + q * n)
-        x0, v_prev, s0, weight = p[0:4], p[4], p[5], p[6]
-        hold = p[7: 7 + n].T
-        mask = p[7 + n: 7 + 2 * n].T
-        factors = ca.reshape(p[7 + 2 * n:], q, n)
+        w = ca.MX.sym("w", (nx + 2) * n + 1)
+        X = ca.reshape(w[: nx * n], nx, n)
+        V = w[nx * n: (nx + 1) * n].T
+        S = w[(nx + 1) * n: (nx + 2) * n].T
+        peak = w[(nx + 2) * n]
+        p = ca.MX.sym("p", nx + 3 + 2 * n + q * n)
+        x0, v_prev, s0, weight = p[0:nx], p[nx], p[nx + 1], p[nx + 2]
+        hold = p[nx + 3: nx + 3 + n].T
+        mask = p[nx + 3 + n: nx + 3 + 2 * n].T
+        factors = ca.reshape(p[nx + 3 + 2 * n:], q, n)
         g_all, costs, errs, orthos = stages(ca.horzcat(x0, X[:, : n - 1]), X, ca.horzcat(v_prev, V[:, : n - 1]), V,
                                              ca.horzcat(s0, S[:, : n - 1]), S, hold, mask, ca.repmat(peak, 1, n),
                                              factors)
         objective = peak + weight * ca.sum2(costs)
-        g = ca.vec(g_all)  # per interval: dynamics (4), gap, orthogonality, foot step, peak (2)
+        g = ca.vec(g_all)  # per interval: dynamics (nx), gap, orthogonality, foot step, peak (2)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 1000,
                 "ipopt.tol": 1e-9, "ipopt.acceptable_iter": 0}
         opts.update(ipopt_options or {})
@@ -442,18 +503,18 @@ class PlanProblem:
     def bounds(self, gap_lo: np.ndarray, gap_hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndarray,
                target_lo: np.ndarray, target_hi: np.ndarray, floor: float):
         """(lbx, ubx, lbg, ubg) of the NLP from the per-interval bounds."""
-        n, lim = self.n, self.model.steering_limit
-        lbx = np.full(6 * n + 1, -np.inf)
-        ubx = np.full(6 * n + 1, np.inf)
-        lbx[3:4 * n:4], ubx[3:4 * n:4] = -lim, lim
-        lbx[4 * n:5 * n], ubx[4 * n:5 * n] = np.maximum(target_lo, -lim), np.minimum(target_hi, lim)
-        lbx[5 * n:6 * n], ubx[5 * n:6 * n] = foot_lo, foot_hi
+        n, lim, nx = self.n, self.model.steering_limit, self.nx
+        lbx = np.full((nx + 2) * n + 1, -np.inf)
+        ubx = np.full((nx + 2) * n + 1, np.inf)
+        lbx[3:nx * n:nx], ubx[3:nx * n:nx] = -lim, lim
+        lbx[nx * n:(nx + 1) * n], ubx[nx * n:(nx + 1) * n] = np.maximum(target_lo, -lim), np.minimum(target_hi, lim)
+        lbx[(nx + 1) * n:(nx + 2) * n], ubx[(nx + 1) * n:(nx + 2) * n] = foot_lo, foot_hi
         lbx[-1] = floor
-        lbg = np.zeros((9, n))
-        ubg = np.zeros((9, n))
-        lbg[4], ubg[4] = gap_lo, gap_hi
-        ubg[6] = self.foot_step_max
-        ubg[7:9] = np.inf
+        lbg = np.zeros((nx + 5, n))
+        ubg = np.zeros((nx + 5, n))
+        lbg[nx], ubg[nx] = gap_lo, gap_hi
+        ubg[nx + 2] = self.foot_step_max
+        ubg[nx + 3:nx + 5] = np.inf
         lbg, ubg = lbg.T.ravel(), ubg.T.ravel()
         return lbx, ubx, lbg, ubg
 
@@ -476,9 +537,10 @@ class PlanProblem:
                               np.max(lbx - w, initial=0.0), np.max(w - ubx, initial=0.0)))
         stats = self.solver.stats()
         err, ortho = self.evaluate(w, p)
-        foot = w[5 * n: 6 * n]
+        nx = self.nx
+        foot = w[(nx + 1) * n: (nx + 2) * n]
         return {
-            "w": w, "states": w[: 4 * n].reshape(n, 4), "targets": w[4 * n: 5 * n], "foot": foot,
+            "w": w, "states": w[: nx * n].reshape(n, nx), "targets": w[nx * n: (nx + 1) * n], "foot": foot,
             "peak": float(w[-1]), "errors": err, "orthogonality": float(np.max(np.abs(ortho))),
             "violation": violation, "success": bool(stats["success"]), "status": str(stats["return_status"]),
             "iterations": int(stats["iter_count"]), "seconds": elapsed,
@@ -499,7 +561,7 @@ class PlanProblem:
 
     @staticmethod
     def pack(states: np.ndarray, targets: np.ndarray, foot: np.ndarray, peak: float) -> np.ndarray:
-        """A guess: ``states`` (W, 4) of X_1..X_W, ``targets`` (W,), ``foot`` (W,), the peak."""
+        """A guess: ``states`` (W, 4 or 5) of X_1..X_W, ``targets`` (W,), ``foot`` (W,), the peak."""
         return np.concatenate([np.asarray(states, float).reshape(-1), np.asarray(targets, float),
                                np.asarray(foot, float), [float(peak)]])
 
@@ -535,18 +597,20 @@ class TrackingOCP:
     ``solver_options``.
     """
 
-    NX, NU = 6, 2
+    NX, NU = 6, 2  # (7 with a towed implement: its heading θ_2 appended to the state)
 
     def __init__(self, splines: PathSplines, geometry: VehicleGeometry, implement: Implement,
                  actuator: ActuatorParams, speed: float, period: float, substeps: int, intervals: int,
                  rate_weight: float = 0.01, terminal_weight: float = 1.0, solver: str = "ipopt",
                  solver_options: dict | None = None, foot_step_max: float | None = None,
                  smooth_terminal: bool = True, disturbance: bool = True) -> None:
-        n, nx, nu = intervals, self.NX, self.NU
+        towed = implement.towed is not None
+        n, nx, nu = intervals, self.NX + towed, self.NU
+        self.nx, self.towed = nx, towed
         self.n, self.period, self.splines = n, period, splines
         self.geometry, self.implement = geometry, implement
         self.disturbance = disturbance
-        F = interval_function(geometry, actuator, speed, period, substeps, disturbance)
+        F = interval_function(geometry, actuator, speed, period, substeps, _hitch(implement), disturbance)
         factor, bound = rate_bound(actuator, period, substeps)
         self._rate = bound / factor
         ds = speed * period
@@ -561,16 +625,18 @@ class TrackingOCP:
         nd = len(DISTURBANCE_NAMES) if disturbance else 0
         dist = ca.SX.sym("d", nd)
 
+        def plant_state(state):  # (x, y, θ, δ[, θ_2]) of the stage's state
+            return ca.vertcat(state[:4], state[6]) if towed else state[:4]
+
         def error_terms(state):
-            c, s = ca.cos(state[2]), ca.sin(state[2])
-            pix = state[0] + i_s * c - i_y * s
-            piy = state[1] + i_s * s + i_y * c
+            pix, piy = working_point_expression(implement, plant_state(state))
             th_p = splines.heading(state[4])
             dx, dy = pix - splines.x(state[4]), piy - splines.y(state[4])
             return -dx * ca.sin(th_p) + dy * ca.cos(th_p), dx * ca.cos(th_p) + dy * ca.sin(th_p)
 
         e, ortho = error_terms(x)
-        nxt = ca.vertcat(F(x[:4], u[0], dist) if disturbance else F(x[:4], u[0]), x[4] + u[1], u[0])
+        moved = F(plant_state(x), u[0], dist) if disturbance else F(plant_state(x), u[0])
+        nxt = ca.vertcat(moved[:4], x[4] + u[1], u[0], *([moved[4]] if towed else []))
         rate = u[0] - x[3]
         stage_cost = ds * rate_weight * ((u[0] - x[5]) / period) ** 2
         node_cost = ds * e * e
@@ -637,11 +703,12 @@ class TrackingOCP:
 
     def _pack(self, x0: np.ndarray, s0: float, previous: float, guess: dict) -> np.ndarray:
         n = self.n
-        states = np.vstack([x0[None, :4], guess["states"]])
+        width = 5 if self.towed else 4
+        states = np.vstack([x0[None, :width], guess["states"][:, :width]])
         foot = np.concatenate([[s0], guess["foot"]])
         cmd = guess["commands"]
         prev = np.concatenate([[previous], cmd])
-        X = np.column_stack([states, foot, prev])  # (N+1, 6)
+        X = np.column_stack([states[:, :4], foot, prev, *([states[:, 4]] if self.towed else [])])  # (N+1, nx)
         U = np.column_stack([cmd, np.clip(np.diff(foot), 0.0, self.foot_step_max)])
         Z = np.hstack([X[:n], U])
         return np.concatenate([Z.ravel(), X[n]])
@@ -654,15 +721,16 @@ class TrackingOCP:
         parts: ``states`` X_1..X_N, ``commands``, ``foot``, ``errors`` e_I,1..e_I,N, and
         ``success``, ``status``, ``iterations``, ``seconds`` (wall) and ``cpu_seconds`` (this
         thread's CPU) of the solve."""
-        n, nx, nu = self.n, self.NX, self.NU
+        n, nx, nu = self.n, self.nx, self.NU
         nd = len(DISTURBANCE_NAMES) if self.disturbance else 0
         p = np.zeros(nd) if disturbance is None else np.asarray(disturbance, float).reshape(-1)
         if p.size != nd:
             raise ValueError(f"the disturbance model has {nd} parameters here, got {p.size}")
         s0 = float(guess["foot"][0] - (guess["foot"][1] - guess["foot"][0])) if s0 is None else float(s0)
-        w0 = self._pack(np.asarray(x0, float), s0, previous_command, guess)
+        x0 = np.asarray(x0, float)
+        w0 = self._pack(x0, s0, previous_command, guess)
         lbw, ubw = self._lbw.copy(), self._ubw.copy()
-        fixed = np.r_[np.asarray(x0, float), s0, previous_command]
+        fixed = np.r_[x0[:4], s0, previous_command, x0[4:5] if self.towed else []]
         lbw[:nx], ubw[:nx] = fixed, fixed
         w0 = np.clip(w0, lbw, ubw)
         tic, cpu = time.perf_counter(), time.thread_time()
@@ -674,7 +742,7 @@ class TrackingOCP:
         X = np.vstack([Z[:, :nx], w[(nx + nu) * n:][None, :]])
         return {
             "w": w,
-            "states": X[1:, :4],
+            "states": X[1:, [0, 1, 2, 3, 6]] if self.towed else X[1:, :4],
             "commands": Z[:, nx],
             "foot": X[1:, 4],
             "errors": np.asarray(self.errors(w)).ravel(),

@@ -136,6 +136,12 @@ TRACKING_NODE_PARAMETERS: tuple[Param, ...] = (
     Param("command_topic", "", "the drive command topic ('' = /cmd_ackermann or /cmd_vel)"),
     Param("steering_command_topic", "/steering/command", "the commanded steering angle as std_msgs/Float64 "
           "(held while stopped)"),
+    Param("hitch_angle_topic", "/hitch_angle", "with a towed implement (the scenario's implement.towed): its hitch "
+          "angle as std_msgs/Float64, rad, tractor heading minus implement heading (docs/implements.md)"),
+    Param("shift_topic", "/shift/measured", "with a side-shift (implement.side_shift): its measured position as "
+          "std_msgs/Float64, m, + left"),
+    Param("shift_command_topic", "/shift/command", "with a side-shift: the shift command as std_msgs/Float64, m, + "
+          "left (held while stopped)"),
     Param("diagnostics_period", 1.0, "period of /diagnostics (also published on every change)", "s", 0.05, 60.0),
     Param("markers_period", 1.0, "period of the implement track markers", "s", 0.05, 60.0),
     Param("print_events", False, "print one JSON line per event on stdout (ready, path, pick-up, stop, drive), "
@@ -165,6 +171,12 @@ SIM_ROBOT_PARAMETERS: tuple[Param, ...] = (
     Param("joint_states_topic", "/joint_states", "sensor_msgs/JointState: the steering encoder ('' = none)"),
     Param("steering_joint", "steering_joint", "the steering joint's name"),
     Param("path_topic", "/path", "nav_msgs/Path of the scenario, reliable and transient local ('' = none)"),
+    Param("hitch_angle_topic", "/hitch_angle", "std_msgs/Float64: a towed implement's hitch-angle sensor (rad), at "
+          "each control tick (only with implement.towed; '' = none)"),
+    Param("shift_topic", "/shift/measured", "std_msgs/Float64: a side-shift's position sensor (m, + left), at each "
+          "control tick (only with implement.side_shift; '' = none)"),
+    Param("shift_command_topic", "/shift/command", "std_msgs/Float64: the side-shift command taken (its latest "
+          "value, held; the centre before the first)"),
     Param("command_type", "auto", "the drive command taken (auto = Ackermann when ackermann_msgs is installed)",
           choices=_COMMAND_TYPES),
     Param("command_topic", "", "the drive command topic ('' = /cmd_ackermann or /cmd_vel)"),
