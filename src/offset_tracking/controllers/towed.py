@@ -31,6 +31,33 @@ implement's working point P, pulled on a drawbar, follows the path ("passive imp
     hitch angle (``Observation.hitch_angle``): without a measurement the step holds the last
     command (``invalid_input``).
 
+    **Field grade** (as the mounted law's, :mod:`.preview`; ``docs/field.md``), on whenever the
+    observation carries a state estimate (:class:`~offset_tracking.estimation.Estimate`), the
+    implement has no side-shift and ``field_grade`` is true (the default); without an estimate
+    the law above is unchanged, bit for bit:
+
+    - it acts on the state predicted over the dead time: the tractor's pose and steering from
+      :meth:`Estimate.ahead` (``delay_compensation = "off"``: the estimate as it is), the hitch
+      angle as measured, carried over the dead time by the off-axle hitch kinematics
+      (:func:`~offset_tracking.plant.towed.hitch_rate`, the tractor's yaw rate of the prediction,
+      its estimated rear sideslip), and the tractor's and the working point's foot points found
+      near the current ones (:func:`~offset_tracking.controllers.observation.local_projection`);
+    - it previews the estimated slip along the path as a known disturbance (``slip_preview``):
+      β_R, β_F = b + k a at each preview sample (a the lateral acceleration of the slip model at
+      the path's heading and curvature there), entering the towed model as::
+
+          y' = θ̃ + β_R,   θ̃' = δ/L − c + (β_F − β_R)/L,
+          θ̃_2' = (θ̃ − θ̃_2 + β_R)/d + h_x (δ + β_F − β_R)/(L d) − c
+
+      (the hitch moves with O's velocity direction θ + β_R, the implement's wheels do not slip),
+      with gains from the same LQ problem (:func:`towed_slip_gains`); the window sums are
+      precomputed along the path as the mounted law's. On a cross slope the steady crab is then
+      the model's equilibrium and the working point is not left downhill.
+
+    The rate weight is the towed law's ``rate_weight`` as it is (tuned with the field plant's
+    dead time; the mounted law's scaling to the actuator's rate limit is not applied) and
+    ``crab_weight`` is not used.
+
 Without a towed implement (``implement.towed`` None) ``towed_path_shift`` is ``lateral_servoing``
 and ``towed_preview`` is ``optimal_preview``: each falls back to the mounted implement's law.
 """
@@ -45,13 +72,15 @@ import numpy as np
 from pydantic import Field
 from scipy.linalg import expm
 
-from ..plant.towed import TowedParams, steady_offset, steady_turning
+from ..plant.slip import GRAVITY
+from ..plant.towed import TowedParams, hitch_rate, steady_offset, steady_turning, towed_points
 from .base import Observation, Status
 from .lateral_servoing import LateralServoingParams, RearAxle, steady_turning_offset
+from .observation import local_projection
 from .preview import OptimalPreview, PreviewParams, fold_curvature_gains, lq_preview
 
 __all__ = ["TowedPathShiftParams", "TowedPathShift", "TowedPreviewParams", "TowedPreview", "towed_preview_gains",
-           "steady_state_shift"]
+           "towed_slip_gains", "steady_state_shift"]
 
 
 class TowedPathShiftParams(LateralServoingParams):
@@ -100,6 +129,9 @@ class TowedPreviewParams(PreviewParams):
                                                                 "the mounted law's: the train amplifies a late steering)")
     steady_map: bool = Field(True, description="shift the state by the exact minus the linear steady state of "
                                                "the mean curvature under the train (no steady error on a tight arc)")
+    field_grade: bool = Field(True, description="with an estimator: act on the state predicted over the dead time "
+                                                "and preview the estimated slip (false: the law on the observation "
+                                                "as it is)")
 
 
 def steady_state_shift(curvature: float, wheelbase: float, towed: TowedParams) -> tuple[float, float, float]:
@@ -202,6 +234,75 @@ def towed_preview_gains(wheelbase: float, towed: TowedParams, speed: float, tau:
     return K, n0, g, const, f_r_sum
 
 
+def _towed_disturbance(wheelbase: float, towed: TowedParams, speed: float, tau: float, step: float,
+                       vector: np.ndarray) -> np.ndarray:
+    """The zero-order-hold discretisation over ``step`` of a constant disturbance entering the
+    continuous towed model (y, θ̃, θ̃_2, δ) as x' = … + ``vector`` w: E_w over (y, θ̃, θ̃_2, δ, u_prev)."""
+    tau_s = max(speed * tau, 1e-3)
+    d, hx = towed.drawbar, towed.hitch_longitudinal
+    M = np.zeros((5, 5))
+    M[:4, :4] = [[0.0, 1.0, 0.0, 0.0],
+                 [0.0, 0.0, 0.0, 1.0 / wheelbase],
+                 [0.0, 1.0 / d, -1.0 / d, hx / (wheelbase * d)],
+                 [0.0, 0.0, 0.0, -1.0 / tau_s]]
+    M[:4, 4] = vector
+    return np.append(expm(M * step)[:4, 4], 0.0)
+
+
+@functools.lru_cache(maxsize=64)
+def towed_slip_gains(wheelbase: float, towed: TowedParams, speed: float, tau: float, step: float, preview: float,
+                     rate_weight: float, heading_weight: float) -> tuple[np.ndarray, np.ndarray]:
+    """Preview gains of the tractor's sideslip in the towed model (the LQ problem of
+    :func:`towed_preview_gains`): (f_R, f_F) over the samples s + i h, i = 0..n, of β_R and β_F,
+    which enter the continuous model (y, θ̃, θ̃_2, δ) as (1, −1/L, 1/d − h_x/(L d), 0) β_R and
+    (0, 1/L, h_x/(L d), 0) β_F (module docstring). Beyond the window they are held at their last
+    value (the tails of the sums on the last gains). The feed-forward is
+    Δu = … − Σ_i (f_R,i β_R,i + f_F,i β_F,i).
+
+    Parameters
+    ----------
+    wheelbase : float
+        L (m).
+    towed : TowedParams
+        The implement.
+    speed : float
+        v (m/s).
+    tau : float
+        The steering lag τ (s).
+    step : float
+        h = v T (m).
+    preview : float
+        m of preview.
+    rate_weight, heading_weight : float
+        ρ and the weight of θ̃² (as :func:`towed_preview_gains`).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        f_R, f_F (n + 1 gains each, rad per rad).
+    """
+    A, B, E, C = _towed_model(wheelbase, towed, speed, tau, step)
+    Q = np.outer(C, C) + heading_weight * np.diag([0.0, 1.0, 0.0, 0.0, 0.0]) + 1e-9 * np.eye(5)
+    n_prev = int(round(preview / step))
+    K, _, _, P = lq_preview(A, B, E, C, Q, rate_weight, n_prev)
+    G = 1.0 / (rate_weight + B @ P @ B)
+    Acl_T = (A - np.outer(B, K)).T
+    inv = np.linalg.inv(np.eye(5) - Acl_T)
+    d, hx, L = towed.drawbar, towed.hitch_longitudinal, wheelbase
+    out = []
+    for vector in (np.array([1.0, -1.0 / L, 1.0 / d - hx / (L * d), 0.0]), np.array([0.0, 1.0 / L, hx / (L * d), 0.0])):
+        Ed = _towed_disturbance(wheelbase, towed, speed, tau, step, vector)
+        f = np.zeros(n_prev + 1)
+        power = np.eye(5)
+        f[0] = G * (B @ P @ Ed)
+        for i in range(n_prev):
+            power = Acl_T @ power
+            f[i + 1] = G * (B @ power @ P @ Ed)
+        f[-1] += G * (B @ power @ Acl_T @ inv @ P @ Ed)
+        out.append(f)
+    return out[0], out[1]
+
+
 class TowedPreview(OptimalPreview):
     """Optimal preview control of a towed implement's working point (see the module docstring)."""
 
@@ -214,6 +315,9 @@ class TowedPreview(OptimalPreview):
             return super()._steer(obs)
         if not math.isfinite(obs.hitch_angle):
             return self._last, Status.INVALID_INPUT, f"hitch angle {obs.hitch_angle}: not measured, holding"
+        if (self.params.field_grade and obs.estimate is not None and obs.path is not None
+                and self.implement.side_shift is None):
+            return self._steer_towed_field(obs)
         p = self.params
         speed = round(min(max(abs(obs.speed), 0.05), 25.0), 3)
         (_, _, _, _, _, _), step = self.gains(obs.speed)  # the bend weights of the in-line lever, cached
@@ -245,3 +349,103 @@ class TowedPreview(OptimalPreview):
             du = math.copysign(max_du, du)
             detail = "command change limited to the steering rate"
         return self._last + du, Status.OK, detail
+
+    def _predicted_train(self, obs: Observation) -> tuple[float, float, float, float, float]:
+        """(X, Y, θ, δ, ψ) when the command computed now reaches the wheels: the tractor from the
+        estimator (:meth:`_predicted_state`), the measured hitch angle carried over the dead time
+        by the hitch kinematics (midpoint steps of at most 0.05 s, the tractor turning at the
+        prediction's mean yaw rate with its estimated rear sideslip)."""
+        est, towed = obs.estimate, self.implement.towed
+        x, y_w, heading, d = self._predicted_state(obs)
+        horizon = est.dead_time if self.params.delay_compensation == "auto" else 0.0
+        psi = obs.hitch_angle
+        if horizon > 0.0:
+            turn = math.remainder(heading - est.heading, math.tau)
+            omega = turn / horizon
+            v = est.speed
+            beta_r = est.sideslip(est.heading, omega / v if abs(v) > 1e-6 else 0.0)[0]
+            n = max(1, int(math.ceil(horizon / 0.05)))
+            h = horizon / n
+            th, th2 = est.heading, est.heading - psi
+            for _ in range(n):
+                mid = th2 + 0.5 * h * hitch_rate(th, th2, v, omega, towed, beta_r)
+                th2 += h * hitch_rate(th + 0.5 * h * omega, mid, v, omega, towed, beta_r)
+                th += h * omega
+            psi = math.remainder(heading - th2, math.tau)
+        return x, y_w, heading, d, psi
+
+    def _steer_towed_field(self, obs: Observation) -> tuple[float, Status, str]:
+        """The field grade (module docstring): the towed law on the state predicted over the dead
+        time, the estimated slip previewed along the path."""
+        towed, p, est, path = self.implement.towed, self.params, obs.estimate, obs.path
+        speed = round(min(max(abs(obs.speed), 0.05), 25.0), 3)
+        (_, _, _, _, _, _), step = self.gains(obs.speed)  # the bend weights of the in-line lever, cached
+        try:
+            K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
+                                                           self.actuator.time_constant, step, p.preview,
+                                                           p.rate_weight, p.heading_weight, p.use_curvature)
+            slip = towed_slip_gains(self.geometry.wheelbase, towed, speed, self.actuator.time_constant, step,
+                                    p.preview, p.rate_weight, p.heading_weight)
+        except np.linalg.LinAlgError as exc:
+            return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
+        if not self._primed:  # the command in force when the law takes over (a moving start)
+            self._primed = True
+            self._last = min(max(est.last_command, -self.geometry.steering_limit), self.geometry.steering_limit)
+        x, y_w, heading, d, psi = self._predicted_train(obs)
+        th_now = obs.heading - obs.heading_error
+        ahead = (x - obs.position_x) * math.cos(th_now) + (y_w - obs.position_y) * math.sin(th_now)
+        s_o, y, th_path, _ = local_projection(path, x, y_w, obs.s + ahead)
+        th = math.remainder(heading - th_path, math.tau)
+        th2 = math.remainder(th - psi, math.tau)
+        pose = _Pose(x, y_w, heading)
+        px, py = towed_points(pose, heading - psi, towed)["working"]
+        _, e_i, _, _ = local_projection(path, px, py, obs.implement_s + ahead)
+        u = self._last
+        if p.steady_map:  # the exact steady state of this curvature onto the linear model's
+            lever = towed.straight_equivalent[0]  # the mean curvature under the train, O to the working point
+            c_train = sum(obs.curvature_ahead(ahead + k * lever / 8.0) for k in range(9)) / 9.0
+            dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
+            y, th2, d, u = y - dy, th2 - dth2, d - dd, u - dd
+        tables = self._field_tables(path, step, g, slip)
+        du = -(K[0] * y + K[1] * th + K[2] * th2 + K[3] * d + K[4] * u) - const
+        if p.use_curvature:
+            du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
+        if p.slip_preview:
+            du -= self._towed_slip_term(est, tables, s_o, step)
+        if p.output_correction:
+            j0, omega = self._bend_weights
+            bend = self._table_at(tables, "bend", path, s_o, step, j0, omega) if omega.any() else 0.0
+            # the linear model's e_I (on the mapped state, as without an estimate) minus the predicted one
+            model = (y + towed.hitch_longitudinal * th + (towed.working_longitudinal - towed.drawbar) * th2
+                     + towed.hitch_lateral + towed.working_lateral - bend)
+            du -= f_r_sum * (model - e_i)
+        max_du = self.actuator.rate_limit * self.control_period
+        detail = ""
+        if abs(du) > max_du:
+            du = math.copysign(max_du, du)
+            detail = "command change limited to the steering rate"
+        return self._last + du, Status.OK, detail
+
+    def _towed_slip_term(self, est, tables: dict, s: float, step: float) -> float:
+        """Σ f_R,i β_R,i + Σ f_F,i β_F,i over the preview, β_i = b + k a(s_i) from the estimator's
+        slip model, a = g (n_y cos θ_Γ − n_x sin θ_Γ) − v² c along the path."""
+        rows = tables["slip"]
+        i = int(round((s - tables["start"]) / step))
+        if i < 0 or i >= len(rows):
+            return 0.0
+        rc, rcos, rsin, fc, fcos, fsin = rows[i]
+        sum_r, sum_f = tables["slip_sums"]
+        nx, ny = est.terrain
+        g_ny, g_nx, v2 = GRAVITY * ny, GRAVITY * nx, est.speed * est.speed
+        a_r = g_ny * rcos - g_nx * rsin - v2 * rc  # Σ f_R,i a_i
+        a_f = g_ny * fcos - g_nx * fsin - v2 * fc
+        return (est.rear_offset * sum_r + est.rear_gain * a_r) + (est.front_offset * sum_f + est.front_gain * a_f)
+
+
+class _Pose:
+    """A pose for :func:`~offset_tracking.plant.towed.towed_points` (x, y, heading)."""
+
+    __slots__ = ("x", "y", "heading")
+
+    def __init__(self, x: float, y: float, heading: float) -> None:
+        self.x, self.y, self.heading = x, y, heading
