@@ -291,3 +291,79 @@ def test_the_simulated_robots_plant_with_a_moving_implement_driven_by_the_core_i
     for column in ("x", "y", "implement_error", "implement_x", "steering_command", "hitch_angle",
                    "shift_position", "shift_command"):
         np.testing.assert_allclose(log[column], ref.log[column], rtol=0, atol=1e-12, err_msg=column)
+
+
+def _sloped_towed_straight(length: float = 80.0):
+    """path1_towed's implement on a straight on the field plant's 0.1 rad cross slope, its
+    estimator fed noise-free sensors (RTK without noise at 10 Hz, ideal IMU, encoder without noise,
+    no steering bias, no slip patches): the slip model is then learnt exactly."""
+    from offset_tracking.scenario.plants import with_plant
+
+    sc = with_plant(load_scenario("path1_towed"), "field_slope")
+    return sc.with_changes(path={"segments": [{"type": "straight", "length": length, "name": "L"}]},
+                           gnss={"preset": None, "rate": 10.0, "latency": 0.05, "antenna_height": 0.0},
+                           slip={**sc.slip.model_dump(), "patch_sigma": 0.0}, imu={"preset": "ideal"},
+                           actuator={"preset": "hydraulic_tractor", "bias": 0.0, "encoder_noise": 0.0},
+                           estimator={"kind": "ekf"})
+
+
+def test_the_towed_field_grade_rejects_the_cross_slope():
+    """On an 80 m straight across the 0.1 rad slope (noise-free estimator), after 40 m: without the
+    field grade the working point sits 5.5 cm downhill (mean e_I −0.055 m); with the state predicted
+    over the dead time but no slip preview it still does (−0.055 m); with the slip previewed as a
+    known disturbance the mean is −0.4 mm and the largest |e_I| 3.4 mm (measured)."""
+    sc = _sloped_towed_straight()
+    base = sc.params_for("towed_preview")
+    steady = {}
+    for name, change in (("off", {"field_grade": False}), ("no slip", {"slip_preview": False}), ("on", {})):
+        run = simulate(sc, base.model_copy(update=change))
+        assert run.termination == "end" and run.verdict == "end"
+        e, s = run.log["implement_error"], run.log["implement_s"]
+        assert np.all(np.isfinite(e)) and np.all(np.abs(run.log["steering_command"]) <= sc.vehicle.steering_limit)
+        steady[name] = (float(np.mean(e[s > 40.0])), float(np.max(np.abs(e[s > 40.0]))))
+    assert steady["off"][0] < -0.04 and steady["no slip"][0] < -0.04  # downhill (the slope falls to the right)
+    assert abs(steady["on"][0]) < 0.003 and steady["on"][1] < 0.01
+    assert steady["on"][1] * 5 < abs(steady["off"][0])
+
+
+def test_the_towed_field_grade_predicts_the_hitch_angle_over_the_dead_time():
+    # on the noise-free sloped plant (with a turn), the hitch angle the law acts on is the plant's
+    # when the command reaches the wheels, 0.25 s later (the towed kinematics at the prediction's
+    # mean yaw rate), within 0.2 mrad (measured: 0.05 mrad at most); the measured one, 0.25 s old,
+    # is up to 29 mrad off on the arc's entry and exit
+    sc = _sloped_towed_straight().with_changes(path={"segments": [
+        {"type": "straight", "length": 10.0, "name": "L1"},
+        {"type": "arc", "radius": 10.0, "length": 15.0, "direction": "left", "name": "C"},
+        {"type": "straight", "length": 15.0, "name": "L2"}]})
+    ctrl = sc.build_controller(sc.params_for("towed_preview"))
+    seen = []
+    original = ctrl._predicted_train
+    ctrl._predicted_train = lambda obs: seen.append((obs.time, obs.hitch_angle, original(obs))) or seen[-1][2]
+    run = simulate(sc, ctrl)
+    assert run.termination == "end"
+    psi_log = run.log["hitch_angle"]
+    steps = int(round(0.25 / sc.simulation.control_period))
+    predicted, measured = [], []
+    for t, psi_now, (*_, psi) in seen[20:-steps]:
+        i = int(round(t / 0.05)) + steps
+        predicted.append(abs(psi - psi_log[i]))
+        measured.append(abs(psi_now - psi_log[i]))
+    assert len(predicted) > 500
+    assert max(predicted) < 2e-4
+    assert max(measured) > 0.01
+
+
+def test_the_towed_field_grade_is_off_without_an_estimate():
+    # on the ideal plant (no estimator) the law is the one without the field grade, bit for bit
+    sc = load_scenario("s_bends_towed")
+    ctrl = sc.build_controller(sc.params_for("towed_preview"))
+
+    def never(obs):
+        raise AssertionError("the field grade ran without an estimate")
+
+    ctrl._steer_towed_field = never
+    on = simulate(sc, ctrl)
+    off = simulate(sc, sc.params_for("towed_preview").model_copy(update={"field_grade": False}))
+    assert on.termination == "end"
+    assert np.array_equal(on.log["steering_command"], off.log["steering_command"])
+    assert np.array_equal(on.log["implement_error"], off.log["implement_error"])
