@@ -309,6 +309,10 @@ class TowedPreview(OptimalPreview):
     name = "towed_preview"
     params_type = TowedPreviewParams
 
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._towed_field_gains = None  # (speed, the field grade's gains at it)
+
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         towed = self.implement.towed
         if towed is None:
@@ -378,16 +382,21 @@ class TowedPreview(OptimalPreview):
         """The field grade (module docstring): the towed law on the state predicted over the dead
         time, the estimated slip previewed along the path."""
         towed, p, est, path = self.implement.towed, self.params, obs.estimate, obs.path
-        speed = round(min(max(abs(obs.speed), 0.05), 25.0), 3)
-        (_, _, _, _, _, _), step = self.gains(obs.speed)  # the bend weights of the in-line lever, cached
-        try:
-            K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
-                                                           self.actuator.time_constant, step, p.preview,
-                                                           p.rate_weight, p.heading_weight, p.use_curvature)
-            slip = towed_slip_gains(self.geometry.wheelbase, towed, speed, self.actuator.time_constant, step,
-                                    p.preview, p.rate_weight, p.heading_weight)
-        except np.linalg.LinAlgError as exc:
-            return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
+        cached = self._towed_field_gains
+        if cached is not None and cached[0] == obs.speed:
+            K, n0, g, const, f_r_sum, slip, step = cached[1]
+        else:
+            speed = round(min(max(abs(obs.speed), 0.05), 25.0), 3)
+            (_, _, _, _, _, _), step = self.gains(obs.speed)  # the bend weights of the in-line lever, cached
+            try:
+                K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
+                                                               self.actuator.time_constant, step, p.preview,
+                                                               p.rate_weight, p.heading_weight, p.use_curvature)
+                slip = towed_slip_gains(self.geometry.wheelbase, towed, speed, self.actuator.time_constant, step,
+                                        p.preview, p.rate_weight, p.heading_weight)
+            except np.linalg.LinAlgError as exc:
+                return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
+            self._towed_field_gains = (obs.speed, (K, n0, g, const, f_r_sum, slip, step))
         if not self._primed:  # the command in force when the law takes over (a moving start)
             self._primed = True
             self._last = min(max(est.last_command, -self.geometry.steering_limit), self.geometry.steering_limit)
