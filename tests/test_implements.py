@@ -367,3 +367,23 @@ def test_the_towed_field_grade_is_off_without_an_estimate():
     assert on.termination == "end"
     assert np.array_equal(on.log["steering_command"], off.log["steering_command"])
     assert np.array_equal(on.log["implement_error"], off.log["implement_error"])
+
+
+@settings(max_examples=100, deadline=None)
+@given(y=nasty, psi=nasty, x=nasty, heading=nasty, steering=nasty, slip=st.lists(nasty, min_size=4, max_size=4),
+       terrain=st.tuples(nasty, nasty), v=nasty, last=st.one_of(st.sampled_from([math.nan, math.inf, 1e6]), nasty),
+       ch=st.floats(-0.5, 0.5))
+def test_no_estimate_makes_the_towed_field_grade_return_nan_or_leave_its_limits(y, psi, x, heading, steering, slip,
+                                                                               terrain, v, last, ch):
+    from offset_tracking.estimation import Estimate
+
+    params = default_params("towed_preview", TOWED).model_copy(update={"delay_compensation": "off"})
+    ctrl = make_controller(params, GEOM, TOWED)
+    est = Estimate(time=1.0, x=x, y=y, heading=heading, steering=steering, rear_offset=slip[0], rear_gain=slip[1],
+                   front_offset=slip[2], front_gain=slip[3], terrain=terrain, speed=v, fix_age=0.05,
+                   last_command=last, dead_time=0.25)
+    obs = Observation(0.1, 0.0, ch, 0.1, 0.0, speed=1.0, s=5.0, curvature_ahead=lambda d: ch, path=PATH,
+                      position_x=5.0, position_y=0.1, heading=0.0, implement_s=2.0, hitch_angle=psi, estimate=est)
+    for _ in range(3):
+        cmd = ctrl.compute(obs)
+        assert math.isfinite(cmd.steering_angle) and abs(cmd.steering_angle) <= GEOM.steering_limit

@@ -399,7 +399,8 @@ class TowedPreview(OptimalPreview):
             self._towed_field_gains = (obs.speed, (K, n0, g, const, f_r_sum, slip, step))
         if not self._primed:  # the command in force when the law takes over (a moving start)
             self._primed = True
-            self._last = min(max(est.last_command, -self.geometry.steering_limit), self.geometry.steering_limit)
+            if math.isfinite(est.last_command):
+                self._last = min(max(est.last_command, -self.geometry.steering_limit), self.geometry.steering_limit)
         x, y_w, heading, d, psi = self._predicted_train(obs)
         th_now = obs.heading - obs.heading_error
         ahead = (x - obs.position_x) * math.cos(th_now) + (y_w - obs.position_y) * math.sin(th_now)
