@@ -194,6 +194,33 @@ def test_the_nmpc_steers_a_towed_implement_with_its_model():
     assert cmd.status is Status.INVALID_INPUT and "hitch angle" in cmd.detail
 
 
+def test_the_towed_nmpc_solves_from_a_guess_that_is_already_the_optimum():
+    # On a straight, from an exact start, the path guess is the optimum itself (every residual an
+    # exact 0): fatrop's tiny-step rule then stalled until max_iter (the towed U-turn's first straight:
+    # 39 solver_failed); now it converges at once.
+    from offset_tracking.controllers.optimal_control import PathSplines, TrackingOCP
+    from offset_tracking.plant.actuator import ActuatorParams
+
+    path = Path.from_primitives([straight(20.0)])
+    problem = TrackingOCP(PathSplines(path, -10.0, 30.0), GEOM, TOWED, ActuatorParams(time_constant=0.3, rate_limit=0.5), 1.0, 0.2, 4, 10,
+                          solver="fatrop", solver_options={"fatrop.max_iter": 30})
+    n = 10
+    x = 3.5 + 0.2 * np.arange(1, n + 1)
+    states = np.column_stack([x, np.zeros((n, 4))])  # (x, y, θ, δ, θ_2): on the line, in line
+    out = problem.solve(np.array([3.5, 0.0, 0.0, 0.0, 0.0]), 0.0,
+                        problem.initial_guess(states, np.zeros(n), x - 3.5), s0=0.0)
+    assert out["success"] and out["iterations"] <= 5, (out["status"], out["iterations"])
+    assert np.max(np.abs(out["errors"])) < 1e-12 and np.max(np.abs(out["commands"])) < 1e-12
+
+
+def test_the_towed_nmpc_has_no_failed_solve_on_the_towed_u_turn():
+    sc = load_scenario("uturn_towed")
+    run = simulate(sc, sc.params_for("nmpc"))
+    assert run.termination == "end"
+    assert set(run.statuses) == {"ok"}, run.statuses  # before: 39 solver_failed on the first straight
+    assert np.max(np.abs(run.log["implement_error"])) < 0.0115  # 0.0109 m (docs/implements.md)
+
+
 def test_the_tracking_core_feeds_a_towed_side_shifted_implement_and_sends_the_shift():
     from offset_tracking.field.tracking_core import TrackingCore
 

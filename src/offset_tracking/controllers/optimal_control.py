@@ -681,6 +681,14 @@ class TrackingOCP:
             ngs = [1] + [2] * (n - 1) + [1]
             opts.update({"structure_detection": "manual", "N": n, "nx": nxs, "nu": nus, "ng": ngs,
                          "fatrop.print_level": 0, "fatrop.tol": 1e-6})
+            if towed:
+                # fatrop's tiny-step rule (a step below ~1e-15 relative is skipped and μ lowered)
+                # never converges from a guess that is already the optimum, every residual an exact
+                # 0 (a straight ahead, the plan a shift of the last one): its dual infeasibility
+                # sticks at ~√μ and every solve runs to max_iter. Off, such a solve converges in 2
+                # iterations (measured: 39 solver_failed on the towed U-turn's first straight
+                # before). The mounted problem keeps the default, so its results are unchanged.
+                opts["fatrop.tiny_step_tol"] = 0.0
         opts.update(solver_options or {})
         self.solver = ca.nlpsol("tracking_ocp", solver, {"x": w, "p": p, "f": cost, "g": g}, opts)
         self.errors = ca.Function("errors", [w], [err_all.T])
