@@ -414,3 +414,27 @@ def test_no_estimate_makes_the_towed_field_grade_return_nan_or_leave_its_limits(
     for _ in range(3):
         cmd = ctrl.compute(obs)
         assert math.isfinite(cmd.steering_angle) and abs(cmd.steering_angle) <= GEOM.steering_limit
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=nasty, y=nasty, heading=nasty, steering=nasty, slip=st.lists(nasty, min_size=4, max_size=4),
+       terrain=st.tuples(nasty, nasty), last=st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, 1e6]), nasty),
+       ch=st.floats(-0.5, 0.5))
+def test_no_estimate_makes_the_mounted_field_grade_return_nan_or_leave_its_limits(x, y, heading, steering, slip,
+                                                                                 terrain, last, ch):
+    """The mounted optimal_preview's field grade, as the towed one above: a non-finite last command
+    in the estimate (it used to be taken over as the held command) or any other absurd value."""
+    from offset_tracking.estimation import Estimate
+    from offset_tracking.plant.vehicle import Implement
+
+    mounted = Implement(longitudinal=-2.0, lateral=-0.5)
+    params = default_params("optimal_preview", mounted).model_copy(update={"delay_compensation": "off"})
+    ctrl = make_controller(params, GEOM, mounted)
+    est = Estimate(time=1.0, x=x, y=y, heading=heading, steering=steering, rear_offset=slip[0], rear_gain=slip[1],
+                   front_offset=slip[2], front_gain=slip[3], terrain=terrain, speed=1.0, fix_age=0.05,
+                   last_command=last, dead_time=0.25)
+    obs = Observation(0.1, 0.0, ch, 0.1, 0.0, speed=1.0, s=5.0, curvature_ahead=lambda d: ch, path=PATH,
+                      position_x=5.0, position_y=0.1, heading=0.0, implement_s=3.0, estimate=est)
+    for _ in range(3):
+        cmd = ctrl.compute(obs)
+        assert math.isfinite(cmd.steering_angle) and abs(cmd.steering_angle) <= GEOM.steering_limit

@@ -440,7 +440,7 @@ class OptimalPreview(Law):
         start_up = ""
         if not self._primed:  # the command in force when the law takes over (a moving start)
             self._primed = True
-            if est is not None:
+            if est is not None and math.isfinite(est.last_command):
                 self._last = min(max(est.last_command, -self.geometry.steering_limit), self.geometry.steering_limit)
             start_up = self._start_up_check(obs.speed)
         path, i_s, i_y = obs.path, self.implement.longitudinal, self.implement.lateral
