@@ -137,7 +137,8 @@ def test_without_a_working_c_compiler_the_nmpc_warns_and_runs_interpreted(monkey
 
 def test_a_compiled_build_leaves_nothing_in_the_working_directory(tmp_path, monkeypatch):
     """CasADi writes a solver's generated C to the working directory and removes it only when the
-    problem is unloaded: the build runs in the build folder, and the C is removed once loaded."""
+    problem is unloaded: the build runs in the build folder, and what it wrote is removed once
+    loaded (they piled up there: 58 MB after a few demos)."""
     import os
 
     from offset_tracking.controllers.optimal_control import _build_folder
@@ -148,7 +149,8 @@ def test_a_compiled_build_leaves_nothing_in_the_working_directory(tmp_path, monk
     cmd = _one_step(nmpc, SHORT)
     assert nmpc.compiled and cmd.status in (Status.OK, Status.SATURATED)
     assert os.listdir(tmp_path) == [] and os.getcwd() == str(tmp_path)
-    assert not [n for n in set(os.listdir(_build_folder())) - before if n.endswith(".c")]
+    assert set(os.listdir(_build_folder())) - before == set()  # the C, object and library gone once loaded
+    assert _one_step(nmpc, SHORT).status in (Status.OK, Status.SATURATED)  # and the loaded problem still solves
 
 
 def test_an_nmpc_problem_is_built_once_per_path_and_robot_in_a_process():

@@ -73,8 +73,8 @@ def in_build_folder(options: dict) -> dict:
     dict
         A copy of ``options`` with the build folder set.
     """
-    return {**options, "jit_cleanup": False,  # building() removes the generated C
-            "jit_options": {**options.get("jit_options", {}), "directory": _build_folder()}}
+    return {**options, "jit_cleanup": False,  # building() removes what the build wrote
+            "jit_options": {**options.get("jit_options", {}), "directory": _build_folder(), "cleanup": False}}
 
 
 @contextlib.contextmanager
@@ -82,9 +82,8 @@ def building() -> Iterator[None]:
     """Build a compiled problem inside this context: CasADi writes a solver's generated C to the
     working directory and removes it only when the problem is unloaded (which a cached problem
     never is before the process exits), so the build runs with the build folder of
-    :func:`in_build_folder` as the working directory (under a lock; restored after), and the C
-    files it wrote there are removed once the library is loaded. CasADi removes the objects and
-    libraries when the problem is unloaded."""
+    :func:`in_build_folder` as the working directory (under a lock; restored after), and what it
+    wrote there (the C, the object, the library) is removed once the library is loaded."""
     with _BUILD_LOCK:
         before, folder = os.getcwd(), _build_folder()
         existing = set(os.listdir(folder))
@@ -93,8 +92,10 @@ def building() -> Iterator[None]:
             yield
         finally:
             os.chdir(before)
-            for name in set(os.listdir(folder)) - existing:  # the generated C: compiled and loaded
-                if name.endswith(".c"):
+            # the generated C, its object and its library: compiled and loaded (a loaded library
+            # stays mapped once its file is gone), so nothing piles up in the folder run after run
+            for name in set(os.listdir(folder)) - existing:
+                if name.endswith((".c", ".o", ".so", ".dylib", ".dll")):
                     with contextlib.suppress(OSError):
                         os.remove(os.path.join(folder, name))
 
