@@ -192,6 +192,49 @@ def preview_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: f
     return K, n0, g, const, f_r_sum, P
 
 
+def _closed_loop(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np.ndarray, rate_weight: float):
+    """(G, (A − B K)ᵀ, (I − (A − B K)ᵀ)⁻¹) of the LQ problem: what every preview gain is made of."""
+    G = 1.0 / (rate_weight + B @ P @ B)
+    Acl_T = (A - np.outer(B, K)).T
+    return G, Acl_T, np.linalg.inv(np.eye(len(A)) - Acl_T)
+
+
+def disturbance_preview_gains(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np.ndarray, rate_weight: float,
+                              Ed: np.ndarray, n_prev: int) -> np.ndarray:
+    """Preview gains f_0..f_n of a known disturbance w entering x⁺ = A x + B u + ``Ed`` w, sampled
+    over the n = ``n_prev`` steps of the window and held at its last value beyond it (the tail of
+    the sum on the last gain), for the LQ problem of gain ``K`` and Riccati solution ``P``; the
+    feed-forward is Δu = … − Σ_i f_i w_i.
+
+    Parameters
+    ----------
+    A, B : numpy.ndarray
+        The discrete model (n_x × n_x, n_x).
+    K, P : numpy.ndarray
+        The LQ gain (n_x) and the Riccati solution (n_x × n_x) of :func:`lq_preview`.
+    rate_weight : float
+        ρ, the weight of the command's change.
+    Ed : numpy.ndarray
+        How the disturbance enters one step (n_x).
+    n_prev : int
+        Steps of preview.
+
+    Returns
+    -------
+    numpy.ndarray
+        n_prev + 1 gains.
+    """
+    G, Acl_T, inv = _closed_loop(A, B, K, P, rate_weight)
+    f = np.zeros(n_prev + 1)
+    power = np.eye(len(A))
+    f[0] = G * (B @ P @ Ed)
+    for i in range(n_prev):
+        power = Acl_T @ power
+        f[i + 1] = G * (B @ power @ P @ Ed)
+    f[-1] += G * (B @ power @ Acl_T @ inv @ P @ Ed)
+    return f
+
+
 @functools.lru_cache(maxsize=64)
 def slip_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float,
                preview: float, rate_weight: float, heading_weight: float, crab_weight: float = 0.0):
@@ -208,20 +251,9 @@ def slip_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: floa
     M[:3, :3] = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / wheelbase], [0.0, 0.0, -1.0 / tau_s]]
     M[0, 3] = 1.0  # a unit input on y'
     E_y = np.append(expm(M * step)[:3, 3], 0.0)
-    G = 1.0 / (rate_weight + B @ P @ B)
-    Acl_T = (A - np.outer(B, K)).T
-    inv = np.linalg.inv(np.eye(4) - Acl_T)
+    G, Acl_T, inv = _closed_loop(A, B, K, P, rate_weight)
     n_prev = int(round(preview / step))
-    out = []
-    for Ed in (E, E_y):
-        f = np.zeros(n_prev + 1)
-        power = np.eye(4)
-        f[0] = G * (B @ P @ Ed)
-        for i in range(n_prev):
-            power = Acl_T @ power
-            f[i + 1] = G * (B @ power @ P @ Ed)
-        f[-1] += G * (B @ power @ Acl_T @ inv @ P @ Ed)
-        out.append(f)
+    out = [disturbance_preview_gains(A, B, K, P, rate_weight, Ed, n_prev) for Ed in (E, E_y)]
     e_th = np.array([0.0, crab_weight, 0.0, 0.0])
     f_th = np.zeros(n_prev + 1)
     power = np.eye(4)
@@ -322,6 +354,11 @@ class OptimalPreview(Law):
             bend = self._weighted_curvature(obs, step, j0, omega) if omega.any() else 0.0
             model = y + self.implement.longitudinal * th + self.implement.lateral - bend
             du -= f_r_sum * (model - obs.implement_error)
+        return self._rate_limited(du)
+
+    def _rate_limited(self, du: float) -> tuple[float, Status, str]:
+        """The held command moved by ``du``, the change bounded by the steering's rate limit over
+        one control period."""
         max_du = self.actuator.rate_limit * self.control_period
         detail = ""
         if abs(du) > max_du:

@@ -77,7 +77,7 @@ from ..plant.towed import TowedParams, hitch_rate, steady_offset, steady_turning
 from .base import Observation, Status
 from .lateral_servoing import LateralServoingParams, RearAxle, steady_turning_offset
 from .observation import local_projection
-from .preview import OptimalPreview, PreviewParams, fold_curvature_gains, lq_preview
+from .preview import OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, lq_preview
 
 __all__ = ["TowedPathShiftParams", "TowedPathShift", "TowedPreviewParams", "TowedPreview", "towed_preview_gains",
            "towed_slip_gains", "steady_state_shift"]
@@ -196,6 +196,14 @@ def _towed_model(wheelbase: float, towed: TowedParams, speed: float, tau: float,
     return A, B, E, C
 
 
+def _towed_lq_problem(wheelbase: float, towed: TowedParams, speed: float, tau: float, step: float,
+                      heading_weight: float):
+    """(A, B, E, C, Q): the towed model over one step and the LQ state weight (e_I² and θ̃²)."""
+    A, B, E, C = _towed_model(wheelbase, towed, speed, tau, step)
+    Q = np.outer(C, C) + heading_weight * np.diag([0.0, 1.0, 0.0, 0.0, 0.0]) + 1e-9 * np.eye(5)
+    return A, B, E, C, Q
+
+
 @functools.lru_cache(maxsize=64)
 def towed_preview_gains(wheelbase: float, towed: TowedParams, speed: float, tau: float, step: float, preview: float,
                         rate_weight: float, heading_weight: float, use_curvature: bool):
@@ -226,8 +234,7 @@ def towed_preview_gains(wheelbase: float, towed: TowedParams, speed: float, tau:
     tuple
         (K, n0, g, const, Σ f_r).
     """
-    A, B, E, C = _towed_model(wheelbase, towed, speed, tau, step)
-    Q = np.outer(C, C) + heading_weight * np.diag([0.0, 1.0, 0.0, 0.0, 0.0]) + 1e-9 * np.eye(5)
+    A, B, E, C, Q = _towed_lq_problem(wheelbase, towed, speed, tau, step, heading_weight)
     K, f_w, f_r, _ = lq_preview(A, B, E, C, Q, rate_weight, int(round(preview / step)))
     i_s, i_y = towed.straight_equivalent
     n0, g, const, f_r_sum = fold_curvature_gains(f_w, f_r, i_s, i_y, step, use_curvature)
@@ -281,26 +288,15 @@ def towed_slip_gains(wheelbase: float, towed: TowedParams, speed: float, tau: fl
     tuple of numpy.ndarray
         f_R, f_F (n + 1 gains each, rad per rad).
     """
-    A, B, E, C = _towed_model(wheelbase, towed, speed, tau, step)
-    Q = np.outer(C, C) + heading_weight * np.diag([0.0, 1.0, 0.0, 0.0, 0.0]) + 1e-9 * np.eye(5)
+    A, B, E, C, Q = _towed_lq_problem(wheelbase, towed, speed, tau, step, heading_weight)
     n_prev = int(round(preview / step))
     K, _, _, P = lq_preview(A, B, E, C, Q, rate_weight, n_prev)
-    G = 1.0 / (rate_weight + B @ P @ B)
-    Acl_T = (A - np.outer(B, K)).T
-    inv = np.linalg.inv(np.eye(5) - Acl_T)
     d, hx, L = towed.drawbar, towed.hitch_longitudinal, wheelbase
-    out = []
-    for vector in (np.array([1.0, -1.0 / L, 1.0 / d - hx / (L * d), 0.0]), np.array([0.0, 1.0 / L, hx / (L * d), 0.0])):
-        Ed = _towed_disturbance(wheelbase, towed, speed, tau, step, vector)
-        f = np.zeros(n_prev + 1)
-        power = np.eye(5)
-        f[0] = G * (B @ P @ Ed)
-        for i in range(n_prev):
-            power = Acl_T @ power
-            f[i + 1] = G * (B @ power @ P @ Ed)
-        f[-1] += G * (B @ power @ Acl_T @ inv @ P @ Ed)
-        out.append(f)
-    return out[0], out[1]
+    f_r, f_f = (disturbance_preview_gains(A, B, K, P, rate_weight,
+                                          _towed_disturbance(wheelbase, towed, speed, tau, step, vector), n_prev)
+                for vector in (np.array([1.0, -1.0 / L, 1.0 / d - hx / (L * d), 0.0]),
+                               np.array([0.0, 1.0 / L, hx / (L * d), 0.0])))
+    return f_r, f_f
 
 
 class TowedPreview(OptimalPreview):
@@ -347,12 +343,7 @@ class TowedPreview(OptimalPreview):
             model = (y + towed.hitch_longitudinal * th + (towed.working_longitudinal - towed.drawbar) * th2
                      + towed.hitch_lateral + towed.working_lateral - bend)
             du -= f_r_sum * (model - obs.implement_error)
-        max_du = self.actuator.rate_limit * self.control_period
-        detail = ""
-        if abs(du) > max_du:
-            du = math.copysign(max_du, du)
-            detail = "command change limited to the steering rate"
-        return self._last + du, Status.OK, detail
+        return self._rate_limited(du)
 
     def _predicted_train(self, obs: Observation) -> tuple[float, float, float, float, float]:
         """(X, Y, θ, δ, ψ) when the command computed now reaches the wheels: the tractor from the
@@ -429,12 +420,7 @@ class TowedPreview(OptimalPreview):
             model = (y + towed.hitch_longitudinal * th + (towed.working_longitudinal - towed.drawbar) * th2
                      + towed.hitch_lateral + towed.working_lateral - bend)
             du -= f_r_sum * (model - e_i)
-        max_du = self.actuator.rate_limit * self.control_period
-        detail = ""
-        if abs(du) > max_du:
-            du = math.copysign(max_du, du)
-            detail = "command change limited to the steering rate"
-        return self._last + du, Status.OK, detail
+        return self._rate_limited(du)
 
     def _towed_slip_term(self, est, tables: dict, s: float, step: float) -> float:
         """Σ f_R,i β_R,i + Σ f_F,i β_F,i over the preview, β_i = b + k a(s_i) from the estimator's
