@@ -7,6 +7,8 @@
 * Side-shift (``*_sideshift``): path 1 on the field plants over seeds (median |e_I|, the peak after
   the first straight, the share of steps with the shift at its stroke's end), the same with an
   ideal GNSS (what the measurement costs), and the five paths on the ideal plant.
+* The NMPC on the towed model on the field plants (U-turn, S-bends, path 1; over seeds), beside the
+  towed preview law.
 * The controller's median time per step of each law (µs, this machine).
 
 * The towed implement against the offline reference (its towed model) and the NMPC on the towed
@@ -45,6 +47,12 @@ def _runs(scenario, law, seeds):
     return out
 
 
+def _with_hitch_sensor(scenario):
+    """A towed scenario with the field runs' hitch-angle sensor (σ :data:`HITCH_NOISE`)."""
+    return scenario.with_changes(implement={"towed": {**scenario.implement.towed.model_dump(),
+                                                      "hitch_angle_noise": HITCH_NOISE}})
+
+
 def _stats(run, after=0.0):
     e = np.abs(run.log["implement_error"])
     s = run.log["implement_s"]
@@ -75,9 +83,7 @@ def towed_tables(seeds: list[int]) -> tuple[list[str], dict]:
               "| path | plant | law | peak (median over seeds) | worst peak | median | verdicts |",
               "|---|---|---|---:|---:|---:|---|"]
     for path in ("uturn", "s_bends", "path1"):
-        base = load_scenario(f"{path}_towed")
-        base = base.with_changes(implement={"towed": {**base.implement.towed.model_dump(),
-                                                      "hitch_angle_noise": HITCH_NOISE}})
+        base = _with_hitch_sensor(load_scenario(f"{path}_towed"))
         for plant in ("field_flat", "field_slope"):
             sc = with_plant(base, plant)
             for law in ("towed_path_shift", "towed_preview"):
@@ -86,6 +92,36 @@ def towed_tables(seeds: list[int]) -> tuple[list[str], dict]:
                 lines.append(f"| {path} | {plant} | {law} | {np.median([x['peak'] for x in st]):.3f} | "
                              f"{max(x['peak'] for x in st):.3f} | {np.median([x['median'] for x in st]):.4f} | "
                              + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
+    return lines, timing
+
+
+def towed_nmpc_table(seeds: list[int]) -> tuple[list[str], dict]:
+    """The NMPC on the towed model on the field plants (the estimator's predicted state and slip
+    model), beside the towed preview law: U-turn, S-bends, path 1, over seeds."""
+    lines = [f"## Towed implement, field plants: the NMPC on the towed model ({len(seeds)} seeds, hitch-angle "
+             f"sensor σ {HITCH_NOISE} rad)", "",
+             "| path | plant | law | peak (median over seeds) | worst peak | median | verdicts | steps not ok |",
+             "|---|---|---|---:|---:|---:|---|---|"]
+    timing: dict[str, list[float]] = {}
+    for path in ("uturn", "s_bends", "path1"):
+        base = _with_hitch_sensor(load_scenario(f"{path}_towed"))
+        for plant in ("field_flat", "field_slope"):
+            sc = with_plant(base, plant)
+            for law in ("towed_preview", "nmpc"):
+                runs = _runs(sc, law, seeds)
+                st = [_stats(r) for r in runs]
+                timing.setdefault(law, []).extend(x["us"] for x in st)
+                bad: dict[str, int] = {}
+                for r in runs:
+                    for k, v in r.statuses.items():
+                        if k not in ("ok", "end_of_path"):
+                            bad[k] = bad.get(k, 0) + v
+                verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
+                lines.append(f"| {path} | {plant} | {law} | {np.median([x['peak'] for x in st]):.3f} | "
+                             f"{max(x['peak'] for x in st):.3f} | {np.median([x['median'] for x in st]):.4f} | "
+                             + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " | "
+                             + (", ".join(f"{k} {v}" for k, v in bad.items()) or "none") + " |")
+                print(lines[-1], flush=True)
     return lines, timing
 
 
@@ -165,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds on the field plants (default 20)")
     ap.add_argument("--out", type=Path, default=Path("out/implements"), help="folder written")
-    ap.add_argument("--only", choices=("towed", "reference", "shift", "figures"), default=None,
+    ap.add_argument("--only", choices=("towed", "towed_nmpc", "reference", "shift", "figures"), default=None,
                     help="one part only")
     args = ap.parse_args(argv)
     if args.seeds < 1:
@@ -174,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.seeds))
     lines: list[str] = ["# Implements that move: measured by benchmarks/implements.py", ""]
     timing: dict[str, list[float]] = {}
-    for part, fn in (("towed", towed_tables), ("reference", lambda _: reference_table()), ("shift", shift_tables)):
+    for part, fn in (("towed", towed_tables), ("towed_nmpc", towed_nmpc_table), ("reference", lambda _: reference_table()), ("shift", shift_tables)):
         if args.only in (None, part):
             more, t = fn(seeds)
             lines += more + [""]

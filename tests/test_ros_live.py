@@ -266,6 +266,45 @@ def test_the_tracking_nodes_outputs(graph, ros_domain):
     assert len(track.points) >= 90  # 5 m or more of the implement's track, every 5 cm
 
 
+@pytest.mark.parametrize("name", ["path1_towed", "path1_sideshift"])
+def test_a_moving_implements_topics_over_dds(graph, reference, ros_domain, name):
+    """A towed implement (the hitch angle in on /hitch_angle) and a side-shift (its position in on
+    /shift/measured, the command out on /shift/command, lock-stepped with the drive command): the
+    run over DDS is the in-process simulation's, the implement's own column included (the hitch
+    angle, the shift's position and command to 1e-9), and what the node published on
+    /shift/command is the command the robot applied."""
+    from std_msgs.msg import Float64
+
+    from offset_tracking.field.ros_support import RELIABLE
+
+    shift = name.endswith("sideshift")
+    listener = Listener(ros_domain, {"/shift/command": (Float64, RELIABLE)}) if shift else None
+    try:
+        node = graph.node(scenario=name, path_source="scenario")
+        if listener is not None:
+            listener.wait_matched(STARTUP)
+        result = graph.result(graph.robot(scenario=name), 120)
+        time.sleep(0.3 if shift else 0.0)  # the last messages on their way
+    finally:
+        if listener is not None:
+            listener.close()
+    ref = reference(name)
+    peak, median = _report(f"{name} (ideal plant, moving implement)", result, ref)
+    assert result["termination"] == "end" and result["ticks"] == len(ref.log["t"])
+    assert result["missing_commands"] == 0
+    assert peak < 1e-6 and median < 1e-6
+    log = graph.log()
+    n = len(ref.log["t"])
+    column = "shift_position" if shift else "hitch_angle"
+    assert np.abs(ref.log[column]).max() > (5e-3 if shift else 0.2)  # the implement really moves
+    np.testing.assert_allclose(log[column][:n], ref.log[column], atol=1e-9)
+    if shift:
+        np.testing.assert_allclose(log["shift_command"][:n], ref.log["shift_command"], atol=1e-9)
+        sent = [m.data for m in listener.messages["/shift/command"]]
+        assert len(sent) >= n // 2  # the listener may miss the first ones (test_the_tracking_nodes_outputs)
+        assert sent == pytest.approx(list(ref.log["shift_command"][n - len(sent):]), abs=1e-12)
+
+
 def test_watchdog_stops_on_silence_holds_the_steering_and_resumes(graph, tmp_path):
     """The pose goes silent for 1.5 s: the robot is stopped within 0.5 s (zero speed, the steering
     angle held on the Float64 output) and drives again when the pose comes back; a NaN pose is

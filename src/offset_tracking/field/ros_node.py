@@ -89,6 +89,7 @@ class TrackingNode(Node):
         self._path_points: Any = None
         self._counts = {"pose": 0, "heading": 0, "steering": 0, "command": 0}
         self._count_start: float | None = None
+        self._early_readings: dict[str, float] = {}  # a moving implement's readings before the first /clock
         self._last_state: tuple[bool, str] | None = None
         self._last_diagnostics = -math.inf
         self._last_markers = -math.inf
@@ -228,12 +229,23 @@ class TrackingNode(Node):
             self._refused(self.core.on_steering(self._stamp(msg), angle), "steering angle")
 
     def _on_hitch_angle(self, msg: Float64) -> None:
-        if self.core is not None:
-            self._refused(self.core.on_hitch_angle(self._now(), float(msg.data)), "hitch angle")
+        self._implement_reading("hitch angle", float(msg.data))
 
     def _on_shift(self, msg: Float64) -> None:
-        if self.core is not None:
-            self._refused(self.core.on_shift(self._now(), float(msg.data)), "shift position")
+        self._implement_reading("shift position", float(msg.data))
+
+    def _implement_reading(self, what: str, value: float) -> None:
+        """A moving implement's reading (std_msgs/Float64: no stamp, taken when it arrives). With
+        sim time and no /clock yet (now = 0) it is held and stamped at the first tick, so that the
+        robot's first reading is not taken as 1000 s old."""
+        if self.core is None:
+            return
+        now = self._now()
+        if now == 0.0:
+            self._early_readings[what] = value
+            return
+        feed = self.core.on_hitch_angle if what == "hitch angle" else self.core.on_shift
+        self._refused(feed(now, value), what)
 
     def _on_path(self, msg: PathMsg) -> None:
         points = path_points_from_message(msg)
@@ -275,6 +287,9 @@ class TrackingNode(Node):
         if now_ns == 0:  # use_sim_time and no /clock yet
             return
         now = now_ns / 1e9
+        for what, value in self._early_readings.items():
+            self._implement_reading(what, value)
+        self._early_readings.clear()
         if self._count_start is None:
             self._count_start = now  # the first tick (with sim time, at the first /clock) starts the rates
         if self.core is None:

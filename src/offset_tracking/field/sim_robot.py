@@ -120,6 +120,8 @@ class SimRobotNode(Node):
         self._float_count = 0
         self._command_count = 0
         self._float_lead: int | None = None
+        self._shift_count = 0
+        self._shift_lead: int | None = None
         self.create_subscription(AckermannDriveStamped if command_type == "ackermann" else TwistStamped,
                                  self.command_topic, self._on_command, RELIABLE)
         self.create_subscription(Float64, v["steering_command_topic"], self._on_float_steering, RELIABLE)
@@ -143,6 +145,7 @@ class SimRobotNode(Node):
 
     def _on_shift_command(self, msg: Float64) -> None:
         self._shift_command = float(msg.data)
+        self._shift_count += 1
 
     def _on_float_steering(self, msg: Float64) -> None:
         self._float_steering = float(msg.data)
@@ -152,6 +155,12 @@ class SimRobotNode(Node):
         return (self.count_publishers(self.command_topic) > 0 and self.clock_pub.get_subscription_count() > 0
                 and any(p.get_subscription_count() > 0 for p in self._pose_pubs)
                 and (self.joint_pub is None or self.joint_pub.get_subscription_count() > 0))
+
+    def _implement_matched(self) -> bool:
+        """A moving implement's topics matched too (the hitch angle, the shift's position read and
+        its command published), so that the first tick's readings reach the tracking node."""
+        return (all(pub is None or pub.get_subscription_count() > 0 for pub in (self.hitch_pub, self.shift_pub))
+                and (self.shift_pub is None or self.count_publishers(self.values["shift_command_topic"]) > 0))
 
     def _spin(self, timeout: float) -> None:
         self.executor_.spin_once(timeout_sec=timeout)
@@ -298,13 +307,25 @@ class SimRobotNode(Node):
             self._spin(max(0.0, min(resend, deadline) - now))  # returns as soon as a callback is ready
         if self._commands[t_ns][1] is None and self.count_publishers(self.values["steering_command_topic"]) > 0:
             # a stop: its angle is the Float64 published just before it, which may still be on its way
-            while self._float_lead is not None and self._float_count - self._command_count < self._float_lead:
-                if time.monotonic() > deadline:
-                    break
-                self._spin(0.005)
-        lead = self._float_count - self._command_count
-        self._float_lead = lead if self._float_lead is None else max(self._float_lead, lead)
+            self._wait_lead(lambda: self._float_count, self._float_lead, deadline)
+        self._float_lead = self._lead(self._float_count, self._float_lead)
+        if self.shift_pub is not None:
+            # the shift command of this tick, published just before the drive command (a law that
+            # commands no shift publishes none: the lead then stays where it was)
+            self._wait_lead(lambda: self._shift_count, self._shift_lead, deadline)
+            self._shift_lead = self._lead(self._shift_count, self._shift_lead)
         return True
+
+    def _wait_lead(self, count, lead: int | None, deadline: float) -> None:
+        """Spin until a topic published beside the drive command is ``lead`` messages ahead of it
+        again (``count()`` its messages so far), or the deadline."""
+        while lead is not None and count() - self._command_count < lead and time.monotonic() <= deadline:
+            self._spin(0.005)
+
+    def _lead(self, count: int, lead: int | None) -> int:
+        """The largest lead over the drive commands seen so far."""
+        now = count - self._command_count
+        return now if lead is None else max(lead, now)
 
     def _command_at(self, t_ns: int, last_steering: float) -> tuple[float, float, str]:
         """(steering, speed, status) to apply from the tick ``t_ns``: the command stamped then, or
@@ -326,7 +347,7 @@ class SimRobotNode(Node):
         self._publish_path()
         if lockstep:
             end = time.monotonic() + v["wait_for_tracker"]
-            while not self._tracker_present() and time.monotonic() < end:
+            while not (self._tracker_present() and self._implement_matched()) and time.monotonic() < end:
                 self._spin(0.01)
             if not self._tracker_present():
                 self.get_logger().warning("no tracking node answered: the clock runs at real time until one does")
