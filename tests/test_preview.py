@@ -128,3 +128,58 @@ def test_speed_change_recomputes_the_gains():
     (k1, *_), h1 = law.gains(1.0)
     (k2, *_), h2 = law.gains(2.0)
     assert h2 == pytest.approx(2 * h1) and not np.allclose(k1, k2)
+
+
+# ---- field grade: the exact steady state of a tight arc -------------------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from offset_tracking.controllers.preview import steady_state_shift  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(c=st.floats(-0.5, 0.5).filter(lambda c: abs(c) > 1e-3), i_s=st.floats(-3.0, 3.0), i_y=st.floats(-1.0, 1.0))
+def test_steady_state_shift_puts_the_working_point_on_the_circle(c, i_s, i_y):
+    """The shift's exact steady state, rebuilt: the rear axle at y = y_lin + Δy from the path (a
+    circle of radius 1/|c|), heading along its own concentric circle (θ̃ = 0), puts the working
+    point (I_s, I_y) on the path, and δ = L c + Δδ turns the bicycle on that circle."""
+    wheelbase, imp = 1.5, Implement(longitudinal=i_s, lateral=i_y)
+    dy, dd = steady_state_shift(c, wheelbase, imp)
+    radius = 1.0 / abs(c)
+    if dy == 0.0 and dd == 0.0:  # no steady state: too tight for the lever, or the axle past the centre
+        assert radius <= abs(i_s) + 1e-9 or abs(i_y) + 1e-9 >= math.sqrt(max(radius ** 2 - i_s ** 2, 0.0))
+        return
+    y = c * i_s * i_s / 2.0 - i_y + dy  # the linear steady state plus the shift
+    sign = math.copysign(1.0, c)
+    r0 = radius - sign * y  # the axle's radius about the path's centre (left of the path when c > 0)
+    # the working point in the frame of the centre: the axle at (0, −sign r0), heading +x
+    wx, wy = i_s, -sign * r0 + i_y
+    assert math.hypot(wx, wy) == pytest.approx(radius, abs=1e-9)
+    assert math.tan(wheelbase * c + dd) / wheelbase == pytest.approx(sign / r0, rel=1e-9)
+
+
+def test_steady_state_shift_vanishes_on_a_straight_and_to_first_order():
+    imp = Implement(longitudinal=-2.0, lateral=-0.5)
+    assert steady_state_shift(0.0, 1.5, imp) == (0.0, 0.0)
+    dy, dd = steady_state_shift(1e-3, 1.5, imp)
+    assert abs(dy) < 1e-6 and abs(dd) < 1e-6  # second order in c
+
+
+@pytest.mark.parametrize("i_s", [-2.0, 2.0])
+@pytest.mark.parametrize("direction", ["left", "right"])
+def test_field_grade_holds_a_tight_arc_without_steady_error(i_s, direction):
+    """A long R 5 m arc (δ 0.35 rad against the linear model's L c = 0.30), the field grade on
+    (an estimator on ideal sensors): the working point's mean error from 50 to 70 m is
+    below 1 mm with the steady-state map, 1.3–5.3 cm without it."""
+    sc = load_scenario("path1_rear").with_changes(
+        path={"start": [0.0, 0.0, 0.0], "segments": [{"type": "straight", "length": 10.0},
+                                                     {"type": "arc", "radius": 5.0, "length": 70.0,
+                                                      "direction": direction}]},
+        estimator={"kind": "ekf"}, implement={"longitudinal": i_s, "lateral": -0.5})
+    steady = {}
+    for on in (True, False):
+        run = simulate(sc, sc.params_for("optimal_preview").model_copy(update={"steady_map": on}))
+        s, e = run.log["implement_s"], run.log["implement_error"]
+        steady[on] = abs(float(np.mean(e[(s > 50.0) & (s < 70.0)])))
+    assert steady[True] < 1e-3 < 0.01 < steady[False], steady

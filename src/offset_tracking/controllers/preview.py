@@ -67,7 +67,8 @@ from ..plant.vehicle import Implement
 from .base import Law, LawParams, Observation, Status
 from .observation import local_projection as _local_projection
 
-__all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains"]
+__all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
+           "steady_state_shift"]
 
 
 class PreviewParams(LawParams):
@@ -86,6 +87,9 @@ class PreviewParams(LawParams):
                                                             "off the steady crab (rad⁻²·m²)")
     margin_error: float = Field(0.05, ge=0.0, le=10.0, description="field grade: m of implement error the loop must "
                                                                  "correct within the rate limit, else it warns at start")
+    steady_map: bool = Field(True, description="field grade: shift the state by the exact minus the linear steady "
+                                               "state of the curvature under the lever (no steady error on a "
+                                               "tight arc)")
     delay_compensation: Literal["auto", "off"] = Field(
         "auto", description="auto: act on the state predicted over the actuator's dead time (and the fix's age), "
                             "wherever the plant has dead time or an estimator runs")
@@ -111,6 +115,41 @@ def _model(wheelbase: float, implement: Implement, speed: float, tau: float, ste
     E = np.append(E3, 0.0)
     C = np.array([1.0, implement.longitudinal, 0.0, 0.0])
     return A, B, E, C
+
+
+def steady_state_shift(curvature: float, wheelbase: float, implement: Implement) -> tuple[float, float]:
+    """(Δy, Δδ): the exact steady state of a circle of curvature ``curvature`` with the working
+    point on it minus the linear model's (the rear axle on the concentric circle of radius
+    R_0 = I_y' + √(R² − I_s²), I_y' = I_y sign(c), at y = sign(c) (R − R_0), θ̃ = 0, δ = arctan(L / R_0)
+    sign(c); linear: y = c I_s² / 2 − I_y, θ̃ = 0, δ = L c); zero where the circle is too tight
+    for the working point (R ≤ |I_s|) or puts the axle on the far side of the centre.
+
+    Parameters
+    ----------
+    curvature : float
+        c (1/m, left-positive).
+    wheelbase : float
+        L (m).
+    implement : Implement
+        The working point (I_s, I_y).
+
+    Returns
+    -------
+    tuple of float
+        Δy (m), Δδ (rad).
+    """
+    c = curvature
+    if abs(c) < 1e-9:
+        return 0.0, 0.0
+    sign, radius = math.copysign(1.0, c), 1.0 / abs(c)
+    i_s, i_y = implement.longitudinal, implement.lateral
+    if radius <= abs(i_s):
+        return 0.0, 0.0
+    r0 = i_y * sign + math.sqrt(radius * radius - i_s * i_s)
+    if r0 <= 0.0:
+        return 0.0, 0.0
+    y_exact, d_exact = sign * (radius - r0), sign * math.atan(wheelbase / r0)
+    return y_exact - (c * i_s * i_s / 2.0 - i_y), d_exact - wheelbase * c
 
 
 def _bend_weights(i_s: float, step: float) -> tuple[int, np.ndarray]:
@@ -492,6 +531,10 @@ class OptimalPreview(Law):
                                            obs.implement_s + ahead)
         tables = self._field_tables(path, step, g, slip)
         u = self._last
+        if self.params.steady_map:  # the exact steady state of this curvature onto the linear model's
+            c_lever = sum(obs.curvature_ahead(ahead + k * i_s / 8.0) for k in range(9)) / 9.0
+            dy, dd = steady_state_shift(c_lever, self.geometry.wheelbase, self.implement)
+            y, d, u = y - dy, d - dd, u - dd
         du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
         if self.params.use_curvature:
             du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
