@@ -211,3 +211,34 @@ def test_a_replay_through_the_estimator_retraces_the_closed_loop_on_a_noise_free
     assert len(result.estimates["t"]) == len(run.log["t"]) and set(carry_over(result.estimates)) >= {"prior_rear_gain"}
     raw = replay(run.logged_run(), run.path, sc.implement, law, period=sc.simulation.control_period)
     assert raw.estimates == {}  # (on this noise-free log the law's own prediction from the raw poses is as exact)
+
+
+def test_a_declared_ground_predicts_the_slopes_pull_from_the_first_metre():
+    """``prior_ground`` starts the slip gains at the declared ground's: on a first pass started
+    aligned on the slope (optimal_preview, rear implement), the estimated rear sideslip over the
+    first 2 m is the plant's −32 mrad within 12 mrad (without it, 0 at the start: learnt from the
+    drift, off by 23 mrad on average over those 2 m), and the rear implement's start peak drops
+    by more than 2 cm. A wrong declaration (wet: twice the gains) is corrected as the
+    nothing-known start is: after 20 m the three estimates agree within 3 mrad."""
+    sc = FIELD.with_changes(path={"segments": [{"type": "straight", "length": 30.0, "name": "L"}]})
+    runs = {g: simulate(sc.with_changes(estimator={"prior_ground": g} if g else {}), sc.params_for("optimal_preview"))
+            for g in (None, "grass", "wet")}
+    assert EstimatorParams(prior_ground="wet").prior == (0.0, 0.06, 0.0, 0.08)
+    assert EstimatorParams(prior_ground="grass", prior_rear_gain=0.1).prior[1] == 0.1  # given wins
+
+    def slip_error(run):  # (t, estimated minus true rear sideslip)
+        e = run.estimates
+        a = 9.81 * math.sin(0.1) * np.sin(-math.pi / 2 - e["heading"]) - np.tan(e["steering"]) / 1.5
+        return e["t"], e["rear_offset"] + e["rear_gain"] * a - np.interp(e["t"], run.log["t"], run.log["rear_slip"])
+
+    err = {g: slip_error(r) for g, r in runs.items()}
+    t, d = err["grass"]
+    early = (t > 0.05) & (t < 2.0)
+    assert np.abs(d[early]).max() < 0.012
+    t0, d0 = err[None]
+    early0 = (t0 > 0.05) & (t0 < 2.0)
+    assert np.abs(d0[early0]).mean() > 2 * np.abs(d[early]).mean()
+    peak = {g: float(np.abs(r.log["implement_error"]).max()) for g, r in runs.items()}
+    assert peak["grass"] < peak[None] - 0.02
+    late = {g: float(np.median(e[1][e[0] > 20.0])) for g, e in err.items()}
+    assert max(late.values()) - min(late.values()) < 0.003

@@ -170,7 +170,7 @@ def test_steady_state_shift_vanishes_on_a_straight_and_to_first_order():
 @pytest.mark.parametrize("direction", ["left", "right"])
 def test_field_grade_holds_a_tight_arc_without_steady_error(i_s, direction):
     """A long R 5 m arc (δ 0.35 rad against the linear model's L c = 0.30), the field grade on
-    (an estimator on ideal sensors): the working point's mean error from 50 to 70 m is
+    (an estimator on ideal sensors), the map on whichever side (``steady_map = "on"``): the working point's mean error from 50 to 70 m is
     below 1 mm with the steady-state map, 1.3–5.3 cm without it."""
     sc = load_scenario("path1_rear").with_changes(
         path={"start": [0.0, 0.0, 0.0], "segments": [{"type": "straight", "length": 10.0},
@@ -178,8 +178,9 @@ def test_field_grade_holds_a_tight_arc_without_steady_error(i_s, direction):
                                                       "direction": direction}]},
         estimator={"kind": "ekf"}, implement={"longitudinal": i_s, "lateral": -0.5})
     steady = {}
-    for on in (True, False):
-        run = simulate(sc, sc.params_for("optimal_preview").model_copy(update={"steady_map": on}))
+    for mode in ("on", "off", "auto"):
+        run = simulate(sc, sc.params_for("optimal_preview").model_copy(update={"steady_map": mode}))
         s, e = run.log["implement_s"], run.log["implement_error"]
-        steady[on] = abs(float(np.mean(e[(s > 50.0) & (s < 70.0)])))
-    assert steady[True] < 1e-3 < 0.01 < steady[False], steady
+        steady[mode] = abs(float(np.mean(e[(s > 50.0) & (s < 70.0)])))
+    assert steady["on"] < 1e-3 < 0.01 < steady["off"], steady
+    assert steady["auto"] == steady["on" if i_s > 0 else "off"]  # auto: on ahead of the axle only

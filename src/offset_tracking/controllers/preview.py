@@ -87,9 +87,10 @@ class PreviewParams(LawParams):
                                                             "off the steady crab (rad⁻²·m²)")
     margin_error: float = Field(0.05, ge=0.0, le=10.0, description="field grade: m of implement error the loop must "
                                                                  "correct within the rate limit, else it warns at start")
-    steady_map: bool = Field(True, description="field grade: shift the state by the exact minus the linear steady "
-                                               "state of the curvature under the lever (no steady error on a "
-                                               "tight arc)")
+    steady_map: Literal["auto", "on", "off"] | bool = Field(
+        "auto", description="field grade: shift the state by the exact minus the linear steady state of the "
+                            "curvature under the lever (no steady error on a tight arc); auto: on for a working "
+                            "point ahead of the rear axle (measured: docs/field.md)")
     delay_compensation: Literal["auto", "off"] = Field(
         "auto", description="auto: act on the state predicted over the actuator's dead time (and the fix's age), "
                             "wherever the plant has dead time or an estimator runs")
@@ -531,7 +532,7 @@ class OptimalPreview(Law):
                                            obs.implement_s + ahead)
         tables = self._field_tables(path, step, g, slip)
         u = self._last
-        if self.params.steady_map:  # the exact steady state of this curvature onto the linear model's
+        if self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
             c_lever = sum(obs.curvature_ahead(ahead + k * i_s / 8.0) for k in range(9)) / 9.0
             dy, dd = steady_state_shift(c_lever, self.geometry.wheelbase, self.implement)
             y, d, u = y - dy, d - dd, u - dd
@@ -556,6 +557,15 @@ class OptimalPreview(Law):
             self._predictor.command(obs.time, min(max(command, -limit), limit))
             self._predictor.forget_before(obs.time - 3.0)
         return command, Status.OK, detail
+
+    def _steady_map_on(self) -> bool:
+        """Whether the field path maps the exact steady state (``steady_map``; "auto": for a working
+        point ahead of the rear axle, where it was measured to help: behind it, the mean curvature
+        under the lever ramps in before the working point reaches the arc)."""
+        value = self.params.steady_map
+        if value == "auto":
+            return self.implement.longitudinal > 0.0
+        return value is True or value == "on"
 
     def _field_tables(self, path, step: float, g: np.ndarray, slip) -> dict:
         """Every sum the field path needs, precomputed along the path's grid (cached per path and

@@ -61,7 +61,7 @@ from pydantic import Field
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
 from ..plant.sensors import GNSSParams
-from ..plant.slip import GRAVITY
+from ..plant.slip import GRAVITY, GROUND_PRESETS
 from .predictor import Predictor
 
 __all__ = ["EstimatorParams", "Estimator", "Estimate", "STATE_NAMES", "SLIP_NAMES", "carry_over"]
@@ -123,6 +123,11 @@ class EstimatorParams(Parameters):
         in [−0.3, 0.3].
     prior_rear_gain, prior_front_gain : float, default 0.0
         rad per m/s², k_R and k_F to start from; in [−1, 1].
+    prior_ground : {"dry", "grass", "wet"}, optional
+        The ground the robot works on, as its operator declares it (not the plant's: a belief):
+        the prior gains not given are that ground's (:data:`~offset_tracking.plant.slip.GROUND_PRESETS`),
+        so that a first pass on a slope starts with the slope's pull predicted from the IMU
+        rather than learnt from the drift. Default: none (gains 0).
     prior_offset_sigma : float, default 0.01
         rad, σ of the prior offsets; in [0, 1].
     prior_gain_sigma : float, default 0.04
@@ -165,6 +170,8 @@ class EstimatorParams(Parameters):
     prior_rear_gain: float = Field(0.0, ge=-1, le=1, description="rad per m/s², k_R to start from")
     prior_front_offset: float = Field(0.0, ge=-0.3, le=0.3, description="rad, b_F to start from")
     prior_front_gain: float = Field(0.0, ge=-1, le=1, description="rad per m/s², k_F to start from")
+    prior_ground: Literal["dry", "grass", "wet"] | None = Field(None, description="the ground as declared: "
+                                                                              "fills the prior gains not given")
     prior_offset_sigma: float = Field(0.01, ge=0, le=1, description="rad, σ of the prior offsets")
     prior_gain_sigma: float = Field(0.04, ge=0, le=1, description="rad per m/s², σ of the prior gains")
     prior_terrain: tuple[float, float] | None = Field(None, strict=False,  # a TOML list
@@ -173,6 +180,11 @@ class EstimatorParams(Parameters):
     min_speed: float = Field(0.2, ge=0, le=20, description="m/s: slower, the slip is not updated")
     gate: float = Field(30.0, ge=0, le=1e6, description="outlier gate on a fix's normalised innovation (0: none)")
     defer: bool = Field(True, description="bring a fix's correction to now one step after it is filtered")
+
+    #: ``prior_ground`` fills the prior gains not given (the ground's sideslip gains)
+    presets: ClassVar = {name: {"prior_rear_gain": g["rear_gain"], "prior_front_gain": g["front_gain"]}
+                         for name, g in GROUND_PRESETS.items() if name != "none"}
+    preset_field: ClassVar[str] = "prior_ground"
 
     #: the fields :meth:`for_plant` fills
     plant_fields: ClassVar[tuple[str, ...]] = tuple(_STANDALONE)
