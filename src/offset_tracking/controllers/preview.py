@@ -68,7 +68,7 @@ from .base import Law, LawParams, Observation, Status
 from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
-           "steady_state_shift"]
+           "steady_state_shift", "steady_map_enabled"]
 
 
 class PreviewParams(LawParams):
@@ -151,6 +151,12 @@ def steady_state_shift(curvature: float, wheelbase: float, implement: Implement)
         return 0.0, 0.0
     y_exact, d_exact = sign * (radius - r0), sign * math.atan(wheelbase / r0)
     return y_exact - (c * i_s * i_s / 2.0 - i_y), d_exact - wheelbase * c
+
+
+def steady_map_enabled(value: str | bool, auto: bool) -> bool:
+    """Whether a ``steady_map`` setting maps the steady state: ``True``/``"on"`` yes,
+    ``False``/``"off"`` no, ``"auto"`` as ``auto`` says (the law's own rule)."""
+    return auto if value == "auto" else value is True or value == "on"
 
 
 def _bend_weights(i_s: float, step: float) -> tuple[int, np.ndarray]:
@@ -562,10 +568,7 @@ class OptimalPreview(Law):
         """Whether the field path maps the exact steady state (``steady_map``; "auto": for a working
         point ahead of the rear axle, where it was measured to help: behind it, the mean curvature
         under the lever ramps in before the working point reaches the arc)."""
-        value = self.params.steady_map
-        if value == "auto":
-            return self.implement.longitudinal > 0.0
-        return value is True or value == "on"
+        return steady_map_enabled(self.params.steady_map, self.implement.longitudinal > 0.0)
 
     def _field_tables(self, path, step: float, g: np.ndarray, slip) -> dict:
         """Every sum the field path needs, precomputed along the path's grid (cached per path and

@@ -77,7 +77,8 @@ from ..plant.towed import TowedParams, hitch_rate, steady_offset, steady_turning
 from .base import Observation, Status
 from .lateral_servoing import LateralServoingParams, RearAxle, steady_turning_offset
 from .observation import local_projection
-from .preview import OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, lq_preview
+from .preview import (OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, lq_preview,
+                      steady_map_enabled)
 
 __all__ = ["TowedPathShiftParams", "TowedPathShift", "TowedPreviewParams", "TowedPreview", "towed_preview_gains",
            "towed_slip_gains", "steady_state_shift"]
@@ -127,8 +128,10 @@ class TowedPreviewParams(PreviewParams):
     law: Literal["towed_preview"] = "towed_preview"
     rate_weight: float = Field(30.0, gt=0.0, le=1e4, description="ρ (m²/rad²): weight of Δu² against e_I² (more than "
                                                                 "the mounted law's: the train amplifies a late steering)")
-    steady_map: bool = Field(True, description="shift the state by the exact minus the linear steady state of "
-                                               "the mean curvature under the train (no steady error on a tight arc)")
+    steady_map: Literal["auto", "on", "off"] | bool = Field(
+        "auto", description="shift the state by the exact minus the linear steady state of the mean curvature under "
+                          "the train (no steady error on a tight arc); auto: on with a towed implement, the mounted "
+                          "law's rule without one")
     field_grade: bool = Field(True, description="with an estimator: act on the state predicted over the dead time "
                                                 "and preview the estimated slip (false: the law on the observation "
                                                 "as it is)")
@@ -329,7 +332,7 @@ class TowedPreview(OptimalPreview):
             return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
         y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
         th2 = (th - obs.hitch_angle + math.pi) % (2.0 * math.pi) - math.pi
-        if p.steady_map:  # the exact steady state of this curvature onto the linear model's
+        if steady_map_enabled(p.steady_map, True):  # the exact steady state onto the linear model's
             lever = towed.straight_equivalent[0]  # the mean curvature under the train, O to the working point
             c_train = sum(obs.curvature_ahead(k * lever / 8.0) for k in range(9)) / 9.0
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
@@ -402,7 +405,7 @@ class TowedPreview(OptimalPreview):
         px, py = towed_points(pose, heading - psi, towed)["working"]
         _, e_i, _, _ = local_projection(path, px, py, obs.implement_s + ahead)
         u = self._last
-        if p.steady_map:  # the exact steady state of this curvature onto the linear model's
+        if steady_map_enabled(p.steady_map, True):  # the exact steady state onto the linear model's
             lever = towed.straight_equivalent[0]  # the mean curvature under the train, O to the working point
             c_train = sum(obs.curvature_ahead(ahead + k * lever / 8.0) for k in range(9)) / 9.0
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)

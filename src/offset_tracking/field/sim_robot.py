@@ -351,6 +351,10 @@ class SimRobotNode(Node):
                 self._spin(0.01)
             if not self._tracker_present():
                 self.get_logger().warning("no tracking node answered: the clock runs at real time until one does")
+            elif self.path_pub is not None and self.path_pub.get_subscription_count() > 0:
+                # the path in the tracking node's reader before the first /clock (a late-joining
+                # reader gets it after discovery: the node would stop the first ticks without it)
+                self.path_pub.wait_for_all_acked(Duration(seconds=2.0))
         self.events("ready", start_time=self.t0_ns / 1e9, lockstep=lockstep)
         runner = self.runner
         factor = v["real_time_factor"] if not lockstep else 1.0
