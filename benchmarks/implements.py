@@ -8,6 +8,7 @@
   the first straight, the share of steps with the shift at its stroke's end), the same with an
   ideal GNSS (what the measurement costs), with the ground declared to the estimator, and the five
   paths on the ideal plant.
+* A towed implement on a side-shift (path 1): the side-shift laws against the towed preview law.
 * The NMPC on the towed model on the field plants (U-turn, S-bends, path 1; over seeds), beside the
   towed preview law.
 * The controller's median time per step of each law (µs, this machine).
@@ -164,6 +165,34 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
     return lines, timing
 
 
+def towed_shift_table(seeds: list[int]) -> tuple[list[str], dict]:
+    """A towed implement on a side-shift frame (path1_towed's train, path1_sideshift's ±0.15 m
+    shift on the implement): the side-shift laws (built on the towed preview law) against the
+    towed preview law steering alone, on the three plants (the field plants over seeds)."""
+    base = _with_hitch_sensor(load_scenario("path1_towed"))
+    shift = load_scenario("path1_sideshift").implement.side_shift
+    base = base.with_changes(implement={"towed": base.implement.towed.model_dump(),
+                                        "side_shift": shift.model_dump()})
+    laws = ("sideshift_coordinated", "sideshift_only", "towed_preview")
+    lines = [f"## Towed implement on a side-shift, path 1 ({len(seeds)} seeds on the field plants)", "",
+             "| plant | law | median (m) | peak after L1 (m) | worst peak after L1 (m) | at stroke's end: all / worst "
+             "run | verdicts |", "|---|---|---:|---:|---:|---:|---|"]
+    timing: dict[str, list[float]] = {}
+    for plant in ("ideal", "field_flat", "field_slope"):
+        sc = base if plant == "ideal" else with_plant(base, plant)
+        for law in laws:
+            st = [_stats(r, after=10.0) for r in _runs(sc, law, [0] if plant == "ideal" else seeds)]
+            timing.setdefault(f"{law} (towed)", []).extend(x["us"] for x in st)
+            verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
+            limit = (f"{100 * np.mean([x['limit'] for x in st]):.2f} % / {100 * max(x['limit'] for x in st):.2f} %"
+                     if law != "towed_preview" else "—")
+            lines.append(f"| {plant} | {law} | {np.median([x['median'] for x in st]):.4f} | "
+                         f"{np.median([x['peak_after'] for x in st]):.3f} | {max(x['peak_after'] for x in st):.3f} | "
+                         f"{limit} | " + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
+            print(lines[-1], flush=True)
+    return lines, timing
+
+
 def reference_table() -> tuple[list[str], dict]:
     """The towed implement on the ideal plant against the offline reference (its towed model), with
     the NMPC on the towed model: the U-turn, the S-bends and path 1."""
@@ -204,7 +233,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds on the field plants (default 20)")
     ap.add_argument("--out", type=Path, default=Path("out/implements"), help="folder written")
-    ap.add_argument("--only", choices=("towed", "towed_nmpc", "reference", "shift", "figures"), default=None,
+    ap.add_argument("--only", choices=("towed", "towed_nmpc", "towed_shift", "reference", "shift", "figures"),
+                    default=None,
                     help="one part only")
     args = ap.parse_args(argv)
     if args.seeds < 1:
@@ -213,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.seeds))
     lines: list[str] = ["# Implements that move: measured by benchmarks/implements.py", ""]
     timing: dict[str, list[float]] = {}
-    for part, fn in (("towed", towed_tables), ("towed_nmpc", towed_nmpc_table), ("reference", lambda _: reference_table()), ("shift", shift_tables)):
+    for part, fn in (("towed", towed_tables), ("towed_nmpc", towed_nmpc_table),
+                     ("towed_shift", towed_shift_table), ("reference", lambda _: reference_table()), ("shift", shift_tables)):
         if args.only in (None, part):
             more, t = fn(seeds)
             lines += more + [""]

@@ -334,11 +334,14 @@ def test_ctrl_c_keeps_the_finished_runs_and_exits_130_at_once(tmp_path):
     import re
     import signal
 
-    cache, total = tmp_path / "cache", 40
+    cache, total = tmp_path / "cache", 200  # far more than finish before the signal lands, even on a loaded machine
     cmd = [sys.executable, "-m", "offset_tracking.cli", "sweep", "path1_rear", "-p",
            f"controller.horizon=1:3:{total}", "--workers", "2", "--cache", str(cache), "--out", str(tmp_path / "out")]
+    # SIGINT back to its default in the child: a runner started in the background (`make test &`)
+    # has it ignored, and an ignored signal is inherited (Python then installs no handler)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, "MPLBACKEND": "Agg"})
+                            env={**os.environ, "MPLBACKEND": "Agg"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while len(list(cache.rglob("*.json"))) < 3:
