@@ -23,24 +23,10 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from ..plant.vehicle import Implement
+from ..plant.vehicle import steady_turning_offset
 from .base import Law, LawParams, Observation, Status
 
 __all__ = ["LateralServoingParams", "LateralServoing", "RearAxleParams", "RearAxle", "steady_turning_offset"]
-
-
-def steady_turning_offset(curvature: float, implement: Implement, margin: float = 0.1) -> tuple[float, bool]:
-    """y_d: the rear axle's lateral offset (m, left-positive) that puts the implement on a circle of
-    curvature ``curvature`` with θ̃ = 0; and whether |c I_s| had to be clipped to 1 − margin."""
-    c, i_s = curvature, implement.longitudinal
-    ci = c * i_s
-    clipped = abs(ci) > 1.0 - margin
-    if clipped:
-        ci = math.copysign(1.0 - margin, ci)
-    if abs(c) < 1e-12:
-        return -implement.lateral, clipped
-    # [1 − sqrt(1 − (c I_s)²)]/c written as c I_s² / (1 + sqrt(1 − (c I_s)²)): no cancellation.
-    return ci * ci / (c * (1.0 + math.sqrt(1.0 - ci * ci))) - implement.lateral, clipped
 
 
 class _ChainedParams(LawParams):

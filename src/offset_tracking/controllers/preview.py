@@ -63,7 +63,7 @@ from scipy.linalg import expm, solve_discrete_are
 
 from ..estimation import Predictor
 from ..plant.slip import GRAVITY
-from ..plant.vehicle import Implement
+from ..plant.vehicle import Implement, steady_turning_offset
 from .base import Law, LawParams, Observation, Status
 from .observation import local_projection as _local_projection
 
@@ -120,9 +120,9 @@ def _model(wheelbase: float, implement: Implement, speed: float, tau: float, ste
 
 def steady_state_shift(curvature: float, wheelbase: float, implement: Implement) -> tuple[float, float]:
     """(Δy, Δδ): the exact steady state of a circle of curvature ``curvature`` with the working
-    point on it minus the linear model's (the rear axle on the concentric circle of radius
-    R_0 = I_y' + √(R² − I_s²), I_y' = I_y sign(c), at y = sign(c) (R − R_0), θ̃ = 0, δ = arctan(L / R_0)
-    sign(c); linear: y = c I_s² / 2 − I_y, θ̃ = 0, δ = L c); zero where the circle is too tight
+    point on it minus the linear model's (the rear axle at the offset y that puts the working point
+    on the circle with θ̃ = 0, :func:`~offset_tracking.plant.vehicle.steady_turning_offset`, i.e. on
+    the concentric circle of radius R_0 = 1/|c| − sign(c) y, δ = arctan(L / R_0) sign(c); linear: y = c I_s² / 2 − I_y, θ̃ = 0, δ = L c); zero where the circle is too tight
     for the working point (R ≤ |I_s|) or puts the axle on the far side of the centre.
 
     Parameters
@@ -140,17 +140,15 @@ def steady_state_shift(curvature: float, wheelbase: float, implement: Implement)
         Δy (m), Δδ (rad).
     """
     c = curvature
-    if abs(c) < 1e-9:
-        return 0.0, 0.0
-    sign, radius = math.copysign(1.0, c), 1.0 / abs(c)
     i_s, i_y = implement.longitudinal, implement.lateral
-    if radius <= abs(i_s):
+    if abs(c) < 1e-9 or abs(c * i_s) >= 1.0:
         return 0.0, 0.0
-    r0 = i_y * sign + math.sqrt(radius * radius - i_s * i_s)
+    y_exact, _ = steady_turning_offset(c, implement, 0.0)  # the axle's offset: θ̃ = 0 on the circle
+    sign = math.copysign(1.0, c)
+    r0 = 1.0 / abs(c) - sign * y_exact
     if r0 <= 0.0:
         return 0.0, 0.0
-    y_exact, d_exact = sign * (radius - r0), sign * math.atan(wheelbase / r0)
-    return y_exact - (c * i_s * i_s / 2.0 - i_y), d_exact - wheelbase * c
+    return y_exact - (c * i_s * i_s / 2.0 - i_y), sign * math.atan(wheelbase / r0) - wheelbase * c
 
 
 def steady_map_enabled(value: str | bool, auto: bool) -> bool:

@@ -74,8 +74,9 @@ from scipy.linalg import expm
 
 from ..plant.slip import GRAVITY
 from ..plant.towed import TowedParams, hitch_rate, steady_offset, steady_turning, towed_points
+from ..plant.vehicle import steady_turning_offset
 from .base import Observation, Status
-from .lateral_servoing import LateralServoingParams, RearAxle, steady_turning_offset
+from .lateral_servoing import LateralServoingParams, RearAxle
 from .observation import local_projection
 from .preview import (OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, lq_preview,
                       steady_map_enabled)

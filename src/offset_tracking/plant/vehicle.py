@@ -29,6 +29,7 @@ __all__ = [
     "terrain_attitude",
     "antenna_offset",
     "implement_error_straight",
+    "steady_turning_offset",
     "implement_error_osculating",
     "implement_error_rate",
     "curvilinear_rates",
@@ -280,6 +281,20 @@ def implement_error(tracker: PathTracker, pose: Pose, implement: Implement) -> P
     """
     x, y = implement.position(pose)
     return tracker.project(x, y, pose.heading)
+
+
+def steady_turning_offset(curvature: float, implement: Implement, margin: float = 0.1) -> tuple[float, bool]:
+    """y_d: the rear axle's lateral offset (m, left-positive) that puts the implement on a circle of
+    curvature ``curvature`` with θ̃ = 0; and whether |c I_s| had to be clipped to 1 − margin."""
+    c, i_s = curvature, implement.longitudinal
+    ci = c * i_s
+    clipped = abs(ci) > 1.0 - margin
+    if clipped:
+        ci = math.copysign(1.0 - margin, ci)
+    if abs(c) < 1e-12:
+        return -implement.lateral, clipped
+    # [1 − sqrt(1 − (c I_s)²)]/c written as c I_s² / (1 + sqrt(1 − (c I_s)²)): no cancellation.
+    return ci * ci / (c * (1.0 + math.sqrt(1.0 - ci * ci))) - implement.lateral, clipped
 
 
 def implement_error_straight(lateral_error: float, heading_error: float, implement: Implement) -> float:
