@@ -10,7 +10,7 @@ from offset_tracking.controllers import LAWS, Observation, Status, default_param
 from offset_tracking.controllers.towed import steady_state_shift, towed_preview_gains
 from offset_tracking.geometry import Path, arc, straight
 from offset_tracking.io.tables import IMPLEMENT_LOG_COLUMNS, read_log_columns
-from offset_tracking.plant.towed import TowedParams, steady_offset
+from offset_tracking.plant.towed import TowedParams
 from offset_tracking.plant.vehicle import Implement, VehicleGeometry
 from offset_tracking.scenario import Scenario, ScenarioError, load_scenario
 from offset_tracking.simulation import simulate
@@ -283,38 +283,8 @@ def dataclasses_replace(run, **changes):
 
 
 @pytest.mark.parametrize("name", ["path1_towed", "path1_sideshift"])
-def test_the_simulated_robots_plant_with_a_moving_implement_driven_by_the_core_is_the_simulator(name):
-    from offset_tracking.field.node_params import tracking_setup
-    from offset_tracking.field.sim_plant import AttitudeSample, ImplementSample, PlantRunner, PoseSample
-
-    sc = load_scenario(name)
-    parts = sc.build()
-    runner = PlantRunner(parts)
-    core = tracking_setup({"scenario": name, "path_source": "scenario"}).core(parts.path)
-
-    def feed(samples):
-        for smp in samples:
-            if isinstance(smp, PoseSample):
-                core.on_pose(smp.stamp, smp.x, smp.y, smp.heading)
-                core.on_speed(smp.stamp, smp.speed)
-            elif isinstance(smp, ImplementSample):
-                if sc.implement.towed is not None:
-                    core.on_hitch_angle(smp.stamp, smp.hitch_angle)
-                if sc.implement.side_shift is not None:
-                    core.on_shift(smp.stamp, smp.shift)
-            elif not isinstance(smp, AttitudeSample):
-                core.on_steering(smp.stamp, smp.angle)
-
-    while True:
-        samples = runner.begin_tick()
-        if runner.termination is not None:
-            break
-        feed(samples)
-        cmd = core.step(runner.time)
-        for _, delivered in runner.end_tick(cmd.steering_angle, cmd.speed, "stopped" if cmd.stopped else "driving",
-                                            cmd.shift):
-            feed(delivered)
-    ref = simulate(sc)
+def test_the_simulated_robots_plant_with_a_moving_implement_driven_by_the_core_is_the_simulator(name, run_with_core):
+    runner, ref, _ = run_with_core(name)
     log = runner.arrays()
     assert runner.termination == ref.termination == "end" and len(log["t"]) == len(ref.log["t"])
     for column in ("x", "y", "implement_error", "implement_x", "steering_command", "hitch_angle",

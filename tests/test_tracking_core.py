@@ -18,7 +18,7 @@ from offset_tracking.controllers.base import Observation
 from offset_tracking.field import commands
 from offset_tracking.field.node_params import (SIM_ROBOT_PARAMETERS, TRACKING_NODE_PARAMETERS, ParameterProblem,
                                                markdown_table, path_from_points, tracking_setup, unknown_parameters)
-from offset_tracking.field.sim_plant import AttitudeSample, PlantRunner, PoseSample
+from offset_tracking.field.sim_plant import PlantRunner
 from offset_tracking.field.tracking_core import Estimate, EstimatorInputs, LatestInputs, TrackingCore, Watchdog
 from offset_tracking.geometry import Path, arc, straight, wrap_angle
 from offset_tracking.geometry.geo import LocalFrame
@@ -420,42 +420,12 @@ def test_an_estimator_plugged_into_the_core_decides_what_the_law_sees():
 # ---- the simulated robot's plant ---------------------------------------------------------------
 
 
-def _run_with_core(name, start_time=0.0):
-    """The simulated robot's plant and the tracking core in one process: the DDS loop of
-    test_ros_live.py without the transport. The core is the node's (its setup: the scenario's law
-    and estimator); ``start_time`` (s) is added to every time it is told, as a node's clock does."""
-    scenario = load_scenario(name)
-    parts = scenario.build()
-    runner = PlantRunner(parts)
-    core = tracking_setup({"scenario": name, "path_source": "scenario"}).core(parts.path)
-
-    def feed(samples):
-        for smp in samples:
-            t = start_time + smp.stamp
-            if isinstance(smp, PoseSample):
-                core.on_pose(t, smp.x, smp.y, smp.heading)
-                core.on_speed(t, smp.speed)
-            elif isinstance(smp, AttitudeSample):
-                core.on_attitude(t, smp.roll, smp.pitch)
-            else:
-                core.on_steering(t, smp.angle)
-
-    while True:
-        samples = runner.begin_tick()
-        if runner.termination is not None:
-            return runner, simulate(scenario), core
-        feed(samples)
-        cmd = core.step(start_time + runner.time)
-        for _, delivered in runner.end_tick(cmd.steering_angle, cmd.speed, "stopped" if cmd.stopped else "driving"):
-            feed(delivered)
-
-
 @pytest.mark.parametrize("name", ["path1_rear", "path1_rear_field"])
-def test_the_simulated_robots_plant_driven_by_the_core_is_the_simulator(name):
+def test_the_simulated_robots_plant_driven_by_the_core_is_the_simulator(name, run_with_core):
     """Same random draws in the same order, fixes delivered late and stamped when taken, the
     estimator fed as the simulator feeds it: the plant of the simulated robot and the core
     reproduce ``simulate`` to float round-off."""
-    runner, ref, core = _run_with_core(name)
+    runner, ref, core = run_with_core(name)
     assert isinstance(core.estimator, EstimatorInputs if name == "path1_rear_field" else LatestInputs)
     log = runner.arrays()
     assert runner.termination == ref.termination == "end" and len(log["t"]) == len(ref.log["t"])
@@ -464,11 +434,11 @@ def test_the_simulated_robots_plant_driven_by_the_core_is_the_simulator(name):
     assert runner.metrics()["all"]["max_abs"] == pytest.approx(ref.metrics["all"]["max_abs"], abs=1e-12)
 
 
-def test_the_core_with_the_estimator_on_a_nodes_clock_is_the_simulator():
+def test_the_core_with_the_estimator_on_a_nodes_clock_is_the_simulator(run_with_core):
     """The same run with every time 1.7e9 s later (a node's clock since the epoch, where a float
     carries 0.2 µs): the estimator's inputs, counted from their first whole second and rounded to
     the microsecond, give the simulator's run to 1e-9 m."""
-    runner, ref, core = _run_with_core("path1_rear_field", start_time=1_765_432_100.0)
+    runner, ref, core = run_with_core("path1_rear_field", start_time=1_765_432_100.0)
     log = runner.arrays()
     assert runner.termination == ref.termination == "end" and len(log["t"]) == len(ref.log["t"])
     for column in ("x", "y", "implement_error", "steering_command"):
