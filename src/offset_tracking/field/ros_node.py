@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
@@ -89,7 +89,7 @@ class TrackingNode(Node):
         self._path_points: Any = None
         self._counts = {"pose": 0, "heading": 0, "steering": 0, "command": 0}
         self._count_start: float | None = None
-        self._early_readings: dict[str, float] = {}  # a moving implement's readings before the first /clock
+        self._held: dict[str, Callable[[float], bool]] = {}  # readings without a stamp before the first /clock
         self._last_state: tuple[bool, str] | None = None
         self._last_diagnostics = -math.inf
         self._last_markers = -math.inf
@@ -162,9 +162,21 @@ class TrackingNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds / 1e9
 
-    def _stamp(self, msg: Any) -> float:
+    def _take(self, what: str, msg: Any, feed: Callable[[float], bool]) -> None:
+        """``feed(t)`` a reading at its time: its header's stamp, or (``stamp_source`` arrival, or a
+        message without a header: std_msgs/Float64) the node's clock when it arrives. One that
+        arrives so before the first ``/clock`` (sim time still 0) is held, the latest of each
+        kind, and fed at the first tick with that tick's time, so that it is not taken as
+        (start time) seconds old."""
         ns = message_stamp_ns(msg) if self.header_stamps else None
-        return self._now() if ns is None else ns / 1e9
+        if ns is None:
+            now = self._now()
+            if now == 0.0:
+                self._held[what] = feed
+                return
+            self._refused(feed(now), what)
+        else:
+            self._refused(feed(ns / 1e9), what)
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -188,10 +200,13 @@ class TrackingNode(Node):
         if self.core is None:
             return
         self._check_frame(msg, "pose")
-        pose = pose_from_message(msg)
-        t = self._stamp(msg)
-        self._refused(self.core.on_pose(t, pose.x, pose.y, pose.heading), "pose")
-        self.core.on_speed(t, speed_from_message(msg))
+        pose, speed, core = pose_from_message(msg), speed_from_message(msg), self.core
+
+        def feed(t: float) -> bool:
+            accepted = core.on_pose(t, pose.x, pose.y, pose.heading)
+            core.on_speed(t, speed)
+            return accepted
+        self._take("pose", msg, feed)
 
     def _on_fix(self, msg: NavSatFix) -> None:
         self._counts["pose"] += 1
@@ -199,21 +214,23 @@ class TrackingNode(Node):
             return
         valid = msg.status.status >= NavSatStatus.STATUS_FIX
         lat, lon = (msg.latitude, msg.longitude) if valid else (math.nan, math.nan)
-        self._refused(self.core.on_fix(self._stamp(msg), lat, lon), "fix")
+        core = self.core
+        self._take("fix", msg, lambda t: core.on_fix(t, lat, lon))
 
     def _on_heading(self, msg: Any) -> None:
         self._counts["heading"] += 1
         if self.core is None:
             return
-        t = self._stamp(msg)
-        self._refused(self.core.on_heading(t, heading_from_message(msg), self.true_heading), "heading")
+        core, heading, true_heading = self.core, heading_from_message(msg), self.true_heading
+        self._take("heading", msg, lambda t: core.on_heading(t, heading, true_heading))
         if isinstance(msg, Imu) and not self.setup.values["attitude_topic"]:
             self._on_attitude(msg)
 
     def _on_attitude(self, msg: Imu) -> None:
         if self.core is not None:
             roll, pitch, _ = euler_from_quaternion(msg.orientation)
-            self.core.on_attitude(self._stamp(msg), roll, pitch)
+            core = self.core
+            self._take("attitude", msg, lambda t: core.on_attitude(t, roll, pitch) or True)
 
     def _on_steering(self, msg: Any) -> None:
         if self.joint_state:
@@ -226,26 +243,18 @@ class TrackingNode(Node):
         self._counts["steering"] += 1
         self._measured_steering = angle if math.isfinite(angle) else self._measured_steering
         if self.core is not None:
-            self._refused(self.core.on_steering(self._stamp(msg), angle), "steering angle")
+            core = self.core
+            self._take("steering angle", msg, lambda t: core.on_steering(t, angle))
 
     def _on_hitch_angle(self, msg: Float64) -> None:
-        self._implement_reading("hitch angle", float(msg.data))
+        if self.core is not None:
+            core, angle = self.core, float(msg.data)
+            self._take("hitch angle", msg, lambda t: core.on_hitch_angle(t, angle))
 
     def _on_shift(self, msg: Float64) -> None:
-        self._implement_reading("shift position", float(msg.data))
-
-    def _implement_reading(self, what: str, value: float) -> None:
-        """A moving implement's reading (std_msgs/Float64: no stamp, taken when it arrives). With
-        sim time and no /clock yet (now = 0) it is held and stamped at the first tick, so that the
-        robot's first reading is not taken as 1000 s old."""
-        if self.core is None:
-            return
-        now = self._now()
-        if now == 0.0:
-            self._early_readings[what] = value
-            return
-        feed = self.core.on_hitch_angle if what == "hitch angle" else self.core.on_shift
-        self._refused(feed(now, value), what)
+        if self.core is not None:
+            core, shift = self.core, float(msg.data)
+            self._take("shift position", msg, lambda t: core.on_shift(t, shift))
 
     def _on_path(self, msg: PathMsg) -> None:
         points = path_points_from_message(msg)
@@ -287,9 +296,9 @@ class TrackingNode(Node):
         if now_ns == 0:  # use_sim_time and no /clock yet
             return
         now = now_ns / 1e9
-        for what, value in self._early_readings.items():
-            self._implement_reading(what, value)
-        self._early_readings.clear()
+        for what, feed in self._held.items():  # readings without a stamp from before the first /clock
+            self._refused(feed(now), what)
+        self._held.clear()
         if self._count_start is None:
             self._count_start = now  # the first tick (with sim time, at the first /clock) starts the rates
         if self.core is None:
