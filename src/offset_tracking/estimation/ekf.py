@@ -121,13 +121,16 @@ class EstimatorParams(Parameters):
     prior_rear_offset, prior_front_offset : float, default 0.0
         rad, b_R and b_F to start from (e.g. carried over from a previous pass, :func:`carry_over`);
         in [−0.3, 0.3].
-    prior_rear_gain, prior_front_gain : float, default 0.0
-        rad per m/s², k_R and k_F to start from; in [−1, 1].
-    prior_ground : {"dry", "grass", "wet"}, optional
-        The ground the robot works on, as its operator declares it (not the plant's: a belief):
-        the prior gains not given are that ground's (:data:`~offset_tracking.plant.slip.GROUND_PRESETS`),
-        so that a first pass on a slope starts with the slope's pull predicted from the IMU
-        rather than learnt from the drift. Default: none (gains 0).
+    prior_rear_gain, prior_front_gain : float, optional
+        rad per m/s², k_R and k_F to start from; in [−1, 1]; default ``prior_ground``'s.
+    prior_ground : {"grass", "dry", "wet", "none"}, default "grass"
+        The ground the prior gains not given are taken from
+        (:data:`~offset_tracking.plant.slip.GROUND_PRESETS`): the operator's declaration where
+        there is one (a belief, not the plant's ground). The default is the middle of the table:
+        every tyre slips when it turns or stands across a slope, so zero gains are not a neutral
+        prior but the table's edge, and with them a first pass on a slope learns the slope's pull
+        from the drift instead of predicting it from the IMU (measured on dry, grass and wet
+        ground: docs/field.md). ``"none"``: zero gains, nothing known.
     prior_offset_sigma : float, default 0.01
         rad, σ of the prior offsets; in [0, 1].
     prior_gain_sigma : float, default 0.04
@@ -167,11 +170,14 @@ class EstimatorParams(Parameters):
     process_slip_gain: float = Field(0.002, ge=0, le=1, description="rad/(m/s²)/√s, how fast the slip gains drift")
     slip: bool = Field(True, description="estimate the slip model (false: kinematic bicycle only)")
     prior_rear_offset: float = Field(0.0, ge=-0.3, le=0.3, description="rad, b_R to start from")
-    prior_rear_gain: float = Field(0.0, ge=-1, le=1, description="rad per m/s², k_R to start from")
+    prior_rear_gain: float | None = Field(None, ge=-1, le=1, description="rad per m/s², k_R to start from "
+                                                                       "(default: prior_ground's)")
     prior_front_offset: float = Field(0.0, ge=-0.3, le=0.3, description="rad, b_F to start from")
-    prior_front_gain: float = Field(0.0, ge=-1, le=1, description="rad per m/s², k_F to start from")
-    prior_ground: Literal["dry", "grass", "wet"] | None = Field(None, description="the ground as declared: "
-                                                                              "fills the prior gains not given")
+    prior_front_gain: float | None = Field(None, ge=-1, le=1, description="rad per m/s², k_F to start from "
+                                                                        "(default: prior_ground's)")
+    prior_ground: Literal["grass", "dry", "wet", "none"] = Field(
+        "grass", description="the ground the prior gains not given are taken from (default the table's middle; "
+                             "none: zero gains)")
     prior_offset_sigma: float = Field(0.01, ge=0, le=1, description="rad, σ of the prior offsets")
     prior_gain_sigma: float = Field(0.04, ge=0, le=1, description="rad per m/s², σ of the prior gains")
     prior_terrain: tuple[float, float] | None = Field(None, strict=False,  # a TOML list
@@ -181,10 +187,6 @@ class EstimatorParams(Parameters):
     gate: float = Field(30.0, ge=0, le=1e6, description="outlier gate on a fix's normalised innovation (0: none)")
     defer: bool = Field(True, description="bring a fix's correction to now one step after it is filtered")
 
-    #: ``prior_ground`` fills the prior gains not given (the ground's sideslip gains)
-    presets: ClassVar = {name: {"prior_rear_gain": g["rear_gain"], "prior_front_gain": g["front_gain"]}
-                         for name, g in GROUND_PRESETS.items() if name != "none"}
-    preset_field: ClassVar[str] = "prior_ground"
 
     #: the fields :meth:`for_plant` fills
     plant_fields: ClassVar[tuple[str, ...]] = tuple(_STANDALONE)
@@ -192,7 +194,10 @@ class EstimatorParams(Parameters):
     @property
     def prior(self) -> tuple[float, float, float, float]:
         """(b_R, k_R, b_F, k_F) to start from."""
-        return (self.prior_rear_offset, self.prior_rear_gain, self.prior_front_offset, self.prior_front_gain)
+        ground = GROUND_PRESETS[self.prior_ground]
+        rear = ground["rear_gain"] if self.prior_rear_gain is None else self.prior_rear_gain
+        front = ground["front_gain"] if self.prior_front_gain is None else self.prior_front_gain
+        return (self.prior_rear_offset, rear, self.prior_front_offset, front)
 
     def for_plant(self, gnss: GNSSParams | None = None, actuator: ActuatorParams | None = None,
                   step: float | None = None) -> "EstimatorParams":
