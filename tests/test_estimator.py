@@ -246,3 +246,50 @@ def test_a_declared_ground_predicts_the_slopes_pull_from_the_first_metre():
     late = {g: float(np.median(e[1][e[0] > 20.0])) for g, e in err.items()}
     assert max(late.values()) - min(late.values()) < 0.003
 
+
+def test_the_precise_design_is_blended_in_near_the_path_only_and_never_at_the_start():
+    """λ, the precise design's share: 0 at the first step; at most one per ``precise_ramp`` of
+    rise per step; at once down to the band's value when the error grows (1 below its lower edge,
+    0 above its upper one, linear between); never anything with ``precise_rate_scale = 1``."""
+    law = FIELD.build_controller(FIELD.params_for("optimal_preview"))
+    period, ramp = law.control_period, law.params.precise_ramp
+    shares = [law.precise_share(0.0) for _ in range(int(ramp / period) + 5)]
+    assert shares[0] == pytest.approx(period / ramp)
+    assert np.all(np.diff(shares) <= period / ramp + 1e-12) and shares[-1] == 1.0
+    lower, upper = law.params.precise_band
+    assert law.precise_share(upper + 0.01) == 0.0  # falls at once
+    law._precise = 1.0
+    assert law.precise_share(-(lower + upper) / 2) == pytest.approx(0.5)  # the band, either side
+    law.reset()
+    assert law.precise_share(0.0) == pytest.approx(period / ramp)
+    one = FIELD.build_controller(FIELD.params_for("optimal_preview").model_copy(update={"precise_rate_scale": 1.0}))
+    assert all(one.precise_share(0.0) == 0.0 for _ in range(200))
+
+
+def test_the_blend_at_full_share_is_the_precise_design_alone():
+    """With the band out of reach (λ = 1 from the first step) the law commands what the margin
+    design alone commands with ρ times ``precise_rate_scale``, step for step (one design's Δu is
+    the other's with the other gains: no mixing of their caches)."""
+    sc = FIELD.with_changes(**NOISELESS, path={"segments": [{"type": "straight", "length": 6.0},
+                                                            {"type": "arc", "radius": 8.0, "length": 8.0,
+                                                             "direction": "left"}]})
+    base = sc.params_for("optimal_preview")
+    blended = base.model_copy(update={"precise_band": (9.0, 10.0), "precise_ramp": 0.0})
+    alone = base.model_copy(update={"rate_weight": base.rate_weight * base.precise_rate_scale,
+                                    "precise_rate_scale": 1.0})
+    a, b = simulate(sc, blended), simulate(sc, alone)
+    np.testing.assert_allclose(a.log["steering_command"], b.log["steering_command"], rtol=0, atol=1e-12)
+    margin = simulate(sc, base.model_copy(update={"precise_rate_scale": 1.0}))
+    assert np.abs(margin.log["steering_command"] - a.log["steering_command"]).max() > 1e-3  # two designs
+
+
+def test_a_precise_design_too_fast_for_its_band_is_said_at_start_up():
+    law = FIELD.build_controller(FIELD.params_for("optimal_preview"))
+    m = law.margins(1.0)
+    assert m["precise_delay_margin"] < m["delay_margin"] and m["precise_rate_safe_error"] < m["rate_safe_error"]
+    assert m["blend_rate_safe_error"] == m["rate_safe_error"] and law._start_up_check(1.0) == ""
+    fast = FIELD.build_controller(FIELD.params_for("optimal_preview").model_copy(update={"precise_rate_scale": 0.05}))
+    with pytest.warns(RuntimeWarning, match="precise design blended in, the rate limit binds"):
+        assert "precise_band" in fast._start_up_check(1.0)
+    with pytest.raises(ValueError, match="precise_band"):
+        FIELD.params_for("optimal_preview").model_validate({"law": "optimal_preview", "precise_band": [0.1, 0.05]})

@@ -46,6 +46,16 @@ LQ regulator of the linear model).
   θ̃' = δ/L − c + (β_F − β_R)/L, with gains from the same LQ problem (:func:`slip_gains`); every
   window sum is precomputed along the path;
 - its rate weight is scaled to the actuator's rate limit, ρ (0.5 / δ̇_max)²;
+- it blends two designs of the same LQ problem (``precise_rate_scale``, ``precise_band``,
+  ``precise_ramp``): the *margin* design above (ρ) and a *precise* one (ρ times
+  ``precise_rate_scale``, 0.25: a faster loop that rejects what the estimator cannot see, the
+  ground patches and the GNSS bias, sooner). Δu = (1 − λ) Δu_margin + λ Δu_precise, λ = 1 while
+  the estimated |e_I| is below the band's lower edge (0.03 m), 0 above its upper one (0.08 m),
+  linear between; λ falls at once and rises by at most one per ``precise_ramp`` seconds (5 s, from
+  0 at the start), so that a large error (a start, a row offset, a lost fix) is corrected by the
+  margin design, within the rate limit, and the precise one only acts near the path. Both designs
+  act on the same predicted state and previews; the switching is slow against the loop (a
+  quasi-static gain schedule). Measured on the scorecard's field cells: docs/field.md;
 - at its first field step it checks its margins (:meth:`OptimalPreview.margins`: the delay margin
   and the largest error corrected within the rate limit) and warns when they do not hold.
 """
@@ -58,7 +68,7 @@ import warnings
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 from scipy.linalg import expm, solve_discrete_are
 
 from ..estimation import Predictor
@@ -91,9 +101,26 @@ class PreviewParams(LawParams):
         "auto", description="field grade: shift the state by the exact minus the linear steady state of the "
                             "curvature under the lever (no steady error on a tight arc); auto: on for a working "
                             "point ahead of the rear axle (measured: docs/field.md)")
+    precise_rate_scale: float = Field(0.25, gt=0.0, le=1.0, description="field grade: ρ's factor of the precise "
+                                                                       "design, blended in near the path (1: one "
+                                                                       "design)")
+    precise_band: tuple[float, float] = Field((0.03, 0.08), strict=False,
+                                              description="field grade: m of estimated |e_I|: below the first the "
+                                                          "precise design alone, above the second the margin design")
+    precise_ramp: float = Field(5.0, ge=0.0, le=600.0, description="field grade: s over which the precise design's "
+                                                                 "share may rise from 0 to 1 (it falls at once)")
     delay_compensation: Literal["auto", "off"] = Field(
         "auto", description="auto: act on the state predicted over the actuator's dead time (and the fix's age), "
                             "wherever the plant has dead time or an estimator runs")
+
+
+    @field_validator("precise_band")
+    @classmethod
+    def _ordered_band(cls, band: tuple[float, float]) -> tuple[float, float]:
+        lower, upper = band
+        if not 0.0 <= lower < upper <= 10.0:
+            raise ValueError(f"precise_band must be two m with 0 ≤ lower < upper ≤ 10, got {band}")
+        return band
 
 
 def _model(wheelbase: float, implement: Implement, speed: float, tau: float, step: float):
@@ -324,15 +351,16 @@ class OptimalPreview(Law):
         self._predictor = None
         self._heading_key = None
         self._heading_grid: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
-        self._tables_key = None
-        self._tables: dict = {}
-        self._field_gains = None
+        self._tables: dict = {}  # (path, step, gains) → the field path's precomputed sums
+        self._field_gains: dict = {}
+        self._precise = 0.0  # λ, the precise design's share
         self._primed = False
 
     def reset(self) -> None:
         super().reset()
         self._grid_key = None
         self._primed = False
+        self._precise = 0.0
         if self._predictor is not None:
             self._predictor.reset()
 
@@ -450,11 +478,37 @@ class OptimalPreview(Law):
         - ``uncompensated_delay`` (s): what the law does not compensate (all of the dead time when
           ``delay_compensation = "off"``);
         - ``rate_safe_error`` (m): the largest initial implement error the linear loop corrects
-          without asking more than the rate limit (beyond it the loop is not linear any more)."""
-        (K, *_), _, step = self.field_gains(speed)
+          without asking more than the rate limit (beyond it the loop is not linear any more);
+        - ``precise_delay_margin``, ``precise_rate_safe_error``: the same of the precise design
+          alone (equal to the above when ``precise_rate_scale`` is 1);
+        - ``blend_rate_safe_error`` (m): the largest error e for which the blend asks no more than
+          the rate limit, taken statically: e ((1 − λ(e)) / r_margin + λ(e) / r_precise) ≤ 1 for
+          every error up to e (λ(e) the band's share, r the two rate-safe errors). The precise
+          design acts alone only below the band's lower edge, so the blend's is the margin
+          design's unless the precise design is too fast for the band."""
         v = round(min(max(abs(speed), 0.05), 25.0), 3)
-        A, B, _, C = _model(self.geometry.wheelbase, self.implement, v, self.actuator.time_constant, step)
-        period = step / v  # s per step
+        delay, rate_safe = self._loop_margins(self.field_gains(speed), v)
+        if self.params.precise_rate_scale != 1.0:
+            precise_delay, precise_safe = self._loop_margins(self.field_gains(speed, True), v)
+        else:
+            precise_delay, precise_safe = delay, rate_safe
+        lower, upper = self.params.precise_band
+        errors = np.linspace(0.0, upper, 1001)[1:]
+        share = np.clip((upper - errors) / (upper - lower), 0.0, 1.0) if precise_safe != rate_safe else 0.0 * errors
+        demand = errors * ((1.0 - share) / rate_safe + share / precise_safe)
+        over = np.flatnonzero(demand > 1.0)
+        blend_safe = float(errors[over[0]]) if over.size else rate_safe
+        compensate = self.params.delay_compensation == "auto"
+        return {"delay_margin": delay, "uncompensated_delay": 0.0 if compensate else self.actuator.dead_time,
+                "rate_safe_error": rate_safe, "rate_weight": self.field_rate_weight(),
+                "precise_delay_margin": precise_delay, "precise_rate_safe_error": precise_safe,
+                "blend_rate_safe_error": blend_safe}
+
+    def _loop_margins(self, gains, speed: float) -> tuple[float, float]:
+        """(delay margin (s), rate-safe error (m)) of one design's loop (:meth:`margins`)."""
+        (K, *_), _, step = gains
+        A, B, _, C = _model(self.geometry.wheelbase, self.implement, speed, self.actuator.time_constant, step)
+        period = step / speed  # s per step
         # loop gain L(e^{jω}) = K (e^{jω} I − A)⁻¹ B over the Nyquist band
         w = np.linspace(1e-4, math.pi, 4000)
         loop = np.array([K @ np.linalg.solve(np.exp(1j * wk) * np.eye(4) - A, B) for wk in w])
@@ -475,9 +529,7 @@ class OptimalPreview(Law):
             peak_du = max(peak_du, abs(du))
             x = Acl @ x
         rate_safe = self.actuator.rate_limit * self.control_period / peak_du if peak_du > 0 else math.inf
-        compensate = self.params.delay_compensation == "auto"
-        return {"delay_margin": delay_margin, "uncompensated_delay": 0.0 if compensate else self.actuator.dead_time,
-                "rate_safe_error": rate_safe, "rate_weight": self.field_rate_weight()}
+        return delay_margin, rate_safe
 
     def _start_up_check(self, speed: float) -> str:
         """'' if the margins hold, else what does not (said once, at the first field step)."""
@@ -488,33 +540,58 @@ class OptimalPreview(Law):
                             f"{m['uncompensated_delay']:.2f} s plus a 0.05 s fix age")
         if m["rate_safe_error"] < self.params.margin_error:
             problems.append(f"the rate limit binds for implement errors over {m['rate_safe_error']:.3f} m")
+        if self.params.precise_rate_scale != 1.0:
+            if m["precise_delay_margin"] <= m["uncompensated_delay"] + 0.05:
+                problems.append(f"the precise design's delay margin {m['precise_delay_margin']:.2f} s does not "
+                                f"cover the uncompensated {m['uncompensated_delay']:.2f} s plus a 0.05 s fix age")
+            if m["blend_rate_safe_error"] < min(self.params.margin_error, m["rate_safe_error"]):
+                problems.append(f"with the precise design blended in, the rate limit binds for implement errors "
+                                f"over {m['blend_rate_safe_error']:.3f} m (precise_band {self.params.precise_band})")
         if not problems:
             return ""
         text = "optimal_preview: no stability margin guaranteed: " + "; ".join(problems)
         warnings.warn(text, RuntimeWarning, stacklevel=4)
         return text
 
-    def field_gains(self, speed: float):
-        """The field path's gains (heading weight + crab weight) and the slip gains, per speed."""
-        cached = self._field_gains
-        if cached is not None and cached[0] == speed:
-            return cached[1]
+    def field_gains(self, speed: float, precise: bool = False):
+        """The field path's gains (heading weight + crab weight) and the slip gains, per speed:
+        the margin design's (ρ), or with ``precise`` the precise design's (ρ ``precise_rate_scale``)."""
+        key = (speed, precise)
+        cached = self._field_gains.get(key)
+        if cached is not None:
+            return cached
         p = self.params
         v = round(min(max(abs(speed), 0.05), 25.0), 3)
         step = round(v * self.control_period, 6)
         if self._bend_step != step:
             self._bend_weights = _bend_weights(self.implement.longitudinal, step)
             self._bend_step = step
+        rate_weight = self.field_rate_weight() * (p.precise_rate_scale if precise else 1.0)
         args = (self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, v,
-                self.actuator.time_constant, step, p.preview, self.field_rate_weight())
+                self.actuator.time_constant, step, p.preview, rate_weight)
         gains = preview_gains(*args, p.heading_weight + p.crab_weight, p.use_curvature)
         out = (gains, slip_gains(*args, p.heading_weight, p.crab_weight), step)
-        self._field_gains = (speed, out)
+        if len(self._field_gains) >= 8:  # a few speeds: the schedule of a run
+            self._field_gains.clear()
+        self._field_gains[key] = out
         return out
+
+    def precise_share(self, e_i: float) -> float:
+        """λ of the step (module docstring): the precise design's share for an estimated implement
+        error ``e_i``, bounded by the last step's λ plus one control period's rise."""
+        p = self.params
+        if p.precise_rate_scale == 1.0:
+            return 0.0
+        lower, upper = p.precise_band
+        target = min(max((upper - abs(e_i)) / (upper - lower), 0.0), 1.0)
+        rise = self.control_period / p.precise_ramp if p.precise_ramp > 0.0 else 1.0
+        self._precise = min(target, self._precise + rise)
+        return self._precise
 
     def _steer_field(self, obs: Observation) -> tuple[float, Status, str]:
         try:
-            (K, n0, g, const, f_r_sum, _), slip, step = self.field_gains(obs.speed)
+            margin = self.field_gains(obs.speed)
+            precise = self.field_gains(obs.speed, True) if self.params.precise_rate_scale != 1.0 else margin
         except np.linalg.LinAlgError as exc:
             return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
         est = obs.estimate
@@ -534,21 +611,16 @@ class OptimalPreview(Law):
         cos_h, sin_h = math.cos(heading), math.sin(heading)
         s_i, e_i, _, _ = _local_projection(path, x + i_s * cos_h - i_y * sin_h, y_w + i_s * sin_h + i_y * cos_h,
                                            obs.implement_s + ahead)
-        tables = self._field_tables(path, step, g, slip)
         u = self._last
         if self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
             c_lever = sum(obs.curvature_ahead(ahead + k * i_s / 8.0) for k in range(9)) / 9.0
             dy, dd = steady_state_shift(c_lever, self.geometry.wheelbase, self.implement)
             y, d, u = y - dy, d - dd, u - dd
-        du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
-        if self.params.use_curvature:
-            du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
-        if est is not None and self.params.slip_preview:
-            du -= self._slip_term(est, tables, s_o, step)
-        if self.params.output_correction:
-            j0, omega = self._bend_weights
-            bend = self._table_at(tables, "bend", path, s_o, step, j0, omega) if omega.any() else 0.0
-            du -= f_r_sum * (y + i_s * th + i_y - bend - e_i)
+        state = (y, th, d, u, s_o, e_i)
+        share = self.precise_share(e_i)
+        du = 0.0 if share >= 1.0 else self._field_du(obs, margin, state)
+        if share > 0.0:
+            du = (1.0 - share) * du + share * self._field_du(obs, precise, state)
         max_du = self.actuator.rate_limit * self.control_period
         detail = ""
         if abs(du) > max_du:
@@ -562,6 +634,25 @@ class OptimalPreview(Law):
             self._predictor.forget_before(obs.time - 3.0)
         return command, Status.OK, detail
 
+    def _field_du(self, obs: Observation, gains, state: tuple) -> float:
+        """Δu of one design (its gains as :meth:`field_gains` gives them) on the predicted, mapped
+        state (y, θ̃, δ, u_prev, s of O's foot point, e_I): feedback, curvature preview, slip
+        preview, output correction."""
+        (K, n0, g, const, f_r_sum, _), slip, step = gains
+        y, th, d, u, s_o, e_i = state
+        path, est = obs.path, obs.estimate
+        tables = self._field_tables(path, step, g, slip)
+        du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
+        if self.params.use_curvature:
+            du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
+        if est is not None and self.params.slip_preview:
+            du -= self._slip_term(est, tables, s_o, step)
+        if self.params.output_correction:
+            j0, omega = self._bend_weights
+            bend = self._table_at(tables, "bend", path, s_o, step, j0, omega) if omega.any() else 0.0
+            du -= f_r_sum * (y + self.implement.longitudinal * th + self.implement.lateral - bend - e_i)
+        return du
+
     def _steady_map_on(self) -> bool:
         """Whether the field path maps the exact steady state (``steady_map``; "auto": for a working
         point ahead of the rear axle, where it was measured to help: behind it, the mean curvature
@@ -574,8 +665,9 @@ class OptimalPreview(Law):
         slip channels (w = f_w, f_y, f_θ; q = c, cos θ_Γ, sin θ_Γ). A step then reads two entries
         per sum instead of a dot product over the window; the interpolated read is the same sum."""
         key = (id(path), step, id(g))
-        if self._tables_key == key:
-            return self._tables
+        cached = self._tables.get(key)
+        if cached is not None:
+            return cached
         start, grid = self._curvature_grid(path, step)
         cos_g, sin_g = self._heading_samples(path, step)
 
@@ -589,7 +681,9 @@ class OptimalPreview(Law):
         n = min(len(c) for c in columns)
         tables["slip"] = list(zip(*(c[:n].tolist() for c in columns)))
         tables["slip_sums"] = tuple(float(np.sum(f)) for f in slip)
-        self._tables, self._tables_key = tables, key
+        if len(self._tables) >= 4:  # the two designs' of one path (and step)
+            self._tables.clear()
+        self._tables[key] = tables
         return tables
 
     def _table_at(self, tables: dict, name: str, path, s: float, step: float, first: int,
