@@ -8,7 +8,8 @@ Writes, under src/offset_tracking/scenario/library/:
   velocity len dir type`` per state): three 40 m swaths 10 m apart joined by R 5 m semicircles;
 - one TOML file per kind, implement side and speed (``<kind>_<side>[_v<speed>].toml``);
 - one TOML file per moving arrangement and path (``<kind>_towed.toml``: a towed implement on a
-  drawbar; ``<kind>_sideshift.toml``: the rear implement on a side-shift frame), docs/implements.md.
+  drawbar; ``<kind>_sideshift.toml``: the rear implement on a side-shift frame; ``<kind>_towed_sideshift.toml``:
+  the towed implement carrying that frame), docs/implements.md.
 
 Everything is deterministic (fixed seed, fixed formatting): running it again rewrites the same
 bytes, which tests/test_library.py checks. Run from the repository root:
@@ -384,6 +385,8 @@ ARRANGEMENTS = {
               ("towed_path_shift", "optimal_preview")),
     "sideshift": ("rear implement (-2, -0.5) m on a side-shift frame (±0.15 m, lag 0.1 s)", "sideshift_coordinated",
                   ("sideshift_only", "optimal_preview")),
+    "towed_sideshift": ("towed implement (hitch 0.5 m behind the rear axle, drawbar 3 m) on a side-shift frame "
+                        "(±0.15 m, lag 0.1 s)", "sideshift_coordinated", ("sideshift_only", "towed_preview")),
 }
 
 
@@ -396,9 +399,11 @@ def moving_toml(kind: str, arrangement: str) -> tuple[str, str]:
     summary, path = MOVING_PATHS[kind]
     what, law, alternatives = ARRANGEMENTS[arrangement]
     start = "" if "points_file" in path else "start = [0.0, 0.0, 0.0]          # x (m), y (m), heading (rad)\n"
-    if arrangement == "towed":
+    if arrangement in ("towed", "towed_sideshift"):
         implement = ("# (I_s, I_y) is filled in: the working point in line with the tractor, (-3.5, 0) m\n"
                      "[implement.towed]\n" + _table(TOWED))
+        if arrangement == "towed_sideshift":  # the frame on the implement: it shifts the working point
+            implement += "\n[implement.side_shift]\n" + _table(SIDE_SHIFT)
     else:
         i_s, i_y = IMPLEMENT["rear"]
         implement = (f"longitudinal = {i_s}              # I_s (m): the working point, shift centred\n"
