@@ -6,7 +6,7 @@
   and median over the seeds, the worst run, the verdicts).
 * Side-shift (``*_sideshift``): path 1 on the field plants over seeds (median |e_I|, the peak after
   the first straight, the share of steps with the shift at its stroke's end), the same with an
-  ideal GNSS (what the measurement costs), with the ground declared to the estimator, and the five
+  ideal GNSS (what the measurement costs), with zero prior slip gains (nothing known of the ground), and the five
   paths on the ideal plant.
 * A towed implement on a side-shift (path 1): the side-shift laws against the towed preview law.
 * The NMPC on the towed model on the field plants (U-turn, S-bends, path 1; over seeds), beside the
@@ -138,12 +138,12 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
     timing: dict[str, list[float]] = {}
     base = load_scenario("path1_sideshift")
     for plant, label in (("field_slope", "field_slope"), ("field_flat", "field_flat"),
-                         ("field_slope", "field_slope, ideal GNSS"), ("field_slope", "field_slope, ground declared")):
+                         ("field_slope", "field_slope, ideal GNSS"), ("field_slope", "field_slope, zero prior gains")):
         sc = with_plant(base, plant)
         if "ideal GNSS" in label:
             sc = sc.with_changes(gnss={"preset": "ideal"})
-        if "declared" in label:  # the operator tells the estimator the ground (docs/field.md)
-            sc = sc.with_changes(estimator={"prior_ground": sc.slip.ground})
+        if "zero prior" in label:  # nothing known of the ground: the estimator learns the slope's pull
+            sc = sc.with_changes(estimator={"prior_ground": "none"})
         for law in SHIFT_LAWS:
             st = [_stats(r, after=10.0) for r in _runs(sc, law, seeds)]
             timing.setdefault(law, []).extend(x["us"] for x in st)
