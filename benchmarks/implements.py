@@ -143,7 +143,7 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
         if "ideal GNSS" in label:
             sc = sc.with_changes(gnss={"preset": "ideal"})
         if "zero prior" in label:  # nothing known of the ground: the estimator learns the slope's pull
-            sc = sc.with_changes(estimator={"prior_ground": "none"})
+            sc = sc.with_changes(estimator={"prior_ground": "none", "prior_rear_gain": None, "prior_front_gain": None})
         for law in SHIFT_LAWS:
             st = [_stats(r, after=10.0) for r in _runs(sc, law, seeds)]
             timing.setdefault(law, []).extend(x["us"] for x in st)

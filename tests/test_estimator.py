@@ -248,9 +248,10 @@ def test_a_declared_ground_predicts_the_slopes_pull_from_the_first_metre():
 
 
 def test_the_precise_design_is_blended_in_near_the_path_only_and_never_at_the_start():
-    """λ, the precise design's share: 0 at the first step; at most one per ``precise_ramp`` of
-    rise per step; at once down to the band's value when the error grows (1 below its lower edge,
-    0 above its upper one, linear between); never anything with ``precise_rate_scale = 1``."""
+    """λ, the precise design's share: one ramp's step (T / ``precise_ramp``) at the first step; at
+    most that much rise per step; at once down to the band's value when the error grows (1 below
+    its lower edge, 0 above its upper one, linear between); back to 0, the ramp restarting, after
+    a non-finite error; never anything with ``precise_rate_scale = 1``."""
     law = FIELD.build_controller(FIELD.params_for("optimal_preview"))
     period, ramp = law.control_period, law.params.precise_ramp
     shares = [law.precise_share(0.0) for _ in range(int(ramp / period) + 5)]
@@ -260,6 +261,7 @@ def test_the_precise_design_is_blended_in_near_the_path_only_and_never_at_the_st
     assert law.precise_share(upper + 0.01) == 0.0  # falls at once
     law._precise = 1.0
     assert law.precise_share(-(lower + upper) / 2) == pytest.approx(0.5)  # the band, either side
+    assert law.precise_share(math.nan) == 0.0 and law.precise_share(0.0) == pytest.approx(period / ramp)
     law.reset()
     assert law.precise_share(0.0) == pytest.approx(period / ramp)
     one = FIELD.build_controller(FIELD.params_for("optimal_preview").model_copy(update={"precise_rate_scale": 1.0}))
@@ -293,3 +295,28 @@ def test_a_precise_design_too_fast_for_its_band_is_said_at_start_up():
         assert "precise_band" in fast._start_up_check(1.0)
     with pytest.raises(ValueError, match="precise_band"):
         FIELD.params_for("optimal_preview").model_validate({"law": "optimal_preview", "precise_band": [0.1, 0.05]})
+
+
+def test_a_margins_query_at_another_speed_in_mid_run_does_not_change_the_run():
+    """``margins(2.0)`` at the 200th step (another speed's gains and lever weights) leaves the
+    run's commands as they were: every cached design brings its own speed's bend weights back."""
+    sc = FIELD.with_changes(simulation={"seed": 1})
+    plain = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+    law = sc.build_controller(sc.params_for("optimal_preview"))
+    original, calls = law._steer_field, []
+
+    def steer(obs):
+        calls.append(None)
+        if len(calls) == 200:
+            law.margins(2.0)
+        return original(obs)
+
+    law._steer_field = steer
+    queried = simulate(sc, law)
+    assert len(calls) > 200
+    np.testing.assert_array_equal(queried.log["steering_command"], plain.log["steering_command"])
+
+
+def test_the_prior_ground_none_of_old_files_means_zero_gains():
+    assert EstimatorParams(prior_ground=None).prior == (0.0, 0.0, 0.0, 0.0)
+    assert EstimatorParams(prior_ground=None).prior_ground == "none"

@@ -52,8 +52,9 @@ LQ regulator of the linear model).
   ground patches and the GNSS bias, sooner). Δu = (1 − λ) Δu_margin + λ Δu_precise, λ = 1 while
   the estimated |e_I| is below the band's lower edge (0.03 m), 0 above its upper one (0.08 m),
   linear between; λ falls at once and rises by at most one per ``precise_ramp`` seconds (5 s, from
-  0 at the start), so that a large error (a start, a row offset, a lost fix) is corrected by the
-  margin design, within the rate limit, and the precise one only acts near the path. Both designs
+  0 at the start, and restarts from 0 after a step without a finite error), so that a large
+  error (a start, a row offset) is corrected by the margin design, within the rate limit, and the
+  precise one only acts near the path. Both designs
   act on the same predicted state and previews; the switching is slow against the loop (a
   quasi-static gain schedule). Measured on the scorecard's field cells: docs/field.md;
 - at its first field step it checks its margins (:meth:`OptimalPreview.margins`: the delay margin
@@ -101,14 +102,16 @@ class PreviewParams(LawParams):
         "auto", description="field grade: shift the state by the exact minus the linear steady state of the "
                             "curvature under the lever (no steady error on a tight arc); auto: on for a working "
                             "point ahead of the rear axle (measured: docs/field.md)")
-    precise_rate_scale: float = Field(0.25, gt=0.0, le=1.0, description="field grade: ρ's factor of the precise "
-                                                                       "design, blended in near the path (1: one "
-                                                                       "design)")
+    precise_rate_scale: float = Field(0.25, gt=0.0, le=1.0, description="field grade, mounted implement: ρ's factor "
+                                                                       "of the precise design, blended in near the "
+                                                                       "path (1: one design)")
     precise_band: tuple[float, float] = Field((0.03, 0.08), strict=False,
-                                              description="field grade: m of estimated |e_I|: below the first the "
-                                                          "precise design alone, above the second the margin design")
-    precise_ramp: float = Field(5.0, ge=0.0, le=600.0, description="field grade: s over which the precise design's "
-                                                                 "share may rise from 0 to 1 (it falls at once)")
+                                              description="field grade, mounted implement: m of estimated |e_I|: below "
+                                                          "the first the precise design alone, above the second the "
+                                                          "margin design")
+    precise_ramp: float = Field(5.0, ge=0.0, le=600.0, description="field grade, mounted implement: s over which the "
+                                                                 "precise design's share may rise from 0 to 1 (it "
+                                                                 "falls at once)")
     delay_compensation: Literal["auto", "off"] = Field(
         "auto", description="auto: act on the state predicted over the actuator's dead time (and the fix's age), "
                             "wherever the plant has dead time or an estimator runs")
@@ -555,17 +558,19 @@ class OptimalPreview(Law):
 
     def field_gains(self, speed: float, precise: bool = False):
         """The field path's gains (heading weight + crab weight) and the slip gains, per speed:
-        the margin design's (ρ), or with ``precise`` the precise design's (ρ ``precise_rate_scale``)."""
-        key = (speed, precise)
-        cached = self._field_gains.get(key)
-        if cached is not None:
-            return cached
-        p = self.params
-        v = round(min(max(abs(speed), 0.05), 25.0), 3)
+        the margin design's (ρ), or with ``precise`` the precise design's (ρ ``precise_rate_scale``).
+        The bend weights of the lever are brought to this speed's step on every call, a cached
+        entry's included (another speed's query, e.g. :meth:`margins`, may have moved them)."""
+        v = round(min(max(abs(speed), 0.05), 25.0), 3)  # the model's range of speeds
         step = round(v * self.control_period, 6)
         if self._bend_step != step:
             self._bend_weights = _bend_weights(self.implement.longitudinal, step)
             self._bend_step = step
+        key = (v, precise)
+        cached = self._field_gains.get(key)
+        if cached is not None:
+            return cached
+        p = self.params
         rate_weight = self.field_rate_weight() * (p.precise_rate_scale if precise else 1.0)
         args = (self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, v,
                 self.actuator.time_constant, step, p.preview, rate_weight)
@@ -581,6 +586,9 @@ class OptimalPreview(Law):
         error ``e_i``, bounded by the last step's λ plus one control period's rise."""
         p = self.params
         if p.precise_rate_scale == 1.0:
+            return 0.0
+        if not math.isfinite(e_i):  # no error to judge by: the margin design, and the ramp from 0
+            self._precise = 0.0
             return 0.0
         lower, upper = p.precise_band
         target = min(max((upper - abs(e_i)) / (upper - lower), 0.0), 1.0)
@@ -666,8 +674,8 @@ class OptimalPreview(Law):
         per sum instead of a dot product over the window; the interpolated read is the same sum."""
         key = (id(path), step, id(g))
         cached = self._tables.get(key)
-        if cached is not None:
-            return cached
+        if cached is not None and cached[0] is g and cached[1] is path:  # the entry holds both: no id reuse
+            return cached[2]
         start, grid = self._curvature_grid(path, step)
         cos_g, sin_g = self._heading_samples(path, step)
 
@@ -683,7 +691,7 @@ class OptimalPreview(Law):
         tables["slip_sums"] = tuple(float(np.sum(f)) for f in slip)
         if len(self._tables) >= 4:  # the two designs' of one path (and step)
             self._tables.clear()
-        self._tables[key] = tables
+        self._tables[key] = (g, path, tables)
         return tables
 
     def _table_at(self, tables: dict, name: str, path, s: float, step: float, first: int,

@@ -55,8 +55,9 @@ implement's working point P, pulled on a drawbar, follows the path ("passive imp
       the model's equilibrium and the working point is not left downhill.
 
     The rate weight is the towed law's ``rate_weight`` as it is (tuned with the field plant's
-    dead time; the mounted law's scaling to the actuator's rate limit is not applied) and
-    ``crab_weight`` is not used.
+    dead time; the mounted law's scaling to the actuator's rate limit is not applied);
+    ``crab_weight`` and the mounted law's precise design (``precise_rate_scale``,
+    ``precise_band``, ``precise_ramp``) are not used: the towed field grade is one design.
 
 Without a towed implement (``implement.towed`` None) ``towed_path_shift`` is ``lateral_servoing``
 and ``towed_preview`` is ``optimal_preview``: each falls back to the mounted implement's law.

@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, Mapping
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
@@ -130,7 +130,8 @@ class EstimatorParams(Parameters):
         every tyre slips when it turns or stands across a slope, so zero gains are not a neutral
         prior but the table's edge, and with them a first pass on a slope learns the slope's pull
         from the drift instead of predicting it from the IMU (measured on dry, grass and wet
-        ground: docs/field.md). ``"none"``: zero gains, nothing known.
+        ground: docs/field.md). ``"none"``: zero gains, nothing known (``None``, the default
+        before, is taken as ``"none"``).
     prior_offset_sigma : float, default 0.01
         rad, σ of the prior offsets; in [0, 1].
     prior_gain_sigma : float, default 0.04
@@ -187,6 +188,11 @@ class EstimatorParams(Parameters):
     gate: float = Field(30.0, ge=0, le=1e6, description="outlier gate on a fix's normalised innovation (0: none)")
     defer: bool = Field(True, description="bring a fix's correction to now one step after it is filtered")
 
+    @field_validator("prior_ground", mode="before")
+    @classmethod
+    def _no_ground_is_none(cls, value: Any) -> Any:
+        """``None`` (the default before the prior became a typical ground's) means ``"none"``."""
+        return "none" if value is None else value
 
     #: the fields :meth:`for_plant` fills
     plant_fields: ClassVar[tuple[str, ...]] = tuple(_STANDALONE)
