@@ -301,8 +301,15 @@ def test_a_moving_implements_topics_over_dds(graph, reference, ros_domain, name)
     if shift:
         np.testing.assert_allclose(log["shift_command"][:n], ref.log["shift_command"], atol=1e-9)
         sent = [m.data for m in listener.messages["/shift/command"]]
-        assert len(sent) >= n // 2  # the listener may miss the first ones (test_the_tracking_nodes_outputs)
-        assert sent == pytest.approx(list(ref.log["shift_command"][n - len(sent):]), abs=1e-12)
+        # the listener may miss some (its first ones, or a few under load: its queue is bounded), so
+        # what it read must be the applied commands in their order, with gaps, not a shifted copy
+        assert len(sent) >= n // 2
+        applied, i = list(ref.log["shift_command"]), 0
+        for value in sent:
+            while i < n and abs(applied[i] - value) > 1e-12:
+                i += 1
+            assert i < n, f"a /shift/command value ({value}) the robot did not apply in that order"
+            i += 1
 
 
 def test_watchdog_stops_on_silence_holds_the_steering_and_resumes(graph, tmp_path):
