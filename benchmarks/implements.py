@@ -68,6 +68,18 @@ def _stats(run, after=0.0):
             "verdict": run.verdict}
 
 
+def _verdicts(st: list[dict]) -> str:
+    """The runs' verdicts counted: "end 20", "end 18, degraded 2"."""
+    counts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
+    return ", ".join(f"{k} {v}" for k, v in counts.items())
+
+
+def _towed_row(path: str, plant: str, law: str, st: list[dict]) -> str:
+    """A towed field table's row: peak (median over the seeds), worst peak, median, verdicts."""
+    return (f"| {path} | {plant} | {law} | {np.median([x['peak'] for x in st]):.3f} | "
+            f"{max(x['peak'] for x in st):.3f} | {np.median([x['median'] for x in st]):.4f} | {_verdicts(st)} |")
+
+
 def towed_tables(seeds: list[int]) -> tuple[list[str], dict]:
     lines = ["## Towed implement, ideal plant", "",
              "| path | " + " | ".join(f"{law} peak / median (m)" for law in TOWED_LAWS) + " | path shift ÷ preview |",
@@ -89,11 +101,7 @@ def towed_tables(seeds: list[int]) -> tuple[list[str], dict]:
         for plant in ("field_flat", "field_slope"):
             sc = with_plant(base, plant)
             for law in ("towed_path_shift", "towed_preview"):
-                st = [_stats(r) for r in _runs(sc, law, seeds)]
-                verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
-                lines.append(f"| {path} | {plant} | {law} | {np.median([x['peak'] for x in st]):.3f} | "
-                             f"{max(x['peak'] for x in st):.3f} | {np.median([x['median'] for x in st]):.4f} | "
-                             + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
+                lines.append(_towed_row(path, plant, law, [_stats(r) for r in _runs(sc, law, seeds)]))
     return lines, timing
 
 
@@ -118,11 +126,8 @@ def towed_nmpc_table(seeds: list[int]) -> tuple[list[str], dict]:
                     for k, v in r.statuses.items():
                         if k not in ("ok", "end_of_path"):
                             bad[k] = bad.get(k, 0) + v
-                verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
-                lines.append(f"| {path} | {plant} | {law} | {np.median([x['peak'] for x in st]):.3f} | "
-                             f"{max(x['peak'] for x in st):.3f} | {np.median([x['median'] for x in st]):.4f} | "
-                             + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " | "
-                             + (", ".join(f"{k} {v}" for k, v in bad.items()) or "none") + " |")
+                lines.append(_towed_row(path, plant, law, st)
+                             + " " + (", ".join(f"{k} {v}" for k, v in bad.items()) or "none") + " |")
                 print(lines[-1], flush=True)
     return lines, timing
 
@@ -147,13 +152,11 @@ def shift_tables(seeds: list[int]) -> tuple[list[str], dict]:
         for law in SHIFT_LAWS:
             st = [_stats(r, after=10.0) for r in _runs(sc, law, seeds)]
             timing.setdefault(law, []).extend(x["us"] for x in st)
-            verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
             lines.append(f"| {label} | {law} | {np.median([x['median'] for x in st]):.4f} | "
                          f"{np.median([x['peak_after'] for x in st]):.3f} | {max(x['peak_after'] for x in st):.3f} | "
                          f"{100 * np.mean([x['limit'] for x in st]):.2f} % / {100 * max(x['limit'] for x in st):.2f} % | "
                          f"{100 * np.mean([x['limit_after'] for x in st]):.2f} % / "
-                         f"{100 * max(x['limit_after'] for x in st):.2f} % | "
-                         + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
+                         f"{100 * max(x['limit_after'] for x in st):.2f} % | {_verdicts(st)} |")
     lines += ["", "## Side-shift, ideal plant", "",
               "| path | " + " | ".join(f"{law} peak / median (m)" for law in SHIFT_LAWS) + " |",
               "|---|" + "---:|" * len(SHIFT_LAWS)]
@@ -183,12 +186,11 @@ def towed_shift_table(seeds: list[int]) -> tuple[list[str], dict]:
         for law in laws:
             st = [_stats(r, after=10.0) for r in _runs(sc, law, [0] if plant == "ideal" else seeds)]
             timing.setdefault(f"{law} (towed)", []).extend(x["us"] for x in st)
-            verdicts = {v: sum(x["verdict"] == v for x in st) for v in sorted({x["verdict"] for x in st})}
             limit = (f"{100 * np.mean([x['limit'] for x in st]):.2f} % / {100 * max(x['limit'] for x in st):.2f} %"
                      if law != "towed_preview" else "—")
             lines.append(f"| {plant} | {law} | {np.median([x['median'] for x in st]):.4f} | "
                          f"{np.median([x['peak_after'] for x in st]):.3f} | {max(x['peak_after'] for x in st):.3f} | "
-                         f"{limit} | " + ", ".join(f"{k} {v}" for k, v in verdicts.items()) + " |")
+                         f"{limit} | {_verdicts(st)} |")
             print(lines[-1], flush=True)
     return lines, timing
 

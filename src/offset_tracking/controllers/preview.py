@@ -79,7 +79,7 @@ from .base import Law, LawParams, Observation, Status
 from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
-           "steady_state_shift", "steady_map_enabled"]
+           "steady_state_shift", "steady_map_enabled", "lever_curvature"]
 
 
 class PreviewParams(LawParams):
@@ -179,6 +179,13 @@ def steady_state_shift(curvature: float, wheelbase: float, implement: Implement)
     if r0 <= 0.0:
         return 0.0, 0.0
     return y_exact - (c * i_s * i_s / 2.0 - i_y), sign * math.atan(wheelbase / r0) - wheelbase * c
+
+
+def lever_curvature(obs: Observation, ahead: float, lever: float) -> float:
+    """The mean of nine curvatures equally spaced from ``ahead`` metres past O's foot point to
+    ``lever`` metres beyond it (the lever's or the train's length, negative behind): the curvature
+    whose exact steady state the steady-state map puts onto the linear model's."""
+    return sum(obs.curvature_ahead(ahead + k * lever / 8.0) for k in range(9)) / 9.0
 
 
 def steady_map_enabled(value: str | bool, auto: bool) -> bool:
@@ -367,13 +374,20 @@ class OptimalPreview(Law):
         if self._predictor is not None:
             self._predictor.reset()
 
-    def gains(self, speed: float):
-        p = self.params
-        speed = round(min(max(abs(speed), 0.05), 25.0), 3)  # the model's range of speeds
-        step = round(speed * self.control_period, 6)
+    def model_speed(self, speed: float) -> tuple[float, float]:
+        """(v, h): the speed the models take (|speed| within 0.05–25 m/s, to the mm/s) and its step
+        h = v T (m); the lever's bend weights are brought to h (every gain lookup calls this first,
+        so that another speed's query cannot leave them stale)."""
+        v = round(min(max(abs(speed), 0.05), 25.0), 3)
+        step = round(v * self.control_period, 6)
         if self._bend_step != step:
             self._bend_weights = _bend_weights(self.implement.longitudinal, step)
             self._bend_step = step
+        return v, step
+
+    def gains(self, speed: float):
+        p = self.params
+        speed, step = self.model_speed(speed)
         return preview_gains(self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, speed,
                              self.actuator.time_constant, step, p.preview, p.rate_weight,
                              p.heading_weight, p.use_curvature), step
@@ -489,18 +503,17 @@ class OptimalPreview(Law):
           every error up to e (λ(e) the band's share, r the two rate-safe errors). The precise
           design acts alone only below the band's lower edge, so the blend's is the margin
           design's unless the precise design is too fast for the band."""
-        v = round(min(max(abs(speed), 0.05), 25.0), 3)
+        v, _ = self.model_speed(speed)
         delay, rate_safe = self._loop_margins(self.field_gains(speed), v)
+        precise_delay, precise_safe, blend_safe = delay, rate_safe, rate_safe  # one design
         if self.params.precise_rate_scale != 1.0:
             precise_delay, precise_safe = self._loop_margins(self.field_gains(speed, True), v)
-        else:
-            precise_delay, precise_safe = delay, rate_safe
-        lower, upper = self.params.precise_band
-        errors = np.linspace(0.0, upper, 1001)[1:]
-        share = np.clip((upper - errors) / (upper - lower), 0.0, 1.0) if precise_safe != rate_safe else 0.0 * errors
-        demand = errors * ((1.0 - share) / rate_safe + share / precise_safe)
-        over = np.flatnonzero(demand > 1.0)
-        blend_safe = float(errors[over[0]]) if over.size else rate_safe
+            lower, upper = self.params.precise_band
+            errors = np.linspace(0.0, upper, 1001)[1:]
+            share = np.clip((upper - errors) / (upper - lower), 0.0, 1.0)
+            over = np.flatnonzero(errors * ((1.0 - share) / rate_safe + share / precise_safe) > 1.0)
+            if over.size:
+                blend_safe = float(errors[over[0]])
         compensate = self.params.delay_compensation == "auto"
         return {"delay_margin": delay, "uncompensated_delay": 0.0 if compensate else self.actuator.dead_time,
                 "rate_safe_error": rate_safe, "rate_weight": self.field_rate_weight(),
@@ -561,11 +574,7 @@ class OptimalPreview(Law):
         the margin design's (ρ), or with ``precise`` the precise design's (ρ ``precise_rate_scale``).
         The bend weights of the lever are brought to this speed's step on every call, a cached
         entry's included (another speed's query, e.g. :meth:`margins`, may have moved them)."""
-        v = round(min(max(abs(speed), 0.05), 25.0), 3)  # the model's range of speeds
-        step = round(v * self.control_period, 6)
-        if self._bend_step != step:
-            self._bend_weights = _bend_weights(self.implement.longitudinal, step)
-            self._bend_step = step
+        v, step = self.model_speed(speed)
         key = (v, precise)
         cached = self._field_gains.get(key)
         if cached is not None:
@@ -621,8 +630,7 @@ class OptimalPreview(Law):
                                            obs.implement_s + ahead)
         u = self._last
         if self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
-            c_lever = sum(obs.curvature_ahead(ahead + k * i_s / 8.0) for k in range(9)) / 9.0
-            dy, dd = steady_state_shift(c_lever, self.geometry.wheelbase, self.implement)
+            dy, dd = steady_state_shift(lever_curvature(obs, ahead, i_s), self.geometry.wheelbase, self.implement)
             y, d, u = y - dy, d - dd, u - dd
         state = (y, th, d, u, s_o, e_i)
         share = self.precise_share(e_i)

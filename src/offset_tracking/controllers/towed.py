@@ -79,8 +79,8 @@ from ..plant.vehicle import steady_turning_offset
 from .base import Observation, Status
 from .lateral_servoing import LateralServoingParams, RearAxle
 from .observation import local_projection
-from .preview import (OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, lq_preview,
-                      steady_map_enabled)
+from .preview import (OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, lever_curvature,
+                      lq_preview, steady_map_enabled)
 
 __all__ = ["TowedPathShiftParams", "TowedPathShift", "TowedPreviewParams", "TowedPreview", "towed_preview_gains",
            "towed_slip_gains", "steady_state_shift"]
@@ -324,8 +324,7 @@ class TowedPreview(OptimalPreview):
                 and self.implement.side_shift is None):
             return self._steer_towed_field(obs)
         p = self.params
-        speed = round(min(max(abs(obs.speed), 0.05), 25.0), 3)
-        (_, _, _, _, _, _), step = self.gains(obs.speed)  # the bend weights of the in-line lever, cached
+        speed, step = self.model_speed(obs.speed)  # and the bend weights of the in-line lever
         try:
             K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
                                                            self.actuator.time_constant, step, p.preview,
@@ -335,8 +334,7 @@ class TowedPreview(OptimalPreview):
         y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
         th2 = (th - obs.hitch_angle + math.pi) % (2.0 * math.pi) - math.pi
         if steady_map_enabled(p.steady_map, True):  # the exact steady state onto the linear model's
-            lever = towed.straight_equivalent[0]  # the mean curvature under the train, O to the working point
-            c_train = sum(obs.curvature_ahead(k * lever / 8.0) for k in range(9)) / 9.0
+            c_train = lever_curvature(obs, 0.0, towed.straight_equivalent[0])  # O to the working point
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
             y, th2, d, u = y - dy, th2 - dth2, d - dd, u - dd
         du = -(K[0] * y + K[1] * th + K[2] * th2 + K[3] * d + K[4] * u) - const
@@ -382,8 +380,7 @@ class TowedPreview(OptimalPreview):
         if cached is not None and cached[0] == obs.speed:
             K, n0, g, const, f_r_sum, slip, step = cached[1]
         else:
-            speed = round(min(max(abs(obs.speed), 0.05), 25.0), 3)
-            (_, _, _, _, _, _), step = self.gains(obs.speed)  # the bend weights of the in-line lever, cached
+            speed, step = self.model_speed(obs.speed)  # and the bend weights of the in-line lever
             try:
                 K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
                                                                self.actuator.time_constant, step, p.preview,
@@ -408,8 +405,7 @@ class TowedPreview(OptimalPreview):
         _, e_i, _, _ = local_projection(path, px, py, obs.implement_s + ahead)
         u = self._last
         if steady_map_enabled(p.steady_map, True):  # the exact steady state onto the linear model's
-            lever = towed.straight_equivalent[0]  # the mean curvature under the train, O to the working point
-            c_train = sum(obs.curvature_ahead(ahead + k * lever / 8.0) for k in range(9)) / 9.0
+            c_train = lever_curvature(obs, ahead, towed.straight_equivalent[0])  # O to the working point
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
             y, th2, d, u = y - dy, th2 - dth2, d - dd, u - dd
         tables = self._field_tables(path, step, g, slip)
