@@ -1,5 +1,8 @@
-"""The faithful paper law, and the preview law with its default parameters, are bit-identical to
-the code before the field-grade work (estimator, plant corrections, slip preview).
+"""The faithful paper law, and the preview law with its curvature preview as its feed-forward
+(``feedforward = "preview"``, its default parameters otherwise), are bit-identical to the code
+before the field-grade work (estimator, plant corrections, slip preview). The preview law's
+default feed-forward is now the stable inversion's nominal (``"auto"``, docs/preview.md), which
+moves its commands on purpose.
 
 ``data/path1_reference_logs.npz`` holds the logs (time, pose, encoder reading, command) of path 1
 (rear and front implement, ideal plant) simulated by the code before that work: commit cf7a2f7 of
@@ -29,6 +32,13 @@ CASES = pytest.mark.parametrize("case", ["path1_rear", "path1_front"])
 LAWS = pytest.mark.parametrize("law", ["optimal_predictive", "optimal_preview"])
 
 
+def _params(sc, law: str):
+    """The law's parameters as the reference logs had them (the preview law's feed-forward the
+    curvature preview)."""
+    params = sc.params_for(law)
+    return params.model_copy(update={"feedforward": "preview"}) if law == "optimal_preview" else params
+
+
 def _reference(case: str, law: str) -> dict[str, np.ndarray]:
     ref = np.load(DATA)
     key = f"{case}/{law}/"
@@ -42,7 +52,7 @@ def test_law_reproduces_the_reference_commands_bit_for_bit(case, law):
     run = LoggedRun(ref["t"], ref["x"], ref["y"], ref["heading"], steering=ref["steering_measured"],
                     speed=np.ones_like(ref["t"]), steering_command=ref["steering_command"])
     sc = load_scenario(case)
-    result = replay(run, sc.build_path(), sc.implement, sc.build_controller(sc.params_for(law)))
+    result = replay(run, sc.build_path(), sc.implement, sc.build_controller(_params(sc, law)))
     np.testing.assert_array_equal(result.log["steering_command"], ref["steering_command"])
 
 
@@ -51,9 +61,9 @@ def test_law_reproduces_the_reference_commands_bit_for_bit(case, law):
 def test_with_the_end_of_step_angle_the_simulation_retraces_the_reference_logs_bit_for_bit(case, law, monkeypatch):
     ref = _reference(case, law)
     sc = load_scenario(case)
-    moved = simulate(sc, sc.params_for(law)).log
+    moved = simulate(sc, _params(sc, law)).log
     assert not np.array_equal(moved["x"], ref["x"])  # the mean over the step moves the run (once)
     monkeypatch.setattr(SteeringActuator, "mean_wheel_angle", SteeringActuator.wheel_angle)
-    log = simulate(sc, sc.params_for(law)).log
+    log = simulate(sc, _params(sc, law)).log
     for column in ("t", "x", "y", "heading", "steering_measured", "steering_command"):
         np.testing.assert_array_equal(log[column], ref[column], err_msg=column)

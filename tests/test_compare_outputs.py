@@ -79,7 +79,9 @@ def test_the_scale_is_set_by_the_methods_that_stay_on_the_path(tmp_path):
 
     from offset_tracking import plotting
 
-    row = SHORT.with_changes(path={"segments": [{"type": "straight", "length": 40.0, "name": "row"}]})
+    row = SHORT.with_changes(path={"segments": [{"type": "straight", "length": 40.0, "name": "row"},
+                                                {"type": "arc", "radius": 20.0, "length": 6.0, "direction": "left",
+                                                 "name": "bend"}]})
     runs = compare(row, ["optimal_preview", "rear_axle"], optimum=False).results  # rear_axle: the implement 0.5 m off
     good, bad = runs["optimal_preview"], runs["rear_axle"]
     assert good.verdict == "end" and bad.verdict != "end"

@@ -153,8 +153,12 @@ def test_a_towed_run_logs_the_implement_and_its_working_point(tmp_path):
 
 
 def test_a_side_shift_run_corrects_the_steering_law_and_stays_in_its_stroke():
+    """The same steering law with and without the shift: the curvature preview's feed-forward,
+    whose S-bend peak (17 mm on the ideal plant) leaves the shift something to correct (with the
+    stable inversion's nominal the steering alone is within 6 mm there)."""
     sc = load_scenario("s_bends_sideshift")
-    runs = {law: simulate(sc, sc.params_for(law)) for law in ("sideshift_coordinated", "optimal_preview")}
+    runs = {law: simulate(sc, sc.params_for(law).model_copy(update={"feedforward": "preview"}))
+            for law in ("sideshift_coordinated", "optimal_preview")}
     coordinated, steering = runs["sideshift_coordinated"], runs["optimal_preview"]
     peak = {law: np.max(np.abs(r.log["implement_error"])) for law, r in runs.items()}
     assert peak["sideshift_coordinated"] < 0.5 * peak["optimal_preview"]

@@ -92,8 +92,9 @@ def test_preview_feedforward_is_the_finite_horizon_optimum():
 
 def test_without_curvature_it_is_a_plain_lq_regulator():
     line = Path.from_primitives([straight(30.0)])
-    on = OptimalPreview(PreviewParams(output_correction=False), GEOM, Implement(-2.0, -0.5))
+    on = OptimalPreview(PreviewParams(output_correction=False, feedforward="preview"), GEOM, Implement(-2.0, -0.5))
     off = OptimalPreview(PreviewParams(use_curvature=False, output_correction=False), GEOM, Implement(-2.0, -0.5))
+    nominal = OptimalPreview(PreviewParams(output_correction=False), GEOM, Implement(-2.0, -0.5))
     obs = Observation(0.51, 0.002, 0.0, 0.0, 0.001, s=5.0, path=line)  # near steady state: no rate clip
     K, _, _, const, f_r_sum, _ = preview_gains(**ARGS, preview=8.0, rate_weight=10.0, heading_weight=1e-4,
                                                use_curvature=False)
@@ -101,6 +102,8 @@ def test_without_curvature_it_is_a_plain_lq_regulator():
     assert abs(expected) < 0.025
     assert off.compute(obs).steering_angle == pytest.approx(expected, abs=1e-12)
     assert on.compute(obs).steering_angle == pytest.approx(expected, abs=1e-9)  # straight: nothing to preview
+    # about the nominal (the default feed-forward): on a straight it is at rest at y* = −I_y
+    assert nominal.compute(obs).steering_angle == pytest.approx(-(K @ np.array([0.01, 0.002, 0.001, 0.0])), abs=1e-9)
     assert const == pytest.approx(0.5 * f_r_sum)  # the constant reference −I_y with its infinite-horizon gain
 
 
@@ -170,17 +173,20 @@ def test_steady_state_shift_vanishes_on_a_straight_and_to_first_order():
 @pytest.mark.parametrize("direction", ["left", "right"])
 def test_field_grade_holds_a_tight_arc_without_steady_error(i_s, direction):
     """A long R 5 m arc (δ 0.35 rad against the linear model's L c = 0.30), the field grade on
-    (an estimator on ideal sensors), the map on whichever side (``steady_map = "on"``): the working point's mean error from 50 to 70 m is
-    below 1 mm with the steady-state map, 1.3–5.3 cm without it."""
+    (an estimator on ideal sensors). With the curvature preview and the map on whichever side
+    (``steady_map = "on"``), or with the stable inversion's nominal, the working point's mean
+    error from 50 to 70 m is below 1 mm; with the curvature preview and no map, 1.3–5.3 cm."""
     sc = load_scenario("path1_rear").with_changes(
         path={"start": [0.0, 0.0, 0.0], "segments": [{"type": "straight", "length": 10.0},
                                                      {"type": "arc", "radius": 5.0, "length": 70.0,
                                                       "direction": direction}]},
         estimator={"kind": "ekf"}, implement={"longitudinal": i_s, "lateral": -0.5})
     steady = {}
-    for mode in ("on", "off", "auto"):
-        run = simulate(sc, sc.params_for("optimal_preview").model_copy(update={"steady_map": mode}))
+    for mode in ("on", "off", "auto", "inversion"):
+        change = {"feedforward": "inversion"} if mode == "inversion" else {"steady_map": mode, "feedforward": "preview"}
+        run = simulate(sc, sc.params_for("optimal_preview").model_copy(update=change))
         s, e = run.log["implement_s"], run.log["implement_error"]
         steady[mode] = abs(float(np.mean(e[(s > 50.0) & (s < 70.0)])))
     assert steady["on"] < 1e-3 < 0.01 < steady["off"], steady
     assert steady["auto"] == steady["on" if i_s > 0 else "off"]  # auto: on ahead of the axle only
+    assert steady["inversion"] < 1e-3, steady  # the nominal is the exact steady turn: no map needed

@@ -296,7 +296,7 @@ def test_a_moving_implements_topics_over_dds(graph, reference, ros_domain, name)
     log = graph.log()
     n = len(ref.log["t"])
     column = "shift_position" if shift else "hitch_angle"
-    assert np.abs(ref.log[column]).max() > (5e-3 if shift else 0.2)  # the implement really moves
+    assert np.abs(ref.log[column]).max() > (2e-3 if shift else 0.2)  # the implement really moves
     np.testing.assert_allclose(log[column][:n], ref.log[column], atol=1e-9)
     if shift:
         np.testing.assert_allclose(log["shift_command"][:n], ref.log["shift_command"], atol=1e-9)

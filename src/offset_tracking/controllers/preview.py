@@ -33,6 +33,28 @@ With ``preview = 0`` only the current curvature is used (the law degrades to an 
 curvature feed-forward at s); with ``use_curvature = false`` there is no curvature at all (a plain
 LQ regulator of the linear model).
 
+**The feed-forward: the stable inversion's nominal** (``feedforward``, default ``"auto"``;
+:mod:`.inversion`, ``docs/preview.md``). The curvature preview above is a linear model's, and on a
+tight arc it is wrong by centimetres: with the working point on the arc the axle runs at
+y ≈ 0.9 m off it (the U-turn's R 5 m with I = (−2, −0.5) m), its steady steering is 0.35 rad
+against L c = 0.30, and behind the axle the robot must turn out before the curve begins.
+:func:`~.inversion.stable_inversion` integrates the working point's zero dynamics along the path
+in their stable direction and gives the nominal motion x*(s) = (y*, θ̃*, δ*, u*) that keeps it
+exactly on the path, u* = δ* + v τ dδ*/ds leading the lagged actuator. The law then regulates the
+deviation about it with the same LQ gains, x̃ = x − x*, and previews the nominal's own command
+changes, which enter the deviation's model as a known disturbance through −B (the rate weight is
+on the actual change)::
+
+    Δu_k = −K x̃_k − Σ_i f_i Δu*_(k+i) − [slip preview] − Σ f_r (C x̃_k − e_I,measured)
+
+(:func:`nominal_gains`; no curvature preview, constant term or bend: the nominal holds them, and
+no steady-state map). ``"auto"`` takes the nominal wherever it stays within the steering limit and
+the curvature preview otherwise (a towed implement's train cannot follow a curvature step:
+its nominal would need a steering step); ``"inversion"`` takes it wherever it exists (a curve too
+tight for the working point has none: the law warns once and previews the curvature); with
+``use_curvature = false`` neither. The nominal is computed once per path and vehicle (tens of ms)
+and read from tables, so a step costs what the curvature preview did.
+
 **Field grade** (``docs/field.md``), on whenever the observation carries a state estimate
 (:class:`~offset_tracking.estimation.Estimate`) or the actuator the law believes has dead time
 (``delay_compensation = "auto"``); with neither, the law above is unchanged, bit for bit:
@@ -76,6 +98,7 @@ from ..estimation import Predictor
 from ..plant.slip import GRAVITY
 from ..plant.vehicle import Implement, steady_turning_offset
 from .base import Law, LawParams, Observation, Status
+from .inversion import nominal_for
 from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
@@ -112,6 +135,11 @@ class PreviewParams(LawParams):
     precise_ramp: float = Field(5.0, ge=0.0, le=600.0, description="field grade, mounted implement: s over which the "
                                                                  "precise design's share may rise from 0 to 1 (it "
                                                                  "falls at once)")
+    feedforward: Literal["auto", "preview", "inversion"] = Field(
+        "auto", description="preview: the path's curvature previewed through the linear model; inversion: regulate "
+                            "about the nominal motion that keeps the working point on the path (the stable inversion "
+                            "of its zero dynamics, controllers/inversion.py); auto: inversion where that nominal "
+                            "stays within the steering limit, else preview")
     delay_compensation: Literal["auto", "off"] = Field(
         "auto", description="auto: act on the state predicted over the actuator's dead time (and the fix's age), "
                             "wherever the plant has dead time or an estimator runs")
@@ -281,7 +309,7 @@ def _closed_loop(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np.ndarray, rat
 
 
 def disturbance_preview_gains(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np.ndarray, rate_weight: float,
-                              Ed: np.ndarray, n_prev: int) -> np.ndarray:
+                              Ed: np.ndarray, n_prev: int, tail: bool = True) -> np.ndarray:
     """Preview gains f_0..f_n of a known disturbance w entering x⁺ = A x + B u + ``Ed`` w, sampled
     over the n = ``n_prev`` steps of the window and held at its last value beyond it (the tail of
     the sum on the last gain), for the LQ problem of gain ``K`` and Riccati solution ``P``; the
@@ -299,6 +327,8 @@ def disturbance_preview_gains(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np
         How the disturbance enters one step (n_x).
     n_prev : int
         Steps of preview.
+    tail : bool, default True
+        False: w is 0 beyond the window (no tail on the last gain).
 
     Returns
     -------
@@ -312,8 +342,24 @@ def disturbance_preview_gains(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np
     for i in range(n_prev):
         power = Acl_T @ power
         f[i + 1] = G * (B @ power @ P @ Ed)
-    f[-1] += G * (B @ power @ Acl_T @ inv @ P @ Ed)
+    if tail:
+        f[-1] += G * (B @ power @ Acl_T @ inv @ P @ Ed)
     return f
+
+
+@functools.lru_cache(maxsize=64)
+def nominal_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float,
+                  preview: float, rate_weight: float, heading_weight: float) -> np.ndarray:
+    """Preview gains of the nominal command's changes Δu*_(k+i), i = 0..n (``feedforward =
+    "inversion"``): the deviation x̃ = x − x* from the nominal moves as x̃⁺ = A x̃ + B (Δu − Δu*),
+    and the rate weight is on the actual Δu, so Δu* enters as a known disturbance through −B:
+    Δu = −K x̃ − Σ f_i Δu*_(k+i). With ρ → 0, f_0 → −1 (the nominal's change at once); a larger ρ
+    spreads it over the steps before (the nominal's steering rate need not be the actuator's).
+    Zero beyond the window (the nominal is at rest on a straight)."""
+    K, _, _, _, _, P = preview_gains(wheelbase, i_s, i_y, speed, tau, step, preview, rate_weight,
+                                     heading_weight, True)
+    A, B, _, _ = _model(wheelbase, Implement(i_s, i_y), speed, tau, step)
+    return disturbance_preview_gains(A, B, K, P, rate_weight, -B, int(round(preview / step)), tail=False)
 
 
 @functools.lru_cache(maxsize=64)
@@ -363,6 +409,9 @@ class OptimalPreview(Law):
         self._heading_grid: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
         self._tables: dict = {}  # (path, step, gains) → the field path's precomputed sums
         self._field_gains: dict = {}
+        self._nominal_tables: dict = {}  # (path, speed, design) → the nominal's previewed changes
+        self._inversion_choice = None  # (path, whether its steps regulate about the nominal)
+        self._nominal_held = None  # (path, its nominal)
         self._precise = 0.0  # λ, the precise design's share
         self._primed = False
 
@@ -434,6 +483,12 @@ class OptimalPreview(Law):
         except np.linalg.LinAlgError as exc:
             return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
         y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
+        if obs.path is not None and self._inversion_on(obs.path):
+            nominal = self._nominal_state(obs.path, obs.s, obs.path.pose(obs.s)[2], obs.speed, step)
+            ff = self._nominal_feedforward(obs.path, obs.s, obs.speed, self.params.rate_weight,
+                                           self.params.heading_weight)
+            du = self._nominal_du(K, f_r_sum, (y, th, d, u), nominal, ff, obs.implement_error)
+            return self._rate_limited(du)
         du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
         if self.params.use_curvature:
             du -= self._weighted_curvature(obs, step, n0, g)
@@ -444,6 +499,89 @@ class OptimalPreview(Law):
             model = y + self.implement.longitudinal * th + self.implement.lateral - bend
             du -= f_r_sum * (model - obs.implement_error)
         return self._rate_limited(du)
+
+    def _nominal(self, path):
+        """The path's nominal (:func:`~.inversion.nominal_for`), held for the path in use."""
+        held = self._nominal_held
+        if held is None or held[0] is not path:
+            held = self._nominal_held = (path, nominal_for(path, self.implement, self.geometry.wheelbase,
+                                                           self.geometry.steering_limit))
+        return held[1]
+
+    def _inversion_on(self, path) -> bool:
+        """Whether this path's steps regulate about the nominal motion (``feedforward``): "inversion"
+        wherever the nominal exists, "auto" where it also stays within the steering limit (a
+        curvature step that a towed implement's train cannot follow asks for more), "preview"
+        never. Decided once per path; a nominal that does not exist is said once (a warning) and
+        the curvature preview steers instead."""
+        mode = self.params.feedforward
+        if mode == "preview" or not self.params.use_curvature:  # no curvature at all: no nominal either
+            return False
+        cached = self._inversion_choice
+        if cached is not None and cached[0] is path:
+            return cached[1]
+        try:
+            nominal = self._nominal(path)
+            on = mode == "inversion" or not nominal.clipped
+        except ValueError as exc:
+            warnings.warn(f"{self.name}: {exc}; the curvature preview steers instead", RuntimeWarning, stacklevel=2)
+            on = False
+        self._inversion_choice = (path, on)
+        return on
+
+    def _nominal_state(self, path, s: float, path_heading: float, speed: float, step: float,
+                       implement_heading: bool = False) -> tuple:
+        """x* at O's arc length ``s`` (:mod:`.inversion`; ``path_heading`` the path's heading there):
+        (y*, θ̃*, δ*, u*_(k−1)), with ``implement_heading`` (y*, θ̃*, θ̃_2*, δ*, u*_(k−1)); the commands
+        are those of a zero-order hold over the step h, u*_k = u*(s + h/2), with u* = δ* + v τ dδ*/ds
+        (the command that leads the lagged actuator onto δ*)."""
+        nominal = self._nominal(path)
+        y_n, th_n, th2_n, d_n = nominal.at(s, path_heading)
+        u_prev = nominal.command_at(s - 0.5 * step, abs(speed) * self.actuator.time_constant)
+        return (y_n, th_n, th2_n, d_n, u_prev) if implement_heading else (y_n, th_n, d_n, u_prev)
+
+    def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float) -> float:
+        """Σ f_i Δu*_(k+i) over the preview (:func:`nominal_gains`), read from a table along the
+        path (cached per path, speed and design)."""
+        v, step = self.model_speed(speed)
+        key = (id(path), v, rate_weight, heading_weight)
+        cached = self._nominal_tables.get(key)
+        if cached is None or cached[0] is not path:
+            f = self._nominal_gains(v, step, rate_weight, heading_weight)
+            nominal = self._nominal(path)
+            grid = nominal.start + step * np.arange(int((len(nominal.steering) - 1) * nominal.step / step) + 1)
+            lag = v * self.actuator.time_constant
+            changes = nominal.command(grid + 0.5 * step, lag) - nominal.command(grid - 0.5 * step, lag)
+            padded = np.concatenate([changes, np.zeros(len(f) - 1)])
+            cached = (path, nominal.start, step, np.correlate(padded, f, "valid").tolist())
+            if len(self._nominal_tables) >= 8:
+                self._nominal_tables.clear()
+            self._nominal_tables[key] = cached
+        _, start, step, table = cached
+        pos = (s - start) / step
+        if pos <= 0.0 or pos >= len(table) - 1:
+            return 0.0
+        i = int(pos)
+        f = pos - i
+        return (1.0 - f) * table[i] + f * table[i + 1]
+
+    def _nominal_gains(self, speed: float, step: float, rate_weight: float, heading_weight: float) -> np.ndarray:
+        """The preview gains of the nominal's command changes (:func:`nominal_gains`) of this law's
+        model."""
+        return nominal_gains(self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, speed,
+                             self.actuator.time_constant, step, self.params.preview, rate_weight, heading_weight)
+
+    def _nominal_du(self, K: np.ndarray, f_r_sum: float, x: tuple, nominal: tuple, ff: float, e_i: float) -> float:
+        """Δu regulating about the nominal: −K (x − x*) − ``ff`` (the nominal's previewed changes),
+        and with ``output_correction`` the linear model's e_I of the deviation, (y − y*) +
+        I_s (θ̃ − θ̃*), corrected by the measured ``e_i`` (the nominal's e_I is 0)."""
+        y, th, d, u = x
+        y_n, th_n, d_n, u_n = nominal
+        dy, dth = y - y_n, th - th_n
+        du = -ff - (K[0] * dy + K[1] * dth + K[2] * (d - d_n) + K[3] * (u - u_n))
+        if self.params.output_correction:
+            du -= f_r_sum * (dy + self.implement.longitudinal * dth - e_i)
+        return du
 
     def _rate_limited(self, du: float) -> tuple[float, Status, str]:
         """The held command moved by ``du``, the change bounded by the steering's rate limit over
@@ -629,14 +767,18 @@ class OptimalPreview(Law):
         s_i, e_i, _, _ = _local_projection(path, x + i_s * cos_h - i_y * sin_h, y_w + i_s * sin_h + i_y * cos_h,
                                            obs.implement_s + ahead)
         u = self._last
-        if self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
+        nominal = None
+        if self._inversion_on(path):
+            nominal = self._nominal_state(path, s_o, th_path, obs.speed, margin[2])
+        elif self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
             dy, dd = steady_state_shift(lever_curvature(obs, ahead, i_s), self.geometry.wheelbase, self.implement)
             y, d, u = y - dy, d - dd, u - dd
-        state = (y, th, d, u, s_o, e_i)
+        state = (y, th, d, u, s_o, e_i, nominal)
         share = self.precise_share(e_i)
-        du = 0.0 if share >= 1.0 else self._field_du(obs, margin, state)
+        rho = self.field_rate_weight()
+        du = 0.0 if share >= 1.0 else self._field_du(obs, margin, state, rho)
         if share > 0.0:
-            du = (1.0 - share) * du + share * self._field_du(obs, precise, state)
+            du = (1.0 - share) * du + share * self._field_du(obs, precise, state, rho * self.params.precise_rate_scale)
         max_du = self.actuator.rate_limit * self.control_period
         detail = ""
         if abs(du) > max_du:
@@ -650,14 +792,22 @@ class OptimalPreview(Law):
             self._predictor.forget_before(obs.time - 3.0)
         return command, Status.OK, detail
 
-    def _field_du(self, obs: Observation, gains, state: tuple) -> float:
-        """Δu of one design (its gains as :meth:`field_gains` gives them) on the predicted, mapped
-        state (y, θ̃, δ, u_prev, s of O's foot point, e_I): feedback, curvature preview, slip
-        preview, output correction."""
+    def _field_du(self, obs: Observation, gains, state: tuple, rate_weight: float) -> float:
+        """Δu of one design (its gains as :meth:`field_gains` gives them, its ρ ``rate_weight``) on
+        the predicted, mapped state (y, θ̃, δ, u_prev, s of O's foot point, e_I, the nominal's
+        x* or None): feedback, curvature preview (or the nominal's), slip preview, output
+        correction."""
         (K, n0, g, const, f_r_sum, _), slip, step = gains
-        y, th, d, u, s_o, e_i = state
+        y, th, d, u, s_o, e_i, nominal = state
         path, est = obs.path, obs.estimate
         tables = self._field_tables(path, step, g, slip)
+        if nominal is not None:  # about the nominal motion: its feed-forward instead of the curvature's
+            ff = self._nominal_feedforward(path, s_o, obs.speed, rate_weight,
+                                           self.params.heading_weight + self.params.crab_weight)
+            du = self._nominal_du(K, f_r_sum, (y, th, d, u), nominal, ff, e_i)
+            if est is not None and self.params.slip_preview:
+                du -= self._slip_term(est, tables, s_o, step)
+            return du
         du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
         if self.params.use_curvature:
             du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)

@@ -31,6 +31,16 @@ implement's working point P, pulled on a drawbar, follows the path ("passive imp
     hitch angle (``Observation.hitch_angle``): without a measurement the step holds the last
     command (``invalid_input``).
 
+    **The feed-forward** (``feedforward``, as the mounted law's, :mod:`.preview`): by default
+    (``"auto"``) the law regulates about the train's nominal motion, the stable inversion of the
+    working point's zero dynamics through both bodies (:mod:`.inversion`: the implement's heading
+    from the working point's path, the hitch's curve from it, the tractor from the hitch's curve),
+    x̃ = (y − y*, θ̃ − θ̃*, θ̃_2 − θ̃_2*, δ − δ*, u_prev − u*), with the nominal's command changes
+    previewed (:func:`towed_nominal_gains`) instead of the curvature and the steady-state map. Where
+    that nominal leaves the steering limit (at a curvature step the implement's heading turns at
+    once, and the hitch, d + |h_x| from it, would need a steering step) it previews the curvature
+    as above.
+
     **Field grade** (as the mounted law's, :mod:`.preview`; ``docs/field.md``), on whenever the
     observation carries a state estimate (:class:`~offset_tracking.estimation.Estimate`), the
     implement has no side-shift and ``field_grade`` is true (the default); without an estimate
@@ -304,6 +314,17 @@ def towed_slip_gains(wheelbase: float, towed: TowedParams, speed: float, tau: fl
     return f_r, f_f
 
 
+@functools.lru_cache(maxsize=64)
+def towed_nominal_gains(wheelbase: float, towed: TowedParams, speed: float, tau: float, step: float, preview: float,
+                        rate_weight: float, heading_weight: float) -> np.ndarray:
+    """Preview gains of the nominal command's changes in the towed model (``feedforward =
+    "inversion"``; as the mounted law's :func:`~offset_tracking.controllers.preview.nominal_gains`)."""
+    A, B, E, C, Q = _towed_lq_problem(wheelbase, towed, speed, tau, step, heading_weight)
+    n_prev = int(round(preview / step))
+    K, _, _, P = lq_preview(A, B, E, C, Q, rate_weight, n_prev)
+    return disturbance_preview_gains(A, B, K, P, rate_weight, -B, n_prev, tail=False)
+
+
 class TowedPreview(OptimalPreview):
     """Optimal preview control of a towed implement's working point (see the module docstring)."""
 
@@ -333,6 +354,11 @@ class TowedPreview(OptimalPreview):
             return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
         y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
         th2 = (th - obs.hitch_angle + math.pi) % (2.0 * math.pi) - math.pi
+        if obs.path is not None and self._inversion_on(obs.path):
+            ff = self._nominal_feedforward(obs.path, obs.s, obs.speed, p.rate_weight, p.heading_weight)
+            return self._rate_limited(self._towed_nominal_du(K, f_r_sum, (y, th, th2, d, u), obs.path, obs.s,
+                                                             obs.path.pose(obs.s)[2], obs.speed, step, ff,
+                                                             obs.implement_error))
         if steady_map_enabled(p.steady_map, True):  # the exact steady state onto the linear model's
             c_train = lever_curvature(obs, 0.0, towed.straight_equivalent[0])  # O to the working point
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
@@ -404,11 +430,17 @@ class TowedPreview(OptimalPreview):
         px, py = towed_points(pose, heading - psi, towed)["working"]
         _, e_i, _, _ = local_projection(path, px, py, obs.implement_s + ahead)
         u = self._last
+        tables = self._field_tables(path, step, g, slip)
+        if self._inversion_on(path):
+            ff = self._nominal_feedforward(path, s_o, obs.speed, p.rate_weight, p.heading_weight)
+            du = self._towed_nominal_du(K, f_r_sum, (y, th, th2, d, u), path, s_o, th_path, obs.speed, step, ff, e_i)
+            if p.slip_preview:
+                du -= self._towed_slip_term(est, tables, s_o, step)
+            return self._rate_limited(du)
         if steady_map_enabled(p.steady_map, True):  # the exact steady state onto the linear model's
             c_train = lever_curvature(obs, ahead, towed.straight_equivalent[0])  # O to the working point
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
             y, th2, d, u = y - dy, th2 - dth2, d - dd, u - dd
-        tables = self._field_tables(path, step, g, slip)
         du = -(K[0] * y + K[1] * th + K[2] * th2 + K[3] * d + K[4] * u) - const
         if p.use_curvature:
             du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
@@ -422,6 +454,28 @@ class TowedPreview(OptimalPreview):
                      + towed.hitch_lateral + towed.working_lateral - bend)
             du -= f_r_sum * (model - e_i)
         return self._rate_limited(du)
+
+    def _nominal_gains(self, speed: float, step: float, rate_weight: float, heading_weight: float) -> np.ndarray:
+        towed = self.implement.towed
+        if towed is None:
+            return super()._nominal_gains(speed, step, rate_weight, heading_weight)
+        return towed_nominal_gains(self.geometry.wheelbase, towed, speed, self.actuator.time_constant, step,
+                                   self.params.preview, rate_weight, heading_weight)
+
+    def _towed_nominal_du(self, K: np.ndarray, f_r_sum: float, x: tuple, path, s: float, path_heading: float,
+                          speed: float, step: float, ff: float, e_i: float) -> float:
+        """Δu about the train's nominal (:mod:`.inversion`): −K (x − x*) − ``ff``, x = (y, θ̃, θ̃_2, δ,
+        u_prev), and with ``output_correction`` the linear model's e_I of the deviation corrected by
+        the measured ``e_i``."""
+        towed = self.implement.towed
+        y_n, th_n, th2_n, d_n, u_n = self._nominal_state(path, s, path_heading, speed, step, implement_heading=True)
+        y, th, th2, d, u = x
+        dev = (y - y_n, th - th_n, th2 - th2_n, d - d_n, u - u_n)
+        du = -ff - sum(k * e for k, e in zip(K, dev))
+        if self.params.output_correction:
+            model = dev[0] + towed.hitch_longitudinal * dev[1] + (towed.working_longitudinal - towed.drawbar) * dev[2]
+            du -= f_r_sum * (model - e_i)
+        return du
 
     def _towed_slip_term(self, est, tables: dict, s: float, step: float) -> float:
         """Σ f_R,i β_R,i + Σ f_F,i β_F,i over the preview, β_i = b + k a(s_i) from the estimator's

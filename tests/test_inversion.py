@@ -1,0 +1,166 @@
+"""The stable inversion's nominal (controllers/inversion.py) against its defining equations, the
+closed-form steady turns, an open-loop integration, and the law that regulates about it."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from offset_tracking.controllers import Observation, OptimalPreview, PreviewParams, Status
+from offset_tracking.controllers.inversion import stable_inversion
+from offset_tracking.geometry import Path, arc, clothoid, straight
+from offset_tracking.plant.towed import TowedParams, steady_offset, steady_turning, towed_points
+from offset_tracking.plant.vehicle import Implement, VehicleGeometry, steady_turning_offset
+from offset_tracking.scenario import load_scenario
+from offset_tracking.simulation import simulate
+
+L, LIMIT = 1.5, 0.6
+
+
+class _Pose:
+    def __init__(self, x, y, heading):
+        self.x, self.y, self.heading = x, y, heading
+
+
+def _bend(radius: float, direction: str, transition: float) -> Path:
+    c = 1.0 / radius if direction == "left" else -1.0 / radius
+    return Path.from_primitives([straight(8.0), clothoid(transition, 0.0, c), arc(radius, 12.0, direction),
+                                 clothoid(transition, c, 0.0), straight(8.0)])
+
+
+def _train(path: Path, nominal, s: np.ndarray):
+    """(O, θ, θ_2) along the nominal at O's arc lengths ``s``: O = Γ(s) + y* n(s)."""
+    sample = path.sample(s)
+    grid = nominal.start + nominal.step * np.arange(len(nominal.lateral))
+    y_n = np.interp(s, grid, nominal.lateral)
+    psi = sample["heading"]
+    ox, oy = sample["x"] - y_n * np.sin(psi), sample["y"] + y_n * np.cos(psi)
+    return ox, oy, np.interp(s, grid, nominal.heading), np.interp(s, grid, nominal.implement_heading)
+
+
+@settings(max_examples=25, deadline=None)
+@given(radius=st.floats(6.0, 40.0), lever=st.floats(0.5, 3.0), behind=st.booleans(), lateral=st.floats(-1.0, 1.0),
+       direction=st.sampled_from(["left", "right"]), transition=st.one_of(st.just(0.0), st.floats(0.5, 6.0)))
+def test_the_nominal_keeps_a_mounted_working_point_on_the_path_and_its_axle_does_not_slide(
+        radius, lever, behind, lateral, direction, transition):
+    """Rebuilt from the tables alone: the working point P = O + R(θ) (I_s, I_y) is on the path,
+    O moves along θ, and tan δ* / L is O's curvature (within the 1 cm tables' interpolation and the
+    finite differences)."""
+    path = _bend(radius, direction, transition) if transition > 0.0 else Path.from_primitives(
+        [straight(8.0), arc(radius, 12.0, direction), straight(8.0)])
+    imp = Implement(-lever if behind else lever, lateral)
+    nominal = stable_inversion(path, imp, L, LIMIT, step=0.01)  # fine tables: their interpolation is not tested
+    s = np.arange(0.0, path.length, 0.01)
+    ox, oy, theta, _ = _train(path, nominal, s)
+    px = ox + imp.longitudinal * np.cos(theta) - imp.lateral * np.sin(theta)
+    py = oy + imp.longitudinal * np.sin(theta) + imp.lateral * np.cos(theta)
+    errors = [abs(path.project(x, y, s_hint=s_k + imp.longitudinal, s_min=s_k - 10.0, s_max=s_k + 10.0)[1])
+              for x, y, s_k in zip(px[::20], py[::20], s[::20])]
+    assert max(errors) < 5e-4
+    # O's direction and curvature by finite differences, away from a curvature step (within 3 cm of
+    # one the tables' linear interpolation smears the kink that y*(s) has there)
+    mid_s = 0.5 * (s[1:] + s[:-1])
+    away = np.ones(mid_s.size, bool) if transition > 0.0 else (np.abs(mid_s - 8.0) > 0.03) & (np.abs(mid_s - 20.0) > 0.03)
+    direction_o = np.unwrap(np.arctan2(np.diff(oy), np.diff(ox)))
+    mid = 0.5 * (theta[1:] + theta[:-1])
+    assert np.max(np.abs(np.remainder(direction_o - mid + np.pi, 2 * np.pi) - np.pi)[away]) < 5e-4  # no sliding
+    kappa = np.diff(np.unwrap(theta)) / np.hypot(np.diff(ox), np.diff(oy))
+    grid = nominal.start + nominal.step * np.arange(len(nominal.steering))
+    delta = np.interp(mid_s, grid, nominal.steering)
+    assert np.max(np.abs(np.tan(delta) / L - kappa)[away]) < 2e-3
+
+
+@pytest.mark.parametrize("i_s", [-2.0, 2.0])
+@pytest.mark.parametrize("direction", ["left", "right"])
+def test_on_a_long_arc_the_nominal_is_the_closed_form_steady_turn(i_s, direction):
+    radius = 5.0
+    path = Path.from_primitives([straight(10.0), arc(radius, 60.0, direction), straight(10.0)])
+    imp = Implement(i_s, -0.5)
+    nominal = stable_inversion(path, imp, L, LIMIT)
+    c = 1.0 / radius if direction == "left" else -1.0 / radius
+    y_ss, _ = steady_turning_offset(c, imp, 0.0)
+    r0 = 1.0 / abs(c) - math.copysign(1.0, c) * y_ss
+    y_n, th_n, _, d_n = nominal.at(40.0, path.pose(40.0)[2])  # 30 m from either end of the arc: settled to ~1e-6
+    assert y_n == pytest.approx(y_ss, abs=1e-6)
+    assert th_n == pytest.approx(0.0, abs=1e-6)
+    assert d_n == pytest.approx(math.copysign(math.atan(L / r0), c), abs=1e-6)
+    if i_s > 0.0:  # ahead of the axle: at rest until the arc
+        assert nominal.at(5.0, 0.0)[:3] == pytest.approx((-imp.lateral, 0.0, 0.0), abs=1e-9)
+    else:  # behind it: the nominal turns away before the arc (the bounded solution of unstable zero dynamics)
+        assert abs(nominal.at(5.0, 0.0)[1]) > 1e-3
+
+
+def test_a_towed_nominal_is_the_closed_form_steady_turn_and_keeps_the_working_point_on_the_path():
+    towed = TowedParams(hitch_longitudinal=-0.5, drawbar=3.0, working_longitudinal=-0.4, working_lateral=0.2)
+    imp = Implement(-3.9, 0.2, towed=towed)
+    path = _bend(8.0, "left", 4.0)
+    path_long = Path.from_primitives([straight(10.0), arc(8.0, 45.0, "left"), straight(10.0)])
+    nominal = stable_inversion(path_long, imp, L, LIMIT)
+    y_ss = steady_offset(1.0 / 8.0, towed)
+    r0 = 8.0 - y_ss
+    psi = steady_turning(r0, towed, "left")["hitch_angle"]
+    y_n, th_n, th2_n, d_n = nominal.at(35.0, path_long.pose(35.0)[2])
+    assert y_n == pytest.approx(y_ss, abs=1e-5)
+    assert th_n == pytest.approx(0.0, abs=1e-5)
+    assert th_n - th2_n == pytest.approx(psi, abs=1e-5)  # the steady hitch angle
+    assert d_n == pytest.approx(math.atan(L / r0), abs=1e-5)
+    # along a bend with its transitions: the working point on the path, the implement's axle not sliding
+    nominal = stable_inversion(path, imp, L, LIMIT)
+    assert not nominal.clipped
+    s = np.arange(0.0, path.length, 0.05)
+    ox, oy, theta, theta2 = _train(path, nominal, s)
+    points = [towed_points(_Pose(x, y, th), th2, towed) for x, y, th, th2 in zip(ox, oy, theta, theta2)]
+    errors = [abs(path.project(*p["working"], s_hint=s_k - 4.0, s_min=s_k - 15.0, s_max=s_k + 5.0)[1])
+              for p, s_k in zip(points, s)]
+    assert max(errors) < 2e-3
+    wx, wy = np.array([p["axle"] for p in points]).T
+    direction_w = np.arctan2(np.diff(wy), np.diff(wx))
+    mid = 0.5 * (theta2[1:] + theta2[:-1])
+    assert np.max(np.abs(np.remainder(direction_w - mid + np.pi, 2 * np.pi) - np.pi)) < 3e-3
+
+
+def test_a_curve_too_tight_for_the_working_point_is_refused_and_the_law_says_so_and_steers_on():
+    """R 1.5 m against a lever of 2 m (c |I_s| = 1.3): no steady turn keeps the working point on
+    it. The inversion says where; the law asked for it warns once and steers by the curvature
+    preview, the same command as the law set to ``"preview"``."""
+    path = Path.from_primitives([straight(6.0), arc(1.5, 10.0, "left"), straight(6.0)])
+    with pytest.raises(ValueError, match=r"too tight for the working point at \(I_s, I_y\) = \(-2, 0\) m"):
+        stable_inversion(path, Implement(-2.0, 0.0), L, LIMIT)
+    obs = Observation(0.02, 0.01, 0.0, 0.0, 0.0, s=1.0, path=path)
+    laws = {ff: OptimalPreview(PreviewParams(feedforward=ff), VehicleGeometry(L, LIMIT), Implement(-2.0, 0.0))
+            for ff in ("inversion", "preview")}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        commands = {ff: law.compute(obs) for ff, law in laws.items()}
+    assert sum("curvature preview steers instead" in str(w.message) for w in caught) == 1
+    assert commands["inversion"].steering_angle == commands["preview"].steering_angle
+    assert commands["inversion"].status is Status.OK
+
+
+def test_the_law_about_the_nominal_cuts_the_tight_turns_peak_on_the_ideal_plant():
+    """The rear U-turn (R 5 m, c |I_s| = 0.4): the curvature preview's linear model peaks at 5.6 cm
+    in the arc; regulating about the nominal, the peak is under 5 mm, and the median under 0.5 mm."""
+    sc = load_scenario("uturn_rear")
+    runs = {ff: simulate(sc, sc.params_for("optimal_preview").model_copy(update={"feedforward": ff}))
+            for ff in ("preview", "auto")}
+    peak = {ff: float(np.max(np.abs(r.log["implement_error"]))) for ff, r in runs.items()}
+    assert peak["preview"] > 0.05 and peak["auto"] < 0.005
+    assert float(np.median(np.abs(runs["auto"].log["implement_error"]))) < 5e-4
+    assert all(r.termination == "end" for r in runs.values())
+
+
+def test_auto_takes_the_nominal_only_where_it_stays_within_the_steering_limit():
+    """A towed implement on S-bends whose curvature reverses in a step: the nominal would need a
+    steering step beyond the limit (clipped), so ``auto`` steers by the curvature preview, bit for
+    bit; on the clothoid U-turn it regulates about the nominal."""
+    for name, clipped in (("s_bends_towed", True), ("uturn_towed", False)):
+        sc = load_scenario(name)
+        nominal = stable_inversion(sc.build_path(), sc.implement, sc.vehicle.wheelbase, sc.vehicle.steering_limit)
+        assert nominal.clipped is clipped
+        runs = {ff: simulate(sc, sc.params_for("towed_preview").model_copy(update={"feedforward": ff})).log
+                for ff in ("auto", "preview")}
+        same = np.array_equal(runs["auto"]["steering_command"], runs["preview"]["steering_command"])
+        assert same is clipped
