@@ -87,6 +87,8 @@ def test_on_a_long_arc_the_nominal_is_the_closed_form_steady_turn(i_s, direction
     assert y_n == pytest.approx(y_ss, abs=1e-6)
     assert th_n == pytest.approx(0.0, abs=1e-6)
     assert d_n == pytest.approx(math.copysign(math.atan(L / r0), c), abs=1e-6)
+    # O's foot point runs 1 / (1 − c y*) times as fast as O: the lag and the step are O's
+    assert nominal.advance_at(40.0) == pytest.approx(1.0 / (1.0 - c * y_ss), rel=1e-6)
     if i_s > 0.0:  # ahead of the axle: at rest until the arc
         assert nominal.at(5.0, 0.0)[:3] == pytest.approx((-imp.lateral, 0.0, 0.0), abs=1e-9)
     else:  # behind it: the nominal turns away before the arc (the bounded solution of unstable zero dynamics)
@@ -142,13 +144,14 @@ def test_a_curve_too_tight_for_the_working_point_is_refused_and_the_law_says_so_
 
 def test_the_law_about_the_nominal_cuts_the_tight_turns_peak_on_the_ideal_plant():
     """The rear U-turn (R 5 m, c |I_s| = 0.4): the curvature preview's linear model peaks at 5.6 cm
-    in the arc; regulating about the nominal, the peak is under 5 mm, and the median under 0.5 mm."""
+    in the arc; regulating about the nominal, the peak is under 2 mm (1.3 mm), and the median
+    under 0.1 mm."""
     sc = load_scenario("uturn_rear")
     runs = {ff: simulate(sc, sc.params_for("optimal_preview").model_copy(update={"feedforward": ff}))
             for ff in ("preview", "auto")}
     peak = {ff: float(np.max(np.abs(r.log["implement_error"]))) for ff, r in runs.items()}
-    assert peak["preview"] > 0.05 and peak["auto"] < 0.005
-    assert float(np.median(np.abs(runs["auto"].log["implement_error"]))) < 5e-4
+    assert peak["preview"] > 0.05 and peak["auto"] < 0.002
+    assert float(np.median(np.abs(runs["auto"].log["implement_error"]))) < 1e-4
     assert all(r.termination == "end" for r in runs.values())
 
 

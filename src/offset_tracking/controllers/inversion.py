@@ -62,7 +62,11 @@ class Nominal:
     steering : numpy.ndarray
         δ*(s), rad: the steering angle of O's nominal curvature (within the steering limit).
     steering_slope : numpy.ndarray
-        dδ*/ds, rad/m: for the command that leads a lagged actuator, u* = δ* + v τ dδ*/ds.
+        dδ*/dℓ, rad/m, ℓ the distance O travels (not its foot point's arc length s): for the
+        command that leads a lagged actuator, u* = δ* + v τ dδ*/dℓ.
+    advance : numpy.ndarray
+        ds/dℓ: how far O's foot point moves along the path per metre O travels (1/(1 − c y*) on
+        an arc with the heading along it: 1.22 for O 0.92 m inside an R 5 m arc).
     implement_heading : numpy.ndarray
         θ_2*(s), rad: a towed implement's heading, as ``heading`` (θ* when mounted).
     clipped : bool
@@ -75,6 +79,7 @@ class Nominal:
     heading: np.ndarray
     steering: np.ndarray
     steering_slope: np.ndarray
+    advance: np.ndarray
     implement_heading: np.ndarray
     clipped: bool
 
@@ -99,16 +104,21 @@ class Nominal:
         i = int(pos)
         return i, pos - i
 
+    def advance_at(self, s: float) -> float:
+        """ds/dℓ at O's arc length ``s`` (linear interpolation)."""
+        i, f = self._index(s)
+        return (1.0 - f) * self.advance[i] + f * self.advance[i + 1]
+
     def command_at(self, s: float, lag: float) -> float:
-        """u*(s) = δ*(s) + ``lag`` dδ*/ds at one arc length (:meth:`command`)."""
+        """u*(s) = δ*(s) + ``lag`` dδ*/dℓ at one arc length (:meth:`command`)."""
         i, f = self._index(s)
         g = 1.0 - f
         return (g * self.steering[i] + f * self.steering[i + 1]
                 + lag * (g * self.steering_slope[i] + f * self.steering_slope[i + 1]))
 
     def command(self, s: np.ndarray, lag: float) -> np.ndarray:
-        """u*(s) = δ*(s) + ``lag`` dδ*/ds at many arc lengths (``lag`` = v τ, m: the command that
-        leads a first-order actuator onto δ*); the end values beyond the grid."""
+        """u*(s) = δ*(s) + ``lag`` dδ*/dℓ at many arc lengths (``lag`` = v τ, m, v O's speed: the
+        command that leads a first-order actuator onto δ*); the end values beyond the grid."""
         grid = self.start + self.step * np.arange(len(self.steering))
         return np.interp(s, grid, self.steering) + lag * np.interp(s, grid, self.steering_slope)
 
@@ -226,10 +236,12 @@ def stable_inversion(path: Path, implement: Implement, wheelbase: float, steerin
         raise ValueError(f"stable inversion: the rear axle's foot point runs back near s = {s_o[back[0]]:.2f} m "
                          f"(the curve is too tight for {_where(implement)})")
     grid = np.arange(s_o[0], s_o[-1], step)
-    steer = np.interp(grid, s_o, steering)
+    travel = np.gradient(steering, sigma) / speed  # dδ*/dℓ: per metre O travels
+    advance = np.gradient(s_o, sigma) / speed  # ds/dℓ
     theta_2 = implement_theta if implement_theta is not None else theta
     return Nominal(start=float(grid[0]), step=step, lateral=np.interp(grid, s_o, lat),
-                   heading=np.interp(grid, s_o, theta), steering=steer, steering_slope=np.gradient(steer, step),
+                   heading=np.interp(grid, s_o, theta), steering=np.interp(grid, s_o, steering),
+                   steering_slope=np.interp(grid, s_o, travel), advance=np.interp(grid, s_o, advance),
                    implement_heading=np.interp(grid, s_o, theta_2), clipped=clipped)
 
 

@@ -40,7 +40,7 @@ y ≈ 0.9 m off it (the U-turn's R 5 m with I = (−2, −0.5) m), its steady st
 against L c = 0.30, and behind the axle the robot must turn out before the curve begins.
 :func:`~.inversion.stable_inversion` integrates the working point's zero dynamics along the path
 in their stable direction and gives the nominal motion x*(s) = (y*, θ̃*, δ*, u*) that keeps it
-exactly on the path, u* = δ* + v τ dδ*/ds leading the lagged actuator. The law then regulates the
+exactly on the path, u* = δ* + v τ dδ*/dℓ (ℓ the distance O travels) leading the lagged actuator. The law then regulates the
 deviation about it with the same LQ gains, x̃ = x − x*, and previews the nominal's own command
 changes, which enter the deviation's model as a known disturbance through −B (the rate weight is
 on the actual change)::
@@ -533,37 +533,43 @@ class OptimalPreview(Law):
                        implement_heading: bool = False) -> tuple:
         """x* at O's arc length ``s`` (:mod:`.inversion`; ``path_heading`` the path's heading there):
         (y*, θ̃*, δ*, u*_(k−1)), with ``implement_heading`` (y*, θ̃*, θ̃_2*, δ*, u*_(k−1)); the commands
-        are those of a zero-order hold over the step h, u*_k = u*(s + h/2), with u* = δ* + v τ dδ*/ds
-        (the command that leads the lagged actuator onto δ*)."""
+        are those of a zero-order hold over the step (O travels h = v T, its foot point h ds/dℓ),
+        u*_k = u* half a step ahead, with u* = δ* + v τ dδ*/dℓ (the command that leads the lagged
+        actuator onto δ*)."""
         nominal = self._nominal(path)
         y_n, th_n, th2_n, d_n = nominal.at(s, path_heading)
-        u_prev = nominal.command_at(s - 0.5 * step, abs(speed) * self.actuator.time_constant)
+        half = 0.5 * step * nominal.advance_at(s)
+        u_prev = nominal.command_at(s - half, abs(speed) * self.actuator.time_constant)
         return (y_n, th_n, th2_n, d_n, u_prev) if implement_heading else (y_n, th_n, d_n, u_prev)
 
     def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float) -> float:
         """Σ f_i Δu*_(k+i) over the preview (:func:`nominal_gains`), read from a table along the
-        path (cached per path, speed and design)."""
+        path (cached per path, speed and design): the nominal's steps are marched along it, its
+        foot point advancing h ds/dℓ per step, so that the i-th gain meets the i-th step's change."""
         v, step = self.model_speed(speed)
         key = (id(path), v, rate_weight, heading_weight)
         cached = self._nominal_tables.get(key)
         if cached is None or cached[0] is not path:
             f = self._nominal_gains(v, step, rate_weight, heading_weight)
             nominal = self._nominal(path)
-            grid = nominal.start + step * np.arange(int((len(nominal.steering) - 1) * nominal.step / step) + 1)
+            end = nominal.start + nominal.step * (len(nominal.steering) - 1)
+            at = [nominal.start]
+            while at[-1] < end:
+                at.append(at[-1] + step * max(nominal.advance_at(at[-1]), 0.05))
+            at = np.array(at)
+            half = 0.5 * step * np.interp(at, nominal.start + nominal.step * np.arange(len(nominal.advance)),
+                                          nominal.advance)
             lag = v * self.actuator.time_constant
-            changes = nominal.command(grid + 0.5 * step, lag) - nominal.command(grid - 0.5 * step, lag)
+            changes = nominal.command(at + half, lag) - nominal.command(at - half, lag)
             padded = np.concatenate([changes, np.zeros(len(f) - 1)])
-            cached = (path, nominal.start, step, np.correlate(padded, f, "valid").tolist())
+            cached = (path, at, np.correlate(padded, f, "valid"))
             if len(self._nominal_tables) >= 8:
                 self._nominal_tables.clear()
             self._nominal_tables[key] = cached
-        _, start, step, table = cached
-        pos = (s - start) / step
-        if pos <= 0.0 or pos >= len(table) - 1:
+        _, at, table = cached
+        if s <= at[0] or s >= at[-1]:
             return 0.0
-        i = int(pos)
-        f = pos - i
-        return (1.0 - f) * table[i] + f * table[i + 1]
+        return float(np.interp(s, at, table))
 
     def _nominal_gains(self, speed: float, step: float, rate_weight: float, heading_weight: float) -> np.ndarray:
         """The preview gains of the nominal's command changes (:func:`nominal_gains`) of this law's
