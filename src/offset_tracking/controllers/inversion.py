@@ -83,16 +83,24 @@ class Nominal:
     implement_heading: np.ndarray
     clipped: bool
 
+    def __post_init__(self) -> None:
+        # the rows as plain floats, for the per-step reads (a law reads a few per control step)
+        rows = list(zip(self.lateral.tolist(), self.heading.tolist(), self.implement_heading.tolist(),
+                        self.steering.tolist(), self.steering_slope.tolist(), self.advance.tolist()))
+        object.__setattr__(self, "_rows", rows)
+
     def at(self, s: float, path_heading: float) -> tuple[float, float, float, float]:
         """(y*, θ̃*, θ̃_2*, δ*) at O's arc length ``s``, the heading errors off ``path_heading``
         (the path's heading at s, rad) (linear interpolation; the end values beyond the grid, where
         the path runs straight and the nominal is at rest)."""
         i, f = self._index(s)
         g = 1.0 - f
-        theta = g * self.heading[i] + f * self.heading[i + 1]
-        theta_2 = g * self.implement_heading[i] + f * self.implement_heading[i + 1]
-        return (g * self.lateral[i] + f * self.lateral[i + 1], math.remainder(theta - path_heading, math.tau),
-                math.remainder(theta_2 - path_heading, math.tau), g * self.steering[i] + f * self.steering[i + 1])
+        y0, th0, th20, d0, _, _ = self._rows[i]
+        y1, th1, th21, d1, _, _ = self._rows[i + 1]
+        theta = g * th0 + f * th1
+        theta_2 = g * th20 + f * th21
+        return (g * y0 + f * y1, math.remainder(theta - path_heading, math.tau),
+                math.remainder(theta_2 - path_heading, math.tau), g * d0 + f * d1)
 
     def _index(self, s: float) -> tuple[int, float]:
         pos = (s - self.start) / self.step
@@ -107,14 +115,15 @@ class Nominal:
     def advance_at(self, s: float) -> float:
         """ds/dℓ at O's arc length ``s`` (linear interpolation)."""
         i, f = self._index(s)
-        return (1.0 - f) * self.advance[i] + f * self.advance[i + 1]
+        return (1.0 - f) * self._rows[i][5] + f * self._rows[i + 1][5]
 
     def command_at(self, s: float, lag: float) -> float:
         """u*(s) = δ*(s) + ``lag`` dδ*/dℓ at one arc length (:meth:`command`)."""
         i, f = self._index(s)
         g = 1.0 - f
-        return (g * self.steering[i] + f * self.steering[i + 1]
-                + lag * (g * self.steering_slope[i] + f * self.steering_slope[i + 1]))
+        _, _, _, d0, k0, _ = self._rows[i]
+        _, _, _, d1, k1, _ = self._rows[i + 1]
+        return g * d0 + f * d1 + lag * (g * k0 + f * k1)
 
     def command(self, s: np.ndarray, lag: float) -> np.ndarray:
         """u*(s) = δ*(s) + ``lag`` dδ*/dℓ at many arc lengths (``lag`` = v τ, m, v O's speed: the

@@ -85,6 +85,7 @@ and read from tables, so a step costs what the curvature preview did.
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 import warnings
@@ -562,14 +563,15 @@ class OptimalPreview(Law):
             lag = v * self.actuator.time_constant
             changes = nominal.command(at + half, lag) - nominal.command(at - half, lag)
             padded = np.concatenate([changes, np.zeros(len(f) - 1)])
-            cached = (path, at, np.correlate(padded, f, "valid"))
+            cached = (path, at.tolist(), np.correlate(padded, f, "valid").tolist())
             if len(self._nominal_tables) >= 8:
                 self._nominal_tables.clear()
             self._nominal_tables[key] = cached
         _, at, table = cached
         if s <= at[0] or s >= at[-1]:
             return 0.0
-        return float(np.interp(s, at, table))
+        j = bisect.bisect_right(at, s) - 1  # np.interp's arithmetic, on plain floats
+        return (table[j + 1] - table[j]) / (at[j + 1] - at[j]) * (s - at[j]) + table[j]
 
     def _nominal_gains(self, speed: float, step: float, rate_weight: float, heading_weight: float) -> np.ndarray:
         """The preview gains of the nominal's command changes (:func:`nominal_gains`) of this law's
