@@ -46,9 +46,10 @@ def _train(path: Path, nominal, s: np.ndarray):
        direction=st.sampled_from(["left", "right"]), transition=st.one_of(st.just(0.0), st.floats(0.5, 6.0)))
 def test_the_nominal_keeps_a_mounted_working_point_on_the_path_and_its_axle_does_not_slide(
         radius, lever, behind, lateral, direction, transition):
-    """Rebuilt from the tables alone: the working point P = O + R(θ) (I_s, I_y) is on the path,
-    O moves along θ, and tan δ* / L is O's curvature (within the 1 cm tables' interpolation and the
-    finite differences)."""
+    """Rebuilt from the tables alone, O = Γ(s) + y* n(s) moves along θ* (it does not slide) and
+    tan δ* / L is its curvature (within the 1 cm tables' interpolation and the finite differences):
+    the zero dynamics were solved right. (P = O + R(θ*) (I_s, I_y) on the path checks only that the
+    tables and their projection are consistent: the inversion builds O from P.)"""
     path = _bend(radius, direction, transition) if transition > 0.0 else Path.from_primitives(
         [straight(8.0), arc(radius, 12.0, direction), straight(8.0)])
     imp = Implement(-lever if behind else lever, lateral)
@@ -59,7 +60,7 @@ def test_the_nominal_keeps_a_mounted_working_point_on_the_path_and_its_axle_does
     py = oy + imp.longitudinal * np.sin(theta) + imp.lateral * np.cos(theta)
     errors = [abs(path.project(x, y, s_hint=s_k + imp.longitudinal, s_min=s_k - 10.0, s_max=s_k + 10.0)[1])
               for x, y, s_k in zip(px[::20], py[::20], s[::20])]
-    assert max(errors) < 5e-4
+    assert max(errors) < 5e-4  # consistency of the tables, not the dynamics (docstring)
     # O's direction and curvature by finite differences, away from a curvature step (within 3 cm of
     # one the tables' linear interpolation smears the kink that y*(s) has there)
     mid_s = 0.5 * (s[1:] + s[:-1])
@@ -89,8 +90,8 @@ def test_on_a_long_arc_the_nominal_is_the_closed_form_steady_turn(i_s, direction
     assert d_n == pytest.approx(math.copysign(math.atan(L / r0), c), abs=1e-6)
     # O's foot point runs 1 / (1 − c y*) times as fast as O: the lag and the step are O's
     assert nominal.advance_at(40.0) == pytest.approx(1.0 / (1.0 - c * y_ss), rel=1e-6)
-    if i_s > 0.0:  # ahead of the axle: at rest until the arc
-        assert nominal.at(5.0, 0.0)[:3] == pytest.approx((-imp.lateral, 0.0, 0.0), abs=1e-9)
+    if i_s > 0.0:  # ahead of the axle: at rest until the arc (y* = −I_y, no heading error, no steering)
+        assert nominal.at(5.0, 0.0) == pytest.approx((-imp.lateral, 0.0, 0.0, 0.0), abs=1e-9)
     else:  # behind it: the nominal turns away before the arc (the bounded solution of unstable zero dynamics)
         assert abs(nominal.at(5.0, 0.0)[1]) > 1e-3
 
@@ -122,6 +123,14 @@ def test_a_towed_nominal_is_the_closed_form_steady_turn_and_keeps_the_working_po
     direction_w = np.arctan2(np.diff(wy), np.diff(wx))
     mid = 0.5 * (theta2[1:] + theta2[:-1])
     assert np.max(np.abs(np.remainder(direction_w - mid + np.pi, 2 * np.pi) - np.pi)) < 3e-3
+    # the tractor's stage: O moves along θ (no sliding) and tan δ* / L is its curvature
+    direction_o = np.arctan2(np.diff(oy), np.diff(ox))
+    mid_o = 0.5 * (theta[1:] + theta[:-1])
+    assert np.max(np.abs(np.remainder(direction_o - mid_o + np.pi, 2 * np.pi) - np.pi)) < 3e-3
+    kappa = np.diff(np.unwrap(theta)) / np.hypot(np.diff(ox), np.diff(oy))
+    grid = nominal.start + nominal.step * np.arange(len(nominal.steering))
+    delta = np.interp(0.5 * (s[1:] + s[:-1]), grid, nominal.steering)
+    assert np.max(np.abs(np.tan(delta) / L - kappa)) < 5e-3
 
 
 def test_a_curve_too_tight_for_the_working_point_is_refused_and_the_law_says_so_and_steers_on():
@@ -167,3 +176,53 @@ def test_auto_takes_the_nominal_only_where_it_stays_within_the_steering_limit():
                 for ff in ("auto", "preview")}
         same = np.array_equal(runs["auto"]["steering_command"], runs["preview"]["steering_command"])
         assert same is clipped
+
+
+@pytest.mark.parametrize("i_s", [0.01, -0.01, 0.02, -0.03])
+def test_a_short_lever_is_integrated_stably_and_is_the_closed_form_steady_turn(i_s):
+    """A lever of 1–3 cm makes the zero dynamics fast (rate |Q'| / |l_x| per metre): the step is cut
+    into sub-steps, so the nominal is neither refused nor off (the samples alone: 1 rad off at
+    1.5 cm, a false refusal at 1 cm)."""
+    path = Path.from_primitives([straight(10.0), arc(10.0, 30.0, "left"), straight(10.0)])
+    imp = Implement(i_s, -0.5)
+    nominal = stable_inversion(path, imp, L, LIMIT)
+    y_ss, _ = steady_turning_offset(0.1, imp, 0.0)
+    y_n, th_n, _, d_n = nominal.at(25.0, path.pose(25.0)[2])
+    assert y_n == pytest.approx(y_ss, abs=1e-6) and th_n == pytest.approx(0.0, abs=1e-6)
+    assert d_n == pytest.approx(math.atan(L / (10.0 - y_ss)), abs=1e-6)
+
+
+def test_auto_does_not_follow_a_steering_step_within_the_limit():
+    """A towed implement (working point on its axle) on a straight into an R 25 m arc: its nominal
+    stays within the steering limit but steps by 0.17 rad at the arc's start, which no actuator
+    follows; ``auto`` previews the curvature there, bit for bit, and ``inversion`` follows the step."""
+    sc = load_scenario("path1_towed").with_changes(
+        path={"start": [0.0, 0.0, 0.0], "segments": [{"type": "straight", "length": 15.0},
+                                                     {"type": "arc", "radius": 25.0, "length": 20.0,
+                                                      "direction": "left"},
+                                                     {"type": "straight", "length": 15.0}]})
+    nominal = stable_inversion(sc.build_path(), sc.implement, sc.vehicle.wheelbase, sc.vehicle.steering_limit)
+    assert not nominal.clipped and nominal.steps
+    runs = {ff: simulate(sc, sc.params_for("towed_preview").model_copy(update={"feedforward": ff})).log
+            for ff in ("auto", "preview", "inversion")}
+    np.testing.assert_array_equal(runs["auto"]["steering_command"], runs["preview"]["steering_command"])
+    assert not np.array_equal(runs["inversion"]["steering_command"], runs["preview"]["steering_command"])
+
+
+def test_a_refused_nominal_is_cached_and_a_nominal_cannot_be_changed_in_place():
+    from offset_tracking.controllers import inversion
+
+    path = Path.from_primitives([straight(6.0), arc(1.5, 10.0, "left"), straight(6.0)])
+    calls = []
+    real = inversion.stable_inversion
+    try:
+        inversion.stable_inversion = lambda *a, **k: calls.append(1) or real(*a, **k)
+        for _ in range(3):
+            with pytest.raises(ValueError, match="too tight"):
+                inversion.nominal_for(path, Implement(-2.0, 0.0), L, LIMIT)
+    finally:
+        inversion.stable_inversion = real
+    assert len(calls) <= 1  # integrated once at most (a cached refusal is raised again)
+    nominal = inversion.nominal_for(_bend(8.0, "left", 2.0), Implement(-2.0, 0.0), L, LIMIT)
+    with pytest.raises(ValueError):
+        nominal.steering[0] = 1.0  # read-only: one nominal serves every law on its path

@@ -45,7 +45,14 @@ from .observation import local_projection
 __all__ = ["Nominal", "stable_inversion", "nominal_for"]
 
 
-@dataclass(frozen=True)
+#: rad per metre of the axle's travel: a nominal steering steeper than this is a steering step
+#: (0.05 rad within one 5 cm sample; 1 rad/s at 1 m/s, twice a fast actuator's rate limit), which
+#: ``feedforward = "auto"`` does not follow. The library's smooth nominals stay below 0.41 rad/m; a
+#: towed implement behind a curvature step asks for 3–6 rad/m.
+STEP_SLOPE = 1.0
+
+
+@dataclass(frozen=True, eq=False)
 class Nominal:
     """The nominal motion on a uniform grid of O's arc length s (``start + step k``).
 
@@ -71,6 +78,8 @@ class Nominal:
         θ_2*(s), rad: a towed implement's heading, as ``heading`` (θ* when mounted).
     clipped : bool
         Whether δ* had to be clipped at the steering limit somewhere.
+
+    The arrays are read-only: one nominal is shared by every law on its path (:func:`nominal_for`).
     """
 
     start: float
@@ -84,6 +93,8 @@ class Nominal:
     clipped: bool
 
     def __post_init__(self) -> None:
+        for name in ("lateral", "heading", "steering", "steering_slope", "advance", "implement_heading"):
+            getattr(self, name).setflags(write=False)
         # the rows as plain floats, for the per-step reads (a law reads a few per control step)
         rows = list(zip(self.lateral.tolist(), self.heading.tolist(), self.implement_heading.tolist(),
                         self.steering.tolist(), self.steering_slope.tolist(), self.advance.tolist()))
@@ -111,6 +122,11 @@ class Nominal:
             return n - 2, 1.0
         i = int(pos)
         return i, pos - i
+
+    @property
+    def steps(self) -> bool:
+        """Whether δ* has a steering step somewhere (|dδ*/dℓ| above :data:`STEP_SLOPE`)."""
+        return bool(np.max(np.abs(self.steering_slope), initial=0.0) > STEP_SLOPE)
 
     def advance_at(self, s: float) -> float:
         """ds/dℓ at O's arc length ``s`` (linear interpolation)."""
@@ -143,20 +159,30 @@ def _body_on_curve(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.nda
         dtheta = np.gradient(theta, sigma)
     else:  # classical Runge-Kutta over the samples, in the stable direction
         order = slice(None, None, -1) if l_x < 0.0 else slice(None)
-        h = float(sigma[1] - sigma[0]) * (-1.0 if l_x < 0.0 else 1.0) / l_x
+        step = float(sigma[1] - sigma[0])
         # Q's velocity in polar form, linear between samples (exact on an arc at constant speed)
         angle = np.unwrap(np.arctan2(vy, vx))[order].tolist()
         size = np.hypot(vx, vy)[order].tolist()
+        # sub-steps where the lever is short: h |Q'| / |l_x| at most 0.5 (RK4's stability needs < 2.8)
+        parts = max(1, math.ceil(2.0 * step * max(size) / abs(l_x)))
+        h = step / (abs(l_x) * parts)  # the stable direction: dθ = h m sin(a − θ) per sub-step
         th = angle[0]  # at rest on the straight
         out = [th]
         for k in range(len(angle) - 1):
             a0, a1, m0, m1 = angle[k], angle[k + 1], size[k], size[k + 1]
-            am, mm = 0.5 * (a0 + a1), 0.5 * (m0 + m1)
-            k1 = m0 * math.sin(a0 - th)
-            k2 = mm * math.sin(am - th - 0.5 * h * k1)
-            k3 = mm * math.sin(am - th - 0.5 * h * k2)
-            k4 = m1 * math.sin(a1 - th - h * k3)
-            th += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+            for j in range(parts):
+                if parts == 1:
+                    ab, ae, am, mb, me, mm = a0, a1, 0.5 * (a0 + a1), m0, m1, 0.5 * (m0 + m1)
+                else:
+                    f0, f1 = j / parts, (j + 1) / parts
+                    fm = 0.5 * (f0 + f1)
+                    ab, ae, am = a0 + f0 * (a1 - a0), a0 + f1 * (a1 - a0), a0 + fm * (a1 - a0)
+                    mb, me, mm = m0 + f0 * (m1 - m0), m0 + f1 * (m1 - m0), m0 + fm * (m1 - m0)
+                k1 = mb * math.sin(ab - th)
+                k2 = mm * math.sin(am - th - 0.5 * h * k1)
+                k3 = mm * math.sin(am - th - 0.5 * h * k2)
+                k4 = me * math.sin(ae - th - h * k3)
+                th += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
             out.append(th)
         theta = np.array(out)[order]
         dtheta = (-np.sin(theta) * vx + np.cos(theta) * vy) / l_x
@@ -254,17 +280,24 @@ def stable_inversion(path: Path, implement: Implement, wheelbase: float, steerin
                    implement_heading=np.interp(grid, s_o, theta_2), clipped=clipped)
 
 
-_CACHE: dict[tuple, Nominal] = {}
+_CACHE: dict[tuple, Nominal | ValueError] = {}
 
 
 def nominal_for(path: Path, implement: Implement, wheelbase: float, steering_limit: float,
                 step: float = 0.05) -> Nominal:
     """:func:`stable_inversion`, cached on the path's geometry (its fingerprint) and the vehicle's:
-    the runs of a study share one path and one vehicle, so the integration runs once per process."""
+    the runs of a study share one path and one vehicle, so the integration runs once per process
+    (a refusal too: the same ``ValueError`` is raised again without integrating)."""
     key = (path.fingerprint(), repr(implement), wheelbase, steering_limit, step)
     nominal = _CACHE.get(key)
     if nominal is None:
-        if len(_CACHE) >= 16:
-            _CACHE.clear()
-        nominal = _CACHE[key] = stable_inversion(path, implement, wheelbase, steering_limit, step)
+        if len(_CACHE) >= 64:
+            _CACHE.pop(next(iter(_CACHE)))  # the oldest entry
+        try:
+            nominal = stable_inversion(path, implement, wheelbase, steering_limit, step)
+        except ValueError as exc:
+            nominal = exc
+        _CACHE[key] = nominal
+    if isinstance(nominal, ValueError):
+        raise ValueError(str(nominal))
     return nominal

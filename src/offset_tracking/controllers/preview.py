@@ -48,11 +48,12 @@ on the actual change)::
     Δu_k = −K x̃_k − Σ_i f_i Δu*_(k+i) − [slip preview] − Σ f_r (C x̃_k − e_I,measured)
 
 (:func:`nominal_gains`; no curvature preview, constant term or bend: the nominal holds them, and
-no steady-state map). ``"auto"`` takes the nominal wherever it stays within the steering limit and
-the curvature preview otherwise (a towed implement's train cannot follow a curvature step:
-its nominal would need a steering step); ``"inversion"`` takes it wherever it exists (a curve too
-tight for the working point has none: the law warns once and previews the curvature); with
-``use_curvature = false`` neither. The nominal is computed once per path and vehicle (tens of ms)
+no steady-state map). ``"auto"`` takes the nominal on a path where it stays within the steering
+limit and has no steering step (:data:`~.inversion.STEP_SLOPE`, 1 rad per metre of travel), and
+the curvature preview on the whole path otherwise (a towed implement's train cannot follow a
+curvature step: its nominal would need a steering step); ``"inversion"`` takes it wherever it
+exists (a curve too tight for the working point has none: the law warns once per path and
+previews the curvature); with ``use_curvature = false`` neither. The nominal is computed once per path and vehicle (tens of ms)
 and read from tables, so a step costs what the curvature preview did.
 
 **Field grade** (``docs/field.md``), on whenever the observation carries a state estimate
@@ -139,8 +140,8 @@ class PreviewParams(LawParams):
     feedforward: Literal["auto", "preview", "inversion"] = Field(
         "auto", description="preview: the path's curvature previewed through the linear model; inversion: regulate "
                             "about the nominal motion that keeps the working point on the path (the stable inversion "
-                            "of its zero dynamics, controllers/inversion.py); auto: inversion where that nominal "
-                            "stays within the steering limit, else preview")
+                            "of its zero dynamics, controllers/inversion.py); auto: inversion on a path whose "
+                            "nominal stays within the steering limit and has no steering step, else preview")
     delay_compensation: Literal["auto", "off"] = Field(
         "auto", description="auto: act on the state predicted over the actuator's dead time (and the fix's age), "
                             "wherever the plant has dead time or an estimator runs")
@@ -411,7 +412,7 @@ class OptimalPreview(Law):
         self._tables: dict = {}  # (path, step, gains) → the field path's precomputed sums
         self._field_gains: dict = {}
         self._nominal_tables: dict = {}  # (path, speed, design) → the nominal's previewed changes
-        self._inversion_choice = None  # (path, whether its steps regulate about the nominal)
+        self._inversion_choice: dict = {}  # id(path) → (path, whether its steps regulate about the nominal)
         self._nominal_held = None  # (path, its nominal)
         self._precise = 0.0  # λ, the precise design's share
         self._primed = False
@@ -511,23 +512,26 @@ class OptimalPreview(Law):
 
     def _inversion_on(self, path) -> bool:
         """Whether this path's steps regulate about the nominal motion (``feedforward``): "inversion"
-        wherever the nominal exists, "auto" where it also stays within the steering limit (a
-        curvature step that a towed implement's train cannot follow asks for more), "preview"
-        never. Decided once per path; a nominal that does not exist is said once (a warning) and
+        wherever the nominal exists, "auto" where it also stays within the steering limit and has
+        no steering step (:data:`~.inversion.STEP_SLOPE`; a curvature step that a towed
+        implement's train cannot follow asks for both), "preview" never. Decided once per path
+        for the whole path; a nominal that does not exist is said once per path (a warning) and
         the curvature preview steers instead."""
         mode = self.params.feedforward
         if mode == "preview" or not self.params.use_curvature:  # no curvature at all: no nominal either
             return False
-        cached = self._inversion_choice
+        cached = self._inversion_choice.get(id(path))
         if cached is not None and cached[0] is path:
             return cached[1]
         try:
             nominal = self._nominal(path)
-            on = mode == "inversion" or not nominal.clipped
+            on = mode == "inversion" or not (nominal.clipped or nominal.steps)
         except ValueError as exc:
             warnings.warn(f"{self.name}: {exc}; the curvature preview steers instead", RuntimeWarning, stacklevel=2)
             on = False
-        self._inversion_choice = (path, on)
+        if len(self._inversion_choice) >= 16:
+            self._inversion_choice.clear()
+        self._inversion_choice[id(path)] = (path, on)
         return on
 
     def _nominal_state(self, path, s: float, path_heading: float, speed: float, step: float,
@@ -540,7 +544,8 @@ class OptimalPreview(Law):
         nominal = self._nominal(path)
         y_n, th_n, th2_n, d_n = nominal.at(s, path_heading)
         half = 0.5 * step * nominal.advance_at(s)
-        u_prev = nominal.command_at(s - half, abs(speed) * self.actuator.time_constant)
+        v, _ = self.model_speed(speed)  # the speed the changes' table takes (above 0.05 m/s)
+        u_prev = nominal.command_at(s - half, v * self.actuator.time_constant)
         return (y_n, th_n, th2_n, d_n, u_prev) if implement_heading else (y_n, th_n, d_n, u_prev)
 
     def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float) -> float:

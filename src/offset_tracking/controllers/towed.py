@@ -36,10 +36,10 @@ implement's working point P, pulled on a drawbar, follows the path ("passive imp
     working point's zero dynamics through both bodies (:mod:`.inversion`: the implement's heading
     from the working point's path, the hitch's curve from it, the tractor from the hitch's curve),
     x̃ = (y − y*, θ̃ − θ̃*, θ̃_2 − θ̃_2*, δ − δ*, u_prev − u*), with the nominal's command changes
-    previewed (:func:`towed_nominal_gains`) instead of the curvature and the steady-state map. Where
-    that nominal leaves the steering limit (at a curvature step the implement's heading turns at
-    once, and the hitch, d + |h_x| from it, would need a steering step) it previews the curvature
-    as above.
+    previewed (:func:`towed_nominal_gains`) instead of the curvature and the steady-state map. On a
+    path where that nominal leaves the steering limit or has a steering step (at a curvature step
+    the implement's yaw rate follows the curvature at once, and the hitch, d from its axle, would
+    need a steering step) it previews the curvature as above.
 
     **Field grade** (as the mounted law's, :mod:`.preview`; ``docs/field.md``), on whenever the
     observation carries a state estimate (:class:`~offset_tracking.estimation.Estimate`), the
@@ -317,8 +317,9 @@ def towed_slip_gains(wheelbase: float, towed: TowedParams, speed: float, tau: fl
 @functools.lru_cache(maxsize=64)
 def towed_nominal_gains(wheelbase: float, towed: TowedParams, speed: float, tau: float, step: float, preview: float,
                         rate_weight: float, heading_weight: float) -> np.ndarray:
-    """Preview gains of the nominal command's changes in the towed model (``feedforward =
-    "inversion"``; as the mounted law's :func:`~offset_tracking.controllers.preview.nominal_gains`)."""
+    """Preview gains of the nominal command's changes in the towed model (where the law regulates
+    about the train's nominal; as the mounted law's
+    :func:`~offset_tracking.controllers.preview.nominal_gains`)."""
     A, B, E, C, Q = _towed_lq_problem(wheelbase, towed, speed, tau, step, heading_weight)
     n_prev = int(round(preview / step))
     K, _, _, P = lq_preview(A, B, E, C, Q, rate_weight, n_prev)
