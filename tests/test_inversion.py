@@ -178,18 +178,21 @@ def test_auto_takes_the_nominal_only_where_it_stays_within_the_steering_limit():
         assert same is clipped
 
 
-@pytest.mark.parametrize("i_s", [0.01, -0.01, 0.02, -0.03])
+@pytest.mark.parametrize("i_s", [0.01, -0.01, 0.02, -0.03, 1e-4, -1e-9])
 def test_a_short_lever_is_integrated_stably_and_is_the_closed_form_steady_turn(i_s):
     """A lever of 1–3 cm makes the zero dynamics fast (rate |Q'| / |l_x| per metre): the step is cut
     into sub-steps, so the nominal is neither refused nor off (the samples alone: 1 rad off at
-    1.5 cm, a false refusal at 1 cm)."""
+    1.5 cm, a false refusal at 1 cm); below about 2 mm the body heads along the point's velocity at
+    once (the lever's limit), in a bounded time."""
     path = Path.from_primitives([straight(10.0), arc(10.0, 30.0, "left"), straight(10.0)])
     imp = Implement(i_s, -0.5)
     nominal = stable_inversion(path, imp, L, LIMIT)
     y_ss, _ = steady_turning_offset(0.1, imp, 0.0)
     y_n, th_n, _, d_n = nominal.at(25.0, path.pose(25.0)[2])
-    assert y_n == pytest.approx(y_ss, abs=1e-6) and th_n == pytest.approx(0.0, abs=1e-6)
-    assert d_n == pytest.approx(math.atan(L / (10.0 - y_ss)), abs=1e-6)
+    limit = abs(i_s) < 0.002  # the lever's limit: θ off by about c |I_s| (here ≤ 1e-5 rad)
+    tol = 1e-6 + (0.2 * abs(i_s) if limit else 0.0)
+    assert y_n == pytest.approx(y_ss, abs=tol) and th_n == pytest.approx(0.0, abs=tol)
+    assert d_n == pytest.approx(math.atan(L / (10.0 - y_ss)), abs=tol)
 
 
 def test_auto_does_not_follow_a_steering_step_within_the_limit():

@@ -148,23 +148,30 @@ class Nominal:
         return np.interp(s, grid, self.steering) + lag * np.interp(s, grid, self.steering_slope)
 
 
+_MAX_PARTS = 50
+
+
 def _body_on_curve(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
                    lever: tuple[float, float]):
     """One stage (module docstring): the body whose point at ``lever`` = (l_x, l_y) is at (qx, qy)
     with velocity (vx, vy) per unit σ, on the samples ``sigma`` (uniform, straight at both ends).
     Returns θ, dθ/dσ, the axle's (x, y) and its speed along θ per unit σ."""
     l_x, l_y = lever
-    if l_x == 0.0:  # Q on the axle: the body heads along Q's velocity
+    step = float(sigma[1] - sigma[0])
+    size = np.hypot(vx, vy)
+    # sub-steps where the lever is short: h |Q'| / |l_x| at most 0.5 (RK4's stability needs < 2.8);
+    # below a lever of 2 mm (more than 50 sub-steps) the body is taken to head along Q's velocity at
+    # once, the lever's limit (an error of the order of the lever)
+    parts = math.ceil(2.0 * step * float(np.max(size)) / abs(l_x)) if l_x != 0.0 else 0
+    if l_x == 0.0 or parts > _MAX_PARTS:  # Q on the axle: the body heads along Q's velocity
         theta = np.unwrap(np.arctan2(vy, vx))
         dtheta = np.gradient(theta, sigma)
     else:  # classical Runge-Kutta over the samples, in the stable direction
         order = slice(None, None, -1) if l_x < 0.0 else slice(None)
-        step = float(sigma[1] - sigma[0])
         # Q's velocity in polar form, linear between samples (exact on an arc at constant speed)
         angle = np.unwrap(np.arctan2(vy, vx))[order].tolist()
-        size = np.hypot(vx, vy)[order].tolist()
-        # sub-steps where the lever is short: h |Q'| / |l_x| at most 0.5 (RK4's stability needs < 2.8)
-        parts = max(1, math.ceil(2.0 * step * max(size) / abs(l_x)))
+        size = size[order].tolist()
+        parts = max(1, parts)
         h = step / (abs(l_x) * parts)  # the stable direction: dθ = h m sin(a − θ) per sub-step
         th = angle[0]  # at rest on the straight
         out = [th]
