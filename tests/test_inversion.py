@@ -34,7 +34,7 @@ def _bend(radius: float, direction: str, transition: float) -> Path:
 def _train(path: Path, nominal, s: np.ndarray):
     """(O, θ, θ_2) along the nominal at O's arc lengths ``s``: O = Γ(s) + y* n(s)."""
     sample = path.sample(s)
-    grid = nominal.start + nominal.step * np.arange(len(nominal.lateral))
+    grid = nominal.grid
     y_n = np.interp(s, grid, nominal.lateral)
     psi = sample["heading"]
     ox, oy = sample["x"] - y_n * np.sin(psi), sample["y"] + y_n * np.cos(psi)
@@ -69,7 +69,7 @@ def test_the_nominal_keeps_a_mounted_working_point_on_the_path_and_its_axle_does
     mid = 0.5 * (theta[1:] + theta[:-1])
     assert np.max(np.abs(np.remainder(direction_o - mid + np.pi, 2 * np.pi) - np.pi)[away]) < 5e-4  # no sliding
     kappa = np.diff(np.unwrap(theta)) / np.hypot(np.diff(ox), np.diff(oy))
-    grid = nominal.start + nominal.step * np.arange(len(nominal.steering))
+    grid = nominal.grid
     delta = np.interp(mid_s, grid, nominal.steering)
     assert np.max(np.abs(np.tan(delta) / L - kappa)[away]) < 2e-3
 
@@ -128,7 +128,7 @@ def test_a_towed_nominal_is_the_closed_form_steady_turn_and_keeps_the_working_po
     mid_o = 0.5 * (theta[1:] + theta[:-1])
     assert np.max(np.abs(np.remainder(direction_o - mid_o + np.pi, 2 * np.pi) - np.pi)) < 3e-3
     kappa = np.diff(np.unwrap(theta)) / np.hypot(np.diff(ox), np.diff(oy))
-    grid = nominal.start + nominal.step * np.arange(len(nominal.steering))
+    grid = nominal.grid
     delta = np.interp(0.5 * (s[1:] + s[:-1]), grid, nominal.steering)
     assert np.max(np.abs(np.tan(delta) / L - kappa)) < 5e-3
 

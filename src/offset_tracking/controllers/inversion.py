@@ -141,10 +141,15 @@ class Nominal:
         _, _, _, d1, k1, _ = self._rows[i + 1]
         return g * d0 + f * d1 + lag * (g * k0 + f * k1)
 
+    @property
+    def grid(self) -> np.ndarray:
+        """The tables' arc lengths s (m), ``start + step k``."""
+        return self.start + self.step * np.arange(len(self.steering))
+
     def command(self, s: np.ndarray, lag: float) -> np.ndarray:
         """u*(s) = δ*(s) + ``lag`` dδ*/dℓ at many arc lengths (``lag`` = v τ, m, v O's speed: the
         command that leads a first-order actuator onto δ*); the end values beyond the grid."""
-        grid = self.start + self.step * np.arange(len(self.steering))
+        grid = self.grid
         return np.interp(s, grid, self.steering) + lag * np.interp(s, grid, self.steering_slope)
 
 

@@ -534,10 +534,9 @@ class OptimalPreview(Law):
         self._inversion_choice[id(path)] = (path, on)
         return on
 
-    def _nominal_state(self, path, s: float, path_heading: float, speed: float, step: float,
-                       implement_heading: bool = False) -> tuple:
+    def _nominal_state(self, path, s: float, path_heading: float, speed: float, step: float) -> tuple:
         """x* at O's arc length ``s`` (:mod:`.inversion`; ``path_heading`` the path's heading there):
-        (y*, θ̃*, δ*, u*_(k−1)), with ``implement_heading`` (y*, θ̃*, θ̃_2*, δ*, u*_(k−1)); the commands
+        (y*, θ̃*, θ̃_2*, δ*, u*_(k−1)), θ̃_2* a towed implement's (θ̃* when mounted); the commands
         are those of a zero-order hold over the step (O travels h = v T, its foot point h ds/dℓ),
         u*_k = u* half a step ahead, with u* = δ* + v τ dδ*/dℓ (the command that leads the lagged
         actuator onto δ*)."""
@@ -546,7 +545,7 @@ class OptimalPreview(Law):
         half = 0.5 * step * nominal.advance_at(s)
         v, _ = self.model_speed(speed)  # the speed the changes' table takes (above 0.05 m/s)
         u_prev = nominal.command_at(s - half, v * self.actuator.time_constant)
-        return (y_n, th_n, th2_n, d_n, u_prev) if implement_heading else (y_n, th_n, d_n, u_prev)
+        return y_n, th_n, th2_n, d_n, u_prev
 
     def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float) -> float:
         """Σ f_i Δu*_(k+i) over the preview (:func:`nominal_gains`), read from a table along the
@@ -563,8 +562,7 @@ class OptimalPreview(Law):
             while at[-1] < end:
                 at.append(at[-1] + step * max(nominal.advance_at(at[-1]), 0.05))
             at = np.array(at)
-            half = 0.5 * step * np.interp(at, nominal.start + nominal.step * np.arange(len(nominal.advance)),
-                                          nominal.advance)
+            half = 0.5 * step * np.interp(at, nominal.grid, nominal.advance)
             lag = v * self.actuator.time_constant
             changes = nominal.command(at + half, lag) - nominal.command(at - half, lag)
             padded = np.concatenate([changes, np.zeros(len(f) - 1)])
@@ -585,11 +583,13 @@ class OptimalPreview(Law):
                              self.actuator.time_constant, step, self.params.preview, rate_weight, heading_weight)
 
     def _nominal_du(self, K: np.ndarray, f_r_sum: float, x: tuple, nominal: tuple, ff: float, e_i: float) -> float:
-        """Δu regulating about the nominal: −K (x − x*) − ``ff`` (the nominal's previewed changes),
-        and with ``output_correction`` the linear model's e_I of the deviation, (y − y*) +
-        I_s (θ̃ − θ̃*), corrected by the measured ``e_i`` (the nominal's e_I is 0)."""
+        """Δu regulating about ``nominal`` (:meth:`_nominal_state`), x = (y, θ̃, δ, u_prev): −K (x − x*)
+        − ``ff`` (the nominal's previewed changes), and with ``output_correction`` the linear model's
+        e_I of the deviation, (y − y*) + I_s (θ̃ − θ̃*), corrected by the measured ``e_i`` (the
+        nominal's e_I is 0). Written out for the four states: it runs twice per field step (the
+        towed law's five-state twin, :meth:`TowedPreview._towed_nominal_du`, sums over its state)."""
         y, th, d, u = x
-        y_n, th_n, d_n, u_n = nominal
+        y_n, th_n, _, d_n, u_n = nominal
         dy, dth = y - y_n, th - th_n
         du = -ff - (K[0] * dy + K[1] * dth + K[2] * (d - d_n) + K[3] * (u - u_n))
         if self.params.output_correction:

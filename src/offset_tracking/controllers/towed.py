@@ -467,11 +467,10 @@ class TowedPreview(OptimalPreview):
                           speed: float, step: float, ff: float, e_i: float) -> float:
         """Δu about the train's nominal (:mod:`.inversion`): −K (x − x*) − ``ff``, x = (y, θ̃, θ̃_2, δ,
         u_prev), and with ``output_correction`` the linear model's e_I of the deviation corrected by
-        the measured ``e_i``."""
+        the measured ``e_i`` (the mounted law's :meth:`~.preview.OptimalPreview._nominal_du`)."""
         towed = self.implement.towed
-        y_n, th_n, th2_n, d_n, u_n = self._nominal_state(path, s, path_heading, speed, step, implement_heading=True)
-        y, th, th2, d, u = x
-        dev = (y - y_n, th - th_n, th2 - th2_n, d - d_n, u - u_n)
+        x_n = self._nominal_state(path, s, path_heading, speed, step)
+        dev = [a - b for a, b in zip(x, x_n)]
         du = -ff - sum(k * e for k, e in zip(K, dev))
         if self.params.output_correction:
             model = dev[0] + towed.hitch_longitudinal * dev[1] + (towed.working_longitudinal - towed.drawbar) * dev[2]
