@@ -229,3 +229,152 @@ def test_a_refused_nominal_is_cached_and_a_nominal_cannot_be_changed_in_place():
     nominal = inversion.nominal_for(_bend(8.0, "left", 2.0), Implement(-2.0, 0.0), L, LIMIT)
     with pytest.raises(ValueError):
         nominal.steering[0] = 1.0  # read-only: one nominal serves every law on its path
+
+
+# ---- the nominal with the axles' sideslip, and its first-order response ----------------------
+
+
+def _crab_turn(radius: float, direction: str, imp: Implement, beta_r: float, beta_f: float):
+    """The closed-form steady turn with constant sideslip: seen from O's velocity (θ + β_R, tangent
+    to O's circle about the path's centre) the lever is R(−β_R) (I_s, I_y); the working point on
+    the path's circle gives O's radius; θ̃* = −β_R; tan(δ* + β_F) = ±L / (R_O cos β_R) + tan β_R.
+    Returns (y*, θ̃*, δ*)."""
+    lx = imp.longitudinal * math.cos(beta_r) + imp.lateral * math.sin(beta_r)
+    ly = -imp.longitudinal * math.sin(beta_r) + imp.lateral * math.cos(beta_r)
+    root = math.sqrt(radius ** 2 - lx ** 2)
+    if direction == "left":
+        r_o = ly + root
+        y, rate = radius - r_o, 1.0 / r_o
+    else:
+        r_o = -ly + root
+        y, rate = r_o - radius, -1.0 / r_o
+    delta = math.atan(L * rate / math.cos(beta_r) + math.tan(beta_r)) - beta_f
+    return y, -beta_r, delta
+
+
+@pytest.mark.parametrize("i_s", [-2.0, 2.0])
+@pytest.mark.parametrize("direction", ["left", "right"])
+def test_with_a_constant_sideslip_the_nominal_is_the_closed_form_crab_turn(i_s, direction):
+    from offset_tracking.controllers.inversion import _invert, _sigma
+    path = Path.from_primitives([straight(10.0), arc(5.0, 60.0, direction), straight(10.0)])
+    imp = Implement(i_s, -0.5)
+    n = len(_sigma(path, imp, 0.05))
+    for beta_r, beta_f in [(0.04, 0.05), (-0.03, 0.02)]:
+        nominal = _invert(path, imp, L, LIMIT, 0.05, np.full(n, beta_r), np.full(n, beta_f))[0]
+        y, th, d = _crab_turn(5.0, direction, imp, beta_r, beta_f)
+        y_n, th_n, _, d_n = nominal.at(40.0, path.pose(40.0)[2])
+        assert (y_n, th_n, d_n) == pytest.approx((y, th, d), abs=1e-6)
+        # on the straight before the arc, far from it, at rest in the crab: θ̃* = −β_R, δ* = β_R − β_F
+        rest = nominal.at(1.0, 0.0) if i_s > 0.0 else None
+        if rest is not None:
+            assert rest[1:] == pytest.approx((-beta_r, -beta_r, beta_r - beta_f), abs=1e-9)
+
+
+def _exact_with_slip(path, imp, coeffs_r, coeffs_f, speed):
+    """The nominal whose slip is β = Σ c_j q_j along itself (q = 1, cos θ*, sin θ*, tan δ*): the
+    fixed point of the inversion with slip, by iteration."""
+    from offset_tracking.controllers.inversion import _invert
+    nominal, theta, tan_d = _invert(path, imp, L, LIMIT, 0.05)
+    for _ in range(6):
+        q = (np.ones_like(theta), np.cos(theta), np.sin(theta), tan_d)
+        beta_r = sum(c * b for c, b in zip(coeffs_r, q))
+        beta_f = sum(c * b for c, b in zip(coeffs_f, q))
+        nominal, theta, tan_d = _invert(path, imp, L, LIMIT, 0.05, beta_r, beta_f)
+    return nominal
+
+
+@pytest.mark.parametrize("i_s", [-2.0, 2.0])
+def test_the_slip_response_is_the_first_order_of_the_exact_nominal_with_slip(i_s):
+    """Along a U-turn with transitions (heading through π, so the slope's terms change sign), the
+    slip-free nominal plus the response's first order is the exact nominal with slip (the
+    inversion's fixed point) to second order: the error falls about fourfold when the slip is
+    halved, and for the field's slips at 2 m/s (~0.03–0.06 rad) it is within 3.5 mm / mrad, where the
+    slip-free nominal is 2–7 cm / cmrad off. (The second order is mostly the slip's dependence on its own
+    steering, k v² / L = 0.08 per rad of δ*.)"""
+    from offset_tracking.controllers.inversion import slip_response
+    path = Path.from_primitives([straight(12.0), clothoid(4.0, 0.0, 0.2), arc(5.0, 5.0 * (math.pi - 0.8), "left"),
+                                 clothoid(4.0, 0.2, 0.0), straight(12.0)])
+    imp = Implement(i_s, -0.5)
+    base = stable_inversion(path, imp, L, LIMIT)
+    response = slip_response(path, imp, L, LIMIT)
+    grid = base.grid
+    inside = (grid > 2.0) & (grid < path.length - 2.0)
+    errors = []
+    for scale in (1.0, 0.5):
+        c_r = [scale * c for c in (0.004, 0.03 * 9.81 * -0.0998, 0.0, -0.03 * 4.0 / L)]  # b, k g n_y, −k g n_x, −k v²/L
+        c_f = [scale * c for c in (0.003, 0.04 * 9.81 * -0.0998, 0.0, -0.04 * 4.0 / L)]
+        exact = _exact_with_slip(path, imp, c_r, c_f, 2.0)
+        first = {"lateral": base.lateral.copy(), "heading": base.heading.copy(), "steering": base.steering.copy()}
+        for j in range(4):
+            for k, name in enumerate(("lateral", "heading", "steering")):
+                first[name] += c_r[j] * response.rear[j, k]
+            first["steering"] += c_f[j] * response.front[j, 0]
+        row = []
+        for name in ("lateral", "heading", "steering"):
+            truth = np.interp(grid, exact.grid, getattr(exact, name))[inside]
+            row.append(np.max(np.abs(first[name][inside] - truth)))
+            if scale == 1.0:
+                assert np.max(np.abs(getattr(base, name)[inside] - truth)) > 0.02  # what the response closes
+        errors.append(row)
+    for full, half in zip(*errors):
+        assert full < 4e-3
+        assert full / half > 3.0  # second order: the response is the exact first order
+    # the front axle's response is −q_j exactly (δ* − β_F); on a long arc the rear offset's is the
+    # crab turn's derivative (closed form, central differences)
+    i = int(round((25.0 - response.start) / response.step))
+    assert response.front[0, 0, i] == -1.0
+    long_arc = Path.from_primitives([straight(10.0), arc(5.0, 60.0, "left"), straight(10.0)])
+    steady = slip_response(long_arc, imp, L, LIMIT)
+    h = 1e-4
+    y_p, th_p, d_p = _crab_turn(5.0, "left", imp, h, 0.0)
+    y_m, th_m, d_m = _crab_turn(5.0, "left", imp, -h, 0.0)
+    derivative = ((y_p - y_m) / (2 * h), (th_p - th_m) / (2 * h), (d_p - d_m) / (2 * h))
+    i, _ = steady.index(40.0)
+    row = steady.combined(i, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # per unit b_R
+    assert row[:3] == pytest.approx(derivative, abs=1e-5)
+    assert steady.combined(i, (0.0,) * 4 + (1.0, 0.0, 0.0, 0.0))[:3] == (0.0, 0.0, -1.0)  # per unit b_F
+
+
+@settings(max_examples=10, deadline=None)
+@given(radius=st.floats(6.0, 30.0), lever=st.floats(0.5, 3.0), behind=st.booleans(), lateral=st.floats(-1.0, 1.0),
+       beta_r=st.floats(-0.08, 0.08), beta_f=st.floats(-0.08, 0.08))
+def test_with_sideslip_the_axle_moves_along_its_crab_and_steers_by_the_slip_kinematics(
+        radius, lever, behind, lateral, beta_r, beta_f):
+    """Rebuilt from the tables, O moves along θ* + β_R (not θ*), and its turn rate is the slip
+    kinematics' dθ/dℓ = cos β_R (tan(δ* + β_F) − tan β_R) / L."""
+    from offset_tracking.controllers.inversion import _invert, _sigma
+    path = _bend(radius, "left", 3.0)
+    imp = Implement(-lever if behind else lever, lateral)
+    n = len(_sigma(path, imp, 0.01))
+    nominal = _invert(path, imp, L, LIMIT, 0.01, np.full(n, beta_r), np.full(n, beta_f))[0]
+    s = np.arange(0.0, path.length, 0.01)
+    ox, oy, theta, _ = _train(path, nominal, s)
+    direction_o = np.unwrap(np.arctan2(np.diff(oy), np.diff(ox)))
+    mid = 0.5 * (theta[1:] + theta[:-1])
+    assert np.max(np.abs(np.remainder(direction_o - mid - beta_r + np.pi, 2 * np.pi) - np.pi)) < 5e-4
+    rate = np.diff(np.unwrap(theta)) / np.hypot(np.diff(ox), np.diff(oy))
+    delta = np.interp(0.5 * (s[1:] + s[:-1]), nominal.grid, nominal.steering)
+    model = math.cos(beta_r) * (np.tan(delta + beta_f) - math.tan(beta_r)) / L
+    assert np.max(np.abs(model - rate)) < 2e-3
+
+
+def test_with_the_slip_in_the_nominal_the_rear_working_point_holds_a_tight_arc_at_speed():
+    """The field plant on flat grass with perfect GNSS and no patches (the estimator still runs and
+    estimates the slip), the U-turn at 2 m/s (R 5 m: the rear axle's sideslip ~0.05 rad): previewed
+    through the straight's linear model the slip leaves the rear working point ~3 cm off the arc;
+    in the nominal it is held within 5 mm (median over the arc)."""
+    from offset_tracking.scenario.plants import with_plant
+    sc = with_plant(load_scenario("uturn_rear_v2"), "field_flat")
+    data = sc.model_dump()
+    data["gnss"].update(position_noise=0.0, bias_sigma=0.0, heading_noise=0.0)
+    data["slip"]["patch_sigma"] = 0.0
+    sc = type(sc).from_dict(data)
+    arc_median = {}
+    for on in (False, True):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            run = simulate(sc, sc.params_for("optimal_preview").model_copy(update={"slip_nominal": on}))
+        assert run.termination == "end"
+        arc_median[on] = run.metrics["turn_arc"]["median_abs"]
+    assert arc_median[False] > 0.02
+    assert arc_median[True] < 0.005

@@ -42,7 +42,8 @@ from ..geometry.path import Path
 from ..plant.vehicle import Implement
 from .observation import local_projection
 
-__all__ = ["Nominal", "stable_inversion", "nominal_for"]
+__all__ = ["Nominal", "SlipResponse", "SLIP_BASIS", "stable_inversion", "nominal_for", "slip_response",
+           "slip_response_for"]
 
 
 #: rad per metre of the axle's travel: a nominal steering steeper than this is a steering step
@@ -50,6 +51,18 @@ __all__ = ["Nominal", "stable_inversion", "nominal_for"]
 #: ``feedforward = "auto"`` does not follow. The library's smooth nominals stay below 0.41 rad/m; a
 #: towed implement behind a curvature step asks for 3–6 rad/m.
 STEP_SLOPE = 1.0
+
+
+def _grid_index(s: float, start: float, step: float, n: int) -> tuple[int, float]:
+    """(i, w): ``s`` between the points i and i + 1 of the grid ``start + step k`` (n points), at
+    weight w of i + 1; the end points beyond it."""
+    pos = (s - start) / step
+    if pos <= 0.0:
+        return 0, 0.0
+    if pos >= n - 1:
+        return n - 2, 1.0
+    i = int(pos)
+    return i, pos - i
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,14 +127,7 @@ class Nominal:
                 math.remainder(theta_2 - path_heading, math.tau), g * d0 + f * d1)
 
     def _index(self, s: float) -> tuple[int, float]:
-        pos = (s - self.start) / self.step
-        n = len(self.lateral)
-        if pos <= 0.0:
-            return 0, 0.0
-        if pos >= n - 1:
-            return n - 2, 1.0
-        i = int(pos)
-        return i, pos - i
+        return _grid_index(s, self.start, self.step, len(self.lateral))
 
     @property
     def steps(self) -> bool:
@@ -157,10 +163,14 @@ _MAX_PARTS = 50
 
 
 def _body_on_curve(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
-                   lever: tuple[float, float]):
+                   lever: tuple[float, float], slip: np.ndarray | None = None):
     """One stage (module docstring): the body whose point at ``lever`` = (l_x, l_y) is at (qx, qy)
     with velocity (vx, vy) per unit σ, on the samples ``sigma`` (uniform, straight at both ends).
-    Returns θ, dθ/dσ, the axle's (x, y) and its speed along θ per unit σ."""
+    ``slip``: the axle's sideslip β on the samples (rad; its velocity along θ + β): the zero dynamics
+    are then those of the lever seen from the velocity's direction, R(−β) l (its x-part
+    l_x cos β + l_y sin β). Returns θ, dθ/dσ, the axle's (x, y) and its speed along θ + β per unit σ."""
+    if slip is not None and np.any(slip):
+        return _body_with_slip(sigma, qx, qy, vx, vy, lever, slip)
     l_x, l_y = lever
     step = float(sigma[1] - sigma[0])
     size = np.hypot(vx, vy)
@@ -202,6 +212,57 @@ def _body_on_curve(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.nda
     ax = qx - (l_x * cos_t - l_y * sin_t)
     ay = qy - (l_x * sin_t + l_y * cos_t)
     speed = cos_t * vx + sin_t * vy + l_y * dtheta
+    return theta, dtheta, ax, ay, speed
+
+
+def _body_with_slip(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
+                    lever: tuple[float, float], slip: np.ndarray):
+    """:func:`_body_on_curve` with the axle's sideslip β(σ): dθ/dσ = n(θ + β) · dQ/dσ / l'_x with
+    l' = R(−β) l (the axle's velocity normal to θ + β is zero, so Q's normal to it is θ̇ l'_x), by
+    classical Runge–Kutta in the stable direction (β linear between samples); the speed of the axle
+    along θ + β per σ is t(θ + β) · dQ/dσ + l'_y dθ/dσ."""
+    l_x, l_y = lever
+    step = float(sigma[1] - sigma[0])
+    size = np.hypot(vx, vy)
+    lx_min = float(np.min(np.abs(l_x * np.cos(slip) + l_y * np.sin(slip))))
+    parts = math.ceil(2.0 * step * float(np.max(size)) / lx_min) if lx_min > 0.0 else _MAX_PARTS + 1
+    if parts > _MAX_PARTS:  # the lever's limit: the velocity along Q's, the body turned by −β from it
+        theta = np.unwrap(np.arctan2(vy, vx)) - slip
+        dtheta = np.gradient(theta, sigma)
+    else:
+        order = slice(None, None, -1) if l_x < 0.0 else slice(None)
+        angle = np.unwrap(np.arctan2(vy, vx))[order].tolist()
+        mags = size[order].tolist()
+        beta = slip[order].tolist()
+        h = step / parts
+
+        def rate(a: float, m: float, b: float, th: float) -> float:  # |dθ/dσ| in the stable direction
+            return m * math.sin(a - th - b) / abs(l_x * math.cos(b) + l_y * math.sin(b))
+
+        th = angle[0] - beta[0]  # at rest on the straight, crabbing at β
+        out = [th]
+        for k in range(len(angle) - 1):
+            a0, a1, m0, m1, b0, b1 = angle[k], angle[k + 1], mags[k], mags[k + 1], beta[k], beta[k + 1]
+            for j in range(parts):
+                f0, f1 = j / parts, (j + 1) / parts
+                fm = 0.5 * (f0 + f1)
+                ab, ae, am = a0 + f0 * (a1 - a0), a0 + f1 * (a1 - a0), a0 + fm * (a1 - a0)
+                mb, me, mm = m0 + f0 * (m1 - m0), m0 + f1 * (m1 - m0), m0 + fm * (m1 - m0)
+                bb, be, bm = b0 + f0 * (b1 - b0), b0 + f1 * (b1 - b0), b0 + fm * (b1 - b0)
+                k1 = rate(ab, mb, bb, th)
+                k2 = rate(am, mm, bm, th + 0.5 * h * k1)
+                k3 = rate(am, mm, bm, th + 0.5 * h * k2)
+                k4 = rate(ae, me, be, th + h * k3)
+                th += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+            out.append(th)
+        theta = np.array(out)[order]
+        lx = l_x * np.cos(slip) + l_y * np.sin(slip)
+        dtheta = (-np.sin(theta + slip) * vx + np.cos(theta + slip) * vy) / lx
+    cos_t, sin_t = np.cos(theta), np.sin(theta)
+    ax = qx - (l_x * cos_t - l_y * sin_t)
+    ay = qy - (l_x * sin_t + l_y * cos_t)
+    ly = -l_x * np.sin(slip) + l_y * np.cos(slip)
+    speed = np.cos(theta + slip) * vx + np.sin(theta + slip) * vy + ly * dtheta
     return theta, dtheta, ax, ay, speed
 
 
@@ -247,14 +308,34 @@ def stable_inversion(path: Path, implement: Implement, wheelbase: float, steerin
         Where the nominal needs an axle to move backwards or O's foot point to run back (a curve
         too tight for the working point), with the arc length.
     """
+    return _invert(path, implement, wheelbase, steering_limit, step)[0]
+
+
+def _levers(implement: Implement) -> list[tuple[float, float]]:
+    """The stages' levers (l_x, l_y): the working point's on the robot; or on the towed implement
+    from its axle, then the hitch's on the tractor."""
     towed = implement.towed
     if towed is None:
-        levers = [(implement.longitudinal, implement.lateral)]
-    else:
-        levers = [(towed.working_longitudinal, towed.working_lateral),
-                  (towed.hitch_longitudinal, towed.hitch_lateral)]
-    lead = sum(abs(a) + abs(b) for a, b in levers) + (towed.drawbar if towed is not None else 0.0) + 5.0
-    sigma = np.arange(-lead, path.length + lead + step, step)
+        return [(implement.longitudinal, implement.lateral)]
+    return [(towed.working_longitudinal, towed.working_lateral), (towed.hitch_longitudinal, towed.hitch_lateral)]
+
+
+def _sigma(path: Path, implement: Implement, step: float) -> np.ndarray:
+    """The samples of the working point's arc length σ the inversion runs on: the path and a lead
+    beyond both ends (the levers' lengths and 5 m), where it runs straight."""
+    towed = implement.towed
+    lead = sum(abs(a) + abs(b) for a, b in _levers(implement)) + (towed.drawbar if towed is not None else 0.0) + 5.0
+    return np.arange(-lead, path.length + lead + step, step)
+
+
+def _invert(path: Path, implement: Implement, wheelbase: float, steering_limit: float, step: float,
+            rear_slip: np.ndarray | None = None, front_slip: np.ndarray | None = None):
+    """:func:`stable_inversion` with the rear and front axles' sideslip on the samples
+    :func:`_sigma` (rad; the tractor's, for a towed implement): (the nominal, θ on the samples,
+    tan δ* on the samples)."""
+    towed = implement.towed
+    levers = _levers(implement)
+    sigma = _sigma(path, implement, step)
     samples = path.sample(sigma)
     psi = samples["heading"]
     qx, qy, vx, vy = samples["x"], samples["y"], np.cos(psi), np.sin(psi)
@@ -267,9 +348,15 @@ def stable_inversion(path: Path, implement: Implement, wheelbase: float, steerin
         qx, qy = wx + d * cos2, wy + d * sin2
         vx, vy = w_speed * cos2 - d * dth2 * sin2, w_speed * sin2 + d * dth2 * cos2
         levers = levers[1:]
-    theta, dtheta, ox, oy, speed = _body_on_curve(sigma, qx, qy, vx, vy, levers[0])
+    theta, dtheta, ox, oy, speed = _body_on_curve(sigma, qx, qy, vx, vy, levers[0], rear_slip)
     _moving_forward(speed, sigma, "the rear axle", implement)
-    steering = np.arctan(wheelbase * dtheta / speed)
+    if rear_slip is None and front_slip is None:
+        steering = np.arctan(wheelbase * dtheta / speed)
+    else:  # θ̇ = v cos β_R (tan(δ + β_F) − tan β_R) / L
+        b_r = np.zeros_like(sigma) if rear_slip is None else rear_slip
+        b_f = np.zeros_like(sigma) if front_slip is None else front_slip
+        steering = np.arctan(wheelbase * dtheta / (speed * np.cos(b_r)) + np.tan(b_r)) - b_f
+    tan_steering = np.tan(steering)
     clipped = bool(np.any(np.abs(steering) > steering_limit))
     steering = np.clip(steering, -steering_limit, steering_limit)
     s_o, lat = np.empty_like(sigma), np.empty_like(sigma)
@@ -286,13 +373,118 @@ def stable_inversion(path: Path, implement: Implement, wheelbase: float, steerin
     travel = np.gradient(steering, sigma) / speed  # dδ*/dℓ: per metre O travels
     advance = np.gradient(s_o, sigma) / speed  # ds/dℓ
     theta_2 = implement_theta if implement_theta is not None else theta
-    return Nominal(start=float(grid[0]), step=step, lateral=np.interp(grid, s_o, lat),
-                   heading=np.interp(grid, s_o, theta), steering=np.interp(grid, s_o, steering),
-                   steering_slope=np.interp(grid, s_o, travel), advance=np.interp(grid, s_o, advance),
-                   implement_heading=np.interp(grid, s_o, theta_2), clipped=clipped)
+    nominal = Nominal(start=float(grid[0]), step=step, lateral=np.interp(grid, s_o, lat),
+                      heading=np.interp(grid, s_o, theta), steering=np.interp(grid, s_o, steering),
+                      steering_slope=np.interp(grid, s_o, travel), advance=np.interp(grid, s_o, advance),
+                      implement_heading=np.interp(grid, s_o, theta_2), clipped=clipped)
+    return nominal, theta, tan_steering
+
+
+#: The slip model's basis along the nominal: an axle's sideslip is β = Σ_j c_j q_j with
+#: q = (1, cos θ*, sin θ*, tan δ*) and, for the estimator's model β = b + k a,
+#: a = g (n_y cos θ − n_x sin θ) − v² tan δ / L, c = (b, k g n_y, −k g n_x, −k v² / L).
+SLIP_BASIS = ("offset", "cos_heading", "sin_heading", "tan_steering")
+
+
+@dataclass(frozen=True, eq=False)
+class SlipResponse:
+    """The nominal's first-order change with the axles' sideslip (:func:`slip_response`), on the
+    nominal's own grid: for each basis q_j of :data:`SLIP_BASIS`, the change of (y*, θ*, δ*,
+    dδ*/dℓ) per unit coefficient c_j of the rear axle's β_R (through the zero dynamics: the working
+    point stays on the path), and of (δ*, dδ*/dℓ) per unit c_j of the front axle's β_F (δ* − β_F:
+    the front slip only asks for more steering). :meth:`combined` gives the change for given
+    coefficients at a grid point, from its 24 numbers held as plain floats.
+
+    A law adds Σ_j c_R,j (rear row)_j + Σ_j c_F,j (front row)_j to the nominal it regulates about,
+    c from the estimator's slip model at the time: the slip's effect linearised about the nominal
+    motion (on a tight arc the lever's geometry is far from the straight's), not about the straight.
+    """
+
+    start: float
+    step: float
+    rear: np.ndarray  # (4 bases, 4 quantities, n)
+    front: np.ndarray  # (4 bases, 2 quantities, n)
+
+    def __post_init__(self) -> None:
+        self.rear.setflags(write=False)
+        self.front.setflags(write=False)
+        # per grid point: y (rear, 4 bases), θ (rear, 4), δ (rear 4, front 4), dδ/dℓ (rear 4, front 4)
+        r, f = self.rear, self.front
+        flat = np.concatenate([r[:, 0], r[:, 1], r[:, 2], f[:, 0], r[:, 3], f[:, 1]])
+        object.__setattr__(self, "_rows", flat.T.tolist())
+
+    def index(self, s: float) -> tuple[int, float]:
+        """(i, w): O's arc length ``s`` lies between grid points i and i + 1, at weight w of i + 1
+        (the end points beyond the grid)."""
+        return _grid_index(s, self.start, self.step, len(self._rows))
+
+    def combined(self, i: int, coeffs: tuple) -> tuple[float, float, float, float]:
+        """(Δy*, Δθ*, Δδ*, Δ(dδ*/dℓ)) at grid point ``i`` for the coefficients (c_R,0..3,
+        c_F,0..3) of :data:`SLIP_BASIS`."""
+        a, b, c, d, e, f, g, h = coeffs
+        r = self._rows[i]
+        return (a * r[0] + b * r[1] + c * r[2] + d * r[3],
+                a * r[4] + b * r[5] + c * r[6] + d * r[7],
+                a * r[8] + b * r[9] + c * r[10] + d * r[11] + e * r[12] + f * r[13] + g * r[14] + h * r[15],
+                a * r[16] + b * r[17] + c * r[18] + d * r[19] + e * r[20] + f * r[21] + g * r[22] + h * r[23])
+
+
+def slip_response(path: Path, implement: Implement, wheelbase: float, steering_limit: float,
+                  step: float = 0.05, eps: float = 1e-3) -> SlipResponse:
+    """The nominal's sensitivity to the axles' sideslip (:class:`SlipResponse`), a mounted
+    implement's.
+
+    The rear axle's: central differences of :func:`stable_inversion` with β_R = ±``eps`` q_j(σ)
+    along the slip-free nominal (8 inversions); the front axle's in closed form (δ* − β_F).
+
+    Raises
+    ------
+    ValueError
+        As :func:`stable_inversion`, or for a towed implement (its train's slip is not modelled).
+    """
+    if implement.towed is not None:
+        raise ValueError("slip_response: a mounted implement only")
+    base, theta, tan_steering = _invert(path, implement, wheelbase, steering_limit, step)
+    basis = (np.ones_like(theta), np.cos(theta), np.sin(theta), tan_steering)
+    grid = base.grid
+    rear = np.empty((4, 4, len(grid)))
+    for j, q in enumerate(basis):
+        tables = []
+        for sign in (1.0, -1.0):
+            nom = _invert(path, implement, wheelbase, steering_limit, step, sign * eps * q)[0]
+            tables.append([np.interp(grid, nom.grid, getattr(nom, name))
+                           for name in ("lateral", "heading", "steering", "steering_slope")])
+        for k in range(4):
+            rear[j, k] = (tables[0][k] - tables[1][k]) / (2.0 * eps)
+    on_grid = (np.ones_like(grid), np.cos(base.heading), np.sin(base.heading), np.tan(base.steering))
+    front = np.empty((4, 2, len(grid)))
+    for j, q in enumerate(on_grid):
+        front[j, 0] = -q
+        front[j, 1] = -np.gradient(q, grid) * base.advance  # per metre O travels
+    return SlipResponse(start=base.start, step=step, rear=rear, front=front)
 
 
 _CACHE: dict[tuple, Nominal | ValueError] = {}
+
+
+def _cached(cache: dict, build, path: Path, implement: Implement, wheelbase: float, steering_limit: float,
+            step: float):
+    """``build(path, implement, wheelbase, steering_limit, step)``, cached in ``cache`` on the path's
+    geometry (its fingerprint) and the vehicle's, a refusal (``ValueError``) too; the oldest entry
+    goes beyond 64."""
+    key = (path.fingerprint(), repr(implement), wheelbase, steering_limit, step)
+    value = cache.get(key)
+    if value is None:
+        if len(cache) >= 64:
+            cache.pop(next(iter(cache)))
+        try:
+            value = build(path, implement, wheelbase, steering_limit, step)
+        except ValueError as exc:
+            value = exc
+        cache[key] = value
+    if isinstance(value, ValueError):
+        raise ValueError(str(value))
+    return value
 
 
 def nominal_for(path: Path, implement: Implement, wheelbase: float, steering_limit: float,
@@ -300,16 +492,13 @@ def nominal_for(path: Path, implement: Implement, wheelbase: float, steering_lim
     """:func:`stable_inversion`, cached on the path's geometry (its fingerprint) and the vehicle's:
     the runs of a study share one path and one vehicle, so the integration runs once per process
     (a refusal too: the same ``ValueError`` is raised again without integrating)."""
-    key = (path.fingerprint(), repr(implement), wheelbase, steering_limit, step)
-    nominal = _CACHE.get(key)
-    if nominal is None:
-        if len(_CACHE) >= 64:
-            _CACHE.pop(next(iter(_CACHE)))  # the oldest entry
-        try:
-            nominal = stable_inversion(path, implement, wheelbase, steering_limit, step)
-        except ValueError as exc:
-            nominal = exc
-        _CACHE[key] = nominal
-    if isinstance(nominal, ValueError):
-        raise ValueError(str(nominal))
-    return nominal
+    return _cached(_CACHE, stable_inversion, path, implement, wheelbase, steering_limit, step)
+
+
+_SLIP_CACHE: dict[tuple, SlipResponse | ValueError] = {}
+
+
+def slip_response_for(path: Path, implement: Implement, wheelbase: float, steering_limit: float,
+                      step: float = 0.05) -> SlipResponse:
+    """:func:`slip_response`, cached as :func:`nominal_for` (a refusal too)."""
+    return _cached(_SLIP_CACHE, slip_response, path, implement, wheelbase, steering_limit, step)

@@ -68,6 +68,17 @@ and read from tables, so a step costs what the curvature preview did.
   β_R, β_F = b + k a at each preview sample, entering the model as y' = θ̃ + β_R and
   θ̃' = δ/L − c + (β_F − β_R)/L, with gains from the same LQ problem (:func:`slip_gains`); every
   window sum is precomputed along the path;
+- about the nominal (a mounted implement, ``slip_nominal``, default on), the estimated slip enters
+  the nominal motion instead: with slip the zero dynamics are those of the lever seen from the
+  axle's velocity, R(−β_R) (I_s, I_y), and δ* = arctan(L κ / cos β_R + tan β_R) − β_F
+  (:func:`~.inversion.slip_response`). The nominal's first-order change with each term of the
+  slip model (β = Σ_j c_j q_j, q = 1, cos θ*, sin θ*, tan δ* along the nominal, c from the
+  estimate's b, k, the terrain and the speed) is tabulated once per path; a step adds Σ c_j times
+  those rows to x* and to the nominal's previewed command changes, and drops the slip preview.
+  The linear model's slip channel is the straight's: on the U-turn's R 5 m arc at 2 m/s, where
+  the rear axle's sideslip is 0.05 rad, it asks for 25 % less steering per radian of β_R than the
+  arc does and left the rear working point 3.4 cm off the arc with perfect sensors (0.3 cm with
+  the slip in the nominal);
 - its rate weight is scaled to the actuator's rate limit, ρ (0.5 / δ̇_max)²;
 - it blends two designs of the same LQ problem (``precise_rate_scale``, ``precise_band``,
   ``precise_ramp``): the *margin* design above (ρ) and a *precise* one (ρ times
@@ -100,7 +111,7 @@ from ..estimation import Predictor
 from ..plant.slip import GRAVITY
 from ..plant.vehicle import Implement, steady_turning_offset
 from .base import Law, LawParams, Observation, Status
-from .inversion import nominal_for
+from .inversion import nominal_for, slip_response_for
 from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
@@ -119,6 +130,10 @@ class PreviewParams(LawParams):
     output_correction: bool = Field(True, description="correct the model's e_I by the measured one (offset-free)")
     slip_preview: bool = Field(True, description="with an estimator: its slip model as a known disturbance, "
                                                  "previewed along the path")
+    slip_nominal: bool = Field(True, description="with an estimator, about the nominal (feedforward inversion), "
+                                                 "mounted implement: the slip model's first-order response in the "
+                                                 "nominal motion instead of its preview through the straight's "
+                                                 "linear model")
     crab_weight: float = Field(0.0, ge=0.0, le=1e3, description="field grade: weight of (θ̃ + β_R)², the heading "
                                                             "off the steady crab (rad⁻²·m²)")
     margin_error: float = Field(0.05, ge=0.0, le=10.0, description="field grade: m of implement error the loop must "
@@ -405,6 +420,7 @@ class OptimalPreview(Law):
         self._grid_key = None
         self._grid: tuple[float, np.ndarray] = (0.0, np.zeros(0))
         self._bend_step = None
+        self._model_speed_last: tuple = (None, None)  # (speed, model_speed's answer)
         self._bend_weights = (0, np.zeros(1))
         self._predictor = None
         self._heading_key = None
@@ -414,6 +430,8 @@ class OptimalPreview(Law):
         self._nominal_tables: dict = {}  # (path, speed, design) → the nominal's previewed changes
         self._inversion_choice: dict = {}  # id(path) → (path, whether its steps regulate about the nominal)
         self._nominal_held = None  # (path, its nominal)
+        self._slip_response_held = None  # (path, its slip response)
+        self._slip_choice = None  # (path, whether the slip enters the nominal)
         self._precise = 0.0  # λ, the precise design's share
         self._primed = False
 
@@ -429,11 +447,15 @@ class OptimalPreview(Law):
         """(v, h): the speed the models take (|speed| within 0.05–25 m/s, to the mm/s) and its step
         h = v T (m); the lever's bend weights are brought to h (every gain lookup calls this first,
         so that another speed's query cannot leave them stale)."""
+        last = self._model_speed_last
+        if speed == last[0]:  # the last call's speed (the bend weights are its step's)
+            return last[1]
         v = round(min(max(abs(speed), 0.05), 25.0), 3)
         step = round(v * self.control_period, 6)
         if self._bend_step != step:
             self._bend_weights = _bend_weights(self.implement.longitudinal, step)
             self._bend_step = step
+        self._model_speed_last = (speed, (v, step))
         return v, step
 
     def gains(self, speed: float):
@@ -547,12 +569,15 @@ class OptimalPreview(Law):
         u_prev = nominal.command_at(s - half, v * self.actuator.time_constant)
         return y_n, th_n, th2_n, d_n, u_prev
 
-    def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float) -> float:
+    def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float,
+                             coeffs: tuple | None = None) -> float:
         """Σ f_i Δu*_(k+i) over the preview (:func:`nominal_gains`), read from a table along the
         path (cached per path, speed and design): the nominal's steps are marched along it, its
-        foot point advancing h ds/dℓ per step, so that the i-th gain meets the i-th step's change."""
+        foot point advancing h ds/dℓ per step, so that the i-th gain meets the i-th step's change.
+        With the slip's ``coeffs`` (:meth:`_slip_coefficients`), the same sums of the slip
+        response's command changes, weighted by them, are added (one table per basis)."""
         v, step = self.model_speed(speed)
-        key = (id(path), v, rate_weight, heading_weight)
+        key = (id(path), v, rate_weight, heading_weight, coeffs is not None)
         cached = self._nominal_tables.get(key)
         if cached is None or cached[0] is not path:
             f = self._nominal_gains(v, step, rate_weight, heading_weight)
@@ -564,9 +589,19 @@ class OptimalPreview(Law):
             at = np.array(at)
             half = 0.5 * step * np.interp(at, nominal.grid, nominal.advance)
             lag = v * self.actuator.time_constant
-            changes = nominal.command(at + half, lag) - nominal.command(at - half, lag)
-            padded = np.concatenate([changes, np.zeros(len(f) - 1)])
-            cached = (path, at.tolist(), np.correlate(padded, f, "valid").tolist())
+            zeros = np.zeros(len(f) - 1)
+
+            def sums(changes: np.ndarray) -> list[float]:
+                return np.correlate(np.concatenate([changes, zeros]), f, "valid").tolist()
+
+            table = sums(nominal.command(at + half, lag) - nominal.command(at - half, lag))
+            if coeffs is not None:  # the slip response's commands δ_j + lag slope_j, per basis
+                response, grid = self._slip_response(path), nominal.grid
+                columns = [sums(np.interp(at + half, grid, d + lag * k) - np.interp(at - half, grid, d + lag * k))
+                           for d, k in [(response.rear[j, 2], response.rear[j, 3]) for j in range(4)]
+                           + [(response.front[j, 0], response.front[j, 1]) for j in range(4)]]
+                table = [tuple(row) for row in zip(table, *columns)]
+            cached = (path, at.tolist(), table)
             if len(self._nominal_tables) >= 8:
                 self._nominal_tables.clear()
             self._nominal_tables[key] = cached
@@ -574,7 +609,68 @@ class OptimalPreview(Law):
         if s <= at[0] or s >= at[-1]:
             return 0.0
         j = bisect.bisect_right(at, s) - 1  # np.interp's arithmetic, on plain floats
-        return (table[j + 1] - table[j]) / (at[j + 1] - at[j]) * (s - at[j]) + table[j]
+        w = (s - at[j]) / (at[j + 1] - at[j])
+        if coeffs is None:
+            return (table[j + 1] - table[j]) / (at[j + 1] - at[j]) * (s - at[j]) + table[j]
+        r0, r1 = table[j], table[j + 1]
+        total = r0[0] + w * (r1[0] - r0[0])
+        for c, a, b in zip(coeffs, r0[1:], r1[1:]):
+            total += c * (a + w * (b - a))
+        return total
+
+    def _slip_response(self, path):
+        """The nominal's slip response (:func:`~.inversion.slip_response_for`), held for the path."""
+        held = self._slip_response_held
+        if held is None or held[0] is not path:
+            held = self._slip_response_held = (path, slip_response_for(
+                path, self.implement, self.geometry.wheelbase, self.geometry.steering_limit))
+        return held[1]
+
+    def _slip_nominal_on(self, path) -> bool:
+        """Whether the estimated slip enters the nominal (``slip_nominal`` with ``slip_preview``, a
+        mounted implement, a slip response that exists; decided once per path)."""
+        if not (self.params.slip_nominal and self.params.slip_preview) or self.implement.towed is not None:
+            return False
+        cached = self._slip_choice
+        if cached is not None and cached[0] is path:
+            return cached[1]
+        try:
+            self._slip_response(path)
+            on = True
+        except ValueError:  # the nominal exists (the caller checked) but a perturbed one does not
+            on = False
+        self._slip_choice = (path, on)
+        return on
+
+    def _slip_coefficients(self, est) -> tuple:
+        """c_R (4) then c_F (4) of :data:`~.inversion.SLIP_BASIS` from the estimator's slip model
+        β = b + k a, a = g (n_y cos θ − n_x sin θ) − v² tan δ / L."""
+        nx, ny = est.terrain
+        v2_l = est.speed * est.speed / self.geometry.wheelbase
+        k_r, k_f = est.rear_gain, est.front_gain
+        return (est.rear_offset, k_r * GRAVITY * ny, -k_r * GRAVITY * nx, -k_r * v2_l,
+                est.front_offset, k_f * GRAVITY * ny, -k_f * GRAVITY * nx, -k_f * v2_l)
+
+    def _with_slip(self, path, nominal: tuple, coeffs: tuple, s: float, speed: float, step: float) -> tuple:
+        """The nominal state (:meth:`_nominal_state`) plus the slip response's first-order change,
+        (y*, θ̃*, θ̃_2*, δ*) at ``s`` and u*_(k−1) half a step back (as the nominal's)."""
+        response = self._slip_response(path)
+        y_n, th_n, th2_n, d_n, u_n = nominal
+        i, w = response.index(s)
+        row0, row1 = response.combined(i, coeffs), response.combined(i + 1, coeffs)
+        g = 1.0 - w
+        dth = g * row0[1] + w * row1[1]
+        y_n += g * row0[0] + w * row1[0]
+        th_n += dth
+        th2_n += dth
+        d_n += g * row0[2] + w * row1[2]
+        v, _ = self.model_speed(speed)
+        lag = v * self.actuator.time_constant
+        j, w = response.index(s - 0.5 * step * self._nominal(path).advance_at(s))
+        if j != i:
+            row0, row1 = response.combined(j, coeffs), response.combined(j + 1, coeffs)
+        u_n += (1.0 - w) * (row0[2] + lag * row0[3]) + w * (row1[2] + lag * row1[3])
+        return y_n, th_n, th2_n, d_n, u_n
 
     def _nominal_gains(self, speed: float, step: float, rate_weight: float, heading_weight: float) -> np.ndarray:
         """The preview gains of the nominal's command changes (:func:`nominal_gains`) of this law's
@@ -781,12 +877,16 @@ class OptimalPreview(Law):
                                            obs.implement_s + ahead)
         u = self._last
         nominal = None
+        coeffs = None
         if self._inversion_on(path):
             nominal = self._nominal_state(path, s_o, th_path, obs.speed, margin[2])
+            if est is not None and self._slip_nominal_on(path):
+                coeffs = self._slip_coefficients(est)
+                nominal = self._with_slip(path, nominal, coeffs, s_o, obs.speed, margin[2])
         elif self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
             dy, dd = steady_state_shift(lever_curvature(obs, ahead, i_s), self.geometry.wheelbase, self.implement)
             y, d, u = y - dy, d - dd, u - dd
-        state = (y, th, d, u, s_o, e_i, nominal)
+        state = (y, th, d, u, s_o, e_i, nominal, coeffs)
         share = self.precise_share(e_i)
         rho = self.field_rate_weight()
         du = 0.0 if share >= 1.0 else self._field_du(obs, margin, state, rho)
@@ -811,14 +911,14 @@ class OptimalPreview(Law):
         x* or None): feedback, curvature preview (or the nominal's), slip preview, output
         correction."""
         (K, n0, g, const, f_r_sum, _), slip, step = gains
-        y, th, d, u, s_o, e_i, nominal = state
+        y, th, d, u, s_o, e_i, nominal, coeffs = state
         path, est = obs.path, obs.estimate
         tables = self._field_tables(path, step, g, slip)
         if nominal is not None:  # about the nominal motion: its feed-forward instead of the curvature's
             ff = self._nominal_feedforward(path, s_o, obs.speed, rate_weight,
-                                           self.params.heading_weight + self.params.crab_weight)
+                                           self.params.heading_weight + self.params.crab_weight, coeffs)
             du = self._nominal_du(K, f_r_sum, (y, th, d, u), nominal, ff, e_i)
-            if est is not None and self.params.slip_preview:
+            if est is not None and self.params.slip_preview and coeffs is None:
                 du -= self._slip_term(est, tables, s_o, step)
             return du
         du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
