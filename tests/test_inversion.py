@@ -288,7 +288,7 @@ def test_the_slip_response_is_the_first_order_of_the_exact_nominal_with_slip(i_s
     """Along a U-turn with transitions (heading through π, so the slope's terms change sign), the
     slip-free nominal plus the response's first order is the exact nominal with slip (the
     inversion's fixed point) to second order: the error falls about fourfold when the slip is
-    halved, and for the field's slips at 2 m/s (~0.03–0.06 rad) it is within 3.5 mm / mrad, where the
+    halved, and for the field's slips at 2 m/s (~0.03–0.06 rad) it is within 6 mm / mrad, where the
     slip-free nominal is 2–7 cm / cmrad off. (The second order is mostly the slip's dependence on its own
     steering, k v² / L = 0.08 per rad of δ*.)"""
     from offset_tracking.controllers.inversion import slip_response
@@ -301,8 +301,9 @@ def test_the_slip_response_is_the_first_order_of_the_exact_nominal_with_slip(i_s
     inside = (grid > 2.0) & (grid < path.length - 2.0)
     errors = []
     for scale in (1.0, 0.5):
-        c_r = [scale * c for c in (0.004, 0.03 * 9.81 * -0.0998, 0.0, -0.03 * 4.0 / L)]  # b, k g n_y, −k g n_x, −k v²/L
-        c_f = [scale * c for c in (0.003, 0.04 * 9.81 * -0.0998, 0.0, -0.04 * 4.0 / L)]
+        n_x, n_y = 0.0998 * math.cos(-0.8), 0.0998 * math.sin(-0.8)  # 0.1 rad, downhill south-east: both terms
+        c_r = [scale * c for c in (0.004, 0.03 * 9.81 * n_y, -0.03 * 9.81 * n_x, -0.03 * 4.0 / L)]  # b, kgn_y, −kgn_x, −kv²/L
+        c_f = [scale * c for c in (0.003, 0.04 * 9.81 * n_y, -0.04 * 9.81 * n_x, -0.04 * 4.0 / L)]
         exact = _exact_with_slip(path, imp, c_r, c_f, 2.0)
         first = {"lateral": base.lateral.copy(), "heading": base.heading.copy(), "steering": base.steering.copy()}
         for j in range(4):
@@ -317,7 +318,7 @@ def test_the_slip_response_is_the_first_order_of_the_exact_nominal_with_slip(i_s
                 assert np.max(np.abs(getattr(base, name)[inside] - truth)) > 0.02  # what the response closes
         errors.append(row)
     for full, half in zip(*errors):
-        assert full < 4e-3
+        assert full < 7e-3
         assert full / half > 3.0  # second order: the response is the exact first order
     # the front axle's response is −q_j exactly (δ* − β_F); on a long arc the rear offset's is the
     # crab turn's derivative (closed form, central differences)
@@ -378,3 +379,77 @@ def test_with_the_slip_in_the_nominal_the_rear_working_point_holds_a_tight_arc_a
         arc_median[on] = run.metrics["turn_arc"]["median_abs"]
     assert arc_median[False] > 0.02
     assert arc_median[True] < 0.005
+
+
+
+def test_the_law_s_slip_coefficients_are_the_estimator_s_slip_model():
+    """Σ_j c_j q_j(θ, δ) is the estimate's own β = b + k a (Estimate.sideslip) at any heading and
+    steering, on a slope falling in any direction (the signs of n_x, n_y and of the v² term)."""
+    from offset_tracking.estimation.ekf import Estimate
+    sc = load_scenario("path1_rear_field")
+    law = sc.build_controller(sc.params_for("optimal_preview"))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        fall, slope = rng.uniform(-math.pi, math.pi), rng.uniform(0.0, 0.2)
+        est = Estimate(0.0, 0.0, 0.0, 0.0, 0.0, *rng.normal(0.0, 0.02, 4), (math.sin(slope) * math.cos(fall),
+                       math.sin(slope) * math.sin(fall)), rng.uniform(0.3, 3.0), 0.0, 0.0, 0.25, None, 0)
+        c = law._slip_coefficients(est)
+        heading, delta = rng.uniform(-math.pi, math.pi), rng.uniform(-0.5, 0.5)
+        q = (1.0, math.cos(heading), math.sin(heading), math.tan(delta))
+        rear, front = est.sideslip(heading, math.tan(delta) / law.geometry.wheelbase)
+        assert sum(a * b for a, b in zip(c[:4], q)) == pytest.approx(rear, abs=1e-12)
+        assert sum(a * b for a, b in zip(c[4:], q)) == pytest.approx(front, abs=1e-12)
+
+
+def test_the_law_adds_the_slip_response_to_the_nominal_it_regulates_about():
+    """_with_slip is the nominal plus Σ c_j times the response's rows, interpolated at O's foot point
+    (and, for the command, half a step back, its slope times the lag): against the arrays."""
+    from offset_tracking.controllers.inversion import slip_response
+    sc = load_scenario("uturn_rear_v2")
+    law = sc.build_controller(sc.params_for("optimal_preview"))
+    path = sc.build_path()
+    response = slip_response(path, law.implement, law.geometry.wheelbase, law.geometry.steering_limit)
+    nominal = law._nominal(path)
+    c = (0.003, -0.02, 0.01, -0.05, 0.002, -0.03, 0.015, -0.07)
+    grid, speed, step = nominal.grid, 2.0, 0.1
+    for s in (5.0, 18.3, 24.7, 40.0):
+        heading = path.pose(s)[2]
+        base = law._nominal_state(path, s, heading, speed, step)
+        y, th, th2, d, u = law._with_slip(path, base, c, s, speed, step)
+        change = [sum(c[j] * np.interp(s, grid, response.rear[j, k]) for j in range(4)) for k in range(3)]
+        change[2] += sum(c[4 + j] * np.interp(s, grid, response.front[j, 0]) for j in range(4))
+        assert (y - base[0], th - base[1], d - base[3]) == pytest.approx(tuple(change), abs=1e-12)
+        assert th2 - base[2] == pytest.approx(change[1], abs=1e-12)
+        back = s - 0.5 * step * nominal.advance_at(s)
+        lag = speed * law.actuator.time_constant
+        command = sum(c[j] * np.interp(back, grid, response.rear[j, 2] + lag * response.rear[j, 3]) for j in range(4))
+        command += sum(c[4 + j] * np.interp(back, grid, response.front[j, 0] + lag * response.front[j, 1])
+                       for j in range(4))
+        assert u - base[4] == pytest.approx(command, abs=1e-12)
+
+
+def test_a_short_lever_s_slip_response_does_not_depend_on_the_difference_step():
+    """Both differences run on the same sub-steps: a 10 cm lever's response to an offset (two
+    sub-steps per sample, the ± runs' own counts would differ) is the same for eps 1e-3 and 3e-4
+    within 1e-4 (with each run's own count the steering's differed by 5e-3), and the other bases'
+    within 0.3 % of their size."""
+    from offset_tracking.controllers.inversion import slip_response
+    path = _bend(8.0, "left", 3.0)
+    imp = Implement(0.1, 0.5)
+    a = slip_response(path, imp, L, LIMIT, eps=1e-3)
+    b = slip_response(path, imp, L, LIMIT, eps=3e-4)
+    assert np.max(np.abs(a.rear[0, :3] - b.rear[0, :3])) < 1e-4
+    assert np.max(np.abs(a.rear[:, :3] - b.rear[:, :3])) < 3e-3 * np.max(np.abs(a.rear[:, :3]))
+
+
+def test_a_slip_that_turns_the_lever_past_the_axle_is_refused():
+    """Seen from the axle's velocity the lever (0.1, 1.0) m lies behind the axle for β_R below
+    −0.1 rad: the zero dynamics' stable direction flips, and the inversion says so instead of
+    integrating the wrong way."""
+    from offset_tracking.controllers.inversion import _invert, _sigma
+    path = _bend(10.0, "left", 3.0)
+    imp = Implement(0.1, 1.0)
+    n = len(_sigma(path, imp, 0.05))
+    with pytest.raises(ValueError, match="onto or past the axle"):
+        _invert(path, imp, L, LIMIT, 0.05, np.full(n, -0.15))
+    _invert(path, imp, L, LIMIT, 0.05, np.full(n, -0.05))  # within it: integrates

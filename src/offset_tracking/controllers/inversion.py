@@ -162,15 +162,22 @@ class Nominal:
 _MAX_PARTS = 50
 
 
+def _sub_steps(step: float, speed: float, lever: float) -> int:
+    """RK4 sub-steps per sample of ``step`` for Q moving ``speed`` per σ on a lever of x-part
+    ``lever`` (m): h |Q'| / |l_x| at most 0.5; more than :data:`_MAX_PARTS` means the lever's limit."""
+    return math.ceil(2.0 * step * speed / abs(lever)) if lever != 0.0 else _MAX_PARTS + 1
+
+
 def _body_on_curve(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
-                   lever: tuple[float, float], slip: np.ndarray | None = None):
+                   lever: tuple[float, float], slip: np.ndarray | None = None, parts: int | None = None):
     """One stage (module docstring): the body whose point at ``lever`` = (l_x, l_y) is at (qx, qy)
     with velocity (vx, vy) per unit σ, on the samples ``sigma`` (uniform, straight at both ends).
     ``slip``: the axle's sideslip β on the samples (rad; its velocity along θ + β): the zero dynamics
     are then those of the lever seen from the velocity's direction, R(−β) l (its x-part
-    l_x cos β + l_y sin β). Returns θ, dθ/dσ, the axle's (x, y) and its speed along θ + β per unit σ."""
+    l_x cos β + l_y sin β; ``parts``, its RK4 sub-steps per sample, else from the lever). Returns θ,
+    dθ/dσ, the axle's (x, y) and its speed along θ + β per unit σ."""
     if slip is not None and np.any(slip):
-        return _body_with_slip(sigma, qx, qy, vx, vy, lever, slip)
+        return _body_with_slip(sigma, qx, qy, vx, vy, lever, slip, parts)
     l_x, l_y = lever
     step = float(sigma[1] - sigma[0])
     size = np.hypot(vx, vy)
@@ -216,17 +223,24 @@ def _body_on_curve(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.nda
 
 
 def _body_with_slip(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
-                    lever: tuple[float, float], slip: np.ndarray):
+                    lever: tuple[float, float], slip: np.ndarray, parts: int | None = None):
     """:func:`_body_on_curve` with the axle's sideslip β(σ): dθ/dσ = n(θ + β) · dQ/dσ / l'_x with
     l' = R(−β) l (the axle's velocity normal to θ + β is zero, so Q's normal to it is θ̇ l'_x), by
-    classical Runge–Kutta in the stable direction (β linear between samples); the speed of the axle
-    along θ + β per σ is t(θ + β) · dQ/dσ + l'_y dθ/dσ."""
+    classical Runge–Kutta in the stable direction (β linear between samples) with ``parts``
+    sub-steps per sample (default: from the shortest l'_x; the lever's limit beyond
+    :data:`_MAX_PARTS`); the speed of the axle along θ + β per σ is t(θ + β) · dQ/dσ + l'_y dθ/dσ.
+    A slip that turns l'_x to the other side of the axle (or onto it) is refused: the stable
+    direction would change."""
     l_x, l_y = lever
     step = float(sigma[1] - sigma[0])
     size = np.hypot(vx, vy)
-    lx_min = float(np.min(np.abs(l_x * np.cos(slip) + l_y * np.sin(slip))))
-    parts = math.ceil(2.0 * step * float(np.max(size)) / lx_min) if lx_min > 0.0 else _MAX_PARTS + 1
-    if parts > _MAX_PARTS:  # the lever's limit: the velocity along Q's, the body turned by −β from it
+    lx = l_x * np.cos(slip) + l_y * np.sin(slip)
+    if l_x != 0.0 and np.any(lx * l_x <= 0.0):
+        raise ValueError(f"stable inversion: a sideslip of {float(np.max(np.abs(slip))):.3f} rad turns the lever "
+                         f"({l_x:g}, {l_y:g}) m onto or past the axle, seen from its velocity")
+    if parts is None:
+        parts = _sub_steps(step, float(np.max(size)), float(np.min(np.abs(lx))))
+    if l_x == 0.0 or parts > _MAX_PARTS:  # the lever's limit: along Q's velocity, turned by −β from it
         theta = np.unwrap(np.arctan2(vy, vx)) - slip
         dtheta = np.gradient(theta, sigma)
     else:
@@ -329,10 +343,10 @@ def _sigma(path: Path, implement: Implement, step: float) -> np.ndarray:
 
 
 def _invert(path: Path, implement: Implement, wheelbase: float, steering_limit: float, step: float,
-            rear_slip: np.ndarray | None = None, front_slip: np.ndarray | None = None):
+            rear_slip: np.ndarray | None = None, front_slip: np.ndarray | None = None, parts: int | None = None):
     """:func:`stable_inversion` with the rear and front axles' sideslip on the samples
-    :func:`_sigma` (rad; the tractor's, for a towed implement): (the nominal, θ on the samples,
-    tan δ* on the samples)."""
+    :func:`_sigma` (rad; the tractor's, for a towed implement; ``parts``: the tractor stage's RK4
+    sub-steps with slip): (the nominal, θ on the samples, tan δ* on the samples)."""
     towed = implement.towed
     levers = _levers(implement)
     sigma = _sigma(path, implement, step)
@@ -348,7 +362,7 @@ def _invert(path: Path, implement: Implement, wheelbase: float, steering_limit: 
         qx, qy = wx + d * cos2, wy + d * sin2
         vx, vy = w_speed * cos2 - d * dth2 * sin2, w_speed * sin2 + d * dth2 * cos2
         levers = levers[1:]
-    theta, dtheta, ox, oy, speed = _body_on_curve(sigma, qx, qy, vx, vy, levers[0], rear_slip)
+    theta, dtheta, ox, oy, speed = _body_on_curve(sigma, qx, qy, vx, vy, levers[0], rear_slip, parts)
     _moving_forward(speed, sigma, "the rear axle", implement)
     if rear_slip is None and front_slip is None:
         steering = np.arctan(wheelbase * dtheta / speed)
@@ -448,19 +462,26 @@ def slip_response(path: Path, implement: Implement, wheelbase: float, steering_l
     basis = (np.ones_like(theta), np.cos(theta), np.sin(theta), tan_steering)
     grid = base.grid
     rear = np.empty((4, 4, len(grid)))
+    l_x, l_y = implement.longitudinal, implement.lateral
     for j, q in enumerate(basis):
         tables = []
+        # both differences on the same sub-steps (the shorter lever's of the two), so that their
+        # difference is the slip's, not the discretisation's
+        shortest = min(float(np.min(np.abs(l_x * np.cos(b) + l_y * np.sin(b)))) for b in (eps * q, -eps * q))
+        parts = _sub_steps(step, 1.0, shortest)  # the working point moves along the path at unit speed per σ
         for sign in (1.0, -1.0):
-            nom = _invert(path, implement, wheelbase, steering_limit, step, sign * eps * q)[0]
+            nom = _invert(path, implement, wheelbase, steering_limit, step, sign * eps * q, parts=parts)[0]
             tables.append([np.interp(grid, nom.grid, getattr(nom, name))
                            for name in ("lateral", "heading", "steering", "steering_slope")])
         for k in range(4):
             rear[j, k] = (tables[0][k] - tables[1][k]) / (2.0 * eps)
     on_grid = (np.ones_like(grid), np.cos(base.heading), np.sin(base.heading), np.tan(base.steering))
     front = np.empty((4, 2, len(grid)))
+    clipped = np.abs(base.steering) >= steering_limit  # at the limit more steering is not there
     for j, q in enumerate(on_grid):
-        front[j, 0] = -q
-        front[j, 1] = -np.gradient(q, grid) * base.advance  # per metre O travels
+        held = np.where(clipped, 0.0, q)
+        front[j, 0] = -held
+        front[j, 1] = -np.gradient(held, grid) * base.advance  # per metre O travels
     return SlipResponse(start=base.start, step=step, rear=rear, front=front)
 
 

@@ -618,6 +618,15 @@ class OptimalPreview(Law):
             total += c * (a + w * (b - a))
         return total
 
+    def prepare(self, path, speed: float) -> None:
+        """Build the path's nominal (and decide ``feedforward``'s choice) and, for a field actuator
+        (dead time in the law's model), its slip response, before the first step: on a long path
+        they take up to a few tenths of a second (cached per path and vehicle in the process)."""
+        if path is None or not self._inversion_on(path):
+            return
+        if self.actuator.dead_time > 0.0:
+            self._slip_nominal_on(path)
+
     def _slip_response(self, path):
         """The nominal's slip response (:func:`~.inversion.slip_response_for`), held for the path."""
         held = self._slip_response_held
@@ -667,7 +676,9 @@ class OptimalPreview(Law):
         v, _ = self.model_speed(speed)
         lag = v * self.actuator.time_constant
         j, w = response.index(s - 0.5 * step * self._nominal(path).advance_at(s))
-        if j != i:
+        if j == i - 1:  # half a step back is in the cell before (the usual case): its upper row is known
+            row0, row1 = response.combined(j, coeffs), row0
+        elif j != i:
             row0, row1 = response.combined(j, coeffs), response.combined(j + 1, coeffs)
         u_n += (1.0 - w) * (row0[2] + lag * row0[3]) + w * (row1[2] + lag * row1[3])
         return y_n, th_n, th2_n, d_n, u_n
@@ -880,9 +891,12 @@ class OptimalPreview(Law):
         coeffs = None
         if self._inversion_on(path):
             nominal = self._nominal_state(path, s_o, th_path, obs.speed, margin[2])
-            if est is not None and self._slip_nominal_on(path):
+            if est is not None:
                 coeffs = self._slip_coefficients(est)
-                nominal = self._with_slip(path, nominal, coeffs, s_o, obs.speed, margin[2])
+                if any(coeffs) and self._slip_nominal_on(path):
+                    nominal = self._with_slip(path, nominal, coeffs, s_o, obs.speed, margin[2])
+                else:  # no slip estimated (an estimator without slip states), or no slip nominal
+                    coeffs = None
         elif self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
             dy, dd = steady_state_shift(lever_curvature(obs, ahead, i_s), self.geometry.wheelbase, self.implement)
             y, d, u = y - dy, d - dd, u - dd
