@@ -112,8 +112,8 @@ def test_the_steady_offset_puts_the_working_point_on_the_circle(c, hx, hy, d, wx
         y_d = steady_offset(c, params)
     except ValueError:
         return  # too tight a circle for this implement: refused, not a number
-    if abs(c) < 1e-9:
-        assert y_d == pytest.approx(-(hy + wy))
+    if abs(c) < 1e-9:  # the straight's offset, to first order in c over the train's length
+        assert y_d == pytest.approx(-(hy + wy), abs=1e-12 + abs(c) * (abs(hx) + abs(hy) + d + abs(wx) + abs(wy)) ** 2)
         return
     radius = 1.0 / abs(c)
     r0 = radius - math.copysign(1.0, c) * y_d  # the rear axle's radius
