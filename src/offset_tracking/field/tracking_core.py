@@ -394,8 +394,7 @@ class TrackingCore:
         if self.implement.side_shift is not None:
             timeouts["shift"] = implement_timeout
         self.watchdog = Watchdog(timeouts)
-        self.path = path
-        self.reset()
+        self.set_path(path)
 
     def reset(self) -> None:
         """Forget every input, the controller's state and where the robot was on the path."""
@@ -415,9 +414,13 @@ class TrackingCore:
         self.picked_up: tuple[float, float] | None = None
 
     def set_path(self, path: Path) -> None:
-        """Follow a new path from now on (everything else is :meth:`reset` too)."""
+        """Follow a new path from now on (everything else is :meth:`reset` too); the law gets ready
+        for it at the cruise speed (:meth:`~offset_tracking.controllers.base.Controller.prepare`:
+        the NMPC builds its problem, the preview law its nominal), so that the first command is on
+        time."""
         self.path = path
         self.reset()
+        self.controller.prepare(path, self.cruise_speed)
 
     # ---- inputs ---------------------------------------------------------------------------
 
