@@ -402,8 +402,9 @@ def test_the_law_s_slip_coefficients_are_the_estimator_s_slip_model():
 
 
 def test_the_law_adds_the_slip_response_to_the_nominal_it_regulates_about():
-    """_with_slip is the nominal plus Σ c_j times the response's rows, interpolated at O's foot point
-    (and, for the command, half a step back, its slope times the lag): against the arrays."""
+    """The nominal state with the slip's coefficients is the nominal plus Σ c_j times the
+    response's rows, interpolated at O's foot point (and, for the command, half a step back, its
+    slope times the lag): against the arrays."""
     from offset_tracking.controllers.inversion import slip_response
     sc = load_scenario("uturn_rear_v2")
     law = sc.build_controller(sc.params_for("optimal_preview"))
@@ -415,7 +416,7 @@ def test_the_law_adds_the_slip_response_to_the_nominal_it_regulates_about():
     for s in (5.0, 18.3, 24.7, 40.0):
         heading = path.pose(s)[2]
         base = law._nominal_state(path, s, heading, speed, step)
-        y, th, th2, d, u = law._with_slip(path, base, c, s, speed, step)
+        y, th, th2, d, u = law._nominal_state(path, s, heading, speed, step, c)
         change = [sum(c[j] * np.interp(s, grid, response.rear[j, k]) for j in range(4)) for k in range(3)]
         change[2] += sum(c[4 + j] * np.interp(s, grid, response.front[j, 0]) for j in range(4))
         assert (y - base[0], th - base[1], d - base[3]) == pytest.approx(tuple(change), abs=1e-12)

@@ -184,7 +184,7 @@ def _body_on_curve(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.nda
     # sub-steps where the lever is short: h |Q'| / |l_x| at most 0.5 (RK4's stability needs < 2.8);
     # below a lever of 2 mm (more than 50 sub-steps) the body is taken to head along Q's velocity at
     # once, the lever's limit (an error of the order of the lever)
-    parts = math.ceil(2.0 * step * float(np.max(size)) / abs(l_x)) if l_x != 0.0 else 0
+    parts = _sub_steps(step, float(np.max(size)), l_x)
     if l_x == 0.0 or parts > _MAX_PARTS:  # Q on the axle: the body heads along Q's velocity
         theta = np.unwrap(np.arctan2(vy, vx))
         dtheta = np.gradient(theta, sigma)
@@ -270,7 +270,6 @@ def _body_with_slip(sigma: np.ndarray, qx: np.ndarray, qy: np.ndarray, vx: np.nd
                 th += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
             out.append(th)
         theta = np.array(out)[order]
-        lx = l_x * np.cos(slip) + l_y * np.sin(slip)
         dtheta = (-np.sin(theta + slip) * vx + np.cos(theta + slip) * vy) / lx
     cos_t, sin_t = np.cos(theta), np.sin(theta)
     ax = qx - (l_x * cos_t - l_y * sin_t)

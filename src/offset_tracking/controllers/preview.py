@@ -556,18 +556,21 @@ class OptimalPreview(Law):
         self._inversion_choice[id(path)] = (path, on)
         return on
 
-    def _nominal_state(self, path, s: float, path_heading: float, speed: float, step: float) -> tuple:
+    def _nominal_state(self, path, s: float, path_heading: float, speed: float, step: float,
+                       coeffs: tuple | None = None) -> tuple:
         """x* at O's arc length ``s`` (:mod:`.inversion`; ``path_heading`` the path's heading there):
         (y*, θ̃*, θ̃_2*, δ*, u*_(k−1)), θ̃_2* a towed implement's (θ̃* when mounted); the commands
         are those of a zero-order hold over the step (O travels h = v T, its foot point h ds/dℓ),
         u*_k = u* half a step ahead, with u* = δ* + v τ dδ*/dℓ (the command that leads the lagged
-        actuator onto δ*)."""
+        actuator onto δ*). With the slip's ``coeffs`` (:meth:`_slip_coefficients`), plus the slip
+        response's first-order change (:meth:`_with_slip`)."""
         nominal = self._nominal(path)
         y_n, th_n, th2_n, d_n = nominal.at(s, path_heading)
         half = 0.5 * step * nominal.advance_at(s)
         v, _ = self.model_speed(speed)  # the speed the changes' table takes (above 0.05 m/s)
-        u_prev = nominal.command_at(s - half, v * self.actuator.time_constant)
-        return y_n, th_n, th2_n, d_n, u_prev
+        lag = v * self.actuator.time_constant
+        state = (y_n, th_n, th2_n, d_n, nominal.command_at(s - half, lag))
+        return state if coeffs is None else self._with_slip(path, state, coeffs, s, half, lag)
 
     def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float,
                              coeffs: tuple | None = None) -> float:
@@ -660,9 +663,9 @@ class OptimalPreview(Law):
         return (est.rear_offset, k_r * GRAVITY * ny, -k_r * GRAVITY * nx, -k_r * v2_l,
                 est.front_offset, k_f * GRAVITY * ny, -k_f * GRAVITY * nx, -k_f * v2_l)
 
-    def _with_slip(self, path, nominal: tuple, coeffs: tuple, s: float, speed: float, step: float) -> tuple:
-        """The nominal state (:meth:`_nominal_state`) plus the slip response's first-order change,
-        (y*, θ̃*, θ̃_2*, δ*) at ``s`` and u*_(k−1) half a step back (as the nominal's)."""
+    def _with_slip(self, path, nominal: tuple, coeffs: tuple, s: float, half: float, lag: float) -> tuple:
+        """The nominal state ``nominal`` plus the slip response's first-order change, (y*, θ̃*, θ̃_2*,
+        δ*) at ``s`` and u*_(k−1) = δ* + ``lag`` dδ*/dℓ at s − ``half`` (as :meth:`_nominal_state`)."""
         response = self._slip_response(path)
         y_n, th_n, th2_n, d_n, u_n = nominal
         i, w = response.index(s)
@@ -673,9 +676,7 @@ class OptimalPreview(Law):
         th_n += dth
         th2_n += dth
         d_n += g * row0[2] + w * row1[2]
-        v, _ = self.model_speed(speed)
-        lag = v * self.actuator.time_constant
-        j, w = response.index(s - 0.5 * step * self._nominal(path).advance_at(s))
+        j, w = response.index(s - half)
         if j == i - 1:  # half a step back is in the cell before (the usual case): its upper row is known
             row0, row1 = response.combined(j, coeffs), row0
         elif j != i:
@@ -890,13 +891,11 @@ class OptimalPreview(Law):
         nominal = None
         coeffs = None
         if self._inversion_on(path):
-            nominal = self._nominal_state(path, s_o, th_path, obs.speed, margin[2])
             if est is not None:
                 coeffs = self._slip_coefficients(est)
-                if any(coeffs) and self._slip_nominal_on(path):
-                    nominal = self._with_slip(path, nominal, coeffs, s_o, obs.speed, margin[2])
-                else:  # no slip estimated (an estimator without slip states), or no slip nominal
+                if not (any(coeffs) and self._slip_nominal_on(path)):  # no slip estimated, or no slip nominal
                     coeffs = None
+            nominal = self._nominal_state(path, s_o, th_path, obs.speed, margin[2], coeffs)
         elif self._steady_map_on():  # the exact steady state of this curvature onto the linear model's
             dy, dd = steady_state_shift(lever_curvature(obs, ahead, i_s), self.geometry.wheelbase, self.implement)
             y, d, u = y - dy, d - dd, u - dd
