@@ -161,6 +161,9 @@ class Predictor:
         k = bisect.bisect_right(times, t0 - dead + 1e-9) - 1
         nk = len(times)
         u = values[k] if k >= 0 else self.initial_command
+        # the next command's time (inf: none), the command clipped to the limit
+        next_t = times[k + 1] if k + 1 < nk else math.inf
+        target_u = -limit if u < -limit else (limit if u > limit else u)
         gnx, gny = GRAVITY * terrain[0], GRAVITY * terrain[1]
         if slip is not None:
             b_r, k_r, b_f, k_f = slip
@@ -168,31 +171,39 @@ class Predictor:
         else:
             use_slip = False
         v2 = speed * speed
+        ds_h = speed * h  # a full step's travel and largest angle change
+        max_change_h = max_rate * h
         si = 0
         if samples is not None:
             while si < len(samples) and samples[si] < t0 - 1e-9:
                 si += 1
+            n_samples = len(samples)
+        last = n - 1
         for i in range(n):
             tau = t0 + i * h
-            dt = h if i < n - 1 else rest
-            while k + 1 < nk and times[k + 1] <= tau - dead + 1e-9:
+            while next_t <= tau - dead + 1e-9:
                 k += 1
                 u = values[k]
+                target_u = -limit if u < -limit else (limit if u > limit else u)
+                next_t = times[k + 1] if k + 1 < nk else math.inf
             if samples is not None:
-                while si < len(samples) and samples[si] < tau + 0.5 * h:
+                while si < n_samples and samples[si] < tau + 0.5 * h:
                     sampled.append(d)
                     si += 1
             # the actuator (SteeringActuator.step, with its mean over the step)
-            target = -limit if u < -limit else (limit if u > limit else u)
+            target = target_u
             if abs(target - d) <= band:
                 target = d
-            if dt == h:
+            if i < last or rest == h:
                 if decay > 0.0:
                     new = target + (d - target) * decay
                     mean = target + (d - target) * mean_factor
                 else:
                     new = mean = target
+                max_change = max_change_h
+                ds = ds_h
             else:
+                dt = rest
                 tc = p.time_constant
                 if tc > 0:
                     dec = math.exp(-dt / tc)
@@ -200,15 +211,15 @@ class Predictor:
                     mean = target + (d - target) * (tc / dt) * (1.0 - dec)
                 else:
                     new = mean = target
+                max_change = max_rate * dt
+                ds = speed * dt
             change = new - d
-            max_change = max_rate * dt
             if change > max_change or change < -max_change:
                 change = max_change if change > 0 else -max_change
                 mean = d + 0.5 * change
             d = d + change
             d = -limit if d < -limit else (limit if d > limit else d)
             mean = -limit if mean < -limit else (limit if mean > limit else mean)
-            ds = speed * dt
             if use_slip:
                 tm = tan(mean)
                 a = gny * cos(th) - gnx * sin(th) - v2 * tm / L
