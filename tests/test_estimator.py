@@ -270,15 +270,16 @@ def test_the_precise_design_is_blended_in_near_the_path_only_and_never_at_the_st
 
 def test_the_blend_at_full_share_is_the_precise_design_alone():
     """With the band out of reach (λ = 1 from the first step) the law commands what the margin
-    design alone commands with ρ times ``precise_rate_scale``, step for step (one design's Δu is
-    the other's with the other gains: no mixing of their caches)."""
+    design alone commands with ρ times the precise design's factor at the run's speed
+    (``precise_scale``), step for step (one design's Δu is the other's with the other gains: no
+    mixing of their caches)."""
     sc = FIELD.with_changes(**NOISELESS, path={"segments": [{"type": "straight", "length": 6.0},
                                                             {"type": "arc", "radius": 8.0, "length": 8.0,
                                                              "direction": "left"}]})
     base = sc.params_for("optimal_preview")
     blended = base.model_copy(update={"precise_band": (9.0, 10.0), "precise_ramp": 0.0})
-    alone = base.model_copy(update={"rate_weight": base.rate_weight * base.precise_rate_scale,
-                                    "precise_rate_scale": 1.0})
+    factor = sc.build_controller(base).precise_scale(sc.simulation.speed)
+    alone = base.model_copy(update={"rate_weight": base.rate_weight * factor, "precise_rate_scale": 1.0})
     a, b = simulate(sc, blended), simulate(sc, alone)
     np.testing.assert_allclose(a.log["steering_command"], b.log["steering_command"], rtol=0, atol=1e-12)
     margin = simulate(sc, base.model_copy(update={"precise_rate_scale": 1.0}))
@@ -286,15 +287,90 @@ def test_the_blend_at_full_share_is_the_precise_design_alone():
 
 
 def test_a_precise_design_too_fast_for_its_band_is_said_at_start_up():
+    """The default precise design (ρ/20 where its delay margin allows) is faster than the static
+    rate bound of its band, but the rate-limited blend settles from every error up to
+    ``margin_error``: no warning. A ρ/2000 design without the margin rule does not settle (nor keep
+    a delay margin at 2 m/s), and the start-up check says so."""
     law = FIELD.build_controller(FIELD.params_for("optimal_preview"))
     m = law.margins(1.0)
     assert m["precise_delay_margin"] < m["delay_margin"] and m["precise_rate_safe_error"] < m["rate_safe_error"]
-    assert m["blend_rate_safe_error"] == m["rate_safe_error"] and law._start_up_check(1.0) == ""
-    fast = FIELD.build_controller(FIELD.params_for("optimal_preview").model_copy(update={"precise_rate_scale": 0.05}))
-    with pytest.warns(RuntimeWarning, match="precise design blended in, the rate limit binds"):
+    assert m["blend_rate_safe_error"] < law.params.margin_error  # the static bound binds ...
+    assert m["blend_settle_error"] == math.inf and law._start_up_check(1.0) == ""  # ... the loop settles
+    fast = FIELD.build_controller(FIELD.params_for("optimal_preview").model_copy(
+        update={"precise_rate_scale": 0.0005, "precise_delay_margin": 0.0}))
+    assert fast.margins(1.0)["blend_settle_error"] <= fast.params.margin_error
+    with pytest.warns(RuntimeWarning, match="precise design blended in, the rate-limited loop does not settle"):
         assert "precise_band" in fast._start_up_check(1.0)
+    with pytest.warns(RuntimeWarning, match="precise design's delay margin"):
+        fast._start_up_check(2.0)
     with pytest.raises(ValueError, match="precise_band"):
         FIELD.params_for("optimal_preview").model_validate({"law": "optimal_preview", "precise_band": [0.1, 0.05]})
+
+
+def test_the_precise_factor_is_the_least_that_keeps_the_delay_margin():
+    """``precise_scale``: ``precise_rate_scale`` where its loop keeps ``precise_delay_margin``, else
+    the least factor that does, per speed: against the delay margin computed afresh, the factor
+    keeps it and 0.9 of it would not (the bisection's resolution is below 1 %); the factor grows with
+    the speed; without the rule (margin 0) the factor is ``precise_rate_scale`` at every speed."""
+    law = FIELD.build_controller(FIELD.params_for("optimal_preview"))
+    target = law.params.precise_delay_margin
+    factors = []
+    for v in (0.5, 1.0, 1.5, 2.0, 3.0):
+        f = law.precise_scale(v)
+        factors.append(f)
+        assert law.params.precise_rate_scale <= f <= 1.0
+        assert law.margins(v)["precise_delay_margin"] >= target - 1e-12
+        if f > law.params.precise_rate_scale:
+            lower = FIELD.build_controller(law.params.model_copy(
+                update={"precise_rate_scale": 0.9 * f, "precise_delay_margin": 0.0}))
+            assert lower.margins(v)["precise_delay_margin"] < target
+    assert factors[0] == law.params.precise_rate_scale and factors[-1] > factors[1]
+    assert np.all(np.diff(factors) >= 0.0)
+    plain = FIELD.build_controller(FIELD.params_for("optimal_preview").model_copy(update={"precise_delay_margin": 0.0}))
+    assert all(plain.precise_scale(v) == plain.params.precise_rate_scale for v in (0.5, 2.0, 3.0))
+
+
+def test_the_rate_limited_blend_settles_check_finds_a_limit_cycle():
+    """``blend_settles`` against a direct run of the loop it describes, one initial error at a
+    time: for a precise design that fails it, the rate-limited loop from the error it names ends
+    (last 10 m of 60) more than 5 % of that error above the linear loop, or overshoots it by more
+    than 10 % of it, and from every smaller error checked it does neither; the default design
+    settles from every error at 1 m/s and at 0.1 m/s (where 60 s would not be long enough for the
+    linear loop itself: the check runs in distance)."""
+    from offset_tracking.controllers.preview import _model
+
+    def fails(law, speed: float, e0: float) -> bool:
+        (K_m, *_), _, step = law.field_gains(speed)
+        (K_p, *_), _, _ = law.field_gains(speed, True)
+        v, _ = law.model_speed(speed)
+        A, B, _, C = _model(law.geometry.wheelbase, law.implement, v, law.actuator.time_constant, step)
+        lower, upper = law.params.precise_band
+        max_du = law.actuator.rate_limit * law.control_period
+        runs = []
+        for clip in (False, True):
+            x, errors = np.array([e0, 0.0, 0.0, 0.0]), []
+            for _ in range(int(60.0 / step)):
+                e = float(C @ x)
+                errors.append(abs(e))
+                share = min(max((upper - abs(e)) / (upper - lower), 0.0), 1.0)
+                du = -float(((1.0 - share) * K_m + share * K_p) @ x)
+                du = min(max(du, -max_du), max_du) if clip else du
+                x = A @ x + B * du
+            errors = np.array(errors)
+            runs.append((errors.max(), errors[-int(10.0 / step):].max()))
+        (linear, linear_end), (clipped, clipped_end) = runs
+        return clipped_end > linear_end + 0.05 * e0 or clipped > linear + 0.1 * e0
+
+    law = FIELD.build_controller(FIELD.params_for("optimal_preview").model_copy(
+        update={"precise_rate_scale": 0.0005, "precise_delay_margin": 0.0}))
+    e0 = law.blend_settles(1.0)
+    assert math.isfinite(e0) and fails(law, 1.0, e0)
+    checked = np.linspace(0.0, max(law.params.margin_error, law.params.precise_band[1]), 11)[1:]
+    assert not any(fails(law, 1.0, e) for e in checked[checked < e0 - 1e-12])
+    default = FIELD.build_controller(FIELD.params_for("optimal_preview"))
+    for speed in (1.0, 0.1):
+        assert default.blend_settles(speed) == math.inf
+        assert not fails(default, speed, checked[-1])
 
 
 def test_a_margins_query_at_another_speed_in_mid_run_does_not_change_the_run():

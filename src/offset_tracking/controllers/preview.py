@@ -80,10 +80,14 @@ and read from tables, so a step costs what the curvature preview did.
   arc does and left the rear working point 3.4 cm off the arc with perfect sensors (0.3 cm with
   the slip in the nominal);
 - its rate weight is scaled to the actuator's rate limit, ρ (0.5 / δ̇_max)²;
-- it blends two designs of the same LQ problem (``precise_rate_scale``, ``precise_band``,
-  ``precise_ramp``): the *margin* design above (ρ) and a *precise* one (ρ times
-  ``precise_rate_scale``, 0.25: a faster loop that rejects what the estimator cannot see, the
-  ground patches and the GNSS bias, sooner). Δu = (1 − λ) Δu_margin + λ Δu_precise, λ = 1 while
+- it blends two designs of the same LQ problem (``precise_rate_scale``, ``precise_delay_margin``,
+  ``precise_band``, ``precise_ramp``): the *margin* design above (ρ) and a *precise* one (ρ times
+  a factor f: a faster loop that rejects what the estimator cannot see, the ground patches and
+  the GNSS bias, sooner). f is ``precise_rate_scale`` (0.05) where the precise loop keeps a delay
+  margin of ``precise_delay_margin`` (0.16 s), else the least factor that does
+  (:func:`precise_factor`, per speed): the margin shrinks as ρ falls and as the speed rises, and
+  on the field plant f is 0.05 up to about 1 m/s, 0.12 at 1.5 m/s, 0.25 at 2 m/s (at 2 m/s 0.05
+  raised the peaks after the first straight on the S-bends by 19 mm, docs/field.md). Δu = (1 − λ) Δu_margin + λ Δu_precise, λ = 1 while
   the estimated |e_I| is below the band's lower edge (0.03 m), 0 above its upper one (0.08 m),
   linear between; λ falls at once and rises by at most one per ``precise_ramp`` seconds (5 s, from
   0 at the start, and restarts from 0 after a step without a finite error), so that a large
@@ -91,8 +95,10 @@ and read from tables, so a step costs what the curvature preview did.
   precise one only acts near the path. Both designs
   act on the same predicted state and previews; the switching is slow against the loop (a
   quasi-static gain schedule). Measured on the scorecard's field cells: docs/field.md;
-- at its first field step it checks its margins (:meth:`OptimalPreview.margins`: the delay margin
-  and the largest error corrected within the rate limit) and warns when they do not hold.
+- at its first field step it checks its margins (:meth:`OptimalPreview.margins`: the delay
+  margins, the largest error the margin design corrects within the rate limit, and that the blend
+  with the rate limit in the loop settles from every error up to ``margin_error``,
+  :meth:`OptimalPreview.blend_settles`) and warns when they do not hold.
 """
 
 from __future__ import annotations
@@ -142,9 +148,15 @@ class PreviewParams(LawParams):
         "auto", description="field grade: shift the state by the exact minus the linear steady state of the "
                             "curvature under the lever (no steady error on a tight arc); auto: on for a working "
                             "point ahead of the rear axle (measured: docs/field.md)")
-    precise_rate_scale: float = Field(0.25, gt=0.0, le=1.0, description="field grade, mounted implement: ρ's factor "
+    precise_rate_scale: float = Field(0.05, gt=0.0, le=1.0, description="field grade, mounted implement: ρ's factor "
                                                                        "of the precise design, blended in near the "
-                                                                       "path (1: one design)")
+                                                                       "path (1: one design), raised per speed to "
+                                                                       "keep precise_delay_margin")
+    precise_delay_margin: float = Field(0.16, ge=0.0, le=5.0, description="field grade, mounted implement: s, the "
+                                                                        "least delay margin of the precise design: "
+                                                                        "where precise_rate_scale leaves less, its "
+                                                                        "factor is raised until it has this (0: "
+                                                                        "the factor as given)")
     precise_band: tuple[float, float] = Field((0.03, 0.08), strict=False,
                                               description="field grade, mounted implement: m of estimated |e_I|: below "
                                                           "the first the precise design alone, above the second the "
@@ -304,7 +316,7 @@ def fold_curvature_gains(f_w: np.ndarray, f_r: np.ndarray, lever: float, lateral
     return n0, g, -lateral * float(np.sum(f_r)), float(np.sum(f_r))
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=128)
 def preview_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float,
                   preview: float, rate_weight: float, heading_weight: float, use_curvature: bool):
     """Cached gains: (K, offset n0, curvature gains g over c(s + (n0 + n) h), constant term,
@@ -364,6 +376,85 @@ def disturbance_preview_gains(A: np.ndarray, B: np.ndarray, K: np.ndarray, P: np
     return f
 
 
+def _delay_margin(K: np.ndarray, A: np.ndarray, B: np.ndarray, period: float) -> float:
+    """s: the extra delay the LQ loop stands before it goes unstable, phase margin / crossover of
+    its loop gain L(e^{jω}) = K (e^{jω} I − A)⁻¹ B (the loop broken at the command; ``period`` s
+    per step); inf without a crossover."""
+    w = np.linspace(1e-4, math.pi, 4000)
+    n = len(A)
+    rhs = np.broadcast_to(B.astype(complex)[:, None], (len(w), n, 1))
+    loop = np.linalg.solve(np.exp(1j * w)[:, None, None] * np.eye(n) - A, rhs)[:, :, 0] @ K
+    mag = np.abs(loop)
+    cross = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
+    if not cross.size:
+        return math.inf
+    k = cross[0]
+    phase_margin = math.pi + float(np.angle(loop[k]))
+    phase_margin = (phase_margin + math.pi) % (2 * math.pi) - math.pi
+    return max(phase_margin, 0.0) / w[k] * period
+
+
+_SETTLE_CACHE: dict = {}
+
+
+def _settle_error(K_m: np.ndarray, K_p: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray, max_du: float,
+                  lower: float, upper: float, margin_error: float, n: int, tail: int) -> float:
+    """:meth:`OptimalPreview.blend_settles` on the model's matrices: the ten initial errors at
+    once, each run linear and rate-limited (columns of one state array), ``n`` steps, the last
+    ``tail`` of them the settled part."""
+    e0 = np.linspace(0.0, max(margin_error, upper), 11)[1:]
+    e0 = np.concatenate([e0, e0])  # linear, then clipped
+    clip = np.arange(len(e0)) >= len(e0) // 2
+    x = np.zeros((4, len(e0)))
+    x[0] = e0
+    errors = np.empty((n, len(e0)))
+    for k in range(n):
+        e = C @ x
+        errors[k] = e
+        share = np.clip((upper - np.abs(e)) / (upper - lower), 0.0, 1.0)
+        du = -((1.0 - share) * (K_m @ x) + share * (K_p @ x))
+        du = np.where(clip, np.clip(du, -max_du, max_du), du)
+        x = A @ x + np.outer(B, du)
+    peak = np.max(np.abs(errors), axis=0)
+    last = np.max(np.abs(errors[-tail:]), axis=0)
+    half = len(e0) // 2
+    bad = (last[half:] > last[:half] + 0.05 * e0[half:]) | (peak[half:] > peak[:half] + 0.1 * e0[half:])
+    return float(e0[half:][np.argmax(bad)]) if bad.any() else math.inf
+
+
+@functools.lru_cache(maxsize=64)
+def precise_factor(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float, preview: float,
+                   rate_weight: float, heading_weight: float, use_curvature: bool, floor: float,
+                   target: float) -> float:
+    """The precise design's factor of ρ at this speed: ``floor`` if its loop keeps a delay margin
+    of at least ``target`` s, else the least factor in (floor, 1] that does (bisection in log f,
+    eight halvings, the upper end kept: the margin holds), 1 if none does; ``floor`` for a
+    ``target`` of 0. The margin falls as ρ does and as the speed rises (fewer metres per second of
+    delay): on the field plant, 0.05 keeps 0.165 s at 1 m/s, and 2 m/s needs about 0.24."""
+    if target <= 0.0 or floor >= 1.0:
+        return floor
+    A, B, _, _ = _model(wheelbase, Implement(i_s, i_y), speed, tau, step)
+    period = step / speed
+
+    def margin(factor: float) -> float:
+        K = preview_gains(wheelbase, i_s, i_y, speed, tau, step, preview, rate_weight * factor, heading_weight,
+                          use_curvature)[0]
+        return _delay_margin(K, A, B, period)
+
+    if margin(floor) >= target:
+        return floor
+    if margin(1.0) < target:
+        return 1.0
+    lo, hi = math.log(floor), 0.0
+    for _ in range(8):
+        mid = 0.5 * (lo + hi)
+        if margin(math.exp(mid)) >= target:
+            hi = mid
+        else:
+            lo = mid
+    return math.exp(hi)
+
+
 @functools.lru_cache(maxsize=64)
 def nominal_gains(wheelbase: float, i_s: float, i_y: float, speed: float, tau: float, step: float,
                   preview: float, rate_weight: float, heading_weight: float) -> np.ndarray:
@@ -421,6 +512,7 @@ class OptimalPreview(Law):
         self._grid: tuple[float, np.ndarray] = (0.0, np.zeros(0))
         self._bend_step = None
         self._model_speed_last: tuple = (None, None)  # (speed, model_speed's answer)
+        self._precise_factors: dict[float, float] = {}  # model speed → the precise design's factor of ρ
         self._bend_weights = (0, np.zeros(1))
         self._predictor = None
         self._heading_key = None
@@ -623,8 +715,11 @@ class OptimalPreview(Law):
 
     def prepare(self, path, speed: float) -> None:
         """Build the path's nominal (and decide ``feedforward``'s choice) and, for a field actuator
-        (dead time in the law's model), its slip response, before the first step: on a long path
-        they take up to a few tenths of a second (cached per path and vehicle in the process)."""
+        (dead time in the law's model), its slip response and the precise design's factor at
+        ``speed``, before the first step: on a long path they take up to a few tenths of a second
+        (cached per path and vehicle in the process)."""
+        if self.actuator.dead_time > 0.0 and self.params.precise_rate_scale != 1.0:
+            self.precise_scale(speed)  # the precise design's factor (a bisection when it is raised)
         if path is None or not self._inversion_on(path):
             return
         if self.actuator.dead_time > 0.0:
@@ -761,10 +856,18 @@ class OptimalPreview(Law):
           the rate limit, taken statically: e ((1 − λ(e)) / r_margin + λ(e) / r_precise) ≤ 1 for
           every error up to e (λ(e) the band's share, r the two rate-safe errors). The precise
           design acts alone only below the band's lower edge, so the blend's is the margin
-          design's unless the precise design is too fast for the band."""
+          design's unless the precise design is too fast for the band. A bound for the linear
+          loop: past it the rate limit clips some steps' changes, which :meth:`blend_settles` checks;
+        - ``blend_settle_error`` (m): the smallest of ten initial errors up to ``margin_error``
+          (or the band's upper edge if larger) from which the blend with the rate limit in the
+          loop does not correct as the linear blend does (:meth:`blend_settles`); inf when it does
+          from all of them (computed only when ``blend_rate_safe_error`` is below the band);
+        - ``precise_rate_scale``: ρ's factor of the precise design at this speed
+          (:meth:`precise_scale`)."""
         v, _ = self.model_speed(speed)
         delay, rate_safe = self._loop_margins(self.field_gains(speed), v)
         precise_delay, precise_safe, blend_safe = delay, rate_safe, rate_safe  # one design
+        settle = math.inf
         if self.params.precise_rate_scale != 1.0:
             precise_delay, precise_safe = self._loop_margins(self.field_gains(speed, True), v)
             lower, upper = self.params.precise_band
@@ -773,29 +876,49 @@ class OptimalPreview(Law):
             over = np.flatnonzero(errors * ((1.0 - share) / rate_safe + share / precise_safe) > 1.0)
             if over.size:
                 blend_safe = float(errors[over[0]])
+                settle = self.blend_settles(speed)
         compensate = self.params.delay_compensation == "auto"
         return {"delay_margin": delay, "uncompensated_delay": 0.0 if compensate else self.actuator.dead_time,
                 "rate_safe_error": rate_safe, "rate_weight": self.field_rate_weight(),
                 "precise_delay_margin": precise_delay, "precise_rate_safe_error": precise_safe,
-                "blend_rate_safe_error": blend_safe}
+                "blend_rate_safe_error": blend_safe, "blend_settle_error": settle,
+                "precise_rate_scale": self.precise_scale(speed)}
+
+    def blend_settles(self, speed: float = 1.0, distance: float = 60.0) -> float:
+        """The smallest of the initial implement errors checked (m) from which the blend, with the
+        rate limit in the loop, does not correct as the linear blend does; inf if it does from all.
+
+        The law's linear model (``_model``, the state predicted over the dead time) is run from
+        y = e₀ (θ̃, δ, u at rest) with Δu = −((1 − λ(e)) K_margin + λ(e) K_precise) x, λ(e) the
+        band's share (the ramp left out: the precise design at once), once as it is and once with
+        Δu clipped to the rate limit, over ``distance`` m (the model is in distance), from ten
+        errors evenly spaced up to ``margin_error`` or the band's upper edge, whichever is larger
+        (0.008 m apart by default). The clipped run corrects as the linear one does when its
+        largest |e| over the last 10 m exceeds the linear run's by at most 5 % of e₀ and its
+        largest |e| overall the linear run's by at most 10 % of e₀ (no overshoot, no limit cycle
+        from the clipped steps; where nothing is clipped the two runs are the same).
+        """
+        (K_m, *_), _, step = self.field_gains(speed)
+        (K_p, *_), _, _ = self.field_gains(speed, True)
+        v, _ = self.model_speed(speed)
+        A, B, _, C = _model(self.geometry.wheelbase, self.implement, v, self.actuator.time_constant, step)
+        max_du = self.actuator.rate_limit * self.control_period
+        lower, upper = self.params.precise_band
+        key = (K_m.tobytes(), K_p.tobytes(), A.tobytes(), B.tobytes(), C.tobytes(), max_du, lower, upper,
+               self.params.margin_error, int(distance / step), int(10.0 / step))
+        cached = _SETTLE_CACHE.get(key)
+        if cached is None:
+            if len(_SETTLE_CACHE) >= 64:
+                _SETTLE_CACHE.clear()
+            cached = _SETTLE_CACHE[key] = _settle_error(K_m, K_p, A, B, C, max_du, lower, upper,
+                                                        self.params.margin_error, key[-2], key[-1])
+        return cached
 
     def _loop_margins(self, gains, speed: float) -> tuple[float, float]:
         """(delay margin (s), rate-safe error (m)) of one design's loop (:meth:`margins`)."""
         (K, *_), _, step = gains
         A, B, _, C = _model(self.geometry.wheelbase, self.implement, speed, self.actuator.time_constant, step)
-        period = step / speed  # s per step
-        # loop gain L(e^{jω}) = K (e^{jω} I − A)⁻¹ B over the Nyquist band
-        w = np.linspace(1e-4, math.pi, 4000)
-        loop = np.array([K @ np.linalg.solve(np.exp(1j * wk) * np.eye(4) - A, B) for wk in w])
-        mag = np.abs(loop)
-        cross = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
-        if cross.size:
-            k = cross[0]
-            phase_margin = math.pi + float(np.angle(loop[k]))
-            phase_margin = (phase_margin + math.pi) % (2 * math.pi) - math.pi
-            delay_margin = max(phase_margin, 0.0) / w[k] * period
-        else:
-            delay_margin = math.inf
+        delay_margin = _delay_margin(K, A, B, step / speed)
         Acl = A - np.outer(B, K)
         x = np.array([1.0, 0.0, 0.0, 0.0])  # 1 m of implement error (y = 1)
         peak_du = 0.0
@@ -819,18 +942,42 @@ class OptimalPreview(Law):
             if m["precise_delay_margin"] <= m["uncompensated_delay"] + 0.05:
                 problems.append(f"the precise design's delay margin {m['precise_delay_margin']:.2f} s does not "
                                 f"cover the uncompensated {m['uncompensated_delay']:.2f} s plus a 0.05 s fix age")
-            if m["blend_rate_safe_error"] < min(self.params.margin_error, m["rate_safe_error"]):
-                problems.append(f"with the precise design blended in, the rate limit binds for implement errors "
-                                f"over {m['blend_rate_safe_error']:.3f} m (precise_band {self.params.precise_band})")
+            if m["blend_settle_error"] <= self.params.margin_error:
+                problems.append(f"with the precise design blended in, the rate-limited loop does not settle from "
+                                f"implement errors of {m['blend_settle_error']:.3f} m (precise_band "
+                                f"{self.params.precise_band}, precise_rate_scale {m['precise_rate_scale']:.3f})")
         if not problems:
             return ""
         text = "optimal_preview: no stability margin guaranteed: " + "; ".join(problems)
         warnings.warn(text, RuntimeWarning, stacklevel=4)
         return text
 
+    def precise_scale(self, speed: float) -> float:
+        """ρ's factor of the precise design at ``speed`` (m/s): ``precise_rate_scale``, raised where
+        its loop would keep less than ``precise_delay_margin`` of delay margin (:func:`precise_factor`
+        at the speed rounded up to 0.1 m/s: the margin falls with the speed, so it holds at
+        ``speed`` too; 1 with ``precise_rate_scale = 1``, one design)."""
+        p = self.params
+        if p.precise_rate_scale == 1.0:
+            return 1.0
+        v, _ = self.model_speed(speed)
+        # the factor of the next 0.1 m/s up (the margin falls with the speed: it holds at v too),
+        # so that a measured speed (replay) does not ask for a new bisection every mm/s
+        grid = round(math.ceil(v * 10.0 - 1e-9) / 10.0, 1)
+        factor = self._precise_factors.get(grid)
+        if factor is None:
+            if len(self._precise_factors) >= 16:
+                self._precise_factors.clear()
+            factor = self._precise_factors[grid] = precise_factor(
+                self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, grid,
+                self.actuator.time_constant, round(grid * self.control_period, 6), p.preview,
+                self.field_rate_weight(), p.heading_weight + p.crab_weight, p.use_curvature, p.precise_rate_scale,
+                p.precise_delay_margin)
+        return factor
+
     def field_gains(self, speed: float, precise: bool = False):
         """The field path's gains (heading weight + crab weight) and the slip gains, per speed:
-        the margin design's (ρ), or with ``precise`` the precise design's (ρ ``precise_rate_scale``).
+        the margin design's (ρ), or with ``precise`` the precise design's (ρ f, f :meth:`precise_scale`).
         The bend weights of the lever are brought to this speed's step on every call, a cached
         entry's included (another speed's query, e.g. :meth:`margins`, may have moved them)."""
         v, step = self.model_speed(speed)
@@ -839,7 +986,7 @@ class OptimalPreview(Law):
         if cached is not None:
             return cached
         p = self.params
-        rate_weight = self.field_rate_weight() * (p.precise_rate_scale if precise else 1.0)
+        rate_weight = self.field_rate_weight() * (self.precise_scale(speed) if precise else 1.0)
         args = (self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, v,
                 self.actuator.time_constant, step, p.preview, rate_weight)
         gains = preview_gains(*args, p.heading_weight + p.crab_weight, p.use_curvature)
@@ -904,7 +1051,7 @@ class OptimalPreview(Law):
         rho = self.field_rate_weight()
         du = 0.0 if share >= 1.0 else self._field_du(obs, margin, state, rho)
         if share > 0.0:
-            du = (1.0 - share) * du + share * self._field_du(obs, precise, state, rho * self.params.precise_rate_scale)
+            du = (1.0 - share) * du + share * self._field_du(obs, precise, state, rho * self.precise_scale(obs.speed))
         max_du = self.actuator.rate_limit * self.control_period
         detail = ""
         if abs(du) > max_du:
