@@ -280,7 +280,9 @@ def test_the_blend_at_full_share_is_the_precise_design_alone():
     blended = base.model_copy(update={"precise_band": (9.0, 10.0), "precise_ramp": 0.0})
     factor = sc.build_controller(base).precise_scale(sc.simulation.speed)
     alone = base.model_copy(update={"rate_weight": base.rate_weight * factor, "precise_rate_scale": 1.0})
-    a, b = simulate(sc, blended), simulate(sc, alone)
+    a = simulate(sc, blended)
+    with pytest.warns(RuntimeWarning, match="the rate limit binds"):  # the one design alone is not rate-safe
+        b = simulate(sc, alone)
     np.testing.assert_allclose(a.log["steering_command"], b.log["steering_command"], rtol=0, atol=1e-12)
     margin = simulate(sc, base.model_copy(update={"precise_rate_scale": 1.0}))
     assert np.abs(margin.log["steering_command"] - a.log["steering_command"]).max() > 1e-3  # two designs
