@@ -512,7 +512,7 @@ class OptimalPreview(Law):
         self._grid: tuple[float, np.ndarray] = (0.0, np.zeros(0))
         self._bend_step = None
         self._model_speed_last: tuple = (None, None)  # (speed, model_speed's answer)
-        self._precise_factors: dict[float, float] = {}  # model speed → the precise design's factor of ρ
+        self._precise_factors: dict[float, float] = {}  # speed rounded up to 0.1 m/s → the precise design's ρ factor
         self._bend_weights = (0, np.zeros(1))
         self._predictor = None
         self._heading_key = None

@@ -623,13 +623,12 @@ class Estimator:
         and span): the Jacobian changes by under 2 % then, below what the covariance's own
         approximations carry."""
         c = self._phi_cache
-        if c is not None and c[0] == span and c[1] == self._speed and abs(c[2] - state[_TH]) < 0.02 \
-                and abs(c[3] - state[_D]) < 0.005:
-            s4, s5, s6, s7 = c[4]
-            if (abs(s4 - state[4]) < 1e-3 and abs(s5 - state[5]) < 1e-3 and abs(s6 - state[6]) < 1e-3
-                    and abs(s7 - state[7]) < 1e-3
-                    and abs(c[5][0] - self._terrain[0]) + abs(c[5][1] - self._terrain[1]) < 1e-3):
-                return c[6]
+        if (c is not None and c[0] == span and c[1] == self._speed and abs(c[2] - state[_TH]) < 0.02
+                and abs(c[3] - state[_D]) < 0.005
+                and abs(c[4][0] - state[4]) < 1e-3 and abs(c[4][1] - state[5]) < 1e-3
+                and abs(c[4][2] - state[6]) < 1e-3 and abs(c[4][3] - state[7]) < 1e-3
+                and abs(c[5][0] - self._terrain[0]) + abs(c[5][1] - self._terrain[1]) < 1e-3):
+            return c[6]
         Phi = self._transition(state, span)
         self._phi_cache = (span, self._speed, state[_TH], state[_D], list(state[4:]), self._terrain, Phi)
         return Phi
