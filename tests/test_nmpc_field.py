@@ -129,7 +129,7 @@ def test_an_absurd_estimate_never_reaches_the_wheels(slip, status):
     sc = NOISE_FREE_SLOPE
     path = sc.build_path()
     nmpc = NMPC(NMPCParams(time_budget=10.0), sc.vehicle, sc.implement, sc.actuator)
-    nmpc.prepare(path, 1.0)
+    nmpc.prepare(path, 1.0, estimated=True)
     pose = sc.start_pose(path)
     observer = Observer(path, sc.implement, rear_s=-sc.implement.longitudinal, implement_s=0.0)
     estimate = _FakeEstimate((pose.x, pose.y + 0.1, pose.heading), **slip)
@@ -139,3 +139,37 @@ def test_an_absurd_estimate_never_reaches_the_wheels(slip, status):
         assert cmd.status is status and cmd.steering_angle == 0.0
     else:  # solved with the clipped model, or held
         assert cmd.status in (Status.OK, Status.SATURATED, Status.SOLVER_FAILED)
+
+
+def test_the_plan_weights_the_commands_change_by_what_it_measures():
+    # rate_weight is for noisy fixes (a state estimate), exact_rate_weight for exact measurements
+    p = NMPCParams()
+    assert (p.plan_rate_weight(True), p.plan_rate_weight(False)) == (p.rate_weight, p.exact_rate_weight)
+    assert p.exact_rate_weight < p.rate_weight
+    for alone in (NMPCParams(rate_weight=0.05), p.model_copy(update={"rate_weight": 0.05})):  # a weight set, tuned
+        assert alone.plan_rate_weight(False) == alone.plan_rate_weight(True) == 0.05  # or swept alone: both
+    both = NMPCParams(rate_weight=0.05, exact_rate_weight=0.0)
+    assert (both.plan_rate_weight(True), both.plan_rate_weight(False)) == (0.05, 0.0)
+    assert NMPCParams(exact_rate_weight=None).plan_rate_weight(False) == p.rate_weight
+
+    from offset_tracking.controllers import NMPC, Observer
+
+    sc = NOISE_FREE_SLOPE
+    path = sc.build_path()
+    nmpc = NMPC(NMPCParams(time_budget=10.0), sc.vehicle, sc.implement, sc.actuator)
+    nmpc.prepare(path, 1.0, estimated=True)
+    prepared = nmpc._problem
+    pose = sc.start_pose(path)
+    observer = Observer(path, sc.implement, rear_s=-sc.implement.longitudinal, implement_s=0.0)
+    with_estimate = nmpc.compute(observer.observe(pose, 0.0, 1.0, 0.0,
+                                                  estimate=_FakeEstimate((pose.x, pose.y + 0.1, pose.heading))))
+    assert with_estimate.status is Status.OK and nmpc._problem is prepared  # built in advance with its weight
+    noisy_plan = nmpc._plan
+    nmpc.reset()
+    exact = nmpc.compute(observer.observe(Pose(pose.x, pose.y + 0.1, pose.heading), 0.0, 1.0, 0.0))
+    assert exact.status is Status.OK and nmpc._problem is not prepared  # exact measurements: the other weight
+    # the same 0.1 m offset, the same start: the plan with no noise to filter moves the command more
+    # and corrects the implement faster
+    (move_exact, error_exact), (move_noisy, error_noisy) = (
+        (np.sum(np.diff(plan["commands"]) ** 2), np.sum(plan["errors"] ** 2)) for plan in (nmpc._plan, noisy_plan))
+    assert move_exact > move_noisy and error_exact < error_noisy

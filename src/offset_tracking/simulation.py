@@ -185,7 +185,8 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     scenario, path, controller, estimator = parts.scenario, parts.path, parts.controller, parts.estimator
     implement, sim = parts.implement, parts.settings
     controller.reset()
-    controller.prepare(path, sim.speed)  # (the NMPC builds its problem here, not in its first step)
+    # (the NMPC builds its problem here, not in its first step)
+    controller.prepare(path, sim.speed, estimator is not None)
     if estimator is not None:
         estimator.reset()
     moving = implement.towed is not None or implement.side_shift is not None  # towed or side-shifted

@@ -35,6 +35,27 @@ counts the time other processes took the CPU away, which would make a simulation
 on the machine's load (both are recorded: ``solve_cpu_seconds``, ``solve_seconds``). A solve that fails applies the
 shifted previous plan with ``solver_failed``.
 
+**The rate weight follows what the NMPC measures.** ``rate_weight`` (0.01 s²) is the weight with
+a state estimate (the field: the plan starts from an estimate that moves with every noisy fix, and a
+small weight puts that noise into the steering); ``exact_rate_weight`` (1e-4 s², the offline
+reference's) is the weight without one (exact measurements, the ideal plant), where there is no
+noise to filter and the hard rate limit bounds the command. Setting ``rate_weight`` alone (in a
+scenario, ``tune``, ``sweep``) sets both; ``exact_rate_weight = None`` uses ``rate_weight``
+always. Measured (one run each on the ideal plant; 5 seeds on the field plants, towed implement):
+
+- ideal plant, mounted implement, 14 library scenarios: the peak is lower with 1e-4 in 13 of them
+  (path 1 rear 0.0104 → 0.0092 m, front 0.0059 → 0.0017 m; U-turn at 2 m/s, rear, 0.0170 → 0.0031
+  m; S-bends at 2 m/s, front, 0.0248 → 0.0073 m), and higher in one (``row_offset_rear``, a 0.8 m
+  initial offset: 0.7989 → 0.8052 m);
+- ideal plant, towed implement: S-bends 0.034 → 0.0107 m, U-turn 0.011 → 0.0016 m, path 1 0.018
+  → 0.0053 m, sinuous row 0.0054 → 0.0010 m, long pass 0.0109 → 0.0016 m;
+- field plants, towed implement, 1e-4 against 0.01 with the estimator: the medians worse on the
+  S-bends (0.0164 → 0.0248 m flat, 0.0165 → 0.0215 m slope) and on path 1 flat (0.0126 → 0.0150 m),
+  the U-turn's peaks worse (0.058 → 0.070 m): on the field the weight stays 0.01.
+
+The problem is built for one weight (it is part of the build's cache key): :meth:`NMPC.prepare`
+takes ``estimated`` to build the one the run will use.
+
 The model's actuator (τ, δ̇_max) is the one given at construction (by default the scenario's own:
 the NMPC knows its plant). The speed of the model is the speed of the first observation; the
 problem is rebuilt when the speed changes by more than 5 %.
@@ -104,7 +125,12 @@ class NMPCParams(LawParams):
     horizon_time: float = Field(8.0, gt=0.0, le=30.0, description="s, prediction horizon")
     step: float = Field(0.2, gt=0.0, le=1.0, description="s, interval of the prediction")
     substeps: int = Field(4, ge=1, le=20, description="integration steps per interval")
-    rate_weight: float = Field(0.01, ge=0.0, le=1e3, description="weight of (Δu/T)² against e_I² (s²)")
+    rate_weight: float = Field(0.01, ge=0.0, le=1e3, description="weight of (Δu/T)² against e_I² (s²), with a state "
+                                                                "estimate (the field: noisy fixes)")
+    exact_rate_weight: float | None = Field(1e-4, ge=0.0, le=1e3,
+                                            description="the weight without a state estimate (exact measurements, "
+                                                        "the ideal plant); None: rate_weight. Setting rate_weight "
+                                                        "alone sets both")
     terminal_weight: float = Field(1.0, ge=0.0, le=1e4, description="m: weight of the final e_I² and heading term")
     max_iterations: int = Field(30, ge=1, le=1000, description="solver iterations per solve")
     solver: Literal["fatrop", "ipopt"] = Field("fatrop", description="NLP solver (both on the stage-wise problem)")
@@ -119,6 +145,16 @@ class NMPCParams(LawParams):
     @property
     def intervals(self) -> int:
         return int(round(self.horizon_time / self.step))
+
+    def plan_rate_weight(self, estimated: bool) -> float:
+        """The rate weight of the plan: ``rate_weight`` with a state estimate; without one
+        ``exact_rate_weight``, unless it is None or ``rate_weight`` was given and it was not (then
+        ``rate_weight``: a weight set, tuned or swept alone is the weight in both cases)."""
+        if estimated or self.exact_rate_weight is None:
+            return self.rate_weight
+        if "rate_weight" in self.model_fields_set and "exact_rate_weight" not in self.model_fields_set:
+            return self.rate_weight
+        return self.exact_rate_weight
 
 
 class NMPC(Law):
@@ -149,7 +185,7 @@ class NMPC(Law):
         self.solve_seconds = []
         self.solve_cpu_seconds = []
 
-    def prepare(self, path, speed: float) -> None:
+    def prepare(self, path, speed: float, estimated: bool = False) -> None:
         """Build (and compile) the problem for ``path`` at ``speed`` now, before the first control
         step, so that this step solves in real time (building takes seconds).
 
@@ -159,23 +195,30 @@ class NMPC(Law):
             The reference path the NMPC will follow.
         speed : float
             The speed (m/s) of the model.
+        estimated : bool, default False
+            Whether the observations will carry a state estimate (the problem's rate weight,
+            :meth:`NMPCParams.plan_rate_weight`; a wrong guess only builds at the first step).
         """
-        self._build(Observation(0.0, 0.0, 0.0, 0.0, 0.0, speed=speed, path=path))
+        self._build(Observation(0.0, 0.0, 0.0, 0.0, 0.0, speed=speed, path=path), estimated)
 
-    def _build(self, obs: Observation):
+    def _build(self, obs: Observation, estimated: bool):
         from .optimal_control import COMPILE_OPTIONS, PathSplines, TrackingOCP, building, in_build_folder  # casadi loads only when an NMPC is used
 
         p = self.params
         speed = max(abs(obs.speed), 0.05)
-        key = (id(obs.path), speed)
-        if self._problem is not None and self._key[0] == key[0] and abs(self._key[1] - speed) <= 0.05 * self._key[1]:
+        rate_weight = p.plan_rate_weight(estimated)
+        key = (id(obs.path), speed, rate_weight)
+        if (self._problem is not None and self._key[0] == key[0] and abs(self._key[1] - speed) <= 0.05 * self._key[1]
+                and self._key[2] == rate_weight):
             return self._problem
         tic = time.perf_counter()
         # A problem built (and compiled) for the same path, robot and parameters serves again: runs
         # of one path in a process (seeds, sweeps, tests) compile once.
         cache_key = (obs.path.fingerprint(), round(speed, 9), self.geometry, self.implement, self.actuator,
-                     p.model_dump_json(exclude={"time_budget", "slip_model"} if p.solver == "fatrop"
-                                       else {"slip_model"}),  # (neither changes a fatrop problem)
+                     rate_weight, p.model_dump_json(exclude={"time_budget", "slip_model", "rate_weight",
+                                                             "exact_rate_weight"} if p.solver == "fatrop"
+                                                    else {"slip_model", "rate_weight", "exact_rate_weight"}),
+                     # (neither the budget nor the slip model changes a fatrop problem; the weight is its own)
                      repr(COMPILE_OPTIONS) if p.compile else "")
         if cache_key in _PROBLEMS:
             self._problem, self.compiled = _PROBLEMS[cache_key]
@@ -190,7 +233,7 @@ class NMPC(Law):
         else:
             options = {"ipopt.max_iter": p.max_iterations, "ipopt.tol": 1e-6, "ipopt.max_wall_time": p.time_budget}
         build = functools.partial(TrackingOCP, splines, self.geometry, self.implement, self.actuator, speed, p.step,
-                                  p.substeps, p.intervals, rate_weight=p.rate_weight,
+                                  p.substeps, p.intervals, rate_weight=rate_weight,
                                   terminal_weight=p.terminal_weight, solver=p.solver)
         self.compiled = False
         if p.compile:
@@ -262,7 +305,7 @@ class NMPC(Law):
         towed = self.implement.towed is not None
         if towed and not math.isfinite(obs.hitch_angle):
             return self._last, Status.INVALID_INPUT, f"hitch angle {obs.hitch_angle}: not measured, holding"
-        problem = self._build(obs)
+        problem = self._build(obs, obs.estimate is not None)
         limit = self.geometry.steering_limit
         est = obs.estimate
         # a towed implement: its heading θ_2 = θ − ψ from the measured hitch angle (with an estimate,
