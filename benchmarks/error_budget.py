@@ -20,9 +20,11 @@ import numpy as np
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 
+sys.path.insert(0, str(Path(__file__).parent))
+from field_study import SIDES  # noqa: E402  (the field study's implement sides: rear and front)
+
 FIELD = load_scenario("path1_rear_field")
 IDEAL = load_scenario("path1_rear")
-SIDES = {"rear": {"longitudinal": -2.0, "lateral": -0.5}, "front": {"longitudinal": 2.0, "lateral": -0.5}}
 
 
 def _grass(d: dict) -> None:
