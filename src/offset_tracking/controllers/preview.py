@@ -543,12 +543,17 @@ class OptimalPreview(Law):
         if speed == last[0]:  # the last call's speed (the bend weights are its step's)
             return last[1]
         v = round(min(max(abs(speed), 0.05), 25.0), 3)
-        step = round(v * self.control_period, 6)
+        step = self.model_step(v)
         if self._bend_step != step:
             self._bend_weights = _bend_weights(self.implement.longitudinal, step)
             self._bend_step = step
         self._model_speed_last = (speed, (v, step))
         return v, step
+
+    def model_step(self, v: float) -> float:
+        """h = v T (m) of the models at the model speed ``v`` (to the µm, so that the gains' caches
+        see one step per speed)."""
+        return round(v * self.control_period, 6)
 
     def gains(self, speed: float):
         p = self.params
@@ -970,7 +975,7 @@ class OptimalPreview(Law):
                 self._precise_factors.clear()
             factor = self._precise_factors[grid] = precise_factor(
                 self.geometry.wheelbase, self.implement.longitudinal, self.implement.lateral, grid,
-                self.actuator.time_constant, round(grid * self.control_period, 6), p.preview,
+                self.actuator.time_constant, self.model_step(grid), p.preview,
                 self.field_rate_weight(), p.heading_weight + p.crab_weight, p.use_curvature, p.precise_rate_scale,
                 p.precise_delay_margin)
         return factor
