@@ -129,7 +129,7 @@ def test_an_absurd_estimate_never_reaches_the_wheels(slip, status):
     sc = NOISE_FREE_SLOPE
     path = sc.build_path()
     nmpc = NMPC(NMPCParams(time_budget=10.0), sc.vehicle, sc.implement, sc.actuator)
-    nmpc.prepare(path, 1.0, estimated=True)
+    nmpc.prepare(path, 1.0)
     pose = sc.start_pose(path)
     observer = Observer(path, sc.implement, rear_s=-sc.implement.longitudinal, implement_s=0.0)
     estimate = _FakeEstimate((pose.x, pose.y + 0.1, pose.heading), **slip)
@@ -142,34 +142,51 @@ def test_an_absurd_estimate_never_reaches_the_wheels(slip, status):
 
 
 def test_the_plan_weights_the_commands_change_by_what_it_measures():
-    # rate_weight is for noisy fixes (a state estimate), exact_rate_weight for exact measurements
-    p = NMPCParams()
-    assert (p.plan_rate_weight(True), p.plan_rate_weight(False)) == (p.rate_weight, p.exact_rate_weight)
-    assert p.exact_rate_weight < p.rate_weight
-    for alone in (NMPCParams(rate_weight=0.05), p.model_copy(update={"rate_weight": 0.05})):  # a weight set, tuned
-        assert alone.plan_rate_weight(False) == alone.plan_rate_weight(True) == 0.05  # or swept alone: both
-    both = NMPCParams(rate_weight=0.05, exact_rate_weight=0.0)
-    assert (both.plan_rate_weight(True), both.plan_rate_weight(False)) == (0.05, 0.0)
-    assert NMPCParams(exact_rate_weight=None).plan_rate_weight(False) == p.rate_weight
-
+    # rate_weight on real (noisy) measurements, times exact_rate_scale on the simulator's exact ones
     from offset_tracking.controllers import NMPC, Observer
+    from offset_tracking.studies.optimum import exact_measurements
+
+    p = NMPCParams()
+    assert p.plan_rate_weight(False) == p.rate_weight
+    assert p.plan_rate_weight(True) == pytest.approx(p.rate_weight * p.exact_rate_scale)
+    assert p.plan_rate_weight(True) < p.rate_weight
+    assert NMPCParams(exact_rate_scale=1.0).plan_rate_weight(True) == p.rate_weight
+    swept = NMPCParams(**{**p.model_dump(), "rate_weight": 0.05})  # a weight set, swept or tuned acts in both
+    assert swept.plan_rate_weight(False) == 0.05 and swept.plan_rate_weight(True) == pytest.approx(0.05 * 0.01)
+    ideal, towed = load_scenario("path1_rear"), load_scenario("path1_towed")
+    assert ideal.measurements_exact() and towed.measurements_exact() and exact_measurements(FIELD).measurements_exact()
+    assert not FIELD.measurements_exact() and not NOISE_FREE_SLOPE.measurements_exact()
+    noisy_hitch = towed.implement.towed.model_copy(update={"hitch_angle_noise": 0.005})
+    assert not towed.with_changes(implement={"towed": noisy_hitch.model_dump()}).measurements_exact()
 
     sc = NOISE_FREE_SLOPE
     path = sc.build_path()
-    nmpc = NMPC(NMPCParams(time_budget=10.0), sc.vehicle, sc.implement, sc.actuator)
-    nmpc.prepare(path, 1.0, estimated=True)
-    prepared = nmpc._problem
     pose = sc.start_pose(path)
     observer = Observer(path, sc.implement, rear_s=-sc.implement.longitudinal, implement_s=0.0)
-    with_estimate = nmpc.compute(observer.observe(pose, 0.0, 1.0, 0.0,
-                                                  estimate=_FakeEstimate((pose.x, pose.y + 0.1, pose.heading))))
-    assert with_estimate.status is Status.OK and nmpc._problem is prepared  # built in advance with its weight
-    noisy_plan = nmpc._plan
-    nmpc.reset()
-    exact = nmpc.compute(observer.observe(Pose(pose.x, pose.y + 0.1, pose.heading), 0.0, 1.0, 0.0))
-    assert exact.status is Status.OK and nmpc._problem is not prepared  # exact measurements: the other weight
+    plans, problems = [], []
+    for exact in (False, True):
+        nmpc = NMPC(NMPCParams(time_budget=10.0), sc.vehicle, sc.implement, sc.actuator)
+        nmpc.prepare(path, 1.0, exact=exact)
+        problems.append(nmpc._problem)
+        cmd = nmpc.compute(observer.observe(Pose(pose.x, pose.y + 0.1, pose.heading), 0.0, 1.0, 0.0))
+        assert cmd.status is Status.OK and nmpc._problem is problems[-1]  # built in advance, kept for the run
+        plans.append(nmpc._plan)
+    assert problems[0] is not problems[1]
     # the same 0.1 m offset, the same start: the plan with no noise to filter moves the command more
     # and corrects the implement faster
-    (move_exact, error_exact), (move_noisy, error_noisy) = (
-        (np.sum(np.diff(plan["commands"]) ** 2), np.sum(plan["errors"] ** 2)) for plan in (nmpc._plan, noisy_plan))
+    (move_noisy, error_noisy), (move_exact, error_exact) = (
+        (np.sum(np.diff(plan["commands"]) ** 2), np.sum(plan["errors"] ** 2)) for plan in plans)
     assert move_exact > move_noisy and error_exact < error_noisy
+
+
+def test_the_simulator_tells_the_nmpc_whether_its_measurements_are_exact():
+    # the ideal plant plans with the exact weight; a field plant with the weight for noisy fixes,
+    # also behind the dead-time wrapper, whose predicted observation carries no estimate
+    short = {"segments": [{"type": "straight", "length": 5.0}]}
+    for sc, exact in ((load_scenario("path1_rear").with_changes(path=short), True),
+                      (NOISE_FREE_SLOPE.with_changes(path=short, delay_compensation=True), False)):
+        ctrl = sc.build_controller(NMPCParams(time_budget=10.0))
+        run = simulate(sc, ctrl)
+        assert run.termination == "end"
+        law = getattr(ctrl, "law", ctrl)
+        assert law._key[2] == pytest.approx(law.params.plan_rate_weight(exact))

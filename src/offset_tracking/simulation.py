@@ -186,7 +186,7 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
     implement, sim = parts.implement, parts.settings
     controller.reset()
     # (the NMPC builds its problem here, not in its first step)
-    controller.prepare(path, sim.speed, estimator is not None)
+    controller.prepare(path, sim.speed, scenario.measurements_exact())
     if estimator is not None:
         estimator.reset()
     moving = implement.towed is not None or implement.side_shift is not None  # towed or side-shifted

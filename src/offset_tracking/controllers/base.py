@@ -195,7 +195,7 @@ class Controller(ABC):
         """Forget any internal state (the held command)."""
         self._last = 0.0
 
-    def prepare(self, path: Path, speed: float, estimated: bool = False) -> None:
+    def prepare(self, path: Path, speed: float, exact: bool = False) -> None:
         """Get ready to follow ``path`` at ``speed`` (m/s) before the first control step (a law that
         builds a model of the path, the NMPC, builds it here, so that its first step is in real
         time); by default nothing to do.
@@ -206,8 +206,9 @@ class Controller(ABC):
             The reference path.
         speed : float
             The planned speed (m/s).
-        estimated : bool, default False
-            Whether the observations will carry a state estimate (``Observation.estimate``).
+        exact : bool, default False
+            Whether the measurements are exact (the simulator's ideal sensors,
+            :meth:`~offset_tracking.scenario.Scenario.measurements_exact`); real sensors are not.
         """
 
     def compute(self, obs: Observation) -> SteeringCommand:

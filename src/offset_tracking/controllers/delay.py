@@ -41,7 +41,7 @@ class DelayCompensated(Controller):
         self._issued: collections.deque[tuple[float, float]] = collections.deque()
         self._observer: Observer | None = None
 
-    def prepare(self, path, speed: float, estimated: bool = False) -> None:
+    def prepare(self, path, speed: float, exact: bool = False) -> None:
         """The wrapped law's :meth:`~offset_tracking.controllers.base.Controller.prepare`.
 
         Parameters
@@ -50,10 +50,10 @@ class DelayCompensated(Controller):
             The reference path.
         speed : float
             The planned speed (m/s).
-        estimated : bool, default False
-            Whether the observations will carry a state estimate.
+        exact : bool, default False
+            Whether the measurements are exact.
         """
-        self.law.prepare(path, speed, estimated)
+        self.law.prepare(path, speed, exact)
 
     def predict(self, obs: Observation) -> Observation:
         """The observation predicted at now + τ_d (see the module docstring)."""

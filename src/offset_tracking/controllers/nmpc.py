@@ -35,13 +35,16 @@ counts the time other processes took the CPU away, which would make a simulation
 on the machine's load (both are recorded: ``solve_cpu_seconds``, ``solve_seconds``). A solve that fails applies the
 shifted previous plan with ``solver_failed``.
 
-**The rate weight follows what the NMPC measures.** ``rate_weight`` (0.01 s²) is the weight with
-a state estimate (the field: the plan starts from an estimate that moves with every noisy fix, and a
-small weight puts that noise into the steering); ``exact_rate_weight`` (1e-4 s², the offline
-reference's) is the weight without one (exact measurements, the ideal plant), where there is no
-noise to filter and the hard rate limit bounds the command. Setting ``rate_weight`` alone (in a
-scenario, ``tune``, ``sweep``) sets both; ``exact_rate_weight = None`` uses ``rate_weight``
-always. Measured (one run each on the ideal plant; 5 seeds on the field plants, towed implement):
+**The rate weight follows what the NMPC measures.** ``rate_weight`` (0.01 s²) is the weight of the
+command's change on real (noisy) measurements: on the field the plan starts from an estimate that
+moves with every fix, and a smaller weight puts that noise into the steering. With *exact*
+measurements (the simulator's ideal GNSS and encoder, no raised antenna, a noise-free hitch
+sensor: :meth:`Scenario.measurements_exact`, which the simulator passes to :meth:`NMPC.prepare`)
+there is no noise to filter and the hard rate limit bounds the command: the weight is then
+``rate_weight`` × ``exact_rate_scale`` (0.01: 1e-4 s², the offline reference's own weight; 1: the
+same weight). An NMPC that was not prepared, a replay of logged data, and the ROS node (real
+sensors) plan with ``rate_weight``. Measured (one run each on the ideal plant; 5 seeds on the field
+plants, towed implement):
 
 - ideal plant, mounted implement, 14 library scenarios: the peak is lower with 1e-4 in 13 of them
   (path 1 rear 0.0104 → 0.0092 m, front 0.0059 → 0.0017 m; U-turn at 2 m/s, rear, 0.0170 → 0.0031
@@ -51,10 +54,10 @@ always. Measured (one run each on the ideal plant; 5 seeds on the field plants, 
   → 0.0053 m, sinuous row 0.0054 → 0.0010 m, long pass 0.0109 → 0.0016 m;
 - field plants, towed implement, 1e-4 against 0.01 with the estimator: the medians worse on the
   S-bends (0.0164 → 0.0248 m flat, 0.0165 → 0.0215 m slope) and on path 1 flat (0.0126 → 0.0150 m),
-  the U-turn's peaks worse (0.058 → 0.070 m): on the field the weight stays 0.01.
+  the U-turn's peaks worse (0.058 → 0.070 m): on real measurements the weight stays 0.01.
 
 The problem is built for one weight (it is part of the build's cache key): :meth:`NMPC.prepare`
-takes ``estimated`` to build the one the run will use.
+takes ``exact`` and the NMPC keeps it for the run.
 
 The model's actuator (τ, δ̇_max) is the one given at construction (by default the scenario's own:
 the NMPC knows its plant). The speed of the model is the speed of the first observation; the
@@ -125,12 +128,11 @@ class NMPCParams(LawParams):
     horizon_time: float = Field(8.0, gt=0.0, le=30.0, description="s, prediction horizon")
     step: float = Field(0.2, gt=0.0, le=1.0, description="s, interval of the prediction")
     substeps: int = Field(4, ge=1, le=20, description="integration steps per interval")
-    rate_weight: float = Field(0.01, ge=0.0, le=1e3, description="weight of (Δu/T)² against e_I² (s²), with a state "
-                                                                "estimate (the field: noisy fixes)")
-    exact_rate_weight: float | None = Field(1e-4, ge=0.0, le=1e3,
-                                            description="the weight without a state estimate (exact measurements, "
-                                                        "the ideal plant); None: rate_weight. Setting rate_weight "
-                                                        "alone sets both")
+    rate_weight: float = Field(0.01, ge=0.0, le=1e3, description="weight of (Δu/T)² against e_I² (s²) on real "
+                                                                "(noisy) measurements")
+    exact_rate_scale: float = Field(0.01, ge=0.0, le=1.0, description="rate_weight's factor with exact measurements "
+                                                                     "(the simulator's ideal sensors: no noise to "
+                                                                     "filter); 1: the same weight")
     terminal_weight: float = Field(1.0, ge=0.0, le=1e4, description="m: weight of the final e_I² and heading term")
     max_iterations: int = Field(30, ge=1, le=1000, description="solver iterations per solve")
     solver: Literal["fatrop", "ipopt"] = Field("fatrop", description="NLP solver (both on the stage-wise problem)")
@@ -146,15 +148,10 @@ class NMPCParams(LawParams):
     def intervals(self) -> int:
         return int(round(self.horizon_time / self.step))
 
-    def plan_rate_weight(self, estimated: bool) -> float:
-        """The rate weight of the plan: ``rate_weight`` with a state estimate; without one
-        ``exact_rate_weight``, unless it is None or ``rate_weight`` was given and it was not (then
-        ``rate_weight``: a weight set, tuned or swept alone is the weight in both cases)."""
-        if estimated or self.exact_rate_weight is None:
-            return self.rate_weight
-        if "rate_weight" in self.model_fields_set and "exact_rate_weight" not in self.model_fields_set:
-            return self.rate_weight
-        return self.exact_rate_weight
+    def plan_rate_weight(self, exact: bool) -> float:
+        """The rate weight of the plan: ``rate_weight``, times ``exact_rate_scale`` with exact
+        measurements."""
+        return self.rate_weight * self.exact_rate_scale if exact else self.rate_weight
 
 
 class NMPC(Law):
@@ -177,6 +174,7 @@ class NMPC(Law):
         self.build_seconds = math.nan
         self.compiled = False
         self._primed = False
+        self._exact = False  # exact measurements (set by prepare): the plan's rate weight
 
     def reset(self) -> None:
         super().reset()
@@ -185,7 +183,7 @@ class NMPC(Law):
         self.solve_seconds = []
         self.solve_cpu_seconds = []
 
-    def prepare(self, path, speed: float, estimated: bool = False) -> None:
+    def prepare(self, path, speed: float, exact: bool = False) -> None:
         """Build (and compile) the problem for ``path`` at ``speed`` now, before the first control
         step, so that this step solves in real time (building takes seconds).
 
@@ -195,18 +193,19 @@ class NMPC(Law):
             The reference path the NMPC will follow.
         speed : float
             The speed (m/s) of the model.
-        estimated : bool, default False
-            Whether the observations will carry a state estimate (the problem's rate weight,
-            :meth:`NMPCParams.plan_rate_weight`; a wrong guess only builds at the first step).
+        exact : bool, default False
+            Whether the measurements are exact (the problem's rate weight,
+            :meth:`NMPCParams.plan_rate_weight`); kept for the run.
         """
-        self._build(Observation(0.0, 0.0, 0.0, 0.0, 0.0, speed=speed, path=path), estimated)
+        self._exact = exact
+        self._build(Observation(0.0, 0.0, 0.0, 0.0, 0.0, speed=speed, path=path))
 
-    def _build(self, obs: Observation, estimated: bool):
+    def _build(self, obs: Observation):
         from .optimal_control import COMPILE_OPTIONS, PathSplines, TrackingOCP, building, in_build_folder  # casadi loads only when an NMPC is used
 
         p = self.params
         speed = max(abs(obs.speed), 0.05)
-        rate_weight = p.plan_rate_weight(estimated)
+        rate_weight = p.plan_rate_weight(self._exact)
         key = (id(obs.path), speed, rate_weight)
         if (self._problem is not None and self._key[0] == key[0] and abs(self._key[1] - speed) <= 0.05 * self._key[1]
                 and self._key[2] == rate_weight):
@@ -216,8 +215,8 @@ class NMPC(Law):
         # of one path in a process (seeds, sweeps, tests) compile once.
         cache_key = (obs.path.fingerprint(), round(speed, 9), self.geometry, self.implement, self.actuator,
                      rate_weight, p.model_dump_json(exclude={"time_budget", "slip_model", "rate_weight",
-                                                             "exact_rate_weight"} if p.solver == "fatrop"
-                                                    else {"slip_model", "rate_weight", "exact_rate_weight"}),
+                                                             "exact_rate_scale"} if p.solver == "fatrop"
+                                                    else {"slip_model", "rate_weight", "exact_rate_scale"}),
                      # (neither the budget nor the slip model changes a fatrop problem; the weight is its own)
                      repr(COMPILE_OPTIONS) if p.compile else "")
         if cache_key in _PROBLEMS:
@@ -305,7 +304,7 @@ class NMPC(Law):
         towed = self.implement.towed is not None
         if towed and not math.isfinite(obs.hitch_angle):
             return self._last, Status.INVALID_INPUT, f"hitch angle {obs.hitch_angle}: not measured, holding"
-        problem = self._build(obs, obs.estimate is not None)
+        problem = self._build(obs)
         limit = self.geometry.steering_limit
         est = obs.estimate
         # a towed implement: its heading θ_2 = θ − ψ from the measured hitch angle (with an estimate,

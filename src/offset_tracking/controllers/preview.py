@@ -718,7 +718,7 @@ class OptimalPreview(Law):
             total += c * (a + w * (b - a))
         return total
 
-    def prepare(self, path, speed: float, estimated: bool = False) -> None:
+    def prepare(self, path, speed: float, exact: bool = False) -> None:
         """Build the path's nominal (and decide ``feedforward``'s choice) and, for a field actuator
         (dead time in the law's model), its slip response and the precise design's factor at
         ``speed``, before the first step: on a long path they take up to a few tenths of a second

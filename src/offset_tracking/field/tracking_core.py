@@ -420,7 +420,7 @@ class TrackingCore:
         time."""
         self.path = path
         self.reset()
-        self.controller.prepare(path, self.cruise_speed, not isinstance(self.estimator, LatestInputs))
+        self.controller.prepare(path, self.cruise_speed)  # (real sensors: not exact)
 
     # ---- inputs ---------------------------------------------------------------------------
 

@@ -387,6 +387,20 @@ class Scenario(_Strict):
         return (gnss.ideal and gnss.antenna_height == 0 and act.dead_time == 0 and act.dead_band == 0
                 and act.bias == 0 and act.encoder_noise == 0 and not self.slip.active)
 
+    def measurements_exact(self) -> bool:
+        """Whether the law's measurements are exact: an ideal GNSS (the true pose every control
+        step) on no raised antenna, a noise-free steering encoder and, with a towed implement, a
+        hitch-angle sensor without noise or bias (the NMPC's rate weight, ``exact_rate_scale``).
+
+        Returns
+        -------
+        bool
+            True for the ideal plant's sensors.
+        """
+        towed = self.implement.towed
+        return (self.gnss.ideal and self.gnss.antenna_height == 0 and self.actuator.encoder_noise == 0
+                and (towed is None or (towed.hitch_angle_noise == 0 and towed.hitch_angle_bias == 0)))
+
     def estimator_params(self) -> EstimatorParams | None:
         """The estimator's parameters, completed from the plant's sections
         (:meth:`EstimatorParams.for_plant`), or None when it is off (``estimator.kind``).
