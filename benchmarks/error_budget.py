@@ -72,7 +72,10 @@ def run_set(sc, law: str, seeds: int) -> dict:
         s = sc.with_changes(simulation={**sc.simulation.model_dump(), "seed": seed})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            run = simulate(s, s.build_controller(s.params_for(law)))
+            params = s.params_for(law)
+            if law == "nmpc":  # one rate weight in every row (not the exact-measurement one on ideal sensors),
+                params = params.model_copy(update={"exact_rate_scale": 1.0})  # so each row's change is its effect's
+            run = simulate(s, s.build_controller(params))
         m = run.metrics
         rows.append((run.termination == "end", m["all"]["max_abs"], max(m[k]["max_abs"] for k in ("C1", "C2", "L2")),
                      m["all"]["median_abs"]))
