@@ -21,7 +21,7 @@ from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 
 sys.path.insert(0, str(Path(__file__).parent))
-from field_study import SIDES  # noqa: E402  (the field study's implement sides: rear and front)
+from study_paths import SIDES  # noqa: E402  (the study paths' implement sides: rear and front)
 
 FIELD = load_scenario("path1_rear_field")
 IDEAL = load_scenario("path1_rear")

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from field_study import SIDES  # noqa: E402  (the field study's implement sides: rear and front)
+from study_paths import SIDES  # noqa: E402  (the study paths' implement sides: rear and front)
 
 BANDS = ((0.0, 0.025), (0.025, 0.05), (0.05, 0.1), (0.1, 0.2), (0.2, 0.5), (0.5, 10.0))  # Hz
 PLANTS = {"slope": {}, "flat": {"slope": 0.0}}

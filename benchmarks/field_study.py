@@ -31,7 +31,9 @@ from offset_tracking.estimation import carry_over
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
 
-SIDES = {"rear": {"longitudinal": -2.0, "lateral": -0.5}, "front": {"longitudinal": 2.0, "lateral": -0.5}}
+sys.path.insert(0, str(Path(__file__).parent))
+from study_paths import SIDES  # noqa: E402  (the study paths' implement sides: rear and front)
+
 PATHS = {
     "path1": None,  # the scenario's own
     "path2": [{"type": "straight", "length": 10.0, "name": "L1"},
