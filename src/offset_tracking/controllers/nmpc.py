@@ -46,10 +46,12 @@ same weight). An NMPC that was not prepared, a replay of logged data, and the RO
 sensors) plan with ``rate_weight``. Measured (one run each on the ideal plant; 5 seeds on the field
 plants, towed implement):
 
-- ideal plant, mounted implement, 14 library scenarios: the peak is lower with 1e-4 in 13 of them
-  (path 1 rear 0.0104 → 0.0092 m, front 0.0059 → 0.0017 m; U-turn at 2 m/s, rear, 0.0170 → 0.0031
-  m; S-bends at 2 m/s, front, 0.0248 → 0.0073 m), and higher in one (``row_offset_rear``, a 0.8 m
-  initial offset: 0.7989 → 0.8052 m);
+- ideal plant, mounted implement, the 28 library scenarios: the peak is lower with 1e-4 in 23 of
+  them (path 1 rear 0.0104 → 0.0092 m, front 0.0059 → 0.0017 m; U-turn at 2 m/s, rear, 0.0170 →
+  0.0031 m; S-bends at 2 m/s, front, 0.0248 → 0.0073 m), equal in one and higher in four
+  (``coverage_front`` 0.0134 → 0.0143 m, ``s_bends_front_v0p5`` 0.0214 → 0.0221 m,
+  ``uturn_semicircle_front`` 0.0135 → 0.0148 m, ``row_offset_rear``, a 0.8 m initial offset,
+  0.7989 → 0.8052 m); the median is not higher in any beyond 0.01 mm;
 - ideal plant, towed implement: S-bends 0.034 → 0.0107 m, U-turn 0.011 → 0.0016 m, path 1 0.018
   → 0.0053 m, sinuous row 0.0054 → 0.0010 m, long pass 0.0109 → 0.0016 m;
 - field plants, towed implement, 1e-4 against 0.01 with the estimator: the medians worse on the
