@@ -27,10 +27,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
+from field_study import scenario_for  # noqa: E402
 from study_paths import SIDES  # noqa: E402  (the study paths' implement sides: rear and front)
 
 BANDS = ((0.0, 0.025), (0.025, 0.05), (0.05, 0.1), (0.1, 0.2), (0.2, 0.5), (0.5, 10.0))  # Hz
-PLANTS = {"slope": {}, "flat": {"slope": 0.0}}
+PLANTS = ("slope", "flat")  # the field study's: path1_rear_field's 0.1 rad cross slope, and flat ground
 SKIP = 10.0  # s: the start's transient
 
 
@@ -49,12 +50,10 @@ def band_rms(x: np.ndarray, dt: float) -> np.ndarray:
 def one(args: tuple[str, str, int]) -> tuple[float, np.ndarray, np.ndarray]:
     side, plant, seed = args
     warnings.simplefilter("ignore")
-    from offset_tracking.scenario import load_scenario
     from offset_tracking.simulation import simulate
 
-    base = load_scenario("path1_rear_field")
-    sc = base.with_changes(implement=SIDES[side], slip={**base.slip.model_dump(), **PLANTS[plant]},
-                           simulation={**base.simulation.model_dump(), "seed": seed})
+    base = scenario_for("path1", side, plant, Path("."))  # (the folder is for the sinuous row's points only)
+    sc = base.with_changes(simulation={**base.simulation.model_dump(), "seed": seed})
     run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     t, e, seen = run.log["t"], run.log["implement_error"], run.log["implement_error_measured"]
     keep = t > SKIP
