@@ -26,7 +26,8 @@ def run_with_core():
     """``run(name, start_time=0.0) -> (runner, reference, core)``: the simulated robot's plant and
     the tracking core in one process, the DDS loop of test_ros_live.py without the transport, and
     the in-process ``simulate`` of the same scenario. The core is the node's (its setup: the
-    scenario's law and estimator); a moving implement's readings go to it and its shift command to
+    scenario's law and estimator, told whether the plant's measurements are exact, as the simulator
+    tells the law); a moving implement's readings go to it and its shift command to
     the plant; ``start_time`` (s) is added to every time it is told, as a node's clock does."""
     from offset_tracking.field.node_params import tracking_setup
     from offset_tracking.field.sim_plant import AttitudeSample, ImplementSample, PlantRunner, PoseSample
@@ -37,7 +38,8 @@ def run_with_core():
         scenario = load_scenario(name)
         parts = scenario.build()
         runner = PlantRunner(parts)
-        core = tracking_setup({"scenario": name, "path_source": "scenario"}).core(parts.path)
+        core = tracking_setup({"scenario": name, "path_source": "scenario",
+                               "exact_measurements": scenario.measurements_exact()}).core(parts.path)
         towed, shift = scenario.implement.towed is not None, scenario.implement.side_shift is not None
 
         def feed(samples):

@@ -280,7 +280,7 @@ def test_a_moving_implements_topics_over_dds(graph, reference, ros_domain, name)
     shift = name.endswith("sideshift")
     listener = Listener(ros_domain, {"/shift/command": (Float64, RELIABLE)}) if shift else None
     try:
-        node = graph.node(scenario=name, path_source="scenario")
+        node = graph.node(scenario=name, path_source="scenario", exact_measurements=True)  # the ideal plant
         if listener is not None:
             listener.wait_matched(STARTUP)
         result = graph.result(graph.robot(scenario=name), 120)

@@ -269,6 +269,23 @@ def _bend_weights(i_s: float, step: float) -> tuple[int, np.ndarray]:
     return j0, omega
 
 
+def _bend_cell_weights(i_s: float, step: float) -> tuple[int, np.ndarray]:
+    """Δ(s) = ∫_0^{I_s} (I_s − σ) c(s + σ) dσ = Σ_j ω_j c̄_j, c̄_j the mean curvature over the cell
+    [s + (j0 + j) h, s + (j0 + j + 1) h]: returns (j0, ω), ω_j the exact integral of (I_s − σ) over
+    the part of the cell within the lever (signed as :func:`_bend_weights`). Exact for a curvature
+    constant on each cell, as an arc whose ends fall on the grid's nodes is; the node samples of
+    :func:`_bend_weights` put such a curvature step half a cell early."""
+    if i_s == 0.0:
+        return 0, np.zeros(1)
+    lo, hi = min(0.0, i_s), max(0.0, i_s)
+    j0, j1 = int(math.floor(lo / step)), int(math.ceil(hi / step))
+    a = np.maximum(step * np.arange(j0, j1), lo)
+    b = np.minimum(step * np.arange(j0 + 1, j1 + 1), hi)
+    omega = np.zeros(j1 - j0 + 2)
+    omega[:j1 - j0] = (i_s * (b - a) - 0.5 * (b * b - a * a)) * math.copysign(1.0, i_s)
+    return j0, omega
+
+
 def lq_preview(A: np.ndarray, B: np.ndarray, E: np.ndarray, C: np.ndarray, Q: np.ndarray, rate_weight: float,
                n_prev: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The LQ preview gains of a discrete model x⁺ = A x + B Δu + E c, output e = C x − r (any
@@ -298,14 +315,15 @@ def lq_preview(A: np.ndarray, B: np.ndarray, E: np.ndarray, C: np.ndarray, Q: np
 
 
 def fold_curvature_gains(f_w: np.ndarray, f_r: np.ndarray, lever: float, lateral: float, step: float,
-                         use_curvature: bool) -> tuple[int, np.ndarray, float, float]:
+                         use_curvature: bool, cells: bool = False) -> tuple[int, np.ndarray, float, float]:
     """The feed-forward as gains on the curvature: with r_i = Δ(s_i) − I_y and Δ the bend over the
-    lever ``lever`` (:func:`_bend_weights`), returns (n0, g over c(s + (n0 + n) h), constant term,
-    Σ f_r)."""
+    lever ``lever`` (:func:`_bend_weights`, or with ``cells`` :func:`_bend_cell_weights` on the
+    cells' mean curvatures), returns (n0, g over c(s + (n0 + n) h), constant term, Σ f_r)."""
     n_prev = len(f_w) - 1
     if not use_curvature:
         f_w = np.zeros_like(f_w)
-    j0, omega = _bend_weights(lever, step) if use_curvature else (0, np.zeros(1))
+    quadrature = _bend_cell_weights if cells else _bend_weights
+    j0, omega = quadrature(lever, step) if use_curvature else (0, np.zeros(1))
     n0 = min(0, j0)
     n1 = n_prev + max(0, j0 + len(omega) - 1)
     g = np.zeros(n1 - n0 + 1)
@@ -545,7 +563,8 @@ class OptimalPreview(Law):
         v = round(min(max(abs(speed), 0.05), 25.0), 3)
         step = self.model_step(v)
         if self._bend_step != step:
-            self._bend_weights = _bend_weights(self.implement.longitudinal, step)
+            quadrature = _bend_cell_weights if self._cell_means() else _bend_weights
+            self._bend_weights = quadrature(self.implement.longitudinal, step)
             self._bend_step = step
         self._model_speed_last = (speed, (v, step))
         return v, step
@@ -563,18 +582,38 @@ class OptimalPreview(Law):
                              p.heading_weight, p.use_curvature), step
 
     def _curvature_grid(self, path, step: float) -> tuple[float, np.ndarray]:
-        """The path's curvature sampled every ``step`` m once per path (cached): (start, values).
+        """The path's curvature every ``step`` m once per path (cached): (start, values), the value
+        at a node s_i sampled there, or with :meth:`_cell_means` the mean over its cell
+        [s_i, s_i + h] (the change of the path's heading over it / h; 0 off the path), which is
+        what the discrete models' zero-order hold takes as constant over the step.
 
         It spans every sample any caller asks for: from the implement's lever behind the start to
         the preview and the lever past the end."""
-        key = (id(path), step)
+        key = (id(path), step, self._cell_means())
         if self._grid_key != key:
             lever = abs(self.implement.longitudinal) + 1.0
             start = -lever - 2.0 * step
             count = int(math.ceil((path.length + self.params.preview + lever + 4.0 * step - start) / step))
-            self._grid = (start, path.curvature_array(start + step * np.arange(count)))
+            if self._cell_means():
+                edges = np.clip(start + step * np.arange(count + 1), 0.0, path.length)
+                values = np.diff(np.unwrap(path.sample(edges)["heading"])) / step
+            else:
+                values = path.curvature_array(start + step * np.arange(count))
+            self._grid = (start, values)
             self._grid_key = key
         return self._grid
+
+    def _cell_means(self) -> bool:
+        """Whether the curvature grid holds each cell's mean curvature (:meth:`_curvature_grid`)
+        and the lever's bend is summed over cells (:func:`_bend_cell_weights`) instead of the node
+        samples and :func:`_bend_weights`: the towed law's choice with exact measurements; the
+        mounted law keeps the node samples (its designs were measured with them)."""
+        return False
+
+    def _bend(self, obs: Observation, step: float) -> float:
+        """Δ(s), the path's bend over the lever (0 without a lever)."""
+        j0, omega = self._bend_weights
+        return self._weighted_curvature(obs, step, j0, omega) if omega.any() else 0.0
 
     def _weighted_curvature(self, obs: Observation, step: float, first: int, weights: np.ndarray) -> float:
         """Σ_k w_k c(s + (first + k) h): linear interpolation in the cached grid (two dot products),
@@ -615,9 +654,7 @@ class OptimalPreview(Law):
             du -= self._weighted_curvature(obs, step, n0, g)
         if self.params.output_correction:
             # the model's e_I at s minus the measured one: a constant output offset over the preview
-            j0, omega = self._bend_weights
-            bend = self._weighted_curvature(obs, step, j0, omega) if omega.any() else 0.0
-            model = y + self.implement.longitudinal * th + self.implement.lateral - bend
+            model = y + self.implement.longitudinal * th + self.implement.lateral - self._bend(obs, step)
             du -= f_r_sum * (model - obs.implement_error)
         return self._rate_limited(du)
 

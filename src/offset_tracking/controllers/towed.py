@@ -64,8 +64,28 @@ implement's working point P, pulled on a drawbar, follows the path ("passive imp
       precomputed along the path as the mounted law's. On a cross slope the steady crab is then
       the model's equilibrium and the working point is not left downhill.
 
-    The rate weight is the towed law's ``rate_weight`` as it is (tuned with the field plant's
-    dead time; the mounted law's scaling to the actuator's rate limit is not applied);
+    **With exact measurements** (the simulator's ideal sensors: :meth:`TowedPreview.prepare` is told
+    so, :meth:`~offset_tracking.scenario.Scenario.measurements_exact`, as the NMPC is) the law
+    without an estimate is designed for them, in two ways (both measured in docs/implements.md):
+
+    - ρ is ``rate_weight`` × ``exact_rate_scale`` (0.3), raised per path and speed until the
+      linear loop's plan along the path (:func:`plan_rate_demand`: the model from rest, driven by
+      the path's curvature through the law's own preview) asks no more than the rate limit; an
+      LQ design is optimal only where that limit does not bind, and past it the clipped loop
+      loses the path (the S-bends at 2 m/s with ρ = 0.3: lost; the design takes ρ = 1.95 there).
+      On a path about the nominal the floor, whose nominal changes do not depend on ρ. On real
+      measurements ρ = 30 keeps the fixes' noise and the dead time out of the steering.
+    - the path enters the model as the exact zero-order hold of its curvature: each cell's mean
+      (:meth:`~.preview.OptimalPreview._curvature_grid`) and the bend over the lever summed over
+      the cells (:func:`~.preview._bend_cell_weights`). The node samples with hat weights put a
+      curvature step on a node half a cell early, an error of Δc (|ℓ| − w) h / 2 in the model's
+      e_I while the step lies on the train (w its distance behind O), which the low ρ turns into
+      centimetres. On real measurements the law keeps the node samples: the field design
+      (ρ = 30 with the dead time) was measured with that half cell of lead, and with the cell
+      means its S-bends peaks rose 0.041 → 0.046 m (flat) and 0.044 → 0.050 m (slope), 20 seeds.
+
+    On real measurements the rate weight is the towed law's ``rate_weight`` as it is (tuned with
+    the field plant's dead time; the mounted law's scaling to the actuator's rate limit is not applied);
     ``crab_weight`` and the mounted law's precise design (``precise_rate_scale``,
     ``precise_band``, ``precise_ramp``) are not used: the towed field grade is one design.
 
@@ -147,6 +167,15 @@ class TowedPreviewParams(PreviewParams):
     field_grade: bool = Field(True, description="with an estimator: act on the state predicted over the dead time "
                                                 "and preview the estimated slip (false: the law on the observation "
                                                 "as it is)")
+    exact_rate_scale: float = Field(0.01, gt=0.0, le=1.0, description="with exact measurements (the simulator's "
+                                                                     "ideal sensors): rate_weight's factor, raised "
+                                                                     "per path and speed until the linear loop's "
+                                                                     "plan keeps within the rate limit (1: "
+                                                                     "rate_weight as on the field)")
+
+    def exact_rate_floor(self) -> float:
+        """ρ's floor with exact measurements: ``rate_weight`` × ``exact_rate_scale``."""
+        return self.rate_weight * self.exact_rate_scale
 
 
 def steady_state_shift(curvature: float, wheelbase: float, towed: TowedParams) -> tuple[float, float, float]:
@@ -221,7 +250,7 @@ def _towed_lq_problem(wheelbase: float, towed: TowedParams, speed: float, tau: f
 
 @functools.lru_cache(maxsize=64)
 def towed_preview_gains(wheelbase: float, towed: TowedParams, speed: float, tau: float, step: float, preview: float,
-                        rate_weight: float, heading_weight: float, use_curvature: bool):
+                        rate_weight: float, heading_weight: float, use_curvature: bool, cells: bool = False):
     """Cached gains of :class:`TowedPreview`: (K over (y, θ̃, θ̃_2, δ, u_prev), n0, curvature gains
     g over c(s + (n0 + n) h), constant term, Σ f_r).
 
@@ -243,6 +272,9 @@ def towed_preview_gains(wheelbase: float, towed: TowedParams, speed: float, tau:
         ρ and the weight of θ̃².
     use_curvature : bool
         False: no curvature feed-forward.
+    cells : bool, default False
+        The bend over the cells' mean curvatures (:func:`~.preview._bend_cell_weights`) instead of
+        the node samples' (:func:`~.preview._bend_weights`).
 
     Returns
     -------
@@ -252,7 +284,7 @@ def towed_preview_gains(wheelbase: float, towed: TowedParams, speed: float, tau:
     A, B, E, C, Q = _towed_lq_problem(wheelbase, towed, speed, tau, step, heading_weight)
     K, f_w, f_r, _ = lq_preview(A, B, E, C, Q, rate_weight, int(round(preview / step)))
     i_s, i_y = towed.straight_equivalent
-    n0, g, const, f_r_sum = fold_curvature_gains(f_w, f_r, i_s, i_y, step, use_curvature)
+    n0, g, const, f_r_sum = fold_curvature_gains(f_w, f_r, i_s, i_y, step, use_curvature, cells)
     return K, n0, g, const, f_r_sum
 
 
@@ -326,6 +358,26 @@ def towed_nominal_gains(wheelbase: float, towed: TowedParams, speed: float, tau:
     return disturbance_preview_gains(A, B, K, P, rate_weight, -B, n_prev, tail=False)
 
 
+def plan_rate_demand(K: np.ndarray, n0: int, g: np.ndarray, const: float, A: np.ndarray, B: np.ndarray,
+                     E: np.ndarray, curvature: np.ndarray) -> float:
+    """The largest |Δu| (rad per step) the linear towed loop asks along a path: the model
+    (:func:`_towed_model`) from rest, driven by ``curvature`` (the path's samples every h, as the
+    law's curvature grid), Δu = −K x − Σ_k g_k c(s + (n0 + k) h) − const (the law's curvature
+    preview); the steps with a full preview window."""
+    m = len(g)
+    if len(curvature) < m + abs(n0) + 1:
+        return 0.0
+    window = np.correlate(curvature, g, "valid")  # window[j] = Σ_k g_k c[j + k]
+    first, last = max(0, -n0), len(curvature) - m - n0
+    x = np.zeros(len(B))
+    peak = 0.0
+    for k in range(first, last + 1):
+        du = -float(K @ x) - window[k + n0] - const
+        peak = max(peak, abs(du))
+        x = A @ x + B * du + E * curvature[k]
+    return peak
+
+
 class TowedPreview(OptimalPreview):
     """Optimal preview control of a towed implement's working point (see the module docstring)."""
 
@@ -335,6 +387,73 @@ class TowedPreview(OptimalPreview):
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._towed_field_gains = None  # (speed, the field grade's gains at it)
+        self._exact = False  # whether the measurements are exact (prepare)
+        self._exact_weights: dict = {}  # (id(path), model speed) → (path, ρ of the exact-measurement design)
+
+    def _cell_means(self) -> bool:
+        """A towed implement with exact measurements: the exact zero-order hold of the path (module
+        docstring)."""
+        return self.implement.towed is not None and self._exact
+
+    def prepare(self, path, speed: float, exact: bool = False) -> None:
+        """As the mounted law's, and with a towed implement and ``exact`` measurements, the design
+        of ρ for ``path`` at ``speed`` (:meth:`rate_weight_for`); ``exact`` is kept for the run."""
+        if exact != self._exact:
+            self._exact = exact
+            self._bend_step = self._grid_key = None  # the quadrature follows (_cell_means)
+            self._model_speed_last = (None, None)
+            self._tables.clear()
+        super().prepare(path, speed, exact)
+        if exact and path is not None and self.implement.towed is not None:
+            self.rate_weight_for(speed, path)
+
+    def rate_weight_for(self, speed: float, path) -> float:
+        """ρ of the law without an estimate (module docstring): ``rate_weight`` on real
+        measurements (and when :meth:`prepare` was not told they are exact); with exact ones the
+        least ρ in [``rate_weight`` × ``exact_rate_scale``, ``rate_weight``] whose linear loop asks
+        no more than the rate limit along ``path`` at ``speed`` (:func:`plan_rate_demand`,
+        bisection in log ρ, eight halvings, the upper end kept), ``rate_weight`` if none does. On
+        a path that regulates about the nominal (``feedforward``) the floor: the nominal's own
+        command changes do not depend on ρ, and the deviations from it are nil."""
+        p = self.params
+        if not self._exact or path is None or p.exact_rate_scale >= 1.0:
+            return p.rate_weight
+        v, step = self.model_speed(speed)
+        key = (id(path), v)
+        held = self._exact_weights.get(key)
+        if held is not None and held[0] is path:
+            return held[1]
+        floor = p.exact_rate_floor()
+        if self._inversion_on(path):
+            rho = floor
+        else:
+            towed, L, tau = self.implement.towed, self.geometry.wheelbase, self.actuator.time_constant
+            A, B, E, _ = _towed_model(L, towed, v, tau, step)
+            curvature = self._curvature_grid(path, step)[1]
+            max_du = self.actuator.rate_limit * self.control_period
+
+            def fits(rho: float) -> bool:
+                K, n0, g, const, _ = towed_preview_gains(L, towed, v, tau, step, p.preview, rho, p.heading_weight,
+                                                         p.use_curvature, True)
+                return plan_rate_demand(K, n0, g, const, A, B, E, curvature) <= max_du
+
+            if fits(floor):
+                rho = floor
+            elif not fits(p.rate_weight):
+                rho = p.rate_weight
+            else:
+                lo, hi = math.log(floor), math.log(p.rate_weight)
+                for _ in range(8):
+                    mid = 0.5 * (lo + hi)
+                    if fits(math.exp(mid)):
+                        hi = mid
+                    else:
+                        lo = mid
+                rho = math.exp(hi)
+        if len(self._exact_weights) >= 8:
+            self._exact_weights.clear()
+        self._exact_weights[key] = (path, rho)
+        return rho
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         towed = self.implement.towed
@@ -346,17 +465,19 @@ class TowedPreview(OptimalPreview):
                 and self.implement.side_shift is None):
             return self._steer_towed_field(obs)
         p = self.params
-        speed, step = self.model_speed(obs.speed)  # and the bend weights of the in-line lever
         try:
+            rho = self.rate_weight_for(obs.speed, obs.path)
+            speed, step = self.model_speed(obs.speed)  # and the bend weights of the in-line lever
             K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
                                                            self.actuator.time_constant, step, p.preview,
-                                                           p.rate_weight, p.heading_weight, p.use_curvature)
+                                                           rho, p.heading_weight, p.use_curvature,
+                                                           self._cell_means())
         except np.linalg.LinAlgError as exc:
             return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
         y, th, d, u = obs.lateral_error, obs.heading_error, obs.steering_measured, self._last
         th2 = (th - obs.hitch_angle + math.pi) % (2.0 * math.pi) - math.pi
         if obs.path is not None and self._inversion_on(obs.path):
-            ff = self._nominal_feedforward(obs.path, obs.s, obs.speed, p.rate_weight, p.heading_weight)
+            ff = self._nominal_feedforward(obs.path, obs.s, obs.speed, rho, p.heading_weight)
             return self._rate_limited(self._towed_nominal_du(K, f_r_sum, (y, th, th2, d, u), obs.path, obs.s,
                                                              obs.path.pose(obs.s)[2], obs.speed, step, ff,
                                                              obs.implement_error))
@@ -368,8 +489,7 @@ class TowedPreview(OptimalPreview):
         if p.use_curvature:
             du -= self._weighted_curvature(obs, step, n0, g)
         if p.output_correction:
-            j0, omega = self._bend_weights
-            bend = self._weighted_curvature(obs, step, j0, omega) if omega.any() else 0.0
+            bend = self._bend(obs, step)
             model = (y + towed.hitch_longitudinal * th + (towed.working_longitudinal - towed.drawbar) * th2
                      + towed.hitch_lateral + towed.working_lateral - bend)
             du -= f_r_sum * (model - obs.implement_error)
@@ -411,7 +531,8 @@ class TowedPreview(OptimalPreview):
             try:
                 K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
                                                                self.actuator.time_constant, step, p.preview,
-                                                               p.rate_weight, p.heading_weight, p.use_curvature)
+                                                               p.rate_weight, p.heading_weight, p.use_curvature,
+                                                               self._cell_means())
                 slip = towed_slip_gains(self.geometry.wheelbase, towed, speed, self.actuator.time_constant, step,
                                         p.preview, p.rate_weight, p.heading_weight)
             except np.linalg.LinAlgError as exc:

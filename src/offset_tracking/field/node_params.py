@@ -99,6 +99,9 @@ TRACKING_NODE_PARAMETERS: tuple[Param, ...] = (
     Param("estimator", "auto", "the state estimator between the inputs and the law (docs/field.md): auto = the "
           "scenario's [estimator] (on for a non-ideal plant, off without a scenario), ekf = always (the scenario's "
           "plant models, else the law's), none = the latest inputs held", choices=("auto", "ekf", "none")),
+    Param("exact_measurements", False, "the inputs are exact (a simulated robot on the ideal plant, as the "
+          "simulator's ideal sensors): the laws that design for it use their exact-measurement design (the NMPC's "
+          "and the towed preview law's rate weight; docs/implements.md); false on real sensors"),
     Param("path_source", "file", "where the path comes from: path_file, path_topic (nav_msgs/Path, reliable, "
           "transient local) or the scenario's own", choices=("file", "topic", "scenario")),
     Param("path_file", "", "the path file (CSV, NMEA, GeoJSON, Fields2Cover, rosbag2; docs/real-data.md)"),
@@ -299,7 +302,7 @@ class TrackingSetup:
                             steering_timeout=v["steering_timeout"],
                             heading_timeout=v["heading_timeout"] if navsat else None,
                             lost_distance=self.lost_distance, stop_steering=v["stop_steering"], frame=self.frame,
-                            estimator=self.estimator())
+                            estimator=self.estimator(), exact_measurements=v["exact_measurements"])
 
     def estimator(self) -> EstimatorInputs | LatestInputs:
         """What the core puts between its inputs and the law (the ``estimator`` parameter).

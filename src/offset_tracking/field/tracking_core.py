@@ -366,12 +366,17 @@ class TrackingCore:
         With an implement that moves (the controller's ``implement.towed`` or ``.side_shift``), s
         without a hitch angle (:meth:`on_hitch_angle`) or a shift position (:meth:`on_shift`)
         before stopping.
+    exact_measurements : bool, default False
+        Whether the inputs are exact (a simulated robot on the ideal plant): the law is prepared
+        for them as the simulator prepares it (:meth:`~offset_tracking.controllers.base.Controller.prepare`,
+        :meth:`~offset_tracking.scenario.Scenario.measurements_exact`); False for real sensors.
     """
 
     def __init__(self, path: Path, controller: Controller, *, cruise_speed: float = 1.0,
                  pose_timeout: float = 0.5, steering_timeout: float = 0.5, heading_timeout: float | None = None,
                  lost_distance: float = 2.0, stop_steering: str = "hold", frame: LocalFrame | None = None,
-                 estimator: Estimator | None = None, implement_timeout: float = 0.5) -> None:
+                 estimator: Estimator | None = None, implement_timeout: float = 0.5,
+                 exact_measurements: bool = False) -> None:
         if not (math.isfinite(cruise_speed) and cruise_speed > 0):
             raise ValueError(f"cruise_speed must be > 0 m/s, got {cruise_speed}")
         if stop_steering not in ("hold", "zero"):
@@ -380,6 +385,7 @@ class TrackingCore:
             raise ValueError(f"lost_distance must be > 0 m, got {lost_distance}")
         self.controller = controller
         self.implement = controller.implement
+        self.exact_measurements = bool(exact_measurements)
         self.cruise_speed = float(cruise_speed)
         self.stop_steering = stop_steering
         self.frame = frame
@@ -420,7 +426,7 @@ class TrackingCore:
         time."""
         self.path = path
         self.reset()
-        self.controller.prepare(path, self.cruise_speed)  # (real sensors: not exact)
+        self.controller.prepare(path, self.cruise_speed, self.exact_measurements)
 
     # ---- inputs ---------------------------------------------------------------------------
 
