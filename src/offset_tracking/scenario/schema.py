@@ -390,7 +390,8 @@ class Scenario(_Strict):
     def measurements_exact(self) -> bool:
         """Whether the law's measurements are exact: an ideal GNSS (the true pose every control
         step) on no raised antenna, a noise-free steering encoder and, with a towed implement, a
-        hitch-angle sensor without noise or bias (the NMPC's rate weight, ``exact_rate_scale``).
+        hitch-angle sensor without noise or bias (the NMPC's rate weight and the towed preview
+        law's design, ``exact_rate_scale``; the ROS node's ``exact_measurements`` parameter).
 
         Returns
         -------
