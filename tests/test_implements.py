@@ -180,7 +180,7 @@ def test_a_towed_implement_on_a_side_shift_is_a_library_scenario_and_the_shift_c
     runs = {law: simulate(sc, sc.params_for(law)) for law in ("sideshift_coordinated", "towed_preview")}
     peak = {law: np.max(np.abs(r.log["implement_error"])) for law, r in runs.items()}
     assert all(r.termination == "end" for r in runs.values())
-    assert peak["sideshift_coordinated"] < 0.7 * peak["towed_preview"]  # measured 0.0064 against 0.0112 m
+    assert peak["sideshift_coordinated"] < 0.7 * peak["towed_preview"]  # measured 0.0069 against 0.0131 m
     shift = runs["sideshift_coordinated"].log["shift_position"]
     assert 0.005 < np.max(np.abs(shift)) <= 0.15 + 1e-12 and abs(shift[-1]) < 0.01
     assert np.all(runs["towed_preview"].log["shift_position"] == 0.0)

@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 from scipy import integrate, signal
 
 from offset_tracking.controllers.preview import _bend_cell_weights, _bend_weights
-from offset_tracking.controllers.towed import _towed_model, plan_rate_demand, towed_preview_gains
+from offset_tracking.controllers.towed import PLAN_SHARE, _towed_model, plan_rate_demand, towed_preview_gains
 from offset_tracking.geometry import Path, arc, clothoid, straight
 from offset_tracking.scenario import load_scenario
 from offset_tracking.scenario.plants import with_plant
@@ -89,46 +89,81 @@ def test_with_exact_measurements_the_towed_law_previews_each_cells_mean_curvatur
         assert np.array_equal(nodes, path.curvature_array(start + step * np.arange(len(nodes))))
 
 
-def test_the_plans_rate_demand_is_the_closed_loops_largest_command_change():
-    # an independent run of the same closed loop (scipy's state-space simulation) asks the same Δu
+def test_the_plans_demand_is_the_closed_loops_largest_command_change_and_command():
+    # an independent run of the same closed loop (scipy's state-space simulation) asks the same Δu,
+    # and its command (the Δu summed from rest) plus the offset peaks where the plan says
     sc = load_scenario("s_bends_towed")
     towed, v, tau, step = sc.implement.towed, 1.0, sc.actuator.time_constant, 0.05
     K, n0, g, const, _ = towed_preview_gains(sc.vehicle.wheelbase, towed, v, tau, step, 10.0, 1.0, 1e-4, True)
     A, B, E, _ = _towed_model(sc.vehicle.wheelbase, towed, v, tau, step)
     c = np.zeros(900)
     c[200:500], c[500:800] = 0.1, -0.125
+    offset = 0.02 * np.sin(np.arange(900) / 40.0)
     window = np.correlate(c, g, "valid")
     first, last = -n0, len(c) - len(g) - n0
     w = -window[first + n0:last + n0 + 1] - const  # the feed-forward part of Δu
     loop = signal.StateSpace(A - np.outer(B, K), np.column_stack([B, E]), -K[None, :], [[1.0, 0.0]], dt=1.0)
     _, du, _ = signal.dlsim(loop, np.column_stack([w, c[first:last + 1]]))
-    assert plan_rate_demand(K, n0, g, const, A, B, E, c) == pytest.approx(np.max(np.abs(du)), rel=1e-12)
+    peak_du, peak_u = plan_rate_demand(K, n0, g, const, A, B, E, c, offset)
+    assert peak_du == pytest.approx(np.max(np.abs(du)), rel=1e-12)
+    assert peak_u == pytest.approx(np.max(np.abs(np.cumsum(du[:, 0]) + offset[first:last + 1])), rel=1e-9)
 
 
-def test_exact_measurements_design_the_least_rho_whose_plan_keeps_within_the_rate_limit():
+def _plan(ctrl, sc, path, speed, rho):
+    """(largest Δu, largest command) of the law's plan at ρ, as :meth:`rate_weight_for` takes it."""
+    from offset_tracking.controllers.towed import steady_state_shift
+
+    towed, L, tau = sc.implement.towed, sc.vehicle.wheelbase, sc.actuator.time_constant
+    v, step = ctrl.model_speed(speed)
+    A, B, E, _ = _towed_model(L, towed, v, tau, step)
+    start, curvature = ctrl._curvature_grid(path, step)
+    s = start + step * np.arange(len(curvature))
+    lever = towed.straight_equivalent[0]
+    mean = sum(np.interp(s + k * lever / 8.0, s, curvature) for k in range(9)) / 9.0
+    offset = np.array([steady_state_shift(float(x), L, towed)[2] for x in mean])
+    K, n0, g, _, _ = towed_preview_gains(L, towed, v, tau, step, ctrl.params.preview, rho, ctrl.params.heading_weight,
+                                         True, True)
+    return plan_rate_demand(K, n0, g, 0.0, A, B, E, curvature, offset)
+
+
+def test_exact_measurements_design_the_least_rho_whose_plan_keeps_within_the_limits():
     sc, ctrl, path = _law("s_bends_towed", True, speed=2.0)
     p = ctrl.params
     rho = ctrl.rate_weight_for(2.0, path)
     assert p.exact_rate_floor() < rho < p.rate_weight  # 2 m/s on the S-bends: the floor asks too much
-    towed, L, tau = sc.implement.towed, sc.vehicle.wheelbase, sc.actuator.time_constant
-    v, step = ctrl.model_speed(2.0)
-    A, B, E, _ = _towed_model(L, towed, v, tau, step)
-    curvature = ctrl._curvature_grid(path, step)[1]
-    max_du = sc.actuator.rate_limit * sc.simulation.control_period
+    max_du = PLAN_SHARE * sc.actuator.rate_limit * sc.simulation.control_period
+    max_u = PLAN_SHARE * sc.vehicle.steering_limit
 
-    def demand(r):
-        K, n0, g, const, _ = towed_preview_gains(L, towed, v, tau, step, p.preview, r, p.heading_weight, True, True)
-        return plan_rate_demand(K, n0, g, const, A, B, E, curvature)
+    def fits(r):
+        du, u = _plan(ctrl, sc, path, 2.0, r)
+        return du <= max_du and u <= max_u
 
-    assert demand(rho) <= max_du < demand(0.97 * rho)  # the least, to the bisection's 1.8 %
-    assert demand(p.exact_rate_floor()) > max_du
-    # at 1 m/s the floor keeps within the limit; a path about the nominal takes the floor; real
-    # measurements (or a law not told) keep rate_weight
-    assert _law("s_bends_towed", True)[1].rate_weight_for(1.0, path) == p.exact_rate_floor()
+    assert fits(rho) and not fits(0.97 * rho) and not fits(p.exact_rate_floor())  # the least, to 1.8 %
+    # path 1 at 1 m/s keeps within both at the floor; a path about the nominal takes the floor;
+    # real measurements (or a law not told) keep rate_weight
+    _, path1, p1 = _law("path1_towed", True)
+    assert path1.rate_weight_for(1.0, p1) == p.exact_rate_floor()
     _, uturn, upath = _law("uturn_towed", True)
     assert uturn._inversion_on(upath) and uturn.rate_weight_for(1.0, upath) == p.exact_rate_floor()
     assert _law("s_bends_towed", False)[1].rate_weight_for(1.0, path) == p.rate_weight
     assert _law("s_bends_towed", True, exact_rate_scale=1.0)[1].rate_weight_for(1.0, path) == p.rate_weight
+
+
+def test_the_exact_design_keeps_a_hitch_beside_the_axis_on_the_s_bends():
+    # the plan's margin (PLAN_SHARE): with the whole steering limit the hitch 0.3 m to the side
+    # lost the S-bends (the linear plan used 0.591 of the 0.6 rad); with it the run ends, below the
+    # peak of the same law at ρ = rate_weight (exact_rate_scale 1: measured 0.0267 against 0.0419 m)
+    from offset_tracking.scenario import Scenario
+
+    base = load_scenario("s_bends_towed")
+    data = base.model_dump()
+    data["implement"] = {"towed": {**base.implement.towed.model_dump(), "hitch_lateral": 0.3}}
+    sc = Scenario.from_dict(data)
+    exact = simulate(sc)
+    real = simulate(sc, sc.params_for("towed_preview").model_copy(update={"exact_rate_scale": 1.0}))
+    assert exact.termination == real.termination == "end"
+    peak = {k: np.max(np.abs(r.log["implement_error"])) for k, r in (("exact", exact), ("real", real))}
+    assert peak["exact"] < peak["real"]
 
 
 def test_the_simulator_gives_the_towed_law_the_exact_design_on_the_ideal_plant_only():
@@ -151,3 +186,39 @@ def test_the_towed_preview_is_within_three_times_the_offline_reference_on_the_s_
     run = simulate(sc)
     assert run.termination == "end" and set(run.statuses) <= {"ok", "end_of_path"}
     assert np.max(np.abs(run.log["implement_error"])) <= 3.0 * ref.peak
+
+
+def _forced_real(scenario):
+    """The scenario's towed preview law, told its measurements are real whatever simulate says."""
+    from offset_tracking.controllers.towed import TowedPreview
+
+    ctrl = scenario.build_controller(scenario.params_for("towed_preview"))
+    ctrl.prepare = lambda path, speed, exact=False: TowedPreview.prepare(ctrl, path, speed, False)
+    return ctrl
+
+
+@pytest.mark.parametrize("changes", [{"estimator": {"kind": "ekf"}},  # exact sensors, the field grade
+                                     {"actuator": {"dead_time": 0.25}, "estimator": {"kind": "none"}}])
+def test_the_exact_design_is_off_with_an_estimate_or_a_dead_time(changes):
+    # with exact sensors but an estimator between them and the law (the field grade), or a dead time
+    # the plan does not model, the law is the one on real measurements, bit for bit
+    sc = load_scenario("s_bends_towed").with_changes(**changes)
+    assert sc.measurements_exact()
+    told = sc.build_controller(sc.params_for("towed_preview"))
+    run = simulate(sc, told)
+    real = simulate(sc, _forced_real(sc))
+    assert run.termination == real.termination == "end" and not told._exact
+    assert np.array_equal(run.log["steering_command"], real.log["steering_command"])
+
+
+def test_a_controller_reused_from_exact_to_real_measurements_is_a_fresh_one():
+    exact = load_scenario("s_bends_towed").with_changes(estimator={"kind": "ekf"})
+    imp = exact.implement.model_dump()
+    imp["towed"]["hitch_angle_noise"] = 1e-4
+    real = exact.with_changes(implement=imp)
+    assert exact.measurements_exact() and not real.measurements_exact()
+    ctrl = real.build_controller(real.params_for("towed_preview"))
+    simulate(exact, ctrl)
+    again = simulate(real, ctrl)
+    fresh = simulate(real)
+    assert np.array_equal(again.log["steering_command"], fresh.log["steering_command"])

@@ -593,6 +593,8 @@ class OptimalPreview(Law):
         if self._grid_key != key:
             lever = abs(self.implement.longitudinal) + 1.0
             start = -lever - 2.0 * step
+            if self._cell_means():  # nodes on multiples of h: a segment end there bounds a cell
+                start = step * math.floor(start / step)
             count = int(math.ceil((path.length + self.params.preview + lever + 4.0 * step - start) / step))
             if self._cell_means():
                 edges = np.clip(start + step * np.arange(count + 1), 0.0, path.length)

@@ -65,16 +65,21 @@ implement's working point P, pulled on a drawbar, follows the path ("passive imp
       the model's equilibrium and the working point is not left downhill.
 
     **With exact measurements** (the simulator's ideal sensors: :meth:`TowedPreview.prepare` is told
-    so, :meth:`~offset_tracking.scenario.Scenario.measurements_exact`, as the NMPC is) the law
-    without an estimate is designed for them, in two ways (both measured in docs/implements.md):
+    so, :meth:`~offset_tracking.scenario.Scenario.measurements_exact`, as the NMPC is) and an
+    actuator without dead time, the law without an estimate is designed for them, in two ways (both
+    measured in docs/implements.md). The design is off on real measurements, with a dead time (which
+    its plan does not model), from the first observation that carries an estimate (the field grade
+    keeps its own), and where its ρ would be ``rate_weight`` anyway:
 
     - ρ is ``rate_weight`` × ``exact_rate_scale`` (0.3), raised per path and speed until the
-      linear loop's plan along the path (:func:`plan_rate_demand`: the model from rest, driven by
-      the path's curvature through the law's own preview) asks no more than the rate limit; an
-      LQ design is optimal only where that limit does not bind, and past it the clipped loop
-      loses the path (the S-bends at 2 m/s with ρ = 0.3: lost; the design takes ρ = 1.95 there).
-      On a path about the nominal the floor, whose nominal changes do not depend on ρ. On real
-      measurements ρ = 30 keeps the fixes' noise and the dead time out of the steering.
+      linear loop's plan along the path (:func:`plan_rate_demand`: the model driven by the path's
+      curvature through the law's own preview) asks no more than 95 % (:data:`PLAN_SHARE`) of the
+      rate limit and of the steering limit (the plan's command plus the steady-state map's
+      steering); an LQ design is optimal only where those limits do not bind, and past them the
+      clipped loop loses the path (the S-bends at 2 m/s with ρ = 0.3: lost; the design takes
+      ρ = 2.5 there, and 0.41 at 1 m/s). On a path about the nominal the floor, whose nominal
+      changes do not depend on ρ. On real measurements ρ = 30 keeps the fixes' noise and the dead
+      time out of the steering.
     - the path enters the model as the exact zero-order hold of its curvature: each cell's mean
       (:meth:`~.preview.OptimalPreview._curvature_grid`) and the bend over the lever summed over
       the cells (:func:`~.preview._bend_cell_weights`). The node samples with hat weights put a
@@ -358,24 +363,36 @@ def towed_nominal_gains(wheelbase: float, towed: TowedParams, speed: float, tau:
     return disturbance_preview_gains(A, B, K, P, rate_weight, -B, n_prev, tail=False)
 
 
+#: The share of the rate limit and of the steering limit that the linear plan of the
+#: exact-measurement design may use (:meth:`TowedPreview.rate_weight_for`): the plan is linear,
+#: the run is not. Measured: with the whole limits (1) the S-bends with the hitch 0.3 m to either
+#: side lose the path (the plan used 0.591 of the 0.6 rad, the run reached it); with 0.95 every
+#: variant tried ends (docs/implements.md).
+PLAN_SHARE = 0.95
+
+
 def plan_rate_demand(K: np.ndarray, n0: int, g: np.ndarray, const: float, A: np.ndarray, B: np.ndarray,
-                     E: np.ndarray, curvature: np.ndarray) -> float:
-    """The largest |Δu| (rad per step) the linear towed loop asks along a path: the model
-    (:func:`_towed_model`) from rest, driven by ``curvature`` (the path's samples every h, as the
-    law's curvature grid), Δu = −K x − Σ_k g_k c(s + (n0 + k) h) − const (the law's curvature
-    preview); the steps with a full preview window."""
+                     E: np.ndarray, curvature: np.ndarray, steering_offset: np.ndarray | None = None
+                     ) -> tuple[float, float]:
+    """What the linear towed loop asks along a path: the model (:func:`_towed_model`) from rest,
+    driven by ``curvature`` (the path's samples every h, as the law's curvature grid),
+    Δu = −K x − Σ_k g_k c(s + (n0 + k) h) − const (the law's curvature preview); the steps with
+    a full preview window. Returns (the largest |Δu| in rad per step, the largest |u| in rad),
+    u the command plus ``steering_offset`` at its sample (the exact minus the linear steady
+    steering that the steady-state map adds; none: 0)."""
     m = len(g)
     if len(curvature) < m + abs(n0) + 1:
-        return 0.0
+        return 0.0, 0.0
     window = np.correlate(curvature, g, "valid")  # window[j] = Σ_k g_k c[j + k]
     first, last = max(0, -n0), len(curvature) - m - n0
     x = np.zeros(len(B))
-    peak = 0.0
+    peak = steer = 0.0
     for k in range(first, last + 1):
         du = -float(K @ x) - window[k + n0] - const
         peak = max(peak, abs(du))
         x = A @ x + B * du + E * curvature[k]
-    return peak
+        steer = max(steer, abs(x[4] + (steering_offset[k] if steering_offset is not None else 0.0)))
+    return peak, steer
 
 
 class TowedPreview(OptimalPreview):
@@ -391,33 +408,53 @@ class TowedPreview(OptimalPreview):
         self._exact_weights: dict = {}  # (id(path), model speed) → (path, ρ of the exact-measurement design)
 
     def _cell_means(self) -> bool:
-        """A towed implement with exact measurements: the exact zero-order hold of the path (module
-        docstring)."""
-        return self.implement.towed is not None and self._exact
+        """The exact-measurement design is on (:meth:`_design_exact`): the exact zero-order hold of
+        the path (module docstring)."""
+        return self._exact
 
-    def prepare(self, path, speed: float, exact: bool = False) -> None:
-        """As the mounted law's, and with a towed implement and ``exact`` measurements, the design
-        of ρ for ``path`` at ``speed`` (:meth:`rate_weight_for`); ``exact`` is kept for the run."""
-        if exact != self._exact:
-            self._exact = exact
+    def _design_exact(self, on: bool) -> None:
+        """Turn the exact-measurement design on or off, and forget what was built for the other
+        (the curvature grid, the bend weights, the tables, the gains and the designs of ρ)."""
+        if on != self._exact:
+            self._exact = on
             self._bend_step = self._grid_key = None  # the quadrature follows (_cell_means)
             self._model_speed_last = (None, None)
             self._tables.clear()
+            self._towed_field_gains = None
+            self._exact_weights.clear()
+
+    def reset(self) -> None:
+        """As the mounted law's; the exact-measurement design stays as :meth:`prepare` set it."""
+        super().reset()
+        self._towed_field_gains = None
+
+    def prepare(self, path, speed: float, exact: bool = False) -> None:
+        """As the mounted law's, and the exact-measurement design (module docstring): on with a
+        towed implement, ``exact`` measurements and no dead time in the actuator's model, kept for
+        the run, with ρ designed for ``path`` at ``speed`` (:meth:`rate_weight_for`); off again if
+        that ρ is ``rate_weight`` (the design would keep nothing but the cell means, which the slow
+        design does not gain from), and at the first observation that carries a state estimate
+        (the field grade keeps its own design)."""
+        on = exact and self.implement.towed is not None and self.actuator.dead_time == 0.0
+        self._design_exact(on)
         super().prepare(path, speed, exact)
-        if exact and path is not None and self.implement.towed is not None:
-            self.rate_weight_for(speed, path)
+        if on and path is not None and self.rate_weight_for(speed, path) >= self.params.rate_weight:
+            self._design_exact(False)
 
     def rate_weight_for(self, speed: float, path) -> float:
         """ρ of the law without an estimate (module docstring): ``rate_weight`` on real
         measurements (and when :meth:`prepare` was not told they are exact); with exact ones the
         least ρ in [``rate_weight`` × ``exact_rate_scale``, ``rate_weight``] whose linear loop asks
-        no more than the rate limit along ``path`` at ``speed`` (:func:`plan_rate_demand`,
+        no more than :data:`PLAN_SHARE` of the rate limit and of the steering limit (with the
+        steady-state map's steering) along ``path`` at ``speed`` (:func:`plan_rate_demand` from the equilibrium of the lateral
+        offset's constant term, i.e. of the curvature alone;
         bisection in log ρ, eight halvings, the upper end kept), ``rate_weight`` if none does. On
         a path that regulates about the nominal (``feedforward``) the floor: the nominal's own
         command changes do not depend on ρ, and the deviations from it are nil."""
         p = self.params
         if not self._exact or path is None or p.exact_rate_scale >= 1.0:
             return p.rate_weight
+        # (a speed not prepared for is designed here, in the step: a bisection of some 40 ms)
         v, step = self.model_speed(speed)
         key = (id(path), v)
         held = self._exact_weights.get(key)
@@ -429,13 +466,22 @@ class TowedPreview(OptimalPreview):
         else:
             towed, L, tau = self.implement.towed, self.geometry.wheelbase, self.actuator.time_constant
             A, B, E, _ = _towed_model(L, towed, v, tau, step)
-            curvature = self._curvature_grid(path, step)[1]
+            start, curvature = self._curvature_grid(path, step)
             max_du = self.actuator.rate_limit * self.control_period
+            offset = None
+            if steady_map_enabled(p.steady_map, True):  # the steering the map adds at each sample
+                s = start + step * np.arange(len(curvature))
+                lever = towed.straight_equivalent[0]
+                mean = sum(np.interp(s + k * lever / 8.0, s, curvature) for k in range(9)) / 9.0
+                offset = np.array([steady_state_shift(float(c), L, towed)[2] for c in mean])
 
             def fits(rho: float) -> bool:
-                K, n0, g, const, _ = towed_preview_gains(L, towed, v, tau, step, p.preview, rho, p.heading_weight,
-                                                         p.use_curvature, True)
-                return plan_rate_demand(K, n0, g, const, A, B, E, curvature) <= max_du
+                K, n0, g, _, _ = towed_preview_gains(L, towed, v, tau, step, p.preview, rho, p.heading_weight,
+                                                     p.use_curvature, True)
+                # from the loop's equilibrium with the constant term (the working point's lateral
+                # offset, at which a run starts): the linear loop's response to the curvature alone
+                du, steer = plan_rate_demand(K, n0, g, 0.0, A, B, E, curvature, offset)
+                return du <= PLAN_SHARE * max_du and steer <= PLAN_SHARE * self.geometry.steering_limit
 
             if fits(floor):
                 rho = floor
@@ -461,6 +507,8 @@ class TowedPreview(OptimalPreview):
             return super()._steer(obs)
         if not math.isfinite(obs.hitch_angle):
             return self._last, Status.INVALID_INPUT, f"hitch angle {obs.hitch_angle}: not measured, holding"
+        if obs.estimate is not None and self._exact:  # the field grade keeps its own design
+            self._design_exact(False)
         if (self.params.field_grade and obs.estimate is not None and obs.path is not None
                 and self.implement.side_shift is None):
             return self._steer_towed_field(obs)

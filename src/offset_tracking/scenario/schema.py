@@ -439,7 +439,8 @@ class Scenario(_Strict):
         """The scenario's controller, or one of ``params`` for this robot; wrapped in the delay
         compensation when the scenario asks for it. A model-based law believes the scenario's
         actuator, without its dead time (which the delay compensation handles), except the preview
-        law, which compensates it itself unless the wrapper does.
+        law, which compensates it itself unless the wrapper does, and the towed preview law on a
+        towed implement.
 
         Parameters
         ----------
@@ -454,8 +455,10 @@ class Scenario(_Strict):
         """
         params = params or self.controller
         # the preview law compensates the dead time itself (through the estimator's models) unless the
-        # wrapper does; the other laws see an actuator without it
-        own = params.law == "optimal_preview" and not self.delay_compensation
+        # wrapper does, and the towed preview law on a towed implement knows it (its exact-measurement
+        # design is for an actuator without one); the other laws see an actuator without it
+        own = (params.law == "optimal_preview" or (params.law == "towed_preview" and self.implement.towed is not None)
+               ) and not self.delay_compensation
         law = make_controller(params, self.vehicle, self.implement,
                               self.actuator if own else self.actuator.ideal_timing(), self.simulation.control_period)
         if self.delay_compensation:
