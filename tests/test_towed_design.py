@@ -111,19 +111,10 @@ def test_the_plans_demand_is_the_closed_loops_largest_command_change_and_command
 
 def _plan(ctrl, sc, path, speed, rho):
     """(largest Δu, largest command) of the law's plan at ρ, as :meth:`rate_weight_for` takes it."""
-    from offset_tracking.controllers.towed import steady_state_shift
-
-    towed, L, tau = sc.implement.towed, sc.vehicle.wheelbase, sc.actuator.time_constant
     v, step = ctrl.model_speed(speed)
-    A, B, E, _ = _towed_model(L, towed, v, tau, step)
-    start, curvature = ctrl._curvature_grid(path, step)
-    s = start + step * np.arange(len(curvature))
-    lever = towed.straight_equivalent[0]
-    mean = sum(np.interp(s + k * lever / 8.0, s, curvature) for k in range(9)) / 9.0
-    offset = np.array([steady_state_shift(float(x), L, towed)[2] for x in mean])
-    K, n0, g, _, _ = towed_preview_gains(L, towed, v, tau, step, ctrl.params.preview, rho, ctrl.params.heading_weight,
-                                         True, True)
-    return plan_rate_demand(K, n0, g, 0.0, A, B, E, curvature, offset)
+    K, n0, g, _, _ = towed_preview_gains(sc.vehicle.wheelbase, sc.implement.towed, v, sc.actuator.time_constant, step,
+                                         ctrl.params.preview, rho, ctrl.params.heading_weight, True, True)
+    return plan_rate_demand(K, n0, g, 0.0, *ctrl.plan_inputs(path, speed))
 
 
 def test_exact_measurements_design_the_least_rho_whose_plan_keeps_within_the_limits():

@@ -121,7 +121,7 @@ from .inversion import nominal_for, slip_response_for
 from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
-           "steady_state_shift", "steady_map_enabled", "lever_curvature"]
+           "steady_state_shift", "steady_map_enabled", "lever_curvature", "lever_mean", "least_passing"]
 
 
 class PreviewParams(LawParams):
@@ -238,11 +238,17 @@ def steady_state_shift(curvature: float, wheelbase: float, implement: Implement)
     return y_exact - (c * i_s * i_s / 2.0 - i_y), sign * math.atan(wheelbase / r0) - wheelbase * c
 
 
+def lever_mean(curvature_at, lever: float):
+    """The mean of nine curvatures ``curvature_at(d)`` at d equally spaced from 0 to ``lever``
+    metres (the lever's or the train's length, negative behind): the curvature whose exact steady
+    state the steady-state map puts onto the linear model's. ``curvature_at`` may take and return
+    arrays (every sample's mean at once)."""
+    return sum(curvature_at(k * lever / 8.0) for k in range(9)) / 9.0
+
+
 def lever_curvature(obs: Observation, ahead: float, lever: float) -> float:
-    """The mean of nine curvatures equally spaced from ``ahead`` metres past O's foot point to
-    ``lever`` metres beyond it (the lever's or the train's length, negative behind): the curvature
-    whose exact steady state the steady-state map puts onto the linear model's."""
-    return sum(obs.curvature_ahead(ahead + k * lever / 8.0) for k in range(9)) / 9.0
+    """:func:`lever_mean` from ``ahead`` metres past O's foot point to ``lever`` metres beyond it."""
+    return lever_mean(lambda d: obs.curvature_ahead(ahead + d), lever)
 
 
 def steady_map_enabled(value: str | bool, auto: bool) -> bool:
@@ -459,14 +465,21 @@ def precise_factor(wheelbase: float, i_s: float, i_y: float, speed: float, tau: 
                           use_curvature)[0]
         return _delay_margin(K, A, B, period)
 
-    if margin(floor) >= target:
-        return floor
-    if margin(1.0) < target:
-        return 1.0
-    lo, hi = math.log(floor), 0.0
+    return least_passing(floor, 1.0, lambda factor: margin(factor) >= target)
+
+
+def least_passing(lower: float, upper: float, passes) -> float:
+    """The least value in [``lower``, ``upper``] (both > 0) for which ``passes`` holds, for a test
+    that holds above some threshold: ``lower`` if it passes, ``upper`` if it does not, else a
+    bisection in log between them (eight halvings, the upper end kept: the value returned passes)."""
+    if passes(lower):
+        return lower
+    if not passes(upper):
+        return upper
+    lo, hi = math.log(lower), math.log(upper)
     for _ in range(8):
         mid = 0.5 * (lo + hi)
-        if margin(math.exp(mid)) >= target:
+        if passes(math.exp(mid)):
             hi = mid
         else:
             lo = mid

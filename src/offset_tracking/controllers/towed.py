@@ -114,7 +114,8 @@ from ..plant.vehicle import steady_turning_offset
 from .base import Observation, Status
 from .lateral_servoing import LateralServoingParams, RearAxle
 from .observation import local_projection
-from .preview import (OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, lever_curvature,
+from .preview import (OptimalPreview, PreviewParams, disturbance_preview_gains, fold_curvature_gains, least_passing,
+                      lever_curvature, lever_mean,
                       lq_preview, steady_map_enabled)
 
 __all__ = ["TowedPathShiftParams", "TowedPathShift", "TowedPreviewParams", "TowedPreview", "towed_preview_gains",
@@ -423,11 +424,6 @@ class TowedPreview(OptimalPreview):
             self._towed_field_gains = None
             self._exact_weights.clear()
 
-    def reset(self) -> None:
-        """As the mounted law's; the exact-measurement design stays as :meth:`prepare` set it."""
-        super().reset()
-        self._towed_field_gains = None
-
     def prepare(self, path, speed: float, exact: bool = False) -> None:
         """As the mounted law's, and the exact-measurement design (module docstring): on with a
         towed implement, ``exact`` measurements and no dead time in the actuator's model, kept for
@@ -446,10 +442,9 @@ class TowedPreview(OptimalPreview):
         measurements (and when :meth:`prepare` was not told they are exact); with exact ones the
         least ρ in [``rate_weight`` × ``exact_rate_scale``, ``rate_weight``] whose linear loop asks
         no more than :data:`PLAN_SHARE` of the rate limit and of the steering limit (with the
-        steady-state map's steering) along ``path`` at ``speed`` (:func:`plan_rate_demand` from the equilibrium of the lateral
-        offset's constant term, i.e. of the curvature alone;
-        bisection in log ρ, eight halvings, the upper end kept), ``rate_weight`` if none does. On
-        a path that regulates about the nominal (``feedforward``) the floor: the nominal's own
+        steady-state map's steering) along ``path`` at ``speed`` (:func:`plan_rate_demand` on
+        :meth:`plan_inputs`; :func:`~.preview.least_passing`), ``rate_weight`` if none does. On a
+        path that regulates about the nominal (``feedforward``) the floor: the nominal's own
         command changes do not depend on ρ, and the deviations from it are nil."""
         p = self.params
         if not self._exact or path is None or p.exact_rate_scale >= 1.0:
@@ -460,46 +455,44 @@ class TowedPreview(OptimalPreview):
         held = self._exact_weights.get(key)
         if held is not None and held[0] is path:
             return held[1]
-        floor = p.exact_rate_floor()
         if self._inversion_on(path):
-            rho = floor
+            rho = p.exact_rate_floor()
         else:
             towed, L, tau = self.implement.towed, self.geometry.wheelbase, self.actuator.time_constant
-            A, B, E, _ = _towed_model(L, towed, v, tau, step)
-            start, curvature = self._curvature_grid(path, step)
-            max_du = self.actuator.rate_limit * self.control_period
-            offset = None
-            if steady_map_enabled(p.steady_map, True):  # the steering the map adds at each sample
-                s = start + step * np.arange(len(curvature))
-                lever = towed.straight_equivalent[0]
-                mean = sum(np.interp(s + k * lever / 8.0, s, curvature) for k in range(9)) / 9.0
-                offset = np.array([steady_state_shift(float(c), L, towed)[2] for c in mean])
+            model = self.plan_inputs(path, speed)
+            max_du = PLAN_SHARE * (self.actuator.rate_limit * self.control_period)
+            max_u = PLAN_SHARE * self.geometry.steering_limit
 
             def fits(rho: float) -> bool:
                 K, n0, g, _, _ = towed_preview_gains(L, towed, v, tau, step, p.preview, rho, p.heading_weight,
                                                      p.use_curvature, True)
                 # from the loop's equilibrium with the constant term (the working point's lateral
                 # offset, at which a run starts): the linear loop's response to the curvature alone
-                du, steer = plan_rate_demand(K, n0, g, 0.0, A, B, E, curvature, offset)
-                return du <= PLAN_SHARE * max_du and steer <= PLAN_SHARE * self.geometry.steering_limit
+                du, steer = plan_rate_demand(K, n0, g, 0.0, *model)
+                return du <= max_du and steer <= max_u
 
-            if fits(floor):
-                rho = floor
-            elif not fits(p.rate_weight):
-                rho = p.rate_weight
-            else:
-                lo, hi = math.log(floor), math.log(p.rate_weight)
-                for _ in range(8):
-                    mid = 0.5 * (lo + hi)
-                    if fits(math.exp(mid)):
-                        hi = mid
-                    else:
-                        lo = mid
-                rho = math.exp(hi)
+            rho = least_passing(p.exact_rate_floor(), p.rate_weight, fits)
         if len(self._exact_weights) >= 8:
             self._exact_weights.clear()
         self._exact_weights[key] = (path, rho)
         return rho
+
+    def plan_inputs(self, path, speed: float) -> tuple:
+        """What :func:`plan_rate_demand` takes besides the gains, for ``path`` at ``speed``: the
+        model's A, B, E (:func:`_towed_model`), the curvature grid (:meth:`_curvature_grid`) and the
+        steering the steady-state map adds at each of its samples (the exact minus the linear steady
+        steering of the mean curvature under the train, :func:`~.preview.lever_mean`; None with the
+        map off)."""
+        towed, L = self.implement.towed, self.geometry.wheelbase
+        v, step = self.model_speed(speed)
+        A, B, E, _ = _towed_model(L, towed, v, self.actuator.time_constant, step)
+        start, curvature = self._curvature_grid(path, step)
+        offset = None
+        if steady_map_enabled(self.params.steady_map, True):
+            s = start + step * np.arange(len(curvature))
+            mean = lever_mean(lambda d: np.interp(s + d, s, curvature), towed.straight_equivalent[0])
+            offset = np.array([steady_state_shift(float(c), L, towed)[2] for c in mean])
+        return A, B, E, curvature, offset
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
         towed = self.implement.towed
