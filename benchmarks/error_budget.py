@@ -117,8 +117,9 @@ def table(out: dict, configs: dict, laws: dict) -> str:
              "needs the slope's tilt), then each switched off alone from the full field plant "
              f"(`path1_rear_field`). Medians over {laws['optimal_preview']} seeds of each run's peak |e_I|, "
              "peak over C1, C2, L2 (after the first straight) and median |e_I|, in metres; runs that reached "
-             "the end. The IMU (`mems`) is part of the sensors in every configuration: the estimator uses it "
-             "whenever it runs (without it the slope's slip is not predicted through the curves).", ""]
+             "the end. The IMU (`mems`, with its gyro's yaw rate) is part of the sensors in every configuration: "
+             "the estimator uses it whenever it runs (without it the slope's slip is not predicted through the "
+             "curves).", ""]
     head = "| configuration | " + " | ".join(f"{side}: peak / after L1 / median (end)" for side in SIDES)
     lines += [head + " |", "|---|" + "---:|" * len(SIDES)]
     for law in laws:

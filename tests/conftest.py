@@ -49,7 +49,7 @@ def run_with_core():
                     core.on_pose(t, smp.x, smp.y, smp.heading)
                     core.on_speed(t, smp.speed)
                 elif isinstance(smp, AttitudeSample):
-                    core.on_attitude(t, smp.roll, smp.pitch)
+                    core.on_attitude(t, smp.roll, smp.pitch, smp.yaw_rate)
                 elif isinstance(smp, ImplementSample):
                     if towed:
                         core.on_hitch_angle(t, smp.hitch_angle)

@@ -8,6 +8,7 @@ import pytest
 
 from offset_tracking.estimation import Estimator, EstimatorParams, Predictor, carry_over
 from offset_tracking.plant.actuator import ActuatorParams, SteeringActuator
+from offset_tracking.plant.sensors import MEMS_RATE_NOISE
 from offset_tracking.plant.slip import SlipParams
 from offset_tracking.plant.vehicle import Pose, bicycle_step
 from offset_tracking.scenario import load_scenario
@@ -158,7 +159,8 @@ def test_covariance_is_consistent():
     # every time
     from scipy.stats import chi2
 
-    base = FIELD.with_changes(gnss={"bias_sigma": 0.0, "dropout": 0.0}, imu={"preset": "ideal"},
+    base = FIELD.with_changes(gnss={"bias_sigma": 0.0, "dropout": 0.0},
+                              imu={"preset": "ideal", "rate_noise": MEMS_RATE_NOISE, "rate_bias": 0.0},
                               slip={**FIELD.slip.model_dump(), "patch_sigma": 0.0},
                               actuator={"bias": 0.0, "dead_band": 0.0}, simulation={"max_time": 30.0},
                               estimator={"process_position": 0.0, "process_heading": 0.0, "process_steering": 1e-4,
@@ -398,3 +400,84 @@ def test_a_margins_query_at_another_speed_in_mid_run_does_not_change_the_run():
 def test_the_prior_ground_none_of_old_files_means_zero_gains():
     assert EstimatorParams(prior_ground=None).prior == (0.0, 0.0, 0.0, 0.0)
     assert EstimatorParams(prior_ground=None).prior_ground == "none"
+
+
+def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned():
+    # each fix's update with the gyro's row against the textbook one of the state (with the
+    # gyro's bias b, the ninth) augmented with the heading at the previous fix: x = (x(t1), b,
+    # θ(t0)), the gyro's mean rate measuring (θ(t1) − θ(t0)) / Δt + b,
+    # P = [[P1, Cov(x1, θ0)], [·, P0_θθ]]
+    import offset_tracking.estimation.ekf as ekf
+
+    sc = FIELD.with_changes(simulation={"max_time": 6.0, "seed": 3})
+    seen = []
+    original = ekf.Estimator._update
+
+    def update(self, x, y, heading):
+        before = (list(self._core), self._bias, self._P.copy(), self._clone, self._residual, self._core_t)
+        residual = self._gyro_residual(self._clone[0], self._core_t, self._clone[1]) if self._clone else None
+        ok = original(self, x, y, heading)
+        if ok and residual is not None:
+            seen.append((before, residual, (x, y, heading), list(self._core) + [self._bias], self._P.copy()))
+        return ok
+
+    ekf.Estimator._update = update
+    try:
+        simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+    finally:
+        ekf.Estimator._update = original
+    assert len(seen) > 40
+    p = sc.build_estimator().params
+    for (core, bias, P1, clone, enc, t1), (r_gyro, var), (x, y, heading), after, P_after in seen[::7]:
+        t0, heading0, C, var0 = clone
+        dt = t1 - t0
+        eye = np.eye(10)
+        Pa = np.zeros((10, 10))
+        Pa[:9, :9], Pa[:9, 9], Pa[9, :9], Pa[9, 9] = P1, C, C, var0
+        rows = [eye[0], eye[1], eye[2]]
+        z = [x - core[0], y - core[1], math.remainder(heading - core[2], math.tau)]
+        noise = [p.position_noise ** 2, p.position_noise ** 2, p.heading_noise ** 2]
+        if enc is not None:
+            rows.append(eye[3]); z.append(enc[0]); noise.append(p.encoder_noise ** 2 / enc[1])
+        rows.append(eye[2] / dt - eye[9] / dt + eye[8]); z.append(r_gyro); noise.append(var)
+        H, z = np.array(rows), np.array(z)
+        K = Pa @ H.T @ np.linalg.inv(H @ Pa @ H.T + np.diag(noise))
+        assert np.array(after) == pytest.approx(np.array(core + [bias]) + (K @ z)[:9], abs=1e-12)
+        post = (Pa - K @ H @ Pa)[:9, :9]
+        np.testing.assert_allclose(0.5 * (P_after + P_after.T), 0.5 * (post + post.T), rtol=1e-8, atol=1e-18)
+
+
+def test_the_gyro_sharpens_the_heading_and_an_exact_one_does_not_run_the_slip_away():
+    # the same run with and without the gyro's yaw rate: the heading's σ and its error fall; an
+    # exact gyro (no noise, no bias) leaves the filter consistent at its floor (the models' own
+    # error over an interval), where a lower floor ran the slip away in the first second
+    base = FIELD.with_changes(simulation={"max_time": 25.0, "seed": 1}, gnss={"bias_sigma": 0.0})
+
+    def heading_stats(sc):
+        run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+        e, log = run.estimates, run.log
+        late = e["t"] > 5.0
+        err = (e["heading"] - log["heading"])[late]
+        sigma = np.sqrt(e["covariance"][late][:, 2, 2])
+        return float(np.sqrt(np.mean(err ** 2))), float(np.median(sigma)), run
+
+    rms_off, sigma_off, _ = heading_stats(base.with_changes(imu={"yaw_rate": False}))
+    rms_on, sigma_on, _ = heading_stats(base)
+    assert sigma_on < 0.8 * sigma_off and rms_on < 0.8 * rms_off
+    rms_exact, sigma_exact, run = heading_stats(base.with_changes(imu={"rate_noise": 0.0, "rate_bias": 0.0}))
+    assert run.termination == "timeout" and rms_exact < 3.0 * sigma_exact  # (25 s: not lost)
+    assert np.max(np.abs(run.estimates["rear_gain"])) < 0.1
+
+
+def test_the_gyros_bias_is_learnt():
+    # an uncalibrated gyro (bias σ 0.17 °/s, thirty times the MEMS preset's): over path 1 the
+    # filter's ninth state finds the bias the plant drew (the gyro's stream, SeedSequence(seed)'s
+    # eighth child), while the fixes keep the heading
+    for seed in (0, 3):
+        sc = FIELD.with_changes(imu={"preset": "mems", "rate_bias": 0.003}, simulation={"seed": seed})
+        parts = sc.build(sc.params_for("optimal_preview"))
+        run = simulate(parts)
+        assert run.termination == "end"
+        true = np.random.default_rng(np.random.SeedSequence(seed).spawn(8)[7]).normal(0.0, 0.003)
+        assert parts.estimator.gyro_bias == pytest.approx(true, rel=0.1, abs=5e-5)
+        assert np.median(np.abs(run.log["implement_error"])) < 0.03

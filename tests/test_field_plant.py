@@ -66,6 +66,38 @@ def test_imu_noise_and_bias():
     assert not IMUParams().enabled and IMUParams(preset="mems").enabled and not IMUParams(preset="none").enabled
 
 
+def test_the_gyro_reads_the_mean_yaw_rate_with_its_noise_density_and_bias():
+    # on a steady circle the heading changes at v cos β_R (tan(δ + β_F) − tan β_R) / L: an ideal
+    # gyro reads exactly that mean over each interval, whatever the interval
+    sc = load_scenario("path1_rear_field").with_changes(imu={"preset": "ideal"}, actuator={"preset": "ideal"},
+                                                         slip={"slope": 0.0, "patch_sigma": 0.0})
+    parts = sc.build()
+    robot = Robot(parts.geometry, sc.actuator, sc.gnss, sc.slip, parts.start, 1.0, 0.01, imu=sc.imu, steering=0.2)
+    assert robot.gyro_reading() is None  # no time has passed yet
+    t = 0.0
+    for steps in (5, 3, 10):
+        heading = robot.pose.heading
+        robot.advance(0.2, t, steps)
+        t += steps * 0.01
+        rate = robot.gyro_reading()
+        assert rate == pytest.approx(math.remainder(robot.pose.heading - heading, math.tau) / (steps * 0.01), abs=1e-12)
+    b_r, b_f = robot.rear_slip, robot.front_slip
+    assert rate == pytest.approx(math.cos(b_r) * (math.tan(0.2 + b_f) - math.tan(b_r)) / 1.5, rel=1e-9)
+    # the MEMS part: σ = density / √T per reading, one bias per run, its own random stream
+    params = IMUParams(preset="mems")
+    imu = IMU(params, np.random.default_rng(0), np.random.default_rng(5))
+    reads = np.array([imu.read_rate(0.1, 0.05) for _ in range(20000)])
+    assert np.std(reads) == pytest.approx(params.rate_noise / math.sqrt(0.05), rel=0.03)
+    assert np.mean(reads) == pytest.approx(0.1 + imu.rate_bias, abs=3e-5) and imu.rate_bias != 0.0
+    assert IMU(params, np.random.default_rng(0)).bias.tolist() == imu.bias.tolist()
+    # an IMU given only its attitude noise gets a MEMS gyro, not an ideal one
+    assert IMUParams(attitude_noise=0.002).rate_noise == params.rate_noise > 0
+    off = Robot(parts.geometry, sc.actuator, sc.gnss, sc.slip, parts.start, 1.0, 0.01,
+                imu=sc.imu.replace(yaw_rate=False))
+    off.advance(0.0, 0.0, 5)
+    assert off.gyro_reading() is None
+
+
 def test_ground_patches_statistics():
     patches = GroundPatches(SlipParams(patch_sigma=0.2, patch_length=5.0), np.random.default_rng(1))
     f = np.array([patches.advance(0.01) for _ in range(400_000)])  # 4 km

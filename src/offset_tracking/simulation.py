@@ -221,10 +221,10 @@ def simulate(run: Scenario | RunParts, controller: Controller | LawParams | None
         steering_measured = robot.encoder()
         estimate, seen_steering, seen_age = None, steering_measured, age
         if estimator is not None:  # between the sensors and the observation
-            attitude = robot.imu_reading()
+            attitude, yaw_rate = robot.imu_reading(), robot.gyro_reading()
             tic = time.perf_counter()
             estimate = estimator.step(t, v, steering_measured, None if fix is last_fix else (
-                fix.time, fix.pose.x, fix.pose.y, fix.pose.heading), attitude)
+                fix.time, fix.pose.x, fix.pose.y, fix.pose.heading), attitude, yaw_rate)
             est_seconds = time.perf_counter() - tic
             last_fix = fix
             if estimate is not None:

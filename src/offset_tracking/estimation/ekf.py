@@ -1,6 +1,6 @@
 """State estimation for the field: GNSS fixes with their latency, the dual-antenna heading, the
-steering encoder, the speed, an IMU's roll and pitch and the steering commands, fused through the
-actuator and vehicle models by an extended Kalman filter; and the prediction of the state over
+steering encoder, the speed, an IMU's roll, pitch and yaw rate and the steering commands, fused
+through the actuator and vehicle models by an extended Kalman filter; and the prediction of the state over
 the dead time (delay compensation) from the same models (:class:`~.predictor.Predictor`).
 
 The module depends on the plant's models only; its inputs are plain numbers, so the simulator,
@@ -12,6 +12,7 @@ the replay of a log and the ROS node feed it alike::
     est.command(t, u)                   # every steering command sent (drives the actuator model)
     est.speed(t, v)                     # m/s at O
     est.imu(t, roll, pitch)             # rad (REP 103), optional
+    est.gyro(t, yaw_rate)               # rad/s, the mean since the previous reading, optional
     e = est.estimate(t)                 # an Estimate at time t (now)
     e.ahead()                           # the state when the next command reaches the wheels
 
@@ -24,6 +25,8 @@ Model (continuous, world frame; state x = (X, Y, θ, δ, b_R, k_R, b_F, k_F))::
     δ     = actuator model (dead time, dead band, lag, rate limit, saturation) driven by the
             commands; its angle averaged over each step drives the kinematics, as in the plant
     b, k  random walks
+    b_g   the gyro's bias, a random walk: with the gyro, a ninth state kept apart from the eight
+          above (``Estimator.gyro_bias``; the covariances handed out are the eight's)
 
 (n_x, n_y) is the horizontal part of the terrain's normal in the world, from the IMU's roll and
 pitch rotated by the estimated heading and low-pass filtered (a plane's normal is fixed in the
@@ -36,7 +39,9 @@ Filter: the *core* runs at the time of the latest fix. When a fix arrives (it wa
 ``latency`` earlier), the core's mean is propagated from the previous fix to this one through the
 models and the buffered commands (10 ms steps), the encoder readings of that interval are
 compared with the model's angle at their own times, and one update takes the fix (position,
-heading) and the encoders' mean residual. The covariance is propagated once per fix interval with
+heading), the encoders' mean residual and the gyro's mean yaw rate over the interval against the
+model's heading change (the heading at the previous fix is cloned: its error, correlated with
+the new heading's through the propagation, is part of that residual's). The covariance is propagated once per fix interval with
 the Jacobian at its start (second-order Φ = I + AΔ + (AΔ)²/2). The estimate at *now* is the core's
 mean propagated over the fix's age with the commands sent since (the age is compensated, not
 ignored), and :meth:`Estimate.ahead` propagates it further over the actuator's dead time with the
@@ -60,7 +65,7 @@ from pydantic import Field, field_validator
 
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
-from ..plant.sensors import GNSSParams
+from ..plant.sensors import MEMS_RATE_BIAS, MEMS_RATE_NOISE, GNSSParams, IMUParams
 from ..plant.slip import GRAVITY, GROUND_PRESETS
 from .predictor import Predictor
 
@@ -71,13 +76,15 @@ STATE_NAMES = ("x", "y", "heading", "steering", "rear_offset", "rear_gain", "fro
 #: The slip model's parameters (rad, rad per m/s²).
 SLIP_NAMES = STATE_NAMES[4:]
 
-_X, _Y, _TH, _D, _BR, _KR, _BF, _KF = range(8)
+_X, _Y, _TH, _D, _BR, _KR, _BF, _KF, _BG = range(9)  # _BG: the gyro's bias, an internal ninth state
 _MAX_CHUNK = 0.1  # s: the covariance is propagated with one Jacobian over at most this long
 _MAX_GAP = 5.0  # s: a longer gap between fixes re-initialises the pose
+_RATE_FLOOR = 3e-4  # rad/s: the least σ of a gyro residual (the models' own error over an interval)
 
 #: What the fields the plant's sections give default to without a plant (a standalone estimator).
 _STANDALONE = {"step": 0.01, "position_noise": 0.018, "heading_noise": math.radians(0.3),
-               "encoder_noise": math.radians(1.0), "antenna_height": 0.0}
+               "encoder_noise": math.radians(1.0), "antenna_height": 0.0, "rate_noise": MEMS_RATE_NOISE,
+               "rate_bias": MEMS_RATE_BIAS}
 
 
 class EstimatorParams(Parameters):
@@ -151,6 +158,17 @@ class EstimatorParams(Parameters):
         step (the estimate uses it one control period later; the age compensation makes that
         exact in the models): no step pays for both the filter and a full re-propagation. False:
         both in the step it arrives.
+    gyro : bool, default True
+        Use the gyro's yaw rate where readings come (:meth:`Estimator.gyro`).
+    rate_noise : float, optional
+        rad/s/√Hz, the gyro's noise density; default imu.rate_noise, the MEMS value
+        (0.01 °/s/√Hz) standalone; in [0, 0.1).
+    rate_bias : float, optional
+        rad/s, σ of the gyro's bias at the start: the filter estimates it (a ninth state, kept
+        apart from :data:`STATE_NAMES`: :attr:`Estimator.gyro_bias`); default imu.rate_bias,
+        0.01 °/s standalone; in [0, 0.1).
+    process_rate_bias : float, default 1e-5
+        rad/s/√s, how fast the gyro's bias drifts (its bias instability); in [0, 0.1].
     """
 
     kind: Literal["auto", "ekf", "none"] = Field("auto", description="auto: on for a non-ideal plant; ekf: always; "
@@ -187,6 +205,12 @@ class EstimatorParams(Parameters):
     min_speed: float = Field(0.2, ge=0, le=20, description="m/s: slower, the slip is not updated")
     gate: float = Field(30.0, ge=0, le=1e6, description="outlier gate on a fix's normalised innovation (0: none)")
     defer: bool = Field(True, description="bring a fix's correction to now one step after it is filtered")
+    gyro: bool = Field(True, description="use the gyro's yaw rate where readings come")
+    rate_noise: float | None = Field(None, ge=0, lt=0.1, description="rad/s/√Hz, the gyro's noise density "
+                                                                     "(default from [imu])")
+    rate_bias: float | None = Field(None, ge=0, lt=0.1, description="rad/s, σ of the gyro's bias at the start "
+                                                                    "(default from [imu])")
+    process_rate_bias: float = Field(1e-5, ge=0, le=0.1, description="rad/s/√s, how fast the gyro's bias drifts")
 
     @field_validator("prior_ground", mode="before")
     @classmethod
@@ -206,7 +230,7 @@ class EstimatorParams(Parameters):
         return (self.prior_rear_offset, rear, self.prior_front_offset, front)
 
     def for_plant(self, gnss: GNSSParams | None = None, actuator: ActuatorParams | None = None,
-                  step: float | None = None) -> "EstimatorParams":
+                  step: float | None = None, imu: IMUParams | None = None) -> "EstimatorParams":
         """These parameters with the fields not given taken from the plant's sections.
 
         Parameters
@@ -218,6 +242,9 @@ class EstimatorParams(Parameters):
             The encoder's σ (at least 1e-4 rad).
         step : float, optional
             The plant's integration step (s).
+        imu : IMUParams, optional
+            The gyro's noise density and bias; without its yaw rate (no IMU, or ``yaw_rate``
+            false) ``gyro`` is turned off (no readings will come: no bias state).
 
         Returns
         -------
@@ -233,9 +260,12 @@ class EstimatorParams(Parameters):
             plant["encoder_noise"] = max(actuator.encoder_noise, 1e-4)
         if step is not None:
             plant["step"] = float(step)
+        if imu is not None:
+            plant.update(rate_noise=imu.rate_noise, rate_bias=imu.rate_bias)
+        extra = {} if imu is None or (imu.enabled and imu.yaw_rate) else {"gyro": False}  # no readings will come
         values = {name: getattr(self, name) if getattr(self, name) is not None else plant.get(name, default)
                   for name, default in _STANDALONE.items()}
-        return self.replace(**values)  # type: ignore[return-value]
+        return self.replace(**values, **extra)  # type: ignore[return-value]
 
 
 @dataclass(slots=True)
@@ -397,10 +427,14 @@ class Estimator:
         self._R_fix = np.diag([p.position_noise ** 2, p.position_noise ** 2, p.heading_noise ** 2])
         q = [p.process_position ** 2, p.process_position ** 2, p.process_heading ** 2, p.process_steering ** 2]
         q += [p.process_slip_offset ** 2, p.process_slip_gain ** 2] * 2 if p.slip else [0.0] * 4
+        # with the gyro, a ninth state: its bias (the covariance's last row; the mean self._bias)
+        self._n = 9 if p.gyro else 8
+        if p.gyro:
+            q.append(p.process_rate_bias ** 2)
         self._q = np.array(q)
         self._Q = np.diag(self._q)
-        self._Q_pose = np.diag(self._q[:4].tolist() + [0.0] * 4)  # slip frozen (too slow to observe it)
-        self._eye = np.eye(8)
+        self._Q_pose = np.diag(self._q[:4].tolist() + [0.0] * (self._n - 4))  # slip frozen (too slow to observe it)
+        self._eye = np.eye(self._n)
         self._R_fix_enc = {}
         for n in range(1, 9):
             R = np.zeros((4, 4))
@@ -417,7 +451,8 @@ class Estimator:
         self.predictor.reset(self._initial_steering)
         self._core: list[float] | None = None  # mean at the core time (None before the first fix)
         self._core_t = 0.0
-        self._P = np.zeros((8, 8))
+        self._P = np.zeros((self._n, self._n))
+        self._bias = 0.0  # rad/s, the gyro's bias (with the gyro)
         self._now: tuple[float, float, float, float] | None = None  # (X, Y, θ, δ) at _now_t
         self._now_t = 0.0
         self._now_slip: list[float] | None = None
@@ -425,6 +460,9 @@ class Estimator:
         self._phi_cache: tuple | None = None
         self._history: dict[int, tuple] = {}  # µs → (t, X, Y, θ, δ, core version) of the last now-states
         self._encoders: list[tuple[float, float]] = []
+        self._rates: list[tuple[float, float, float]] = []  # the gyro's (time, mean rate, interval)
+        self._rate_t: float | None = None  # the time of its latest reading
+        self._clone: tuple | None = None  # (time, heading, Cov(state, heading), its variance) of the previous fix
         self._speed = 0.0
         self._terrain = tuple(p.prior_terrain) if p.prior_terrain is not None else (0.0, 0.0)
         self._has_terrain = p.prior_terrain is not None
@@ -446,7 +484,9 @@ class Estimator:
         self._core_t = t
         s_o, s_g = (p.prior_offset_sigma, p.prior_gain_sigma) if p.slip else (0.0, 0.0)
         self._P = np.diag([p.position_noise ** 2, p.position_noise ** 2, p.heading_noise ** 2,
-                           (p.encoder_noise if self._encoders else 1e-3) ** 2, s_o ** 2, s_g ** 2, s_o ** 2, s_g ** 2])
+                           (p.encoder_noise if self._encoders else 1e-3) ** 2, s_o ** 2, s_g ** 2, s_o ** 2, s_g ** 2]
+                          + ([max(p.rate_bias, 1e-6) ** 2] if p.gyro else []))
+        self._bias = 0.0
         self._encoders = [e for e in self._encoders if e[0] > t]
         self._core_version += 1
         self._core_calls = -1  # a first fix is used at once
@@ -511,6 +551,48 @@ class Estimator:
             return
         self._terrain_from(t, roll, pitch, heading)
 
+    def gyro(self, t: float, yaw_rate: float) -> None:
+        """The gyro's yaw rate: the mean rate since its previous reading (a reading is dropped with
+        the interval it covers if it is non-finite; the first one only starts the count).
+
+        Parameters
+        ----------
+        t : float
+            s, the end of the interval the reading covers.
+        yaw_rate : float
+            rad/s, left-positive.
+        """
+        previous, self._rate_t = self._rate_t, float(t)
+        if previous is None or not math.isfinite(yaw_rate) or t <= previous or not self.params.gyro:
+            return
+        rates = self._rates
+        rates.append((float(t), float(yaw_rate), float(t) - previous))
+        if len(rates) > 1100:  # (those before the last fix go at each fix; this is _MAX_GAP at 200 Hz)
+            del rates[:100]
+
+    def _gyro_residual(self, t0: float, t1: float, heading0: float) -> tuple[float, float] | None:
+        """The gyro's mean rate over the readings in (t0, t1] less its estimated bias and the
+        model's heading change over it, per second, and its white part's variance; None without
+        readings covering at least half of it."""
+        rates = self._rates
+        n = 0
+        while n < len(rates) and rates[n][0] <= t0 + 1e-9:
+            n += 1
+        if n:
+            del rates[:n]
+        covered = total = 0.0
+        for t, rate, span in rates:
+            if t > t1 + 1e-9:
+                break
+            covered += span
+            total += rate * span
+        span = t1 - t0
+        if covered < 0.5 * span:
+            return None
+        p = self.params
+        model = math.remainder(self._core[_TH] - heading0, math.tau) / span
+        return total / covered - self._bias - model, p.rate_noise ** 2 / covered + _RATE_FLOOR ** 2
+
     def _terrain_from(self, t: float, roll: float, pitch: float, heading: float) -> None:
         fwd, left = math.cos(roll) * math.sin(pitch), -math.sin(roll)
         c, s = math.cos(heading), math.sin(heading)
@@ -563,6 +645,9 @@ class Estimator:
             return False
         saved = (self._core, self._core_t, self._P, self._encoders)
         previous = (self._core_version, self._core, self._core_t, self._P)
+        use_gyro = bool(self._rates) and self._speed >= self.params.min_speed
+        # the heading at the previous fix, cloned (propagated with the state: its covariance with it)
+        self._clone = (self._core_t, self._core[_TH], self._P[:, _TH].copy(), self._P[_TH, _TH]) if use_gyro else None
         self._propagate_core(t_taken)
         if not self._update(x, y, heading):
             self._core, self._core_t, self._P, self._encoders = saved
@@ -603,14 +688,14 @@ class Estimator:
         lag = -1.0 / tc if tc > 0 else -1.0 / self.params.step
         if abs(u - d) * -lag > act.rate_limit:
             lag = 0.0
-        A = np.zeros((8, 8))
+        A = np.zeros((self._n, self._n))
         A[self._J_ROWS, self._J_COLS] = (
             fx * (1.0 + k_r * a_th), fx * k_r * a_d, fx, fx * a,  # X along θ + β_R
             fy * (1.0 + k_r * a_th), fy * k_r * a_d, fy, fy * a,  # Y
             g * (t1 * k_f - t2 * k_r) * a_th, g * (t1 * (1.0 + k_f * a_d) - t2 * k_r * a_d),  # θ
             g * t1, g * t1 * a, -g * t2, -g * t2 * a, lag)  # δ: the lag
         if not self.params.slip:
-            A[:, 4:] = 0.0
+            A[:, 4:8] = 0.0
         return A
 
     def _transition(self, state: list[float], span: float) -> np.ndarray:
@@ -646,6 +731,7 @@ class Estimator:
         P = self._P
         Q = self._Q_pose if self._speed < self.params.min_speed else self._Q
         state = list(core)
+        clone = self._clone[2] if self._clone is not None else None
         known = self._from_history(t1, times)
         if known is not None:
             # the now-state went through t1 from this very core: its mean there is the prior
@@ -654,6 +740,7 @@ class Estimator:
                 t_next = min(t + _MAX_CHUNK, t1)
                 Phi = self._core_transition(state, round(t_next - t, 9))
                 P = Phi @ P @ Phi.T + Q * (t_next - t)
+                clone = Phi @ clone if clone is not None else None
                 t = t_next
             state[:4] = prior
         while t < t1 - 1e-12:
@@ -664,10 +751,13 @@ class Estimator:
                                              self._terrain, times, sampled)
             state[:4] = [x, y, th, d]
             P = Phi @ P @ Phi.T + Q * span
+            clone = Phi @ clone if clone is not None else None
             t = t_next
         self._core = state
         self._core_t = t1
         self._P = P
+        if clone is not None:
+            self._clone = (*self._clone[:2], clone, self._clone[3])
         n = len(sampled)
         self._residual = None
         if n:
@@ -694,6 +784,8 @@ class Estimator:
     def _update(self, x: float, y: float, heading: float) -> bool:
         """The measurement update at the core time; False (nothing changed) for an outlier."""
         core, P = self._core, self._P
+        clone, self._clone = self._clone, None
+        gyro = self._gyro_residual(clone[0], self._core_t, clone[1]) if clone is not None else None
         dth = math.remainder(heading - core[_TH], math.tau)
         if self._residual is not None:
             r_enc, n = self._residual
@@ -713,12 +805,45 @@ class Estimator:
             return False
         K = PHt @ S_inv
         dx = K @ innov
-        if self._speed < self.params.min_speed:
-            dx[4:] = 0.0
-        self._core = [c + e for c, e in zip(core, dx.tolist())]
         P = P - K @ PHt.T
+        if gyro is not None:
+            P = self._gyro_update(P, dx, clone, gyro, PHt, S_inv, innov, m)
+        if self._speed < self.params.min_speed:
+            dx[4:8] = 0.0
+        self._core = [c + e for c, e in zip(core, dx.tolist())]  # (the first eight)
+        if self._n == 9:
+            self._bias += dx.item(_BG)
         self._P = 0.5 * (P + P.T) if self.fixes_used % 8 == 0 else P  # keep it symmetric (rounding)
         return True
+
+    def _gyro_update(self, P: np.ndarray, dx: np.ndarray, clone: tuple, gyro: tuple[float, float],
+                     PHt: np.ndarray, S_inv: np.ndarray, innov: np.ndarray, m: int) -> np.ndarray:
+        """The gyro's residual over the fix interval as a further scalar measurement after the
+        fix's rows: ``P`` and ``dx`` are the covariance and the correction after those (whose
+        P Hᵀ, S⁻¹ and innovation are ``PHt``, ``S_inv``, ``innov``), ``gyro`` the residual before
+        them (:meth:`_gyro_residual`) and its variance, ``clone`` the previous fix's time, heading,
+        its covariance with the state propagated to now and its variance. Adds the gyro's
+        correction to ``dx`` and returns the covariance.
+
+        Scaled by Δt the residual's error is w = e_θ(t1) − e_θ(t0) + Δt e_b plus the gyro's white
+        noise, with e_θ(t0) the cloned heading's and e_b the bias state's. The fix's update moves
+        the clone too (its covariance with the fix's rows is the clone's column C[:m]); the
+        sequence of the two is the update of the state augmented with θ(t0) (tested)."""
+        t0, _, C, var0 = clone
+        residual, var = gyro
+        dt = self._core_t - t0
+        Cm = C[:m]
+        SC = S_inv @ Cm
+        C = C - PHt @ SC  # Cov(state, θ(t0)) after the fix's update
+        v = P[:, _TH] + dt * P[:, _BG] - C  # Cov(state, w)
+        # Var(w) = Cov(w, θ(t1)) − Cov(w, θ(t0)) + Δt Cov(w, b), with θ(t0)'s variance after the fix
+        s = (v.item(_TH) + dt * v.item(_BG) - C.item(_TH) - dt * C.item(_BG) + var0 - float(Cm @ SC)
+             + var * dt * dt)
+        # the residual × Δt, with both headings and the bias moved by the fix's update
+        r = residual * dt - dx.item(_TH) - dt * dx.item(_BG) + float(SC @ innov)
+        gain = v / s
+        dx += gain * r
+        return P - np.outer(v, gain)
 
     # ---- outputs -----------------------------------------------------------------------------
 
@@ -826,7 +951,12 @@ class Estimator:
         if t is not None and t > core_t:
             Phi = self._transition(core, t - core_t)
             P = Phi @ P @ Phi.T + self._Q * (t - core_t)
-        return P.copy()
+        return P[:8, :8].copy()
+
+    @property
+    def gyro_bias(self) -> float:
+        """rad/s, the gyro's bias as estimated (0 without the gyro or before its readings)."""
+        return self._bias
 
     def slip_state(self) -> dict[str, float]:
         """The slip parameters and the terrain normal, to carry over to a next pass.
@@ -842,9 +972,9 @@ class Estimator:
 
     def step(self, t: float, speed: float, encoder: float | None = None,
              fix: tuple[float, float, float, float] | None = None,
-             attitude: tuple[float, float] | None = None) -> Estimate | None:
-        """One control step's inputs in one call (in this order: speed, IMU, encoder, fix), then
-        the estimate.
+             attitude: tuple[float, float] | None = None, yaw_rate: float | None = None) -> Estimate | None:
+        """One control step's inputs in one call (in this order: speed, IMU, gyro, encoder, fix),
+        then the estimate.
 
         Parameters
         ----------
@@ -858,6 +988,8 @@ class Estimator:
             A new fix (t_taken, x, y, heading), if one arrived.
         attitude : tuple of float, optional
             The IMU's (roll, pitch) (rad).
+        yaw_rate : float, optional
+            The gyro's reading (rad/s, :meth:`gyro`).
 
         Returns
         -------
@@ -867,6 +999,8 @@ class Estimator:
         self.speed(t, speed)
         if attitude is not None:
             self.imu(t, *attitude)
+        if yaw_rate is not None:
+            self.gyro(t, yaw_rate)
         if encoder is not None:
             self.encoder(t, encoder)
         if fix is not None:

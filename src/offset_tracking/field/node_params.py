@@ -125,7 +125,8 @@ TRACKING_NODE_PARAMETERS: tuple[Param, ...] = (
     _reliability("heading"),
     _timeout("heading"),
     Param("attitude_topic", "", "a sensor_msgs/Imu whose roll and pitch go to the estimator (terrain "
-          "compensation; QoS as heading_reliability); '' = none: the heading topic's when it is an Imu"),
+          "compensation; QoS as heading_reliability), and its yaw rate where angular_velocity_covariance[8] > 0 "
+          "(the gyro); '' = none: the heading topic's when it is an Imu"),
     Param("steering_type", "joint_state", "the measured steering angle: sensor_msgs/JointState (steering_joint), "
           "std_msgs/Float64, or ackermann_msgs/AckermannDriveStamped", choices=("joint_state", "float64", "ackermann")),
     Param("steering_topic", "", "the steering feedback topic ('' = /joint_states, or /steering/measured)"),
@@ -170,7 +171,8 @@ SIM_ROBOT_PARAMETERS: tuple[Param, ...] = (
     Param("fix_topic", "/fix", "sensor_msgs/NavSatFix of the rear-axle centre ('' = none)"),
     Param("imu_topic", "/imu", "sensor_msgs/Imu: heading (true east), roll and pitch, yaw rate ('' = none)"),
     Param("attitude_topic", "/imu/attitude", "sensor_msgs/Imu: the scenario's IMU, its roll and pitch with their "
-          "noise and bias, at each control tick (only with an [imu]; '' = none)"),
+          "noise and bias and its gyro's mean yaw rate since the previous tick, at each control tick (only with "
+          "an [imu]; '' = none)"),
     Param("joint_states_topic", "/joint_states", "sensor_msgs/JointState: the steering encoder ('' = none)"),
     Param("steering_joint", "steering_joint", "the steering joint's name"),
     Param("path_topic", "/path", "nav_msgs/Path of the scenario, reliable and transient local ('' = none)"),

@@ -229,8 +229,10 @@ class TrackingNode(Node):
     def _on_attitude(self, msg: Imu) -> None:
         if self.core is not None:
             roll, pitch, _ = euler_from_quaternion(msg.orientation)
+            # the gyro's yaw rate where the message gives its variance (REP 145: -1 not given, 0 unknown)
+            rate = float(msg.angular_velocity.z) if msg.angular_velocity_covariance[8] > 0 else math.nan
             core = self.core
-            self._take("attitude", msg, lambda t: core.on_attitude(t, roll, pitch) or True)
+            self._take("attitude", msg, lambda t: core.on_attitude(t, roll, pitch, rate) or True)
 
     def _on_steering(self, msg: Any) -> None:
         if self.joint_state:

@@ -78,11 +78,13 @@ class SteeringSample:
 @dataclass(frozen=True)
 class AttitudeSample:
     """The IMU's reading of roll and pitch (rad, REP 103; with its noise and bias) at ``stamp`` (s
-    since the start)."""
+    since the start), and its gyro's yaw rate (rad/s, the mean since the previous reading; NaN
+    without it)."""
 
     stamp: float
     roll: float
     pitch: float
+    yaw_rate: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -193,9 +195,9 @@ class PlantRunner:
                              hitch_angle_measured=hitch,
                              implement_heading=robot.implement_heading if robot.towed else math.nan,
                              shift_position=robot.shift if robot.side_shift else math.nan, shift_measured=shift)
-        attitude = robot.imu_reading()
+        attitude, yaw_rate = robot.imu_reading(), robot.gyro_reading()
         if attitude is not None:
-            out.append(AttitudeSample(t, *attitude))
+            out.append(AttitudeSample(t, *attitude, math.nan if yaw_rate is None else yaw_rate))
         if self.ideal_gnss or fix is not self._published_fix:
             self._published_fix = fix
             out.insert(0, self._pose_sample(fix))

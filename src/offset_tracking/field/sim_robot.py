@@ -6,7 +6,8 @@ It publishes the GNSS pose of the rear-axle centre (``nav_msgs/Odometry``, ``sen
 and ``sensor_msgs/Imu``: heading from true east, roll and pitch of the slope) when each fix is
 delivered, stamped when it was taken; the steering encoder (``sensor_msgs/JointState``) and, with
 an IMU in the scenario, its roll and pitch (``sensor_msgs/Imu`` on ``attitude_topic``, with the
-IMU's noise and bias) at each control tick; the scenario's path (``nav_msgs/Path``, transient local); and ``/clock``. It applies
+IMU's noise and bias) and its gyro's yaw rate (the mean since the previous tick, with its
+variance) at each control tick; the scenario's path (``nav_msgs/Path``, transient local); and ``/clock``. It applies
 the drive command it receives (``TwistStamped`` as ros2_control's steering controllers read it,
 or ``AckermannDriveStamped``).
 
@@ -214,14 +215,21 @@ class SimRobotNode(Node):
         return published_pose
 
     def _attitude_message(self, smp: AttitudeSample) -> Imu:
-        """The IMU's roll and pitch (its yaw is left unknown: only the attitude is published)."""
+        """The IMU's roll and pitch (its yaw is left unknown) and, with its gyro, the yaw rate
+        (the mean since the previous reading) with its variance over one tick."""
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = self._stamp(smp.stamp), self.values["child_frame_id"]
         q = quaternion_from_euler(smp.roll, smp.pitch, 0.0)
         imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = q
         sigma = self.scenario.imu.attitude_noise ** 2 + self.scenario.imu.attitude_bias ** 2
         imu.orientation_covariance = np.diag([sigma, sigma, -1.0]).ravel()  # REP 145: yaw not given
-        imu.angular_velocity_covariance[0] = -1.0
+        if math.isfinite(smp.yaw_rate):
+            p = self.scenario.imu
+            var = p.rate_noise ** 2 / self.scenario.simulation.control_period + p.rate_bias ** 2
+            imu.angular_velocity.z = smp.yaw_rate
+            imu.angular_velocity_covariance = np.diag([0.0, 0.0, max(var, 1e-12)]).ravel()  # x, y: not modelled
+        else:
+            imu.angular_velocity_covariance[0] = -1.0
         imu.linear_acceleration_covariance[0] = -1.0
         return imu
 

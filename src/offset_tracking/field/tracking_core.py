@@ -169,7 +169,7 @@ class Estimator(Protocol):
 
     def speed(self, t: float, speed: float) -> None: ...  # noqa: D102
 
-    def attitude(self, t: float, roll: float, pitch: float) -> None: ...  # noqa: D102
+    def attitude(self, t: float, roll: float, pitch: float, yaw_rate: float = math.nan) -> None: ...  # noqa: D102
 
     def command(self, t: float, angle: float, speed: float | None = None) -> None: ...  # noqa: D102
 
@@ -214,8 +214,9 @@ class LatestInputs:
         """The measured forward speed (m/s) at time ``t`` (s)."""
         self.last_speed = (float(t), float(speed))
 
-    def attitude(self, t: float, roll: float, pitch: float) -> None:
-        """The body's roll and pitch (rad, REP 103) at time ``t`` (s), e.g. from an IMU on a slope."""
+    def attitude(self, t: float, roll: float, pitch: float, yaw_rate: float = math.nan) -> None:
+        """The body's roll and pitch (rad, REP 103) at time ``t`` (s), e.g. from an IMU on a slope
+        (the yaw rate is not used without an estimator)."""
         self.last_attitude = (float(t), float(roll), float(pitch))
 
     def command(self, t: float, angle: float, speed: float | None = None) -> None:
@@ -236,7 +237,7 @@ class EstimatorInputs:
 
     The inputs are kept as they come and handed to the estimator at the next :meth:`estimate`, in
     the simulator's order: the latest speed (the speed commanded while none is measured: a
-    NavSatFix carries none), the roll and pitch readings, the encoder readings, then each new
+    NavSatFix carries none), the roll, pitch and yaw-rate readings, the encoder readings, then each new
     position with the latest heading as a fix taken at its time (a position before any heading
     waits for one); the commands go to it at once. Times are counted from the first
     whole second an input came at and rounded to the microsecond (a node's clock, 1.7e9 s since the
@@ -260,7 +261,7 @@ class EstimatorInputs:
         self._positions: list[tuple[float, float, float]] = []
         self._heading: tuple[float, float] | None = None
         self._encoders: list[tuple[float, float]] = []
-        self._attitudes: list[tuple[float, float, float]] = []
+        self._attitudes: list[tuple[float, float, float, float]] = []
         self._speed: tuple[float, float] | None = None
         self._measured = False
         self._commanded_speed: float | None = None
@@ -292,9 +293,10 @@ class EstimatorInputs:
         self._measured = True
         self.last_speed = (float(t), float(speed))
 
-    def attitude(self, t: float, roll: float, pitch: float) -> None:
-        """The body's roll and pitch (rad, REP 103) at time ``t`` (s): the terrain compensation."""
-        self._attitudes.append((self._time(t), float(roll), float(pitch)))
+    def attitude(self, t: float, roll: float, pitch: float, yaw_rate: float = math.nan) -> None:
+        """The body's roll and pitch (rad, REP 103) at time ``t`` (s): the terrain compensation;
+        and the gyro's yaw rate (rad/s, the mean since its previous reading; NaN: none)."""
+        self._attitudes.append((self._time(t), float(roll), float(pitch), float(yaw_rate)))
         self.last_attitude = (float(t), float(roll), float(pitch))
 
     def command(self, t: float, angle: float, speed: float | None = None) -> None:
@@ -317,8 +319,10 @@ class EstimatorInputs:
             self._speed = None
         elif not self._measured and self._commanded_speed is not None:  # no speed input: the one commanded
             est.speed(self._time(now), self._commanded_speed)
-        for reading in self._attitudes:
-            est.imu(*reading)
+        for t, roll, pitch, yaw_rate in self._attitudes:
+            est.imu(t, roll, pitch)
+            if math.isfinite(yaw_rate):
+                est.gyro(t, yaw_rate)
         for reading in self._encoders:
             est.encoder(*reading)
         self._attitudes, self._encoders = [], []
@@ -498,11 +502,12 @@ class TrackingCore:
         if math.isfinite(speed) and math.isfinite(t):
             self.estimator.speed(t, speed)
 
-    def on_attitude(self, t: float, roll: float, pitch: float) -> None:
+    def on_attitude(self, t: float, roll: float, pitch: float, yaw_rate: float = math.nan) -> None:
         """The body's roll and pitch (rad, REP 103; an IMU's) at time ``t``, for the estimator
-        (terrain compensation); non-finite values are ignored."""
+        (terrain compensation), and its gyro's yaw rate (rad/s, the mean since the previous
+        reading; NaN: none); non-finite roll and pitch are ignored with the reading."""
         if math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(t):
-            self.estimator.attitude(t, roll, pitch)
+            self.estimator.attitude(t, roll, pitch, yaw_rate)
 
     def on_hitch_angle(self, t: float, angle: float) -> bool:
         """A towed implement's measured hitch angle ψ (rad, tractor heading minus implement heading)

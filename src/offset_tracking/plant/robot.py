@@ -11,12 +11,13 @@ With an implement that moves (``implement.towed``, ``implement.side_shift``), ea
 advances the towed implement along the tractor's arc (:class:`~.towed.TowedImplement`) and the
 side-shift actuator (:class:`~.sideshift.SideShift`) holding its command.
 
-The IMU reads the body's roll and pitch on the slope (:meth:`Robot.imu_reading`). Every random
+The IMU reads the body's roll and pitch on the slope (:meth:`Robot.imu_reading`) and its gyro
+the mean yaw rate since its previous reading (:meth:`Robot.gyro_reading`). Every random
 effect draws from its own stream of one seed (the children of ``numpy.random.SeedSequence(seed)``:
 the actuator's encoder noise the first, the GNSS receiver the second, the ground patches the
 third, the IMU the fourth; a side-shift's sensor the fifth, a hitch-angle sensor the sixth, an
-implement's GNSS antenna the seventh), so switching one effect on does not change the noise of
-another. The
+implement's GNSS antenna the seventh, the gyro the eighth), so switching one effect on does not
+change the noise of another. The
 same robot serves the closed-loop simulator and the simulated robot of the ROS 2 graph.
 """
 
@@ -79,7 +80,7 @@ class Robot:
                  steering: float = 0.0, implement: Implement | None = None) -> None:
         streams = random_streams(seed)
         # the moving implement's streams come after the four of random_streams (which they leave as they are)
-        more = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(7)[4:]]
+        more = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(8)[4:]]
         self.geometry = geometry
         self.slip = slip
         self.speed = float(speed)
@@ -88,10 +89,12 @@ class Robot:
                                          limit=geometry.steering_limit)
         self.gnss = GNSSReceiver(gnss, streams[1])
         self.patches = GroundPatches(slip, streams[2])
-        self.imu = IMU(imu if imu is not None else IMUParams(), streams[3])
+        self.imu = IMU(imu if imu is not None else IMUParams(), streams[3], more[3])
         # the antenna leans with the body's attitude on a slope
         self._tilted = gnss.antenna_height > 0 and slip.slope > 0
         self.pose = pose
+        self.time = 0.0  # s, the end of the last step advanced
+        self._gyro_from = (0.0, pose.heading)  # (time, heading) of the gyro's previous reading
         self.rear_slip = 0.0
         self.front_slip = 0.0
         self.gnss.update(0.0, pose, self.attitude())
@@ -133,6 +136,28 @@ class Robot:
         if not self.imu.params.enabled:
             return None
         return self.imu.read(*self.attitude())
+
+    def gyro_reading(self) -> float | None:
+        """The gyro's yaw rate now: the mean rate since its previous reading (the heading's change
+        over the time between them, what a gyro's samples integrate to), with its noise and bias;
+        None without an IMU, without its yaw rate (``imu.yaw_rate`` false) or before any time has
+        passed since the previous reading.
+
+        Returns
+        -------
+        float or None
+            rad/s, left-positive.
+        """
+        params = self.imu.params
+        if not (params.enabled and params.yaw_rate):
+            return None
+        t0, heading0 = self._gyro_from
+        span = self.time - t0
+        if span <= 1e-12:
+            return None
+        heading = self.pose.heading
+        self._gyro_from = (self.time, heading)
+        return self.imu.read_rate(math.remainder(heading - heading0, math.tau) / span, span)
 
     @property
     def shift(self) -> float:
@@ -286,3 +311,4 @@ class Robot:
                 implement_gnss.update(start_time + (j + 1) * dt, Pose(*towed.antenna_pose(pose)),
                                       self._implement_attitude() if tilted else flat)
         self.pose, self.rear_slip, self.front_slip = pose, beta_r, beta_f
+        self.time = start_time + steps * dt

@@ -13,7 +13,9 @@ Rate 0 means an ideal sensor: the true pose at every control step, no delay.
 Antenna height: the antenna sits ``antenna_height`` m up the body's vertical axis above O; on a
 slope the body rolls and pitches and the fix moves by the antenna's horizontal offset
 (:func:`~offset_tracking.plant.vehicle.antenna_offset`), which an IMU's roll and pitch let an
-estimator take out. :class:`IMU` reads roll and pitch with white noise and a constant bias.
+estimator take out. :class:`IMU` reads roll and pitch with white noise and a constant bias, and
+its gyro the yaw rate: each reading the mean rate since the previous one (what a gyro's samples
+integrate to), with white noise of a given density and a constant bias.
 """
 
 from __future__ import annotations
@@ -158,19 +160,27 @@ class GNSSReceiver:
         return self._latest
 
 
+#: A MEMS gyro's yaw rate: white noise of 0.01 °/s/√Hz (a mid-grade part: 0.007–0.014 °/s/√Hz)
+#: and a bias left at 0.01 °/s (36 °/h) after the usual calibration at standstill.
+MEMS_RATE_NOISE = math.radians(0.01)
+MEMS_RATE_BIAS = math.radians(0.01)
+
 #: Attitude sensors: none, an ideal one, and a MEMS IMU, mounting calibrated (0.1° of noise, 0.05°
-#: of bias per axis).
+#: of bias per axis; its gyro :data:`MEMS_RATE_NOISE`, :data:`MEMS_RATE_BIAS`).
 IMU_PRESETS: dict[str, dict[str, float | bool]] = {
     "none": {"enabled": False},
-    "ideal": {"enabled": True},
-    "mems": {"enabled": True, "attitude_noise": math.radians(0.1), "attitude_bias": math.radians(0.05)},
+    "ideal": {"enabled": True, "rate_noise": 0.0, "rate_bias": 0.0},
+    "mems": {"enabled": True, "attitude_noise": math.radians(0.1), "attitude_bias": math.radians(0.05),
+             "rate_noise": MEMS_RATE_NOISE, "rate_bias": MEMS_RATE_BIAS},
 }
 
 
 class IMUParams(Parameters):
-    """An IMU's attitude output, roll and pitch (rad); a ``preset`` (:data:`IMU_PRESETS`) fills the
-    fields not given. Without a preset, giving a noise or a bias means there is an IMU
-    (``enabled`` then defaults to true); with neither, the robot has none.
+    """An IMU's roll and pitch (rad) and its gyro's yaw rate (rad/s); a ``preset``
+    (:data:`IMU_PRESETS`) fills the fields not given. Without a preset, giving a noise or a bias
+    means there is an IMU (``enabled`` then defaults to true); with neither, the robot has none.
+    The gyro's fields default to a MEMS part's, not to an ideal one: an IMU given only its attitude
+    noise gets a typical gyro.
 
     Parameters
     ----------
@@ -182,6 +192,13 @@ class IMUParams(Parameters):
         rad, σ of the white noise on roll and pitch per reading; in [0, 0.1).
     attitude_bias : float, default 0.0
         rad, σ of the constant bias per axis, drawn once per run; in [0, 0.1).
+    yaw_rate : bool, default True
+        Whether the estimator gets the gyro's yaw rate (false: roll and pitch only, as before).
+    rate_noise : float, default 0.01 °/s/√Hz
+        rad/s/√Hz, the gyro's white-noise density (a datasheet's "rate noise density"): a reading
+        averaged over T s has σ ``rate_noise``/√T; in [0, 0.1).
+    rate_bias : float, default 0.01 °/s
+        rad/s, σ of the gyro's constant bias left after calibration, drawn once per run; in [0, 0.1).
     """
 
     presets: ClassVar = IMU_PRESETS
@@ -191,6 +208,10 @@ class IMUParams(Parameters):
     enabled: bool = Field(False, description="the robot has an IMU (roll and pitch for the estimator)")
     attitude_noise: float = Field(0.0, ge=0, lt=0.1, description="rad, σ of roll and pitch per reading")
     attitude_bias: float = Field(0.0, ge=0, lt=0.1, description="rad, σ of their constant bias (drawn per run)")
+    yaw_rate: bool = Field(True, description="the gyro's yaw rate goes to the estimator")
+    rate_noise: float = Field(MEMS_RATE_NOISE, ge=0, lt=0.1, description="rad/s/√Hz, the gyro's noise density")
+    rate_bias: float = Field(MEMS_RATE_BIAS, ge=0, lt=0.1, description="rad/s, σ of the gyro's constant bias "
+                                                                       "(drawn per run)")
 
     @model_validator(mode="before")
     @classmethod
@@ -202,12 +223,24 @@ class IMUParams(Parameters):
 
 
 class IMU:
-    """Stateful IMU model: :meth:`read` turns the true (roll, pitch) into the measured one."""
+    """Stateful IMU model: :meth:`read` turns the true (roll, pitch) into the measured one,
+    :meth:`read_rate` the true mean yaw rate into the gyro's reading (each from its own stream:
+    ``rng`` and ``rate_rng``)."""
 
-    def __init__(self, params: IMUParams, rng: np.random.Generator | None = None) -> None:
+    def __init__(self, params: IMUParams, rng: np.random.Generator | None = None,
+                 rate_rng: np.random.Generator | None = None) -> None:
         self.params = params
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.bias = (self.rng.normal(0.0, params.attitude_bias, 2) if params.attitude_bias > 0 else np.zeros(2))
+        self.rate_rng = rate_rng if rate_rng is not None else np.random.default_rng(1)
+        self.rate_bias = float(self.rate_rng.normal(0.0, params.rate_bias)) if params.rate_bias > 0 else 0.0
+
+    def read_rate(self, rate: float, interval: float) -> float:
+        """The gyro's reading (rad/s) of the true mean yaw rate ``rate`` over the last ``interval``
+        s: plus the bias and white noise of σ ``rate_noise``/√interval."""
+        sigma = self.params.rate_noise / math.sqrt(interval)
+        noise = float(self.rate_rng.normal(0.0, sigma)) if sigma > 0 else 0.0
+        return rate + self.rate_bias + noise
 
     def read(self, roll: float, pitch: float) -> tuple[float, float]:
         """The measured (roll, pitch) (rad) of the true ones: plus the bias and the white noise."""

@@ -138,7 +138,7 @@ def with_plant(scenario: Scenario, name: str) -> Scenario:
 
 def is_deterministic(scenario: Scenario) -> bool:
     """Whether a run of ``scenario`` is the same for every seed (ideal GNSS, a noise-free encoder,
-    no ground patches, an IMU without noise or bias: nothing random is drawn).
+    no ground patches, an IMU and its gyro without noise or bias: nothing random is drawn).
 
     Parameters
     ----------
@@ -152,4 +152,5 @@ def is_deterministic(scenario: Scenario) -> bool:
     """
     slip, imu = scenario.slip, scenario.imu
     return (scenario.gnss.ideal and scenario.actuator.encoder_noise == 0 and not (slip.active and slip.patch_sigma > 0)
-            and not (imu.enabled and (imu.attitude_noise > 0 or imu.attitude_bias > 0)))
+            and not (imu.enabled and (imu.attitude_noise > 0 or imu.attitude_bias > 0
+                                      or (imu.yaw_rate and (imu.rate_noise > 0 or imu.rate_bias > 0)))))
