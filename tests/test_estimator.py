@@ -470,7 +470,7 @@ def test_the_gyro_sharpens_the_heading_and_an_exact_one_does_not_run_the_slip_aw
 
 
 def test_the_gyros_bias_is_learnt():
-    # an uncalibrated gyro (bias σ 0.17 °/s, thirty times the MEMS preset's): over path 1 the
+    # an uncalibrated gyro (bias σ 0.17 °/s, 17 times the MEMS preset's): over path 1 the
     # filter's ninth state finds the bias the plant drew (the gyro's stream, SeedSequence(seed)'s
     # eighth child), while the fixes keep the heading
     for seed in (0, 3):
@@ -481,3 +481,109 @@ def test_the_gyros_bias_is_learnt():
         true = np.random.default_rng(np.random.SeedSequence(seed).spawn(8)[7]).normal(0.0, 0.003)
         assert parts.estimator.gyro_bias == pytest.approx(true, rel=0.1, abs=5e-5)
         assert np.median(np.abs(run.log["implement_error"])) < 0.03
+
+
+@pytest.mark.parametrize("period", [0.05, 0.03])
+def test_the_gyro_residual_is_zero_on_a_noise_free_plant_and_its_clone_follows_the_propagation(period):
+    # an exact gyro on a plant whose models the filter has exactly: the mean rate over each fix
+    # interval (t0, t1] is the model's heading change over it to rounding (a window off by one
+    # reading would leave the rate's change over 0.05 s, ~1e-3 rad/s in the curves); and the
+    # cloned heading's covariance at t1 is the transition over the interval applied to P(t0)[:, θ].
+    # At a 0.03 s control period the fixes (every 0.1 s) fall between control steps: the core is
+    # propagated by the models rather than read from the estimate's trajectory, the other branch
+    # (and the readings straddle the interval's ends, so the residual is not checked there)
+    import offset_tracking.estimation.ekf as ekf
+
+    sc = FIELD.with_changes(**{**NOISELESS, "imu": {"preset": "ideal"}},
+                            simulation={**FIELD.simulation.model_dump(), "control_period": period})
+    residuals, clones = [], []
+    original_residual, original_propagate = ekf.Estimator._gyro_residual, ekf.Estimator._propagate_core
+
+    def residual(self, t0, t1, heading0):
+        out = original_residual(self, t0, t1, heading0)
+        if out is not None and t1 > 3.0:
+            residuals.append(out[0] + self._bias)
+        return out
+
+    def propagate(self, t1):
+        if self._clone is None:
+            return original_propagate(self, t1)
+        before, phis, inner = self._clone[2].copy(), [], []
+        transition, core_transition = self._transition, self._core_transition
+
+        def tr(state, span):
+            phi = transition(state, span)
+            if not inner:
+                phis.append(phi)
+            return phi
+
+        def core_tr(state, span):
+            inner.append(1)
+            phi = core_transition(state, span)
+            inner.pop()
+            phis.append(phi)
+            return phi
+
+        self._transition, self._core_transition = tr, core_tr
+        try:
+            original_propagate(self, t1)
+        finally:
+            del self._transition, self._core_transition
+        expected = before
+        for phi in phis:
+            expected = phi @ expected
+        clones.append((self._clone[2].copy(), expected, len(phis)))
+
+    ekf.Estimator._gyro_residual, ekf.Estimator._propagate_core = residual, propagate
+    try:
+        run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+    finally:
+        ekf.Estimator._gyro_residual, ekf.Estimator._propagate_core = original_residual, original_propagate
+    assert run.termination == "end" and len(residuals) > 400 and len(clones) > 400
+    if period == 0.05:
+        assert max(abs(r) for r in residuals) < 1e-6
+    for got, expected, n in clones:
+        assert n >= 1
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-18)
+
+
+def test_the_gyros_bias_outlives_a_gap_in_the_fixes_and_a_gyro_only_reading_reaches_it():
+    # a straight run at 1 m/s with exact fixes at 10 Hz and a gyro reading its bias alone: the
+    # bias is learnt, kept through a 6 s gap that re-initialises the pose (it belongs to the
+    # sensor), and learnt standing still too (the slip is frozen below min_speed, the bias not; more
+    # slowly: the heading's process noise lets the filter believe in a turn, which the fixes deny)
+    from offset_tracking.field.tracking_core import EstimatorInputs
+
+    est = Estimator(EstimatorParams(), 1.5, HYDRAULIC)
+    bias = 0.002
+    for k in range(1, 1001):  # 50 s of 0.05 s steps
+        t = 0.05 * k
+        est.speed(t, 1.0)
+        est.command(t, 0.0)
+        est.gyro(t, bias)
+        est.encoder(t, 0.0)
+        if k % 2 == 0 and not 30.0 < t < 36.0:
+            est.fix(t - 0.05, t - 0.05, 0.0, 0.0)
+        est.estimate(t)
+        if abs(t - 30.0) < 1e-9:
+            learnt = est.gyro_bias
+    assert learnt == pytest.approx(bias, rel=0.1)
+    assert est.gyro_bias == pytest.approx(bias, rel=0.1)  # after the gap and the re-initialisation
+    still = Estimator(EstimatorParams(), 1.5, HYDRAULIC)
+    for k in range(1, 1201):  # 60 s
+        t = 0.05 * k
+        still.speed(t, 0.0)
+        still.gyro(t, bias)
+        if k % 2 == 0:
+            still.fix(t - 0.05, 0.0, 0.0, 0.0)
+        still.estimate(t)
+    assert still.gyro_bias == pytest.approx(bias, rel=0.1)
+    # through the core: an Imu without orientation (NaN roll and pitch) still gives its yaw rate
+    inputs = EstimatorInputs(Estimator(EstimatorParams(), 1.5, HYDRAULIC))
+    seen = []
+    inputs.estimator.gyro = lambda t, rate: seen.append(rate)
+    inputs.attitude(1.0, math.nan, math.nan, 0.01)
+    inputs.position(1.0, 0.0, 0.0)
+    inputs.heading(1.0, 0.0)
+    inputs.estimate(1.0)
+    assert seen == [0.01]

@@ -92,6 +92,7 @@ def test_the_gyro_reads_the_mean_yaw_rate_with_its_noise_density_and_bias():
     assert IMU(params, np.random.default_rng(0)).bias.tolist() == imu.bias.tolist()
     # an IMU given only its attitude noise gets a MEMS gyro, not an ideal one
     assert IMUParams(attitude_noise=0.002).rate_noise == params.rate_noise > 0
+    assert IMUParams(rate_noise=0.001).enabled and IMUParams(rate_bias=0.001).enabled  # a gyro's noise: an IMU
     off = Robot(parts.geometry, sc.actuator, sc.gnss, sc.slip, parts.start, 1.0, 0.01,
                 imu=sc.imu.replace(yaw_rate=False))
     off.advance(0.0, 0.0, 5)

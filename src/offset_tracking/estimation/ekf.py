@@ -433,7 +433,8 @@ class Estimator:
             q.append(p.process_rate_bias ** 2)
         self._q = np.array(q)
         self._Q = np.diag(self._q)
-        self._Q_pose = np.diag(self._q[:4].tolist() + [0.0] * (self._n - 4))  # slip frozen (too slow to observe it)
+        # slow: the slip frozen (too slow to observe it); the gyro's bias not (standing still shows it best)
+        self._Q_pose = np.diag(self._q[:4].tolist() + [0.0] * 4 + self._q[8:].tolist())
         self._eye = np.eye(self._n)
         self._R_fix_enc = {}
         for n in range(1, 9):
@@ -483,10 +484,11 @@ class Estimator:
         self._core = [x, y, heading, delta, *p.prior] if p.slip else [x, y, heading, delta, 0.0, 0.0, 0.0, 0.0]
         self._core_t = t
         s_o, s_g = (p.prior_offset_sigma, p.prior_gain_sigma) if p.slip else (0.0, 0.0)
+        # the gyro's bias belongs to the sensor, not the pose: a re-initialisation after a gap keeps it
+        bias_var = self._P[_BG, _BG] if p.gyro and self._P[_BG, _BG] > 0 else max(p.rate_bias, 1e-6) ** 2
         self._P = np.diag([p.position_noise ** 2, p.position_noise ** 2, p.heading_noise ** 2,
                            (p.encoder_noise if self._encoders else 1e-3) ** 2, s_o ** 2, s_g ** 2, s_o ** 2, s_g ** 2]
-                          + ([max(p.rate_bias, 1e-6) ** 2] if p.gyro else []))
-        self._bias = 0.0
+                          + ([bias_var] if p.gyro else []))
         self._encoders = [e for e in self._encoders if e[0] > t]
         self._core_version += 1
         self._core_calls = -1  # a first fix is used at once
@@ -645,7 +647,7 @@ class Estimator:
             return False
         saved = (self._core, self._core_t, self._P, self._encoders)
         previous = (self._core_version, self._core, self._core_t, self._P)
-        use_gyro = bool(self._rates) and self._speed >= self.params.min_speed
+        use_gyro = bool(self._rates)
         # the heading at the previous fix, cloned (propagated with the state: its covariance with it)
         self._clone = (self._core_t, self._core[_TH], self._P[:, _TH].copy(), self._P[_TH, _TH]) if use_gyro else None
         self._propagate_core(t_taken)

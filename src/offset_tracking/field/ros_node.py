@@ -229,6 +229,8 @@ class TrackingNode(Node):
     def _on_attitude(self, msg: Imu) -> None:
         if self.core is not None:
             roll, pitch, _ = euler_from_quaternion(msg.orientation)
+            if msg.orientation_covariance[0] == -1.0:  # REP 145: no orientation (a gyro-only Imu)
+                roll = pitch = math.nan
             # the gyro's yaw rate where the message gives its variance (REP 145: -1 not given, 0 unknown)
             rate = float(msg.angular_velocity.z) if msg.angular_velocity_covariance[8] > 0 else math.nan
             core = self.core

@@ -505,9 +505,18 @@ class TrackingCore:
     def on_attitude(self, t: float, roll: float, pitch: float, yaw_rate: float = math.nan) -> None:
         """The body's roll and pitch (rad, REP 103; an IMU's) at time ``t``, for the estimator
         (terrain compensation), and its gyro's yaw rate (rad/s, the mean since the previous
-        reading; NaN: none); non-finite roll and pitch are ignored with the reading."""
-        if math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(t):
+        reading; NaN: none); a reading with neither finite roll and pitch nor a finite yaw rate is
+        ignored (a gyro-only Imu gives its yaw rate alone)."""
+        if not math.isfinite(t):
+            return
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            roll = pitch = math.nan
+            if not math.isfinite(yaw_rate):
+                return
+        if math.isfinite(yaw_rate):
             self.estimator.attitude(t, roll, pitch, yaw_rate)
+        else:  # (an estimator written for roll and pitch only keeps working)
+            self.estimator.attitude(t, roll, pitch)
 
     def on_hitch_angle(self, t: float, angle: float) -> bool:
         """A towed implement's measured hitch angle ψ (rad, tractor heading minus implement heading)

@@ -217,7 +217,8 @@ class IMUParams(Parameters):
     @classmethod
     def _noise_means_an_imu(cls, data: Any) -> Any:
         if (isinstance(data, dict) and data.get("preset") is None and "enabled" not in data
-                and any(data.get(k) is not None for k in ("attitude_noise", "attitude_bias"))):
+                and any(data.get(k) is not None for k in ("attitude_noise", "attitude_bias", "rate_noise",
+                                                          "rate_bias"))):
             return {**data, "enabled": True}
         return data
 
