@@ -402,7 +402,7 @@ def test_the_prior_ground_none_of_old_files_means_zero_gains():
     assert EstimatorParams(prior_ground=None).prior_ground == "none"
 
 
-def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned():
+def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned(monkeypatch):
     # each fix's update with the gyro's row against the textbook one of the state (with the
     # gyro's bias b, the ninth) augmented with the heading at the previous fix: x = (x(t1), b,
     # θ(t0)), the gyro's mean rate measuring (θ(t1) − θ(t0)) / Δt + b,
@@ -421,11 +421,8 @@ def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned()
             seen.append((before, residual, (x, y, heading), list(self._core) + [self._bias], self._P.copy()))
         return ok
 
-    ekf.Estimator._update = update
-    try:
-        simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
-    finally:
-        ekf.Estimator._update = original
+    monkeypatch.setattr(ekf.Estimator, "_update", update)
+    simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     assert len(seen) > 40
     p = sc.build_estimator().params
     for (core, bias, P1, clone, enc, t1), (r_gyro, var), (x, y, heading), after, P_after in seen[::7]:
@@ -484,7 +481,7 @@ def test_the_gyros_bias_is_learnt():
 
 
 @pytest.mark.parametrize("period", [0.05, 0.03])
-def test_the_gyro_residual_is_zero_on_a_noise_free_plant_and_its_clone_follows_the_propagation(period):
+def test_the_gyro_residual_is_zero_on_a_noise_free_plant_and_its_clone_follows_the_propagation(period, monkeypatch):
     # an exact gyro on a plant whose models the filter has exactly: the mean rate over each fix
     # interval (t0, t1] is the model's heading change over it to rounding (a window off by one
     # reading would leave the rate's change over 0.05 s, ~1e-3 rad/s in the curves); and the
@@ -534,11 +531,9 @@ def test_the_gyro_residual_is_zero_on_a_noise_free_plant_and_its_clone_follows_t
             expected = phi @ expected
         clones.append((self._clone[2].copy(), expected, len(phis)))
 
-    ekf.Estimator._gyro_residual, ekf.Estimator._propagate_core = residual, propagate
-    try:
-        run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
-    finally:
-        ekf.Estimator._gyro_residual, ekf.Estimator._propagate_core = original_residual, original_propagate
+    monkeypatch.setattr(ekf.Estimator, "_gyro_residual", residual)
+    monkeypatch.setattr(ekf.Estimator, "_propagate_core", propagate)
+    run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     assert run.termination == "end" and len(residuals) > 400 and len(clones) > 400
     if period == 0.05:
         assert max(abs(r) for r in residuals) < 1e-6

@@ -41,12 +41,12 @@ models and the buffered commands (10 ms steps), the encoder readings of that int
 compared with the model's angle at their own times, and one update takes the fix (position,
 heading), the encoders' mean residual and the gyro's mean yaw rate over the interval against the
 model's heading change (the heading at the previous fix is cloned: its error, correlated with
-the new heading's through the propagation, is part of that residual's). The covariance is propagated once per fix interval with
-the Jacobian at its start (second-order Φ = I + AΔ + (AΔ)²/2). The estimate at *now* is the core's
-mean propagated over the fix's age with the commands sent since (the age is compensated, not
-ignored), and :meth:`Estimate.ahead` propagates it further over the actuator's dead time with the
-commands already in the pipeline: that is the delay compensation, exact on a noise-free plant
-whose model is known.
+the new heading's through the propagation, is part of that residual's). The covariance is
+propagated once per fix interval with the Jacobian at its start (second-order
+Φ = I + AΔ + (AΔ)²/2). The estimate at *now* is the core's mean propagated over the fix's age
+with the commands sent since (the age is compensated, not ignored), and :meth:`Estimate.ahead`
+propagates it further over the actuator's dead time with the commands already in the pipeline:
+that is the delay compensation, exact on a noise-free plant whose model is known.
 
 The filter is written by hand rather than with filterpy: a filterpy ``ExtendedKalmanFilter``
 predict/update pair costs more than the whole budget of a control step (estimator and law
@@ -262,7 +262,7 @@ class EstimatorParams(Parameters):
             plant["step"] = float(step)
         if imu is not None:
             plant.update(rate_noise=imu.rate_noise, rate_bias=imu.rate_bias)
-        extra = {} if imu is None or (imu.enabled and imu.yaw_rate) else {"gyro": False}  # no readings will come
+        extra = {} if imu is None or imu.has_gyro else {"gyro": False}  # no readings will come
         values = {name: getattr(self, name) if getattr(self, name) is not None else plant.get(name, default)
                   for name, default in _STANDALONE.items()}
         return self.replace(**values, **extra)  # type: ignore[return-value]
@@ -647,9 +647,9 @@ class Estimator:
             return False
         saved = (self._core, self._core_t, self._P, self._encoders)
         previous = (self._core_version, self._core, self._core_t, self._P)
-        use_gyro = bool(self._rates)
         # the heading at the previous fix, cloned (propagated with the state: its covariance with it)
-        self._clone = (self._core_t, self._core[_TH], self._P[:, _TH].copy(), self._P[_TH, _TH]) if use_gyro else None
+        self._clone = ((self._core_t, self._core[_TH], self._P[:, _TH].copy(), self._P[_TH, _TH])
+                       if self._rates else None)
         self._propagate_core(t_taken)
         if not self._update(x, y, heading):
             self._core, self._core_t, self._P, self._encoders = saved

@@ -148,8 +148,7 @@ class Robot:
         float or None
             rad/s, left-positive.
         """
-        params = self.imu.params
-        if not (params.enabled and params.yaw_rate):
+        if not self.imu.params.has_gyro:
             return None
         t0, heading0 = self._gyro_from
         span = self.time - t0

@@ -213,6 +213,11 @@ class IMUParams(Parameters):
     rate_bias: float = Field(MEMS_RATE_BIAS, ge=0, lt=0.1, description="rad/s, σ of the gyro's constant bias "
                                                                        "(drawn per run)")
 
+    @property
+    def has_gyro(self) -> bool:
+        """Whether the robot has an IMU whose yaw rate goes to the estimator."""
+        return self.enabled and self.yaw_rate
+
     @model_validator(mode="before")
     @classmethod
     def _noise_means_an_imu(cls, data: Any) -> Any:

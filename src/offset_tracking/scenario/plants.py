@@ -152,5 +152,5 @@ def is_deterministic(scenario: Scenario) -> bool:
     """
     slip, imu = scenario.slip, scenario.imu
     return (scenario.gnss.ideal and scenario.actuator.encoder_noise == 0 and not (slip.active and slip.patch_sigma > 0)
-            and not (imu.enabled and (imu.attitude_noise > 0 or imu.attitude_bias > 0
-                                      or (imu.yaw_rate and (imu.rate_noise > 0 or imu.rate_bias > 0)))))
+            and not (imu.enabled and (imu.attitude_noise > 0 or imu.attitude_bias > 0))
+            and not (imu.has_gyro and (imu.rate_noise > 0 or imu.rate_bias > 0)))
