@@ -68,6 +68,33 @@ def test_an_outlier_fix_is_refused_and_a_late_one_too():
     assert abs(e.y) < 0.01 and e.x == pytest.approx(2.0, abs=0.01)
 
 
+def test_an_outlier_fix_with_the_gyro_changes_nothing():
+    # the gyro's row goes first and the fix is gated after it: a refused fix must leave the state,
+    # the covariance and the gyro's bias as they were, and the next good fix is used with its row
+    est = Estimator(EstimatorParams(rate_bias=0.001), 1.5, HYDRAULIC)
+
+    def drive(k0, k1):
+        for k in range(k0, k1):
+            t = 0.05 * k
+            est.speed(t, 1.0)
+            est.gyro(t, 0.001)  # a constant rate error: the bias to learn
+            est.encoder(t, 0.0)
+            if k % 2 == 0:
+                assert est.fix(t, t, 0.0, 0.0)
+            est.estimate(t)
+            est.command(t, 0.0)
+
+    drive(0, 40)
+    before = (list(est._core), est._P.copy(), est.gyro_bias, est.fixes_used)
+    est.speed(2.0, 1.0)
+    est.gyro(2.0, 0.001)
+    assert not est.fix(2.0, 2.0, 5.0, 0.0)  # 5 m off: gated, after the gyro's row
+    assert list(est._core) == before[0] and est.gyro_bias == before[2] and est.fixes_used == before[3]
+    np.testing.assert_array_equal(est._P, before[1])
+    drive(41, 80)
+    assert est.fixes_used > before[3] and 0.0 < est.gyro_bias <= 0.0011
+
+
 def test_plain_inputs_a_logged_run_offline():
     # the estimator fed from a run's own inputs (as the replay of a log or the ROS node would):
     # noisy fixes with their latency, the encoder, the commands; it tracks the truth to cm

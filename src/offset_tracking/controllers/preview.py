@@ -664,7 +664,8 @@ class OptimalPreview(Law):
                                            self.params.heading_weight)
             du = self._nominal_du(K, f_r_sum, (y, th, d, u), nominal, ff, obs.implement_error)
             return self._rate_limited(du)
-        du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
+        k_y, k_th, k_d, k_u = K.tolist()
+        du = -(k_y * y + k_th * th + k_d * d + k_u * u) - const
         if self.params.use_curvature:
             du -= self._weighted_curvature(obs, step, n0, g)
         if self.params.output_correction:
@@ -851,7 +852,8 @@ class OptimalPreview(Law):
         y, th, d, u = x
         y_n, th_n, _, d_n, u_n = nominal
         dy, dth = y - y_n, th - th_n
-        du = -ff - (K[0] * dy + K[1] * dth + K[2] * (d - d_n) + K[3] * (u - u_n))
+        k_y, k_th, k_d, k_u = K.tolist()  # (plain floats: NumPy's scalars are slower, the arithmetic the same)
+        du = -ff - (k_y * dy + k_th * dth + k_d * (d - d_n) + k_u * (u - u_n))
         if self.params.output_correction:
             du -= f_r_sum * (dy + self.implement.longitudinal * dth - e_i)
         return du
@@ -1130,15 +1132,16 @@ class OptimalPreview(Law):
         (K, n0, g, const, f_r_sum, _), slip, step = gains
         y, th, d, u, s_o, e_i, nominal, coeffs = state
         path, est = obs.path, obs.estimate
-        tables = self._field_tables(path, step, g, slip)
         if nominal is not None:  # about the nominal motion: its feed-forward instead of the curvature's
             ff = self._nominal_feedforward(path, s_o, obs.speed, rate_weight,
                                            self.params.heading_weight + self.params.crab_weight, coeffs)
             du = self._nominal_du(K, f_r_sum, (y, th, d, u), nominal, ff, e_i)
-            if est is not None and self.params.slip_preview and coeffs is None:
-                du -= self._slip_term(est, tables, s_o, step)
+            if est is not None and self.params.slip_preview and coeffs is None:  # (with coeffs: in the nominal)
+                du -= self._slip_term(est, self._field_tables(path, step, g, slip), s_o, step)
             return du
-        du = -(K[0] * y + K[1] * th + K[2] * d + K[3] * u) - const
+        tables = self._field_tables(path, step, g, slip)
+        k_y, k_th, k_d, k_u = K.tolist()
+        du = -(k_y * y + k_th * th + k_d * d + k_u * u) - const
         if self.params.use_curvature:
             du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
         if est is not None and self.params.slip_preview:

@@ -41,8 +41,9 @@ models and the buffered commands (10 ms steps), the encoder readings of that int
 compared with the model's angle at their own times, and one update takes the fix (position,
 heading), the encoders' mean residual and the gyro's mean yaw rate over the interval against the
 model's heading change (the heading at the previous fix is cloned: its error, correlated with
-the new heading's through the propagation, is part of that residual's). The covariance is
-propagated once per fix interval with the Jacobian at its start (second-order
+the new heading's through the propagation, is part of that residual's; the gyro's scalar row goes first,
+then the fix's rows, solved together with one Cholesky factorisation, :meth:`Estimator._update`).
+The covariance is propagated once per fix interval with the Jacobian at its start (second-order
 Φ = I + AΔ + (AΔ)²/2). The estimate at *now* is the core's mean propagated over the fix's age
 with the commands sent since (the age is compensated, not ignored), and :meth:`Estimate.ahead`
 propagates it further over the actuator's dead time with the commands already in the pipeline:
@@ -62,6 +63,7 @@ from typing import Any, ClassVar, Literal, Mapping
 
 import numpy as np
 from pydantic import Field, field_validator
+from scipy.linalg.lapack import dposv as _dposv
 
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
@@ -784,68 +786,77 @@ class Estimator:
         return list(entry[1:5]), angles
 
     def _update(self, x: float, y: float, heading: float) -> bool:
-        """The measurement update at the core time; False (nothing changed) for an outlier."""
+        """The measurement update at the core time; False (nothing changed) for an outlier.
+
+        With the gyro, its row goes first (:meth:`_gyro_update`), then the fix's rows on the
+        state it corrected: the two in sequence are the update of the state augmented with the
+        previous fix's heading (its order does not matter: a linear update), and the fix is gated
+        on its innovation given the gyro's. The fix's rows measure the state's first ``m``
+        components (H = [I_m 0]), so P Hᵀ is P[:, :m] and, P being symmetric, its transpose
+        P[:m]: one Cholesky solve of S = P[:m, :m] + R gives S⁻¹ P[:m] (= Kᵀ) and S⁻¹ ν at once."""
         core, P = self._core, self._P
         clone, self._clone = self._clone, None
         gyro = self._gyro_residual(clone[0], self._core_t, clone[1]) if clone is not None else None
         dth = math.remainder(heading - core[_TH], math.tau)
+        n = self._n
         if self._residual is not None:
-            r_enc, n = self._residual
-            innov = np.array([x - core[_X], y - core[_Y], dth, r_enc])
-            R = self._R_fix_enc.get(n)
+            r_enc, k = self._residual
+            innov = [x - core[_X], y - core[_Y], dth, r_enc]
+            R = self._R_fix_enc.get(k)
             if R is None:
                 R = self._R_fix_enc[8].copy()
-                R[3, 3] = self.params.encoder_noise ** 2 / n
+                R[3, 3] = self.params.encoder_noise ** 2 / k
             m = 4
         else:
-            innov = np.array([x - core[_X], y - core[_Y], dth])
+            innov = [x - core[_X], y - core[_Y], dth]
             R = self._R_fix
             m = 3
-        PHt = P[:, :m]
-        S_inv = np.linalg.inv(P[:m, :m] + R)
-        if self.params.gate > 0 and float(innov @ S_inv @ innov) > self.params.gate:
-            return False
-        K = PHt @ S_inv
-        dx = K @ innov
-        P = P - K @ PHt.T
+        dx_gyro = None
         if gyro is not None:
-            P = self._gyro_update(P, dx, clone, gyro, PHt, S_inv, innov, m)
+            P, dx_gyro = self._gyro_update(P, clone, gyro)
+            innov = [i - d for i, d in zip(innov, dx_gyro[:m].tolist())]  # the fix's rows about the corrected state
+        rhs = np.empty((m, n + 1))
+        rhs[:, :n] = P[:m]
+        rhs[:, n] = innov
+        S = P[:m, :m] + R
+        _, X, info = _dposv(S, rhs)
+        if info != 0:  # (S is P's block plus a positive diagonal: not expected) the general solve
+            X = np.linalg.solve(S, rhs)
+        nu = X[:, n]  # S⁻¹ ν
+        if self.params.gate > 0 and float(rhs[:, n] @ nu) > self.params.gate:
+            return False
+        PHt = P[:, :m]
+        dx = PHt @ nu
+        if dx_gyro is not None:
+            dx += dx_gyro
+        P = P - PHt @ X[:, :n]
         if self._speed < self.params.min_speed:
             dx[4:8] = 0.0
         self._core = [c + e for c, e in zip(core, dx.tolist())]  # (the first eight)
-        if self._n == 9:
+        if n == 9:
             self._bias += dx.item(_BG)
         self._P = 0.5 * (P + P.T) if self.fixes_used % 8 == 0 else P  # keep it symmetric (rounding)
         return True
 
-    def _gyro_update(self, P: np.ndarray, dx: np.ndarray, clone: tuple, gyro: tuple[float, float],
-                     PHt: np.ndarray, S_inv: np.ndarray, innov: np.ndarray, m: int) -> np.ndarray:
-        """The gyro's residual over the fix interval as a further scalar measurement after the
-        fix's rows: ``P`` and ``dx`` are the covariance and the correction after those (whose
-        P Hᵀ, S⁻¹ and innovation are ``PHt``, ``S_inv``, ``innov``), ``gyro`` the residual before
-        them (:meth:`_gyro_residual`) and its variance, ``clone`` the previous fix's time, heading,
-        its covariance with the state propagated to now and its variance. Adds the gyro's
-        correction to ``dx`` and returns the covariance.
+    def _gyro_update(self, P: np.ndarray, clone: tuple, gyro: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """The gyro's residual over the fix interval as a scalar measurement of the state
+        augmented with the previous fix's heading θ(t0): ``P`` the covariance before it, ``gyro``
+        the residual (:meth:`_gyro_residual`) and its white part's variance, ``clone`` the
+        previous fix's time, heading, its covariance C with the state (propagated to now) and
+        its variance. Returns the covariance after it and the correction.
 
         Scaled by Δt the residual's error is w = e_θ(t1) − e_θ(t0) + Δt e_b plus the gyro's white
-        noise, with e_θ(t0) the cloned heading's and e_b the bias state's. The fix's update moves
-        the clone too (its covariance with the fix's rows is the clone's column C[:m]); the
-        sequence of the two is the update of the state augmented with θ(t0) (tested)."""
+        noise, with e_θ(t0) the cloned heading's and e_b the bias state's: Cov(state, w) =
+        P[:, θ] + Δt P[:, b] − C, and θ(t0) itself is not kept (the fix's rows after this one do
+        not measure it)."""
         t0, _, C, var0 = clone
         residual, var = gyro
         dt = self._core_t - t0
-        Cm = C[:m]
-        SC = S_inv @ Cm
-        C = C - PHt @ SC  # Cov(state, θ(t0)) after the fix's update
         v = P[:, _TH] + dt * P[:, _BG] - C  # Cov(state, w)
-        # Var(w) = Cov(w, θ(t1)) − Cov(w, θ(t0)) + Δt Cov(w, b), with θ(t0)'s variance after the fix
-        s = (v.item(_TH) + dt * v.item(_BG) - C.item(_TH) - dt * C.item(_BG) + var0 - float(Cm @ SC)
-             + var * dt * dt)
-        # the residual × Δt, with both headings and the bias moved by the fix's update
-        r = residual * dt - dx.item(_TH) - dt * dx.item(_BG) + float(SC @ innov)
+        # Var(w) = Cov(w, θ(t1)) + Δt Cov(w, b) − Cov(w, θ(t0))
+        s = v.item(_TH) + dt * v.item(_BG) - (C.item(_TH) + dt * C.item(_BG) - var0) + var * dt * dt
         gain = v / s
-        dx += gain * r
-        return P - np.outer(v, gain)
+        return P - v[:, None] * gain, gain * (residual * dt)
 
     # ---- outputs -----------------------------------------------------------------------------
 
