@@ -726,7 +726,6 @@ class Estimator:
         """Mean and covariance of the core from its time to ``t1``; the encoder residuals of the
         interval are gathered on the way."""
         core = self._core
-        slip = tuple(core[4:]) if self.params.slip else None
         self._encoders = [e for e in self._encoders if e[0] >= self._core_t - 1e-9]
         # readings strictly before t1 are sampled on the way; one at t1 waits for the next interval
         times = [e[0] for e in self._encoders if e[0] < t1 - 1e-9]
@@ -747,6 +746,7 @@ class Estimator:
                 clone = Phi @ clone if clone is not None else None
                 t = t_next
             state[:4] = prior
+        slip = tuple(core[4:]) if self.params.slip and t < t1 - 1e-12 else None
         while t < t1 - 1e-12:
             t_next = min(t + _MAX_CHUNK, t1)
             span = t_next - t
@@ -876,20 +876,20 @@ class Estimator:
         core = self._core
         if core is None:
             return None
-        slip = tuple(core[4:]) if self.params.slip else None
         self._calls += 1
         # deferred: the step a fix is filtered in carries the previous trajectory on (one fix behind)
         sync = self._now_version != self._core_version and not (
             self.params.defer and self._core_calls == self._calls - 1 and self._now is not None
             and self._now_version == self._core_version - 1)
         if sync or self._now is None or t < self._now_t:
+            slip = tuple(core[4:]) if self.params.slip else None
             x, y, th, d = self.predictor.run(core[0], core[1], core[2], core[3], self._core_t, t, self._speed, slip,
                                              self._terrain)
             self._now_version = self._core_version
             self._ahead = None
         else:
             # between fixes (or the step a fix is filtered in, deferred): carry the now-state on
-            slip = tuple(self._now_slip) if slip is not None else None
+            slip = tuple(self._now_slip) if self.params.slip else None
             x, y, th, d = self.predictor.run(*self._now, self._now_t, t, self._speed, slip, self._terrain)
         self._now = (x, y, th, d)
         self._now_t = t
