@@ -95,6 +95,25 @@ def test_an_outlier_fix_with_the_gyro_changes_nothing():
     assert est.fixes_used > before[3] and 0.0 < est.gyro_bias <= 0.0011
 
 
+def test_a_spike_in_the_gyro_is_left_out_and_does_not_hold_the_fixes_back():
+    # one reading of 2 rad/s over 0.05 s, driving straight: its row over that fix interval is an
+    # outlier; it is left out and the fix filtered without it (before the gyro had a gate, the
+    # refused fix kept the interval's start, and the spike in every later interval: every fix of
+    # the next 5 s was refused)
+    est = Estimator(EstimatorParams(), 1.5, HYDRAULIC)
+    for k in range(200):
+        t = 0.05 * k
+        est.speed(t, 1.0)
+        est.gyro(t, 2.0 if k == 101 else 0.0)
+        est.encoder(t, 0.0)
+        if k % 2 == 0:
+            est.fix(t, t, 0.0, 0.0)
+        e = est.estimate(t)
+        est.command(t, 0.0)
+    assert est.gyro_refused == 1 and est.fixes_refused == 0
+    assert abs(e.y) < 0.01 and abs(e.heading) < 0.005 and abs(est.gyro_bias) < 1e-3
+
+
 def test_plain_inputs_a_logged_run_offline():
     # the estimator fed from a run's own inputs (as the replay of a log or the ROS node would):
     # noisy fixes with their latency, the encoder, the commands; it tracks the truth to cm

@@ -154,7 +154,9 @@ class EstimatorParams(Parameters):
     gate : float, default 30.0
         A fix whose normalised innovation squared (position, heading and the encoders' mean
         residual: χ² with 3 or 4 degrees of freedom) exceeds this is refused as an outlier (about
-        a 1-in-10⁵ event for a true fix); 0: no gate; in [0, 1e6].
+        a 1-in-10⁵ event for a true fix); the gyro's row over a fix interval (χ², 1 degree of
+        freedom) likewise, the fix then filtered without it (``Estimator.gyro_refused`` counts
+        them); 0: no gate; in [0, 1e6].
     defer : bool, default True
         A fix is filtered in the step it arrives and its correction brought to *now* at the next
         step (the estimate uses it one control period later; the age compensation makes that
@@ -205,7 +207,8 @@ class EstimatorParams(Parameters):
                                                       description="terrain normal's (n_x, n_y) to start from")
     terrain_time: float = Field(2.0, gt=0, le=600, description="s, low-pass of the IMU's terrain normal")
     min_speed: float = Field(0.2, ge=0, le=20, description="m/s: slower, the slip is not updated")
-    gate: float = Field(30.0, ge=0, le=1e6, description="outlier gate on a fix's normalised innovation (0: none)")
+    gate: float = Field(30.0, ge=0, le=1e6, description="outlier gate on a fix's normalised innovation, and on "
+                                                          "the gyro's row (0: none)")
     defer: bool = Field(True, description="bring a fix's correction to now one step after it is filtered")
     gyro: bool = Field(True, description="use the gyro's yaw rate where readings come")
     rate_noise: float | None = Field(None, ge=0, lt=0.1, description="rad/s/√Hz, the gyro's noise density "
@@ -479,6 +482,7 @@ class Estimator:
         self._core_calls = -1  # the estimate() count when the core was last updated
         self.fixes_used = 0
         self.fixes_refused = 0
+        self.gyro_refused = 0  # the gyro's rows left out as outliers
 
     def _initialise(self, t: float, x: float, y: float, heading: float) -> None:
         p = self.params
@@ -813,8 +817,10 @@ class Estimator:
             m = 3
         dx_gyro = None
         if gyro is not None:
-            P, dx_gyro = self._gyro_update(P, clone, gyro)
-            innov = [i - d for i, d in zip(innov, dx_gyro[:m].tolist())]  # the fix's rows about the corrected state
+            gyro_update = self._gyro_update(P, clone, gyro)
+            if gyro_update is not None:
+                P, dx_gyro = gyro_update
+                innov = [i - d for i, d in zip(innov, dx_gyro[:m].tolist())]  # the fix's rows about the corrected state
         rhs = np.empty((m, n + 1))
         rhs[:, :n] = P[:m]
         rhs[:, n] = innov
@@ -838,12 +844,16 @@ class Estimator:
         self._P = 0.5 * (P + P.T) if self.fixes_used % 8 == 0 else P  # keep it symmetric (rounding)
         return True
 
-    def _gyro_update(self, P: np.ndarray, clone: tuple, gyro: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    def _gyro_update(self, P: np.ndarray, clone: tuple,
+                     gyro: tuple[float, float]) -> tuple[np.ndarray, np.ndarray] | None:
         """The gyro's residual over the fix interval as a scalar measurement of the state
         augmented with the previous fix's heading θ(t0): ``P`` the covariance before it, ``gyro``
         the residual (:meth:`_gyro_residual`) and its white part's variance, ``clone`` the
         previous fix's time, heading, its covariance C with the state (propagated to now) and
-        its variance. Returns the covariance after it and the correction.
+        its variance. Returns the covariance after it and the correction; None for an outlier
+        (its normalised innovation squared over ``gate``, e.g. a spike in one reading): the fix
+        is then filtered without it, so that a bad reading cannot hold every later fix back (a
+        refused fix leaves the interval's start, and the reading in it, where they were).
 
         Scaled by Δt the residual's error is w = e_θ(t1) − e_θ(t0) + Δt e_b plus the gyro's white
         noise, with e_θ(t0) the cloned heading's and e_b the bias state's: Cov(state, w) =
@@ -855,8 +865,12 @@ class Estimator:
         v = P[:, _TH] + dt * P[:, _BG] - C  # Cov(state, w)
         # Var(w) = Cov(w, θ(t1)) + Δt Cov(w, b) − Cov(w, θ(t0))
         s = v.item(_TH) + dt * v.item(_BG) - (C.item(_TH) + dt * C.item(_BG) - var0) + var * dt * dt
+        r = residual * dt
+        if self.params.gate > 0 and r * r > self.params.gate * s:
+            self.gyro_refused += 1
+            return None
         gain = v / s
-        return P - v[:, None] * gain, gain * (residual * dt)
+        return P - v[:, None] * gain, gain * r
 
     # ---- outputs -----------------------------------------------------------------------------
 
