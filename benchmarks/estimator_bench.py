@@ -10,6 +10,7 @@ configuration, default 5)
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import timeit
@@ -31,8 +32,13 @@ def step_costs(sc, law: str) -> dict[str, float]:
             run = simulate(sc, sc.build_controller(sc.params_for(law)))
         est = run.estimates["seconds"] if run.estimates else np.zeros_like(run.controller_seconds)
         total = est + run.controller_seconds
+        # the steps a fix arrived in (its age back to the latency): with an estimator, those that filter it
+        age = np.asarray(run.log["measurement_age"])
+        arrived = np.r_[False, np.diff(age) < 0]
         row = {"estimator": float(np.median(est) * 1e6), "law": float(np.median(run.controller_seconds) * 1e6),
-               "total": float(np.median(total) * 1e6), "p99": float(np.percentile(total, 99) * 1e6)}
+               "total": float(np.median(total) * 1e6), "p99": float(np.percentile(total, 99) * 1e6),
+               "fix_steps": float(np.median(total[arrived]) * 1e6) if arrived.any() else math.nan,
+               "other_steps": float(np.median(total[~arrived]) * 1e6)}
         if best is None or row["total"] < best["total"]:
             best = row
     return best
@@ -73,11 +79,14 @@ def main() -> None:
     ref = rows["optimal_predictive, raw sensors (no estimator)"]["total"]
     print(f"Per control step on path1_rear_field ({platform.machine()}, CPython {platform.python_version()}; "
           f"median of the least disturbed of {REPEATS} runs, µs):\n")
-    print("| what | estimator | law | estimator + law (p99) | × paper's law alone |")
-    print("|---|---:|---:|---:|---:|")
+    print("| what | estimator | law | estimator + law (p99) | × paper's law alone | steps a fix arrived in "
+          "/ the others |")
+    print("|---|---:|---:|---:|---:|---:|")
     for name, r in rows.items():
         print(f"| {name} | {r['estimator']:.0f} | {r['law']:.0f} | {r['total']:.0f} ({r['p99']:.0f}) | "
-              f"{r['total'] / ref:.1f} |")
+              f"{r['total'] / ref:.1f} | {r['fix_steps']:.0f} / {r['other_steps']:.0f} |")
+    print("\n(The median of the whole run sits where the two kinds of step meet: at 20 Hz with 10 Hz fixes, "
+          "about half the steps filter a fix.)")
     cost = filterpy_cost()
     if cost is not None:
         print(f"\nfilterpy ExtendedKalmanFilter, 8 states, 4 measurements: {cost:.0f} µs per predict + update "
