@@ -665,7 +665,8 @@ class Estimator:
         self.fixes_used += 1
         self._core_version += 1
         self._core_calls = self._calls
-        self.predictor.forget_before(self._core_t - 1.0)
+        if self.fixes_used % 8 == 0:  # (the commands' list grows by two per fix: pruned now and then)
+            self.predictor.forget_before(self._core_t - 1.0)
         return True
 
     # ---- the filter --------------------------------------------------------------------------
