@@ -400,12 +400,15 @@ def test_parameters_come_from_a_yaml_file_and_mistakes_are_refused(graph, tmp_pa
         command = node_command("tracking", print_events=True) + ["--params-file", str(tmp_path / f"{name}.yaml")]
         procs[name] = NodeProcess(name, command, graph.env, tmp_path)
         graph.procs.append(procs[name])
-    assert procs["good"].wait_event("ready", STARTUP)["path_source"] == "scenario"
+    # five nodes start at once: on two cores (and a fresh virtual environment, no byte-code cache)
+    # each may take up to five times a lone node's start (a CI run once took over 20 s)
+    startup = STARTUP * len(procs)
+    assert procs["good"].wait_event("ready", startup)["path_source"] == "scenario"
     expected = {"typo": "unknown parameter 'cruise_sped' (did you mean 'cruise_speed'?)",
                 "range": "wheelbase out of range", "integer": "a double needs a decimal point",
                 "other": "no parameters for node /offset_tracking"}
     for name, text in expected.items():
-        assert procs[name].wait_exit(STARTUP) == 2, procs[name].tail()
+        assert procs[name].wait_exit(startup) == 2, procs[name].tail()
         assert text in procs[name].log.read_text(), procs[name].tail()
     assert procs["good"].stop(signal.SIGTERM) == 0
 
