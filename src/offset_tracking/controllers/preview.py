@@ -238,6 +238,13 @@ def steady_state_shift(curvature: float, wheelbase: float, implement: Implement)
     return y_exact - (c * i_s * i_s / 2.0 - i_y), sign * math.atan(wheelbase / r0) - wheelbase * c
 
 
+def _feedback(K: np.ndarray, y: float, th: float, d: float, u: float) -> float:
+    """K x of the four-state model, x = (y, θ̃, δ, u_prev), on plain floats (indexing K gives NumPy
+    scalars, which made every product of a step slower; the sum is the same, left to right)."""
+    k_y, k_th, k_d, k_u = K.tolist()
+    return k_y * y + k_th * th + k_d * d + k_u * u
+
+
 def lever_mean(curvature_at, lever: float):
     """The mean of nine curvatures ``curvature_at(d)`` at d equally spaced from 0 to ``lever``
     metres (the lever's or the train's length, negative behind): the curvature whose exact steady
@@ -664,8 +671,7 @@ class OptimalPreview(Law):
                                            self.params.heading_weight)
             du = self._nominal_du(K, f_r_sum, (y, th, d, u), nominal, ff, obs.implement_error)
             return self._rate_limited(du)
-        k_y, k_th, k_d, k_u = K.tolist()
-        du = -(k_y * y + k_th * th + k_d * d + k_u * u) - const
+        du = -_feedback(K, y, th, d, u) - const
         if self.params.use_curvature:
             du -= self._weighted_curvature(obs, step, n0, g)
         if self.params.output_correction:
@@ -852,8 +858,7 @@ class OptimalPreview(Law):
         y, th, d, u = x
         y_n, th_n, _, d_n, u_n = nominal
         dy, dth = y - y_n, th - th_n
-        k_y, k_th, k_d, k_u = K.tolist()  # (plain floats: NumPy's scalars are slower, the arithmetic the same)
-        du = -ff - (k_y * dy + k_th * dth + k_d * (d - d_n) + k_u * (u - u_n))
+        du = -ff - _feedback(K, dy, dth, d - d_n, u - u_n)
         if self.params.output_correction:
             du -= f_r_sum * (dy + self.implement.longitudinal * dth - e_i)
         return du
@@ -1140,8 +1145,7 @@ class OptimalPreview(Law):
                 du -= self._slip_term(est, self._field_tables(path, step, g, slip), s_o, step)
             return du
         tables = self._field_tables(path, step, g, slip)
-        k_y, k_th, k_d, k_u = K.tolist()
-        du = -(k_y * y + k_th * th + k_d * d + k_u * u) - const
+        du = -_feedback(K, y, th, d, u) - const
         if self.params.use_curvature:
             du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
         if est is not None and self.params.slip_preview:

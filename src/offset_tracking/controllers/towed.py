@@ -526,7 +526,7 @@ class TowedPreview(OptimalPreview):
             c_train = lever_curvature(obs, 0.0, towed.straight_equivalent[0])  # O to the working point
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
             y, th2, d, u = y - dy, th2 - dth2, d - dd, u - dd
-        du = -(K[0] * y + K[1] * th + K[2] * th2 + K[3] * d + K[4] * u) - const
+        du = -_towed_feedback(K, y, th, th2, d, u) - const
         if p.use_curvature:
             du -= self._weighted_curvature(obs, step, n0, g)
         if p.output_correction:
@@ -604,7 +604,7 @@ class TowedPreview(OptimalPreview):
             c_train = lever_curvature(obs, ahead, towed.straight_equivalent[0])  # O to the working point
             dy, dth2, dd = steady_state_shift(c_train, self.geometry.wheelbase, towed)
             y, th2, d, u = y - dy, th2 - dth2, d - dd, u - dd
-        du = -(K[0] * y + K[1] * th + K[2] * th2 + K[3] * d + K[4] * u) - const
+        du = -_towed_feedback(K, y, th, th2, d, u) - const
         if p.use_curvature:
             du -= self._table_at(tables, "curvature", path, s_o, step, n0, g)
         if p.slip_preview:
@@ -633,7 +633,7 @@ class TowedPreview(OptimalPreview):
         towed = self.implement.towed
         x_n = self._nominal_state(path, s, path_heading, speed, step)
         dev = [a - b for a, b in zip(x, x_n)]
-        du = -ff - sum(k * e for k, e in zip(K, dev))
+        du = -ff - _towed_feedback(K, *dev)
         if self.params.output_correction:
             model = dev[0] + towed.hitch_longitudinal * dev[1] + (towed.working_longitudinal - towed.drawbar) * dev[2]
             du -= f_r_sum * (model - e_i)
@@ -653,6 +653,13 @@ class TowedPreview(OptimalPreview):
         a_r = g_ny * rcos - g_nx * rsin - v2 * rc  # Σ f_R,i a_i
         a_f = g_ny * fcos - g_nx * fsin - v2 * fc
         return (est.rear_offset * sum_r + est.rear_gain * a_r) + (est.front_offset * sum_f + est.front_gain * a_f)
+
+
+def _towed_feedback(K: np.ndarray, y: float, th: float, th2: float, d: float, u: float) -> float:
+    """K x of the train's five-state model, x = (y, θ̃, θ̃_2, δ, u_prev), on plain floats (as the
+    mounted law's :func:`~.preview._feedback`: NumPy's scalars are slower, the sum the same)."""
+    k_y, k_th, k_th2, k_d, k_u = K.tolist()
+    return k_y * y + k_th * th + k_th2 * th2 + k_d * d + k_u * u
 
 
 class _Pose:
