@@ -41,8 +41,8 @@ models and the buffered commands (10 ms steps), the encoder readings of that int
 compared with the model's angle at their own times, and one update takes the fix (position,
 heading), the encoders' mean residual and the gyro's mean yaw rate over the interval against the
 model's heading change (the heading at the previous fix is cloned: its error, correlated with
-the new heading's through the propagation, is part of that residual's; the gyro's scalar row goes first,
-then the fix's rows, solved together with one Cholesky factorisation, :meth:`Estimator._update`).
+the new heading's through the propagation, is part of that residual's; the gyro's scalar row
+goes first, then the fix's rows, those with one Cholesky factorisation, :meth:`Estimator._update`).
 The covariance is propagated once per fix interval with the Jacobian at its start (second-order
 Φ = I + AΔ + (AΔ)²/2). The estimate at *now* is the core's mean propagated over the fix's age
 with the commands sent since (the age is compensated, not ignored), and :meth:`Estimate.ahead`
@@ -751,7 +751,7 @@ class Estimator:
                 clone = Phi @ clone if clone is not None else None
                 t = t_next
             state[:4] = prior
-        slip = tuple(core[4:]) if self.params.slip and t < t1 - 1e-12 else None
+        slip = tuple(core[4:]) if self.params.slip else None  # (for the models' branch below)
         while t < t1 - 1e-12:
             t_next = min(t + _MAX_CHUNK, t1)
             span = t_next - t
