@@ -1,6 +1,6 @@
 """The faithful paper law, and the preview law with its curvature preview as its feed-forward
-(``feedforward = "preview"``, its default parameters otherwise), are bit-identical to the code
-before the field-grade work (estimator, plant corrections, slip preview). The preview law's
+(``feedforward = "preview"``, its default parameters otherwise), reproduce the code before the
+field-grade work (the paper law bit for bit, the preview law to 1e-12: below) (estimator, plant corrections, slip preview). The preview law's
 default feed-forward is now the stable inversion's nominal (``"auto"``, docs/preview.md), which
 moves its commands on purpose.
 
@@ -9,6 +9,14 @@ moves its commands on purpose.
 the flat layout wrote them, and the layered layout before the field grade (main at 047b04c)
 simulates exactly the same logs. Replaying each law on those logs (the same observations the
 simulator built) must give the logged commands bit for bit.
+
+The faithful paper law is compared bit for bit on any machine (scalar arithmetic only). The
+preview law's gains come from LAPACK (the Riccati equation's solution, the matrix exponential of
+its model), whose last bits depend on the machine's BLAS and LAPACK kernels (the vector
+instructions they pick at run time): on the machine that wrote the logs it retraced them bit for
+bit; on an AVX2 machine without AVX-512 its commands differ from them by up to 4e-14 rad (the
+poses by 3e-14 m) whatever the NumPy and SciPy versions tried (2.3.5 / 2.4.6 and 1.16.3 / 1.17.1).
+So the preview law is held to 1e-12 (rad, m) and the paper law to the bit.
 
 The plant has changed once since: the kinematics integrate the steering angle's mean over each
 integration step, not its end value (``SteeringActuator.mean_wheel_angle``), so a new simulation
@@ -39,6 +47,15 @@ def _params(sc, law: str):
     return params.model_copy(update={"feedforward": "preview"}) if law == "optimal_preview" else params
 
 
+def _same(actual: np.ndarray, reference: np.ndarray, law: str, what: str = "") -> None:
+    """Bit for bit for the paper law; within 1e-12 for the preview law (its LAPACK-computed gains'
+    last bits are the machine's, module docstring)."""
+    if law == "optimal_predictive":
+        np.testing.assert_array_equal(actual, reference, err_msg=what)
+    else:
+        np.testing.assert_allclose(actual, reference, rtol=0.0, atol=1e-12, err_msg=what)
+
+
 def _reference(case: str, law: str) -> dict[str, np.ndarray]:
     ref = np.load(DATA)
     key = f"{case}/{law}/"
@@ -53,7 +70,7 @@ def test_law_reproduces_the_reference_commands_bit_for_bit(case, law):
                     speed=np.ones_like(ref["t"]), steering_command=ref["steering_command"])
     sc = load_scenario(case)
     result = replay(run, sc.build_path(), sc.implement, sc.build_controller(_params(sc, law)))
-    np.testing.assert_array_equal(result.log["steering_command"], ref["steering_command"])
+    _same(result.log["steering_command"], ref["steering_command"], law)
 
 
 @CASES
@@ -66,4 +83,4 @@ def test_with_the_end_of_step_angle_the_simulation_retraces_the_reference_logs_b
     monkeypatch.setattr(SteeringActuator, "mean_wheel_angle", SteeringActuator.wheel_angle)
     log = simulate(sc, _params(sc, law)).log
     for column in ("t", "x", "y", "heading", "steering_measured", "steering_command"):
-        np.testing.assert_array_equal(log[column], ref[column], err_msg=column)
+        _same(log[column], ref[column], law, column)
