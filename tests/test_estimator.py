@@ -1,7 +1,9 @@
 """The state estimator: its models against the plant's, the slip it identifies, the consistency of
 its covariance, the delay compensation it gives the preview law, and its use on plain inputs."""
 
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +18,7 @@ from offset_tracking.simulation import simulate
 
 HYDRAULIC = ActuatorParams(time_constant=0.4, rate_limit=0.25, dead_time=0.25, dead_band=0.005)
 FIELD = load_scenario("path1_rear_field")
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 def test_predictor_is_the_plant():
@@ -316,6 +319,42 @@ def test_the_precise_design_is_blended_in_near_the_path_only_and_never_at_the_st
     assert all(one.precise_share(0.0) == 0.0 for _ in range(200))
 
 
+def test_the_crab_weight_lowers_the_start_swing_behind_the_axle_and_still_settles():
+    """A first pass started aligned on the slope (rear implement, exact sensors, no patches, a 25 m
+    straight): the robot must turn into the slope's crab, and a rear working point swings the other
+    way as it turns, the more the further the heading overshoots the crab to win back the drift.
+    ``crab_weight`` (default 3) weights the heading off the crab: the overshoot and the start peak
+    are lower than without it (measured 0.032 against 0.037 rad, 0.133 against 0.139 m), and the
+    run still settles (last 5 m within 6 mm; the price is a slower recovery after the peak). Both
+    peaks lie above the start's lower bound (``benchmarks/start_bound.py``: 0.090 m, 0.112 m for a
+    plan back within 5 mm of the path after 5 s)."""
+    exact = {**FIELD.gnss.model_dump(), "position_noise": 0.0, "bias_sigma": 0.0, "heading_noise": 0.0,
+             "dropout": 0.0}
+    sc = FIELD.with_changes(path={"segments": [{"type": "straight", "length": 25.0, "name": "L"}]}, gnss=exact,
+                            slip={**FIELD.slip.model_dump(), "patch_sigma": 0.0})
+    assert sc.params_for("optimal_preview").crab_weight == 3.0
+    out = {}
+    for weight in (0.0, 3.0):
+        run = simulate(sc, sc.params_for("optimal_preview").model_copy(update={"crab_weight": weight}))
+        log = run.log
+        assert run.termination == "end"
+        e, s = np.abs(log["implement_error"]), log["implement_s"]
+        overshoot = float(np.max((log["heading_error"] + log["rear_slip"])[log["t"] > 0.1]))  # θ̃ − (−β_R)
+        out[weight] = (float(e.max()), overshoot)
+        assert e[s > s[-1] - 5.0].max() < 0.006
+    assert out[3.0][0] < out[0.0][0] - 0.004
+    assert out[3.0][1] < out[0.0][1] - 0.003
+    # benchmarks/start_bound.py's lower bound of that start (the law's linear model, the commands
+    # free within the limits): below both runs, and a plan that must settle needs more
+    spec = importlib.util.spec_from_file_location("start_bound", BENCHMARKS / "start_bound.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    bound = module.start_bound("path1_rear_field", 20.0)
+    settled = module.start_bound("path1_rear_field", 20.0, settle=5.0)
+    assert 0.05 < bound["peak"] < settled["peak"] < out[3.0][0] < out[0.0][0]
+    assert np.abs(settled["e"][int(5.0 / settled["period"]):]).max() <= 0.005 + 1e-9
+
+
 def test_the_blend_at_full_share_is_the_precise_design_alone():
     """With the band out of reach (λ = 1 from the first step) the law commands what the margin
     design alone commands with ρ times the precise design's factor at the run's speed
@@ -361,15 +400,21 @@ def test_the_precise_factor_is_the_least_that_keeps_the_delay_margin():
     """``precise_scale``: ``precise_rate_scale`` where its loop keeps ``precise_delay_margin``, else
     the least factor that does, per speed: against the delay margin computed afresh, the factor
     keeps it and 0.9 of it would not (the bisection's resolution is below 1 %); the factor grows with
-    the speed; without the rule (margin 0) the factor is ``precise_rate_scale`` at every speed."""
+    the speed; where no factor keeps it, 1: the precise design is the margin design (at 3 m/s, with
+    the crab weight's heading term, the margin design itself keeps 0.158 s); without the rule
+    (margin 0) the factor is ``precise_rate_scale`` at every speed."""
     law = FIELD.build_controller(FIELD.params_for("optimal_preview"))
     target = law.params.precise_delay_margin
     factors = []
-    for v in (0.5, 1.0, 1.5, 2.0, 3.0):
+    for v in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0):
         f = law.precise_scale(v)
         factors.append(f)
         assert law.params.precise_rate_scale <= f <= 1.0
-        assert law.margins(v)["precise_delay_margin"] >= target - 1e-12
+        m = law.margins(v)
+        if f < 1.0:
+            assert m["precise_delay_margin"] >= target - 1e-12
+        else:
+            assert m["precise_delay_margin"] == m["delay_margin"] < target
         if f > law.params.precise_rate_scale:
             lower = FIELD.build_controller(law.params.model_copy(
                 update={"precise_rate_scale": 0.9 * f, "precise_delay_margin": 0.0}))

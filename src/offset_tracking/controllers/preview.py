@@ -86,8 +86,9 @@ and read from tables, so a step costs what the curvature preview did.
   the GNSS bias, sooner). f is ``precise_rate_scale`` (0.05) where the precise loop keeps a delay
   margin of ``precise_delay_margin`` (0.16 s), else the least factor that does
   (:func:`precise_factor`, per speed): the margin shrinks as ρ falls and as the speed rises, and
-  on the field plant f is 0.05 up to about 1 m/s, 0.12 at 1.5 m/s, 0.25 at 2 m/s (at 2 m/s 0.05
-  raised the peaks after the first straight on the S-bends by 19 mm, docs/field.md). Δu = (1 − λ) Δu_margin + λ Δu_precise, λ = 1 while
+  on the field plant f is 0.05 up to about 0.8 m/s, 0.069 at 1 m/s, 0.18 at 1.5 m/s, 0.36 at
+  2 m/s with the default crab weight (at 2 m/s 0.05 raised the peaks after the first straight on
+  the S-bends by 19 mm, docs/field.md). Δu = (1 − λ) Δu_margin + λ Δu_precise, λ = 1 while
   the estimated |e_I| is below the band's lower edge (0.03 m), 0 above its upper one (0.08 m),
   linear between; λ falls at once and rises by at most one per ``precise_ramp`` seconds (5 s, from
   0 at the start, and restarts from 0 after a step without a finite error), so that a large
@@ -95,6 +96,13 @@ and read from tables, so a step costs what the curvature preview did.
   precise one only acts near the path. Both designs
   act on the same predicted state and previews; the switching is slow against the loop (a
   quasi-static gain schedule). Measured on the scorecard's field cells: docs/field.md;
+- both designs weight the heading off the steady crab (``crab_weight``, 3 rad⁻²·m²; about the
+  nominal, which holds the crab, the heading's deviation from the nominal's): a first pass
+  started aligned on a slope must turn into the crab, and to win back the drift of that turn the
+  quadratic cost on e_I alone overshoots the crab's heading (by 0.037 rad on a noise-free
+  straight on the field plant), which swings a working point behind the axle out by its lever
+  times that overshoot; the weight holds it to 0.032 rad (start peak 0.139 → 0.133 m there) at
+  the price of a slower recovery after the peak (measured across the library, docs/field.md);
 - at its first field step it checks its margins (:meth:`OptimalPreview.margins`: the delay
   margins, the largest error the margin design corrects within the rate limit, and that the blend
   with the rate limit in the loop settles from every error up to ``margin_error``,
@@ -140,8 +148,10 @@ class PreviewParams(LawParams):
                                                  "mounted implement: the slip model's first-order response in the "
                                                  "nominal motion instead of its preview through the straight's "
                                                  "linear model")
-    crab_weight: float = Field(0.0, ge=0.0, le=1e3, description="field grade: weight of (θ̃ + β_R)², the heading "
-                                                            "off the steady crab (rad⁻²·m²)")
+    crab_weight: float = Field(3.0, ge=0.0, le=1e3, description="field grade: weight of (θ̃ + β_R)², the heading "
+                                                            "off the steady crab (rad⁻²·m²; about the nominal, "
+                                                            "off the nominal's heading): less heading overshoot "
+                                                            "into the crab, a lower start swing behind the axle")
     margin_error: float = Field(0.05, ge=0.0, le=10.0, description="field grade: m of implement error the loop must "
                                                                  "correct within the rate limit, else it warns at start")
     steady_map: Literal["auto", "on", "off"] | bool = Field(

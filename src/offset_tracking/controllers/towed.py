@@ -166,6 +166,9 @@ class TowedPreviewParams(PreviewParams):
     law: Literal["towed_preview"] = "towed_preview"
     rate_weight: float = Field(30.0, gt=0.0, le=1e4, description="ρ (m²/rad²): weight of Δu² against e_I² (more than "
                                                                 "the mounted law's: the train amplifies a late steering)")
+    crab_weight: float = Field(0.0, ge=0.0, le=1e3, description="the mounted law's (θ̃ + β_R)² weight, for the "
+                                                            "mounted fallback only (the towed field grade does not "
+                                                            "use it)")
     steady_map: Literal["auto", "on", "off"] | bool = Field(
         "auto", description="shift the state by the exact minus the linear steady state of the mean curvature under "
                           "the train (no steady error on a tight arc); auto: on with a towed implement, the mounted "
