@@ -10,7 +10,9 @@ angle and the last command, in steps of v T along the path), with the dead time 
 commands already sent (straight ahead); the commands are bounded by the rate limit and the
 steering limit. A linear program (SciPy's HiGHS) minimises the largest |e_I| over the steps; the
 least peak alone lets the plan hold the error near it for the whole horizon, so the bound is also
-given for a plan that must be back within 5 mm of the path after a given time.
+given for a plan that must be back within 5 mm of the path after a given time. It bounds the
+linear model: replayed open loop on the noise-free plant, the plans' commands peak within a few
+millimetres of it over the first seconds (docs/field.md).
 
 Run: python benchmarks/start_bound.py [SCENARIO] [SECONDS]   (default path1_rear_field, 20 s; ~1 s)
 """
@@ -71,7 +73,9 @@ def start_bound(name: str = "path1_rear_field", seconds: float = 20.0, scale: fl
     if res.status != 0:
         raise RuntimeError(f"the linear program did not solve: {res.message}")
     e = rows @ res.x[:n] + free
-    return {"peak": float(res.x[-1]), "beta_r": beta_r, "beta_f": beta_f, "e": e, "period": period}
+    commands = u0 + np.cumsum(res.x[:n])  # rad, the command sent at each control step
+    return {"peak": float(res.x[-1]), "beta_r": beta_r, "beta_f": beta_f, "e": e, "period": period,
+            "commands": commands}
 
 
 def main(argv: list[str]) -> None:
