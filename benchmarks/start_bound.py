@@ -10,7 +10,9 @@ angle and the last command, in steps of v T along the path), with the dead time 
 commands already sent (straight ahead); the commands are bounded by the rate limit and the
 steering limit. A linear program (SciPy's HiGHS) minimises the largest |e_I| over the steps; the
 least peak alone lets the plan hold the error near it for the whole horizon, so the bound is also
-given for a plan that must be back within 5 mm of the path after a given time. It bounds the
+given for a plan that must be back within 5 mm of the path after a given time. A short horizon
+lets the plan put the turn off past its end (12 s: 0.081 m against 20 s's 0.090 m); 20 s is the
+long-horizon value (30 s: 0.0905 m). It bounds the
 linear model: replayed open loop on the noise-free plant, the plans' commands peak within a few
 millimetres of it over the first seconds (docs/field.md).
 

@@ -471,7 +471,9 @@ def precise_factor(wheelbase: float, i_s: float, i_y: float, speed: float, tau: 
     of at least ``target`` s, else the least factor in (floor, 1] that does (bisection in log f,
     eight halvings, the upper end kept: the margin holds), 1 if none does; ``floor`` for a
     ``target`` of 0. The margin falls as ρ does and as the speed rises (fewer metres per second of
-    delay): on the field plant, 0.05 keeps 0.165 s at 1 m/s, and 2 m/s needs about 0.24."""
+    delay): on the field plant without the crab weight, 0.05 keeps 0.165 s at 1 m/s, and 2 m/s
+    needs about 0.25; with its default (the heading's weight costs margin), 0.069 at 1 m/s, 0.36
+    at 2 m/s, and at 3 m/s none (1: the margin design itself keeps 0.158 s)."""
     if target <= 0.0 or floor >= 1.0:
         return floor
     A, B, _, _ = _model(wheelbase, Implement(i_s, i_y), speed, tau, step)
