@@ -25,6 +25,7 @@ import math
 import sys
 
 import numpy as np
+from scipy.linalg import toeplitz
 from scipy.optimize import linprog
 
 from offset_tracking.controllers.preview import _model
@@ -54,14 +55,13 @@ def start_bound(name: str = "path1_rear_field", seconds: float = 20.0, scale: fl
     for _ in range(n + 1):
         powers.append(A @ powers[-1])
     free = np.array([C @ powers[k] @ x0 for k in range(1, n + 1)])
-    response = np.array([C @ powers[i] @ B for i in range(n)])  # a unit Δu, i steps later
-    rows = np.zeros((n, n))  # e_k against the planned Δu_i (applied at step dead + i)
-    for k in range(1, n + 1):
-        for i in range(max(0, k - dead)):
-            rows[k - 1, i] = response[k - 1 - dead - i]
+    response = np.array([C @ powers[i] @ B for i in range(n - dead)])  # a unit Δu, i steps later
+    # e_k against the planned Δu_i (applied at step dead + i): lower triangular Toeplitz, zero on
+    # the first ``dead`` diagonals
+    rows = toeplitz(np.r_[np.zeros(dead), response], np.zeros(n))
     # variables: Δu_0..Δu_(n−1), the peak t; |e_k| ≤ t, |Δu| ≤ rate T, |u| ≤ limit
     cum = np.tril(np.ones((n, n)))
-    u0 = x0[3] + delta_star  # the command actually sent at the start (straight ahead)
+    u0 = 0.0  # the command sent at the start: straight ahead
     a_ub = np.block([[rows, -np.ones((n, 1))], [-rows, -np.ones((n, 1))],
                      [cum, np.zeros((n, 1))], [-cum, np.zeros((n, 1))]])
     b_ub = np.concatenate([-free, free, np.full(n, veh.steering_limit - u0), np.full(n, veh.steering_limit + u0)])
