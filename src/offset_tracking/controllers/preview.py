@@ -563,6 +563,7 @@ class OptimalPreview(Law):
         self._bend_step = None
         self._model_speed_last: tuple = (None, None)  # (speed, model_speed's answer)
         self._precise_factors: dict[float, float] = {}  # speed rounded up to 0.1 m/s → the precise design's ρ factor
+        self._precise_last: tuple = (None, 1.0)  # (speed, its factor)
         self._bend_weights = (0, np.zeros(1))
         self._predictor = None
         self._heading_key = None
@@ -784,9 +785,16 @@ class OptimalPreview(Law):
         if coeffs is None:
             return (table[j + 1] - table[j]) / (at[j + 1] - at[j]) * (s - at[j]) + table[j]
         r0, r1 = table[j], table[j + 1]
+        c1, c2, c3, c4, c5, c6, c7, c8 = coeffs  # (written out: Σ c_k (r0_k + w (r1_k − r0_k)) in order)
         total = r0[0] + w * (r1[0] - r0[0])
-        for c, a, b in zip(coeffs, r0[1:], r1[1:]):
-            total += c * (a + w * (b - a))
+        total += c1 * (r0[1] + w * (r1[1] - r0[1]))
+        total += c2 * (r0[2] + w * (r1[2] - r0[2]))
+        total += c3 * (r0[3] + w * (r1[3] - r0[3]))
+        total += c4 * (r0[4] + w * (r1[4] - r0[4]))
+        total += c5 * (r0[5] + w * (r1[5] - r0[5]))
+        total += c6 * (r0[6] + w * (r1[6] - r0[6]))
+        total += c7 * (r0[7] + w * (r1[7] - r0[7]))
+        total += c8 * (r0[8] + w * (r1[8] - r0[8]))
         return total
 
     def prepare(self, path, speed: float, exact: bool = False) -> None:
@@ -1036,6 +1044,9 @@ class OptimalPreview(Law):
         p = self.params
         if p.precise_rate_scale == 1.0:
             return 1.0
+        last = self._precise_last
+        if speed == last[0]:  # (every step asks for the same speed's)
+            return last[1]
         v, _ = self.model_speed(speed)
         # the factor of the next 0.1 m/s up (the margin falls with the speed: it holds at v too),
         # so that a measured speed (replay) does not ask for a new bisection every mm/s
@@ -1049,6 +1060,7 @@ class OptimalPreview(Law):
                 self.actuator.time_constant, self.model_step(grid), p.preview,
                 self.field_rate_weight(), p.heading_weight + p.crab_weight, p.use_curvature, p.precise_rate_scale,
                 p.precise_delay_margin)
+        self._precise_last = (speed, factor)
         return factor
 
     def field_gains(self, speed: float, precise: bool = False):

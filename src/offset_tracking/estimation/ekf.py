@@ -1,7 +1,9 @@
 """State estimation for the field: GNSS fixes with their latency, the dual-antenna heading, the
 steering encoder, the speed, an IMU's roll, pitch and yaw rate and the steering commands, fused
 through the actuator and vehicle models by an extended Kalman filter; and the prediction of the state over
-the dead time (delay compensation) from the same models (:class:`~.predictor.Predictor`).
+the dead time (delay compensation) from the same models (:class:`~.predictor.Predictor`). The
+filter's inner loops (the transition, the covariance's propagation, the update) are the compiled
+functions of :mod:`.kernels`.
 
 The module depends on the plant's models only; its inputs are plain numbers, so the simulator,
 the replay of a log and the ROS node feed it alike::
@@ -63,12 +65,12 @@ from typing import Any, ClassVar, Literal, Mapping
 
 import numpy as np
 from pydantic import Field, field_validator
-from scipy.linalg.lapack import dposv as _dposv
 
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
 from ..plant.sensors import MEMS_RATE_BIAS, MEMS_RATE_NOISE, GNSSParams, IMUParams
 from ..plant.slip import GRAVITY, GROUND_PRESETS
+from . import kernels
 from .predictor import Predictor
 
 __all__ = ["EstimatorParams", "Estimator", "Estimate", "STATE_NAMES", "SLIP_NAMES", "carry_over"]
@@ -82,6 +84,7 @@ _X, _Y, _TH, _D, _BR, _KR, _BF, _KF, _BG = range(9)  # _BG: the gyro's bias, an 
 _MAX_CHUNK = 0.1  # s: the covariance is propagated with one Jacobian over at most this long
 _MAX_GAP = 5.0  # s: a longer gap between fixes re-initialises the pose
 _RATE_FLOOR = 3e-4  # rad/s: the least σ of a gyro residual (the models' own error over an interval)
+_NO_CLONE = np.empty(0)  # (the kernels' "none")
 
 #: What the fields the plant's sections give default to without a plant (a standalone estimator).
 _STANDALONE = {"step": 0.01, "position_noise": 0.018, "heading_noise": math.radians(0.3),
@@ -427,6 +430,9 @@ class Estimator:
         self.actuator = actuator
         self.limit = float(limit)
         self.predictor = Predictor(wheelbase, actuator, params.step, initial_steering, limit=limit)
+        self._k_transition = kernels.kernel("transition")
+        self._k_covariance = kernels.kernel("propagate_covariance")
+        self._k_update = kernels.kernel("update")
         self._initial_steering = float(initial_steering)
         p = params
         self._R_fix = np.diag([p.position_noise ** 2, p.position_noise ** 2, p.heading_noise ** 2])
@@ -671,45 +677,18 @@ class Estimator:
 
     # ---- the filter --------------------------------------------------------------------------
 
-    # the non-zero entries of the Jacobian (rows, columns), in the order _jacobian lists them
-    _J_ROWS = np.array([_X, _X, _X, _X, _Y, _Y, _Y, _Y, _TH, _TH, _TH, _TH, _TH, _TH, _D])
-    _J_COLS = np.array([_TH, _D, _BR, _KR, _TH, _D, _BR, _KR, _TH, _D, _BF, _KF, _BR, _KR, _D])
-
-    def _jacobian(self, state: list[float]) -> np.ndarray:
-        """∂ẋ/∂x of the continuous model at ``state`` (the actuator as its linear lag)."""
-        X_, Y_, th, d, b_r, k_r, b_f, k_f = state
-        v, L = self._speed, self.wheelbase
-        nx, ny = self._terrain
-        cos_d = math.cos(d)
-        sec2 = 1.0 / (cos_d * cos_d)
-        a = GRAVITY * (ny * math.cos(th) - nx * math.sin(th)) - v * v * math.tan(d) / L
-        a_th = -GRAVITY * (ny * math.sin(th) + nx * math.cos(th))
-        a_d = -v * v * sec2 / L
-        br, bf = b_r + k_r * a, b_f + k_f * a
-        fx, fy = -v * math.sin(th + br), v * math.cos(th + br)
-        c1, c2 = math.cos(d + bf), math.cos(br)
-        t1, t2 = 1.0 / (c1 * c1), 1.0 / (c2 * c2)
-        g = v / L
-        tc = self.actuator.time_constant
-        act = self.actuator
-        u = self.predictor.command_at(self._core_t - act.dead_time)
-        # the lag's sensitivity −1/τ, none while the rate limit binds (the angle moves at the limit)
-        lag = -1.0 / tc if tc > 0 else -1.0 / self.params.step
-        if abs(u - d) * -lag > act.rate_limit:
-            lag = 0.0
-        A = np.zeros((self._n, self._n))
-        A[self._J_ROWS, self._J_COLS] = (
-            fx * (1.0 + k_r * a_th), fx * k_r * a_d, fx, fx * a,  # X along θ + β_R
-            fy * (1.0 + k_r * a_th), fy * k_r * a_d, fy, fy * a,  # Y
-            g * (t1 * k_f - t2 * k_r) * a_th, g * (t1 * (1.0 + k_f * a_d) - t2 * k_r * a_d),  # θ
-            g * t1, g * t1 * a, -g * t2, -g * t2 * a, lag)  # δ: the lag
-        if not self.params.slip:
-            A[:, 4:8] = 0.0
-        return A
-
     def _transition(self, state: list[float], span: float) -> np.ndarray:
-        A = self._jacobian(state) * span
-        return self._eye + A + 0.5 * (A @ A)
+        """Φ over ``span`` at ``state`` (:func:`.kernels.transition`), the actuator as its linear
+        lag: its sensitivity −1/τ, none while the rate limit binds (the angle moves at the limit)."""
+        act = self.actuator
+        tc = act.time_constant
+        u = self.predictor.command_at(self._core_t - act.dead_time)
+        lag = -1.0 / tc if tc > 0 else -1.0 / self.params.step
+        if abs(u - state[_D]) * -lag > act.rate_limit:
+            lag = 0.0
+        return self._k_transition(state[_TH], state[_D], state[4], state[5], state[6], state[7], self._speed,
+                                  self.wheelbase, self._terrain[0], self._terrain[1], lag, self.params.slip, self._n,
+                                  span)
 
     def _core_transition(self, state: list[float], span: float) -> np.ndarray:
         """Φ over ``span`` at ``state``, reused while the state has barely moved (heading within
@@ -739,7 +718,7 @@ class Estimator:
         P = self._P
         Q = self._Q_pose if self._speed < self.params.min_speed else self._Q
         state = list(core)
-        clone = self._clone[2] if self._clone is not None else None
+        clone = self._clone[2] if self._clone is not None else _NO_CLONE
         known = self._from_history(t1, times)
         if known is not None:
             # the now-state went through t1 from this very core: its mean there is the prior
@@ -747,8 +726,7 @@ class Estimator:
             while t < t1 - 1e-12:
                 t_next = min(t + _MAX_CHUNK, t1)
                 Phi = self._core_transition(state, round(t_next - t, 9))
-                P = Phi @ P @ Phi.T + Q * (t_next - t)
-                clone = Phi @ clone if clone is not None else None
+                P, clone = self._k_covariance(P, Phi, Q, t_next - t, clone)
                 t = t_next
             state[:4] = prior
         slip = tuple(core[4:]) if self.params.slip else None  # (for the models' branch below)
@@ -759,13 +737,12 @@ class Estimator:
             x, y, th, d = self.predictor.run(state[0], state[1], state[2], state[3], t, t_next, self._speed, slip,
                                              self._terrain, times, sampled)
             state[:4] = [x, y, th, d]
-            P = Phi @ P @ Phi.T + Q * span
-            clone = Phi @ clone if clone is not None else None
+            P, clone = self._k_covariance(P, Phi, Q, span, clone)
             t = t_next
         self._core = state
         self._core_t = t1
         self._P = P
-        if clone is not None:
+        if self._clone is not None:
             self._clone = (*self._clone[:2], clone, self._clone[3])
         n = len(sampled)
         self._residual = None
@@ -791,14 +768,25 @@ class Estimator:
         return list(entry[1:5]), angles
 
     def _update(self, x: float, y: float, heading: float) -> bool:
-        """The measurement update at the core time; False (nothing changed) for an outlier.
+        """The measurement update at the core time (:func:`.kernels.update`); False (nothing
+        changed) for an outlier.
 
-        With the gyro, its row goes first (:meth:`_gyro_update`), then the fix's rows on the
-        state it corrected: the two in sequence are the update of the state augmented with the
-        previous fix's heading (its order does not matter: a linear update), and the fix is gated
-        on its innovation given the gyro's. The fix's rows measure the state's first ``m``
-        components (H = [I_m 0]), so P Hᵀ is P[:, :m] and, P being symmetric, its transpose
-        P[:m]: one Cholesky solve of S = P[:m, :m] + R gives S⁻¹ P[:m] (= Kᵀ) and S⁻¹ ν at once."""
+        With the gyro, its row goes first, then the fix's rows on the state it corrected: the two
+        in sequence are the update of the state augmented with the previous fix's heading (its
+        order does not matter: a linear update), and the fix is gated on its innovation given the
+        gyro's. The gyro's row is the residual over the fix interval (:meth:`_gyro_residual`) as a
+        scalar measurement of that augmented state; scaled by Δt its error is w = e_θ(t1) −
+        e_θ(t0) + Δt e_b plus the gyro's white noise, with e_θ(t0) the cloned heading's and e_b
+        the bias state's: Cov(state, w) = P[:, θ] + Δt P[:, b] − C (C the clone's covariance with
+        the state, propagated to now), and θ(t0) itself is not kept (the fix's rows after this one
+        do not measure it). A gyro row that is an outlier (its normalised innovation squared over
+        ``gate``, e.g. a spike in one reading) is left out and the fix filtered without it, so
+        that a bad reading cannot hold every later fix back (a refused fix leaves the interval's
+        start, and the reading in it, where they were).
+
+        The fix's rows measure the state's first ``m`` components (H = [I_m 0]), so P Hᵀ is
+        P[:, :m] and, P being symmetric, its transpose P[:m]: one Cholesky solve of S =
+        P[:m, :m] + R gives S⁻¹ P[:m] (= Kᵀ) and S⁻¹ ν at once."""
         core, P = self._core, self._P
         clone, self._clone = self._clone, None
         gyro = self._gyro_residual(clone[0], self._core_t, clone[1]) if clone is not None else None
@@ -816,27 +804,17 @@ class Estimator:
             innov = [x - core[_X], y - core[_Y], dth]
             R = self._R_fix
             m = 3
-        dx_gyro = None
         if gyro is not None:
-            gyro_update = self._gyro_update(P, clone, gyro)
-            if gyro_update is not None:
-                P, dx_gyro = gyro_update
-                innov = [i - d for i, d in zip(innov, dx_gyro[:m].tolist())]  # the fix's rows about the corrected state
-        rhs = np.empty((m, n + 1))
-        rhs[:, :n] = P[:m]
-        rhs[:, n] = innov
-        S = P[:m, :m] + R
-        _, X, info = _dposv(S, rhs)
-        if info != 0:  # (S is P's block plus a positive diagonal: not expected) the general solve
-            X = np.linalg.solve(S, rhs)
-        nu = X[:, n]  # S⁻¹ ν
-        if self.params.gate > 0 and float(rhs[:, n] @ nu) > self.params.gate:
+            t0, _, C, var0 = clone
+            dt, (residual, var) = self._core_t - t0, gyro
+        else:
+            dt, C, var0, residual, var = 0.0, _NO_CLONE, 0.0, 0.0, 0.0
+        code, P, dx = self._k_update(P, np.array(innov), R, gyro is not None, dt, C, var0, residual, var,
+                                     float(self.params.gate))
+        if gyro is not None and code & 1:
+            self.gyro_refused += 1
+        if code & 2:
             return False
-        PHt = P[:, :m]
-        dx = PHt @ nu
-        if dx_gyro is not None:
-            dx += dx_gyro
-        P = P - PHt @ X[:, :n]
         if self._speed < self.params.min_speed:
             dx[4:8] = 0.0
         self._core = [c + e for c, e in zip(core, dx.tolist())]  # (the first eight)
@@ -844,34 +822,6 @@ class Estimator:
             self._bias += dx.item(_BG)
         self._P = 0.5 * (P + P.T) if self.fixes_used % 8 == 0 else P  # keep it symmetric (rounding)
         return True
-
-    def _gyro_update(self, P: np.ndarray, clone: tuple,
-                     gyro: tuple[float, float]) -> tuple[np.ndarray, np.ndarray] | None:
-        """The gyro's residual over the fix interval as a scalar measurement of the state
-        augmented with the previous fix's heading θ(t0): ``P`` the covariance before it, ``gyro``
-        the residual (:meth:`_gyro_residual`) and its white part's variance, ``clone`` the
-        previous fix's time, heading, its covariance C with the state (propagated to now) and
-        its variance. Returns the covariance after it and the correction; None for an outlier
-        (its normalised innovation squared over ``gate``, e.g. a spike in one reading): the fix
-        is then filtered without it, so that a bad reading cannot hold every later fix back (a
-        refused fix leaves the interval's start, and the reading in it, where they were).
-
-        Scaled by Δt the residual's error is w = e_θ(t1) − e_θ(t0) + Δt e_b plus the gyro's white
-        noise, with e_θ(t0) the cloned heading's and e_b the bias state's: Cov(state, w) =
-        P[:, θ] + Δt P[:, b] − C, and θ(t0) itself is not kept (the fix's rows after this one do
-        not measure it)."""
-        t0, _, C, var0 = clone
-        residual, var = gyro
-        dt = self._core_t - t0
-        v = P[:, _TH] + dt * P[:, _BG] - C  # Cov(state, w)
-        # Var(w) = Cov(w, θ(t1)) + Δt Cov(w, b) − Cov(w, θ(t0))
-        s = v.item(_TH) + dt * v.item(_BG) - (C.item(_TH) + dt * C.item(_BG) - var0) + var * dt * dt
-        r = residual * dt
-        if self.params.gate > 0 and r * r > self.params.gate * s:
-            self.gyro_refused += 1
-            return None
-        gain = v / s
-        return P - v[:, None] * gain, gain * r
 
     # ---- outputs -----------------------------------------------------------------------------
 
@@ -977,8 +927,7 @@ class Estimator:
                 and self._previous[0] == version:
             _, core, core_t, P = self._previous
         if t is not None and t > core_t:
-            Phi = self._transition(core, t - core_t)
-            P = Phi @ P @ Phi.T + self._Q * (t - core_t)
+            P, _ = self._k_covariance(P, self._transition(core, t - core_t), self._Q, t - core_t, _NO_CLONE)
         return P[:8, :8].copy()
 
     @property

@@ -3,7 +3,8 @@ commands sent (dead time, dead band, lag, rate limit, saturation) and the kinema
 slip model per axle, at the plant's integration step, the steering angle averaged over each step
 as the plant integrates it (:class:`~offset_tracking.plant.robot.Robot`). It is the shared core of
 the estimator's propagation and of the delay compensation: on a noise-free plant whose model is
-known, :meth:`Predictor.run` is the plant (tested to 1e-9).
+known, :meth:`Predictor.run` is the plant (tested to 1e-9). Its loop is
+:func:`.kernels.propagate`, compiled by Numba.
 """
 
 from __future__ import annotations
@@ -11,8 +12,11 @@ from __future__ import annotations
 import bisect
 import math
 
+import numpy as np
+
 from ..plant.actuator import ActuatorParams
 from ..plant.slip import GRAVITY
+from . import kernels
 
 __all__ = ["Predictor"]
 
@@ -46,6 +50,10 @@ class Predictor:
         tc = actuator.time_constant
         self._decay = math.exp(-self.step / tc) if tc > 0 else 0.0
         self._mean_factor = (tc / self.step) * (1.0 - self._decay) if tc > 0 else 0.0
+        self._constants = (self.step, self.limit, actuator.dead_band, actuator.rate_limit, actuator.dead_time,
+                           self._decay, self._mean_factor, float(tc), self.wheelbase)
+        self._kernel = kernels.kernel("propagate")
+        self._compiled = self._kernel is not kernels.propagate  # (then it reads the commands from arrays)
         self.reset(initial_command)
 
     def reset(self, initial_command: float = 0.0) -> None:
@@ -59,6 +67,8 @@ class Predictor:
         self.initial_command = float(initial_command)
         self._times: list[float] = []
         self._values: list[float] = []
+        if self._compiled:  # the same, as arrays for the compiled loop (rows: times, values)
+            self._buffer = np.empty((2, 64))
 
     @property
     def last_command(self) -> float:
@@ -84,6 +94,12 @@ class Predictor:
             raise ValueError(f"commands must come in time order ({t} after {self._times[-1]})")
         self._times.append(float(t))
         self._values.append(float(u))
+        if self._compiled:
+            n = len(self._times)
+            if n > self._buffer.shape[1]:
+                self._buffer = np.concatenate([self._buffer, np.empty_like(self._buffer)], axis=1)
+            self._buffer[0, n - 1] = t
+            self._buffer[1, n - 1] = u
 
     def command_at(self, t: float) -> float:
         """The command in force at ``t``.
@@ -113,6 +129,9 @@ class Predictor:
         if k > 0:
             del self._times[:k]
             del self._values[:k]
+            if self._compiled:
+                n = len(self._times)
+                self._buffer[:, :n] = self._buffer[:, k:k + n].copy()
 
     def run(self, x: float, y: float, th: float, d: float, t0: float, t1: float, speed: float,
             slip: tuple[float, float, float, float] | None, terrain: tuple[float, float],
@@ -152,94 +171,30 @@ class Predictor:
             n += 1
         else:
             rest = h
-        p = self.actuator
-        limit, band, max_rate, dead = self.limit, p.dead_band, p.rate_limit, p.dead_time
-        decay, mean_factor = self._decay, self._mean_factor
-        L = self.wheelbase
-        tan, cos, sin = math.tan, math.cos, math.sin
-        times, values = self._times, self._values
-        k = bisect.bisect_right(times, t0 - dead + 1e-9) - 1
-        nk = len(times)
-        u = values[k] if k >= 0 else self.initial_command
-        # the next command's time (inf: none), the command clipped to the limit
-        next_t = times[k + 1] if k + 1 < nk else math.inf
-        target_u = -limit if u < -limit else (limit if u > limit else u)
+        times = self._times
+        k = bisect.bisect_right(times, t0 - self.actuator.dead_time + 1e-9) - 1
+        b_r, k_r, b_f, k_f = slip if slip is not None else (0.0, 0.0, 0.0, 0.0)
         gnx, gny = GRAVITY * terrain[0], GRAVITY * terrain[1]
-        if slip is not None:
-            b_r, k_r, b_f, k_f = slip
-            use_slip = True
-        else:
-            use_slip = False
-        v2 = speed * speed
-        ds_h = speed * h  # a full step's travel and largest angle change
-        max_change_h = max_rate * h
         si = 0
-        if samples is not None:
+        if samples:
             while si < len(samples) and samples[si] < t0 - 1e-9:
                 si += 1
-            n_samples = len(samples)
-        last = n - 1
-        for i in range(n):
-            tau = t0 + i * h
-            while next_t <= tau - dead + 1e-9:
-                k += 1
-                u = values[k]
-                target_u = -limit if u < -limit else (limit if u > limit else u)
-                next_t = times[k + 1] if k + 1 < nk else math.inf
-            if samples is not None:
-                while si < n_samples and samples[si] < tau + 0.5 * h:
-                    sampled.append(d)
-                    si += 1
-            # the actuator (SteeringActuator.step, with its mean over the step)
-            target = target_u
-            if abs(target - d) <= band:
-                target = d
-            if i < last or rest == h:
-                if decay > 0.0:
-                    new = target + (d - target) * decay
-                    mean = target + (d - target) * mean_factor
-                else:
-                    new = mean = target
-                max_change = max_change_h
-                ds = ds_h
-            else:
-                dt = rest
-                tc = p.time_constant
-                if tc > 0:
-                    dec = math.exp(-dt / tc)
-                    new = target + (d - target) * dec
-                    mean = target + (d - target) * (tc / dt) * (1.0 - dec)
-                else:
-                    new = mean = target
-                max_change = max_rate * dt
-                ds = speed * dt
-            change = new - d
-            if change > max_change or change < -max_change:
-                change = max_change if change > 0 else -max_change
-                mean = d + 0.5 * change
-            d = d + change
-            d = -limit if d < -limit else (limit if d > limit else d)
-            mean = -limit if mean < -limit else (limit if mean > limit else mean)
-            if use_slip:
-                tm = tan(mean)
-                a = gny * cos(th) - gnx * sin(th) - v2 * tm / L
-                br = b_r + k_r * a
-                bf = b_f + k_f * a
-                b2 = br * br
-                if b2 < 0.01:  # |β_R| < 0.1 rad: cos β_R and tan β_R by their series (to 6e-9)
-                    dth = ds * (1.0 - 0.5 * b2 + b2 * b2 / 24.0) * (
-                        tan(mean + bf) - br * (1.0 + b2 / 3.0 + 0.13333333333333333 * b2 * b2)) / L
-                else:
-                    dth = ds * cos(br) * (tan(mean + bf) - tan(br)) / L
-            else:
-                br = 0.0
-                dth = ds * tan(mean) / L
-            half = 0.5 * dth
-            h2 = half * half
-            # the chord 2 sin(Δθ/2)/κ = ds sinc(Δθ/2): its series to 1e-16 for |Δθ/2| < 0.01
-            chord = ds * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0)) if h2 < 1e-4 else ds * sin(half) / half
-            mid = th + br + half
-            x += chord * cos(mid)
-            y += chord * sin(mid)
-            th += dth
+        if not self._compiled:
+            out = [0.0] * (len(samples) - si if samples else 0)
+            x, y, th, d, m = self._kernel(x, y, th, d, t0, n, rest, speed, slip is not None, b_r, k_r, b_f, k_f,
+                                        gnx, gny, times, self._values, k, self.initial_command, self._constants,
+                                        samples or (), si, out)
+        else:
+            nk = len(times)
+            out = np.empty(len(samples) - si) if samples else _NO_SAMPLES
+            x, y, th, d, m = self._kernel(x, y, th, d, t0, n, rest, speed, slip is not None, b_r, k_r, b_f, k_f,
+                                       gnx, gny, self._buffer[0, :nk], self._buffer[1, :nk], k, self.initial_command,
+                                       self._constants,
+                                       np.array(samples, dtype=float) if samples else _NO_SAMPLES, si, out)
+            out = out.tolist() if m else out
+        if m:
+            sampled.extend(out[:m])
         return x, y, th, d
+
+
+_NO_SAMPLES = np.empty(0)

@@ -1,0 +1,289 @@
+"""The estimator's inner loops as plain functions of numbers and arrays, compiled by Numba.
+
+A control step on the field plant runs the models forward over the fix's age and the dead time
+(:func:`propagate`, about 20 integration steps) and, when a fix arrives, the filter's covariance
+propagation (:func:`transition`, :func:`propagate_covariance`) and update (:func:`update`). In
+plain Python with NumPy that is ~100 µs, most of it the interpreter's and NumPy's per-call
+overhead on 9 × 9 matrices; compiled, a few µs.
+
+Each function is written once. :func:`kernel` returns its compiled version (Numba's
+``njit(cache=True)``; compiled at the first call and cached on disk next to this file, ~2 s the
+first time), or the plain function itself with ``OFFSET_TRACKING_NO_JIT=1`` set, or if Numba is
+missing. The two do the same floating-point operations in the same order, and the matrix
+products and the Cholesky solve go to the same BLAS and LAPACK (SciPy's ``cython_lapack.dposv``,
+what ``scipy.linalg.lapack.dposv`` calls), so the results agree to the bit (tested), and
+agree with the NumPy code they replaced (checked on whole field runs).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+
+import numpy as np
+from scipy.linalg import cython_lapack as _cython_lapack
+
+from ..plant.slip import GRAVITY
+
+__all__ = ["kernel", "propagate", "transition", "propagate_covariance", "update"]
+
+_TH, _D, _BG = 2, 3, 8  # the state's heading, actuator angle and (ninth) gyro-bias indices
+
+
+def _lapack_dposv():
+    """SciPy's LAPACK ``dposv`` (what ``scipy.linalg.lapack.dposv`` wraps) as a ctypes function of
+    eight pointers (uplo, n, nrhs, a, lda, b, ldb, info), callable from Python and from Numba."""
+    capsule = _cython_lapack.__pyx_capi__["dposv"]
+    api = ctypes.pythonapi
+    api.PyCapsule_GetName.restype = ctypes.c_char_p
+    api.PyCapsule_GetName.argtypes = [ctypes.py_object]
+    api.PyCapsule_GetPointer.restype = ctypes.c_void_p
+    api.PyCapsule_GetPointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
+    address = api.PyCapsule_GetPointer(capsule, api.PyCapsule_GetName(capsule))
+    return ctypes.CFUNCTYPE(None, *[ctypes.c_void_p] * 8)(address)
+
+
+_DPOSV = _lapack_dposv()
+
+
+def propagate(x, y, th, d, t0, n, rest, speed, use_slip, b_r, k_r, b_f, k_f, gnx, gny, times, values, k, initial,
+              constants, samples, si, out):
+    """The models run forward (:meth:`~offset_tracking.estimation.Predictor.run`): ``n`` steps of
+    h from ``t0`` (the last one ``rest`` long), the commands (``times``, ``values``) read from
+    index ``k`` on (−1: the ``initial`` command), the actuator's angle at each of
+    ``samples[si:]`` that falls in the run written to ``out``. ``constants``: (h, δ_max, dead
+    band, rate limit, dead time, e^(−h/τ), the mean's factor (τ/h)(1 − e^(−h/τ)), τ, L); g n_x,
+    g n_y the terrain's. Returns (X, Y, θ, δ, the number of angles written)."""
+    h, limit, band, max_rate, dead, decay, mean_factor, tc, L = constants
+    tan, cos, sin = math.tan, math.cos, math.sin
+    nk = len(times)
+    u = values[k] if k >= 0 else initial
+    # the next command's time (inf: none), the command clipped to the limit
+    next_t = times[k + 1] if k + 1 < nk else math.inf
+    target_u = -limit if u < -limit else (limit if u > limit else u)
+    v2 = speed * speed
+    ds_h = speed * h  # a full step's travel and largest angle change
+    max_change_h = max_rate * h
+    n_samples = len(samples)
+    m = 0
+    last = n - 1
+    for i in range(n):
+        tau = t0 + i * h
+        while next_t <= tau - dead + 1e-9:
+            k += 1
+            u = values[k]
+            target_u = -limit if u < -limit else (limit if u > limit else u)
+            next_t = times[k + 1] if k + 1 < nk else math.inf
+        while si < n_samples and samples[si] < tau + 0.5 * h:
+            out[m] = d
+            m += 1
+            si += 1
+        # the actuator (SteeringActuator.step, with its mean over the step)
+        target = target_u
+        if abs(target - d) <= band:
+            target = d
+        if i < last or rest == h:
+            if decay > 0.0:
+                new = target + (d - target) * decay
+                mean = target + (d - target) * mean_factor
+            else:
+                new = mean = target
+            max_change = max_change_h
+            ds = ds_h
+        else:
+            dt = rest
+            if tc > 0:
+                dec = math.exp(-dt / tc)
+                new = target + (d - target) * dec
+                mean = target + (d - target) * (tc / dt) * (1.0 - dec)
+            else:
+                new = mean = target
+            max_change = max_rate * dt
+            ds = speed * dt
+        change = new - d
+        if change > max_change or change < -max_change:
+            change = max_change if change > 0 else -max_change
+            mean = d + 0.5 * change
+        d = d + change
+        d = -limit if d < -limit else (limit if d > limit else d)
+        mean = -limit if mean < -limit else (limit if mean > limit else mean)
+        if use_slip:
+            tm = tan(mean)
+            a = gny * cos(th) - gnx * sin(th) - v2 * tm / L
+            br = b_r + k_r * a
+            bf = b_f + k_f * a
+            b2 = br * br
+            if b2 < 0.01:  # |β_R| < 0.1 rad: cos β_R and tan β_R by their series (to 6e-9)
+                dth = ds * (1.0 - 0.5 * b2 + b2 * b2 / 24.0) * (
+                    tan(mean + bf) - br * (1.0 + b2 / 3.0 + 0.13333333333333333 * b2 * b2)) / L
+            else:
+                dth = ds * cos(br) * (tan(mean + bf) - tan(br)) / L
+        else:
+            br = 0.0
+            dth = ds * tan(mean) / L
+        half = 0.5 * dth
+        h2 = half * half
+        # the chord 2 sin(Δθ/2)/κ = ds sinc(Δθ/2): its series to 1e-16 for |Δθ/2| < 0.01
+        chord = ds * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0)) if h2 < 1e-4 else ds * sin(half) / half
+        mid = th + br + half
+        x += chord * cos(mid)
+        y += chord * sin(mid)
+        th += dth
+    return x, y, th, d, m
+
+
+def transition(th, d, b_r, k_r, b_f, k_f, v, L, nx, ny, lag, slip, n, span):
+    """Φ = I + A Δt + (A Δt)²/2 over ``span`` s, A = ∂ẋ/∂x of the continuous model (module
+    docstring of :mod:`.ekf`) at heading θ, angle δ and the slip parameters; speed v, wheelbase
+    L, (n_x, n_y) the terrain normal's horizontal part; ``lag`` the actuator's sensitivity (−1/τ, 0 while the rate
+    limit binds); ``slip`` false: the slip's columns zero; n the state's size (8, 9 with the
+    gyro's bias)."""
+    cos_d = math.cos(d)
+    sec2 = 1.0 / (cos_d * cos_d)
+    a = GRAVITY * (ny * math.cos(th) - nx * math.sin(th)) - v * v * math.tan(d) / L
+    a_th = -GRAVITY * (ny * math.sin(th) + nx * math.cos(th))
+    a_d = -v * v * sec2 / L
+    br, bf = b_r + k_r * a, b_f + k_f * a
+    fx, fy = -v * math.sin(th + br), v * math.cos(th + br)
+    c1, c2 = math.cos(d + bf), math.cos(br)
+    t1, t2 = 1.0 / (c1 * c1), 1.0 / (c2 * c2)
+    g = v / L
+    A = np.zeros((n, n))
+    A[0, 2], A[0, 3], A[0, 4], A[0, 5] = fx * (1.0 + k_r * a_th), fx * k_r * a_d, fx, fx * a  # X along θ + β_R
+    A[1, 2], A[1, 3], A[1, 4], A[1, 5] = fy * (1.0 + k_r * a_th), fy * k_r * a_d, fy, fy * a  # Y
+    A[2, 2], A[2, 3] = g * (t1 * k_f - t2 * k_r) * a_th, g * (t1 * (1.0 + k_f * a_d) - t2 * k_r * a_d)  # θ
+    A[2, 6], A[2, 7], A[2, 4], A[2, 5] = g * t1, g * t1 * a, -g * t2, -g * t2 * a
+    A[3, 3] = lag  # δ: the lag
+    if not slip:
+        A[:, 4:8] = 0.0
+    A = A * span
+    return np.eye(n) + A + 0.5 * (A @ A)
+
+
+def propagate_covariance(P, Phi, Q, span, clone):
+    """(Φ P Φᵀ + Q Δt, Φ c): the covariance over ``span`` s and the cloned heading's covariance
+    with the state ``clone`` (an empty array: none)."""
+    P = Phi @ P @ Phi.T + Q * span
+    if clone.shape[0]:
+        clone = Phi @ clone
+    return P, clone
+
+
+def update(P, innov, R, gyro, dt, C, var0, residual, var, gate):
+    """The measurement update of :meth:`~offset_tracking.estimation.Estimator._update` (its
+    docstring): with ``gyro``, first the gyro's scalar row (the residual over the fix interval
+    ``dt`` as a measurement of the state augmented with the previous fix's heading, ``C`` its
+    covariance with the state, ``var0`` its variance, ``var`` the residual's white part), then
+    the fix's rows H = [I_m 0] (``innov`` the m innovations, ``R`` their covariance) on the
+    state it corrected, both gated (normalised innovation squared over ``gate``; 0: no gate).
+
+    Returns
+    -------
+    code : int
+        Two flags: 1 the gyro's row left out (refused, or none), 2 the fix refused (then P and dx
+        are the input P and zeros).
+    P : numpy.ndarray
+        The covariance after the update.
+    dx : numpy.ndarray
+        The state's correction.
+    """
+    n = P.shape[0]
+    m = innov.shape[0]
+    code = 1
+    dx_gyro = np.zeros(n)
+    nu_in = innov.copy()
+    P0 = P
+    if gyro:
+        v = P[:, _TH] + dt * P[:, _BG] - C  # Cov(state, w)
+        s = v[_TH] + dt * v[_BG] - (C[_TH] + dt * C[_BG] - var0) + var * dt * dt
+        r = residual * dt
+        if not (gate > 0 and r * r > gate * s):
+            gain = v / s
+            P = P - v.reshape((n, 1)) * gain
+            dx_gyro = gain * r
+            for i in range(m):
+                nu_in[i] = innov[i] - dx_gyro[i]  # the fix's rows about the corrected state
+            code = 0
+    rhs = np.empty((m, n + 1))
+    rhs[:, :n] = P[:m]
+    rhs[:, n] = nu_in
+    S = P[:m, :m] + R
+    # S⁻¹ rhs by LAPACK's dposv on S's upper triangle (as scipy.linalg.lapack.dposv(S, rhs)),
+    # on column-major copies (the transposes' rows)
+    k = n + 1
+    a = np.empty((m, m))
+    b = np.empty((k, m))
+    for i in range(m):
+        for j in range(m):
+            a[j, i] = S[i, j]
+        for j in range(k):
+            b[j, i] = rhs[i, j]
+    ints = np.array([m, k, m, m, 0], dtype=np.int32)  # n, nrhs, lda, ldb, info
+    uplo = np.array([85], dtype=np.uint8)  # "U"
+    _DPOSV(uplo.ctypes, ints[0:].ctypes, ints[1:].ctypes, a.ctypes, ints[2:].ctypes, b.ctypes, ints[3:].ctypes,
+           ints[4:].ctypes)
+    X = b.T.copy()
+    if ints[4] != 0:  # (S is P's block plus a positive diagonal: not expected) the general solve
+        X = np.ascontiguousarray(np.linalg.solve(S, rhs))
+    nu = X[:, n]  # S⁻¹ ν
+    q = 0.0
+    for i in range(m):
+        q += rhs[i, n] * nu[i]
+    if gate > 0 and q > gate:
+        return code | 2, P0, np.zeros(n)
+    PHt = np.ascontiguousarray(P[:, :m])
+    dx = PHt @ np.ascontiguousarray(nu)
+    if code == 0:
+        dx = dx + dx_gyro
+    P = P - PHt @ np.ascontiguousarray(X[:, :n])
+    return code, P, dx
+
+
+_COMPILED: dict[str, object] = {}
+
+
+def kernel(name: str):
+    """The function ``name`` of this module compiled by Numba (at its first call; cached on
+    disk), or the plain function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba.
+
+    Parameters
+    ----------
+    name : str
+        "propagate", "transition", "propagate_covariance" or "update".
+
+    Returns
+    -------
+    callable
+    """
+    if name not in __all__[1:]:
+        raise ValueError(f"no kernel {name!r}")
+    compiled = _COMPILED.get(name)
+    if compiled is None:
+        compiled = function = globals()[name]
+        if not os.environ.get("OFFSET_TRACKING_NO_JIT"):
+            try:
+                import numba
+            except ImportError:
+                pass
+            else:
+                if name == "update":  # dposv by a symbol's name (an address would not cache)
+                    function = _with_dposv_symbol(function)
+                compiled = numba.njit(cache=True, nogil=True)(function)
+        _COMPILED[name] = compiled
+    return compiled
+
+
+def _with_dposv_symbol(function):
+    """``function`` with its global ``_DPOSV`` the external symbol ``offset_tracking_dposv``,
+    registered with LLVM as SciPy's dposv: compiled code that calls it can be cached on disk (a
+    ctypes function's address is not the same from one process to the next)."""
+    import types
+
+    from llvmlite import binding
+    from numba.core import types as nb_types
+
+    binding.add_symbol("offset_tracking_dposv", ctypes.cast(_DPOSV, ctypes.c_void_p).value)
+    external = nb_types.ExternalFunction("offset_tracking_dposv", nb_types.void(*[nb_types.voidptr] * 8))
+    return types.FunctionType(function.__code__, {**function.__globals__, "_DPOSV": external}, function.__name__,
+                              function.__defaults__, function.__closure__)
