@@ -673,3 +673,35 @@ def test_the_gyros_bias_outlives_a_gap_in_the_fixes_and_a_gyro_only_reading_reac
     inputs.heading(1.0, 0.0)
     inputs.estimate(1.0)
     assert seen == [0.01]
+
+
+def test_the_position_noise_default_is_the_drift_the_ground_patches_leave():
+    # patch_drift against the plant's own patches: O's sideways drift v ε β_R integrated over a
+    # run, its variance across realisations that of a random walk of patch_drift's intensity
+    # (the exact integrated Gauss–Markov variance, 2 σ² ℓ_c β² (D − ℓ_c (1 − e^(−D/ℓ_c))))
+    from offset_tracking.estimation import patch_drift
+    from offset_tracking.plant.slip import GRAVITY, GroundPatches
+
+    slip = SlipParams(ground="grass", slope=0.1, downhill=-1.5708, patch_sigma=0.1, patch_length=5.0)
+    beta = slip.rear_gain * GRAVITY * math.sin(0.1)
+    speed, step, distance = 2.0, 0.1, 150.0
+    rng = np.random.default_rng(7)
+    drifts = []
+    for _ in range(300):
+        patches, y = GroundPatches(slip, rng), 0.0
+        for _ in range(int(distance / step)):
+            eps = patches.advance(step) - 1.0
+            y += step * eps * beta  # v ε β_R over step / v seconds
+        drifts.append(y)
+    exact = 2.0 * 0.1 ** 2 * 5.0 * beta ** 2 * (distance - 5.0 * (1.0 - math.exp(-distance / 5.0)))
+    assert np.var(drifts) == pytest.approx(exact, rel=0.25)
+    q = patch_drift(slip, speed)
+    assert q ** 2 * distance / speed == pytest.approx(2.0 * 0.1 ** 2 * 5.0 * beta ** 2 * distance, rel=1e-12)
+    # the scenario's estimator takes it from [slip] at the planned speed; no slope or no patches: the floor
+    field = FIELD.estimator_params()
+    assert field.process_position == pytest.approx(patch_drift(FIELD.slip, FIELD.simulation.speed)) and \
+        field.process_position > 0.009
+    flat = FIELD.with_changes(slip={**FIELD.slip.model_dump(), "slope": 0.0}).estimator_params()
+    assert flat.process_position == 0.003 and EstimatorParams().for_plant().process_position == 0.003
+    given = FIELD.with_changes(estimator={"process_position": 0.001}).estimator_params()
+    assert given.process_position == 0.001

@@ -5,7 +5,8 @@ numbers (fixes with the time they were taken, encoder, commands, speed, IMU), so
 the replay of a log and the ROS node feed it alike.
 """
 
-from .ekf import SLIP_NAMES, STATE_NAMES, Estimate, Estimator, EstimatorParams, carry_over
+from .ekf import SLIP_NAMES, STATE_NAMES, Estimate, Estimator, EstimatorParams, carry_over, patch_drift
 from .predictor import Predictor
 
-__all__ = ["Estimator", "EstimatorParams", "Estimate", "Predictor", "STATE_NAMES", "SLIP_NAMES", "carry_over"]
+__all__ = ["Estimator", "EstimatorParams", "Estimate", "Predictor", "STATE_NAMES", "SLIP_NAMES", "carry_over",
+           "patch_drift"]

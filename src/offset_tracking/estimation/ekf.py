@@ -69,11 +69,11 @@ from pydantic import Field, field_validator
 from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
 from ..plant.sensors import MEMS_RATE_BIAS, MEMS_RATE_NOISE, GNSSParams, IMUParams
-from ..plant.slip import GRAVITY, GROUND_PRESETS
+from ..plant.slip import GRAVITY, GROUND_PRESETS, SlipParams
 from . import kernels
 from .predictor import Predictor
 
-__all__ = ["EstimatorParams", "Estimator", "Estimate", "STATE_NAMES", "SLIP_NAMES", "carry_over"]
+__all__ = ["EstimatorParams", "Estimator", "Estimate", "STATE_NAMES", "SLIP_NAMES", "carry_over", "patch_drift"]
 
 #: The filter's state, in order.
 STATE_NAMES = ("x", "y", "heading", "steering", "rear_offset", "rear_gain", "front_offset", "front_gain")
@@ -89,7 +89,7 @@ _NO_CLONE = np.empty(0)  # (the kernels' "none")
 #: What the fields the plant's sections give default to without a plant (a standalone estimator).
 _STANDALONE = {"step": 0.01, "position_noise": 0.018, "heading_noise": math.radians(0.3),
                "encoder_noise": math.radians(1.0), "antenna_height": 0.0, "rate_noise": MEMS_RATE_NOISE,
-               "rate_bias": MEMS_RATE_BIAS}
+               "rate_bias": MEMS_RATE_BIAS, "process_position": 0.003}
 
 
 class EstimatorParams(Parameters):
@@ -122,9 +122,17 @@ class EstimatorParams(Parameters):
     antenna_height : float, optional
         m, the antenna up the body's vertical axis above O (terrain compensation); default
         gnss.antenna_height, 0 standalone; in [0, 10].
-    process_position, process_heading, process_steering : float
-        Random-walk intensities (m/√s 0.003, rad/√s 0.002, rad/√s 0.005) for what the models
-        miss; in [0, 1].
+    process_position : float, optional
+        m/√s, the position's random-walk intensity for what the models miss: default the drift the
+        slip's variation along the path leaves ([slip], :func:`patch_drift`): a slip that varies
+        by σ_β over a correlation length ℓ_c moves O sideways at σ_v = v σ_β, a random walk of
+        intensity σ_v √(2 ℓ_c / v) over longer times (the library's slope, ±10 % grass patches
+        over 5 m across 0.1 rad at 1 m/s: 0.0093 m/√s); at least 0.003, which is also the
+        default without a slope (the slope's steady slip is what the patches scale) and
+        standalone; in [0, 1].
+    process_heading, process_steering : float
+        Random-walk intensities (rad/√s 0.002, rad/√s 0.005) for what the models miss; in
+        [0, 1].
     process_slip_offset, process_slip_gain : float
         How fast the ground may change (ground patches): 0.0005 rad/√s and 0.002 rad/(m/s²)/√s;
         in [0, 1].
@@ -189,7 +197,8 @@ class EstimatorParams(Parameters):
                                                                         "from [actuator])")
     antenna_height: float | None = Field(None, ge=0, le=10, description="m, the antenna above O (default from "
                                                                         "[gnss])")
-    process_position: float = Field(0.003, ge=0, le=1, description="m/√s, model error of the position")
+    process_position: float | None = Field(None, ge=0, le=1, description="m/√s, model error of the position "
+                                                                       "(default from [slip]: the patches' drift)")
     process_heading: float = Field(0.002, ge=0, le=1, description="rad/√s, model error of the heading")
     process_steering: float = Field(0.005, ge=0, le=1, description="rad/√s, model error of the actuator")
     process_slip_offset: float = Field(0.0005, ge=0, le=1, description="rad/√s, how fast the slip offsets drift")
@@ -238,7 +247,8 @@ class EstimatorParams(Parameters):
         return (self.prior_rear_offset, rear, self.prior_front_offset, front)
 
     def for_plant(self, gnss: GNSSParams | None = None, actuator: ActuatorParams | None = None,
-                  step: float | None = None, imu: IMUParams | None = None) -> "EstimatorParams":
+                  step: float | None = None, imu: IMUParams | None = None, slip: SlipParams | None = None,
+                  speed: float | None = None) -> "EstimatorParams":
         """These parameters with the fields not given taken from the plant's sections.
 
         Parameters
@@ -253,6 +263,10 @@ class EstimatorParams(Parameters):
         imu : IMUParams, optional
             The gyro's noise density and bias; without its yaw rate (no IMU, or ``yaw_rate``
             false) ``gyro`` is turned off (no readings will come: no bias state).
+        slip : SlipParams, optional
+            The ground: ``process_position`` from its patches (:func:`patch_drift`) at ``speed``.
+        speed : float, optional
+            m/s, the planned speed (default 1).
 
         Returns
         -------
@@ -270,10 +284,38 @@ class EstimatorParams(Parameters):
             plant["step"] = float(step)
         if imu is not None:
             plant.update(rate_noise=imu.rate_noise, rate_bias=imu.rate_bias)
+        if slip is not None:
+            plant["process_position"] = max(patch_drift(slip, 1.0 if speed is None else speed),
+                                            _STANDALONE["process_position"])
         extra = {} if imu is None or imu.has_gyro else {"gyro": False}  # no readings will come
         values = {name: getattr(self, name) if getattr(self, name) is not None else plant.get(name, default)
                   for name, default in _STANDALONE.items()}
         return self.replace(**values, **extra)  # type: ignore[return-value]
+
+
+def patch_drift(slip: SlipParams, speed: float) -> float:
+    """The random-walk intensity (m/√s) of O's sideways drift that the ground's patches leave:
+    they scale the rear axle's sideslip β_R by 1 + ε, ε of σ ``patch_sigma`` over
+    ``patch_length`` (m of travel), so O moves sideways at v ε β_R, a velocity of σ_v = v σ_ε |β_R|
+    with a correlation time ℓ_c / v, whose integral is a random walk of intensity σ_v √(2 ℓ_c / v)
+    over longer times. β_R is the slope's steady one across it, |b_R| + |k_R| g sin(slope) (the
+    turns' share, k_R v² c, comes and goes with the path's curvature and is left out).
+
+    Parameters
+    ----------
+    slip : SlipParams
+        The ground.
+    speed : float
+        m/s.
+
+    Returns
+    -------
+    float
+        m/√s (0 without patches, or without a slope and a slip offset).
+    """
+    v = max(abs(float(speed)), 0.05)
+    beta = abs(slip.rear_offset) + abs(slip.rear_gain) * GRAVITY * math.sin(slip.slope)
+    return v * slip.patch_sigma * beta * math.sqrt(2.0 * slip.patch_length / v)
 
 
 @dataclass(slots=True)

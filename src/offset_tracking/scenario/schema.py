@@ -414,7 +414,8 @@ class Scenario(_Strict):
         est = self.estimator
         if est.kind == "none" or (est.kind == "auto" and self.plant_is_ideal()):
             return None
-        return est.for_plant(self.gnss, self.actuator, self.simulation.integration_step, self.imu)
+        return est.for_plant(self.gnss, self.actuator, self.simulation.integration_step, self.imu, self.slip,
+                             self.simulation.speed)
 
     def build_estimator(self, initial_steering: float = 0.0) -> Estimator | None:
         """The scenario's estimator, with the scenario's actuator and vehicle as its models.
