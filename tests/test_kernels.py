@@ -1,6 +1,8 @@
-"""The estimator's compiled kernels: each the same to the bit as its plain Python function, the
-filter's update the textbook Kalman update, the Jacobian the model's derivative, and a whole field
-run the same with the plain functions as with the compiled ones."""
+"""The estimator's compiled kernels: each the same as its plain Python function (to the bit for the
+scalar loop; to rounding where matrix products run, which compiled go to SciPy's BLAS and plain to
+NumPy's: the same bits with the wheels this project installs, not necessarily with other builds),
+the filter's update the textbook Kalman update, the Jacobian the model's derivative, and a whole
+field run the same with the plain functions as with the compiled ones."""
 
 import math
 
@@ -16,6 +18,7 @@ from offset_tracking.simulation import simulate
 
 pytest.importorskip("numba")
 
+SAME = {"rtol": 1e-12, "atol": 1e-18}  # compiled against plain, where BLAS runs
 small = st.floats(-0.3, 0.3)
 CONSTANTS = (0.01, 0.6, 0.005, 0.25, 0.25, math.exp(-0.01 / 0.4), (0.4 / 0.01) * (1 - math.exp(-0.01 / 0.4)), 0.4,
              1.5)
@@ -56,12 +59,12 @@ def _model(x, v, L, nx, ny, lag, u):
 @settings(max_examples=40, deadline=None)
 @given(th=st.floats(-3.0, 3.0), d=small, slip=st.tuples(small, small, small, small), v=st.floats(0.2, 3.0),
        n=st.sampled_from([8, 9]))
-def test_the_transition_is_the_models_derivative_and_compiles_to_the_bit(th, d, slip, v, n):
+def test_the_transition_is_the_models_derivative_and_compiles_to_the_plain_one(th, d, slip, v, n):
     b_r, k_r, b_f, k_f = (s * 0.1 for s in slip)
     args = (th, d, b_r, k_r, b_f, k_f, v, 1.5, 0.05, -0.08, -2.5, True, n)
     span = 1e-6
     Phi = kernels.kernel("transition")(*args, span)
-    assert np.array_equal(Phi, kernels.transition(*args, span))
+    np.testing.assert_allclose(Phi, kernels.transition(*args, span), **SAME)
     A = (Phi - np.eye(n)) / span  # Φ = I + A Δt + O(Δt²)
     x = np.array([0.0, 0.0, th, d, b_r, k_r, b_f, k_f] + [0.0] * (n - 8))
     numeric = np.zeros((n, n))
@@ -89,7 +92,8 @@ def test_the_covariance_propagation_is_phi_p_phi_t_plus_q_dt(seed, clone):
     c = rng.normal(size=9) if clone else np.empty(0)
     got = kernels.kernel("propagate_covariance")(P, Phi, Q, 0.1, c)
     want = kernels.propagate_covariance(P, Phi, Q, 0.1, c)
-    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    np.testing.assert_allclose(got[0], want[0], **SAME)
+    np.testing.assert_allclose(got[1], want[1], **SAME)
     np.testing.assert_allclose(got[0], Phi @ P @ Phi.T + 0.1 * Q, rtol=1e-14, atol=1e-18)
     if clone:
         np.testing.assert_allclose(got[1], Phi @ c, rtol=1e-14, atol=1e-18)
@@ -97,7 +101,7 @@ def test_the_covariance_propagation_is_phi_p_phi_t_plus_q_dt(seed, clone):
 
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2 ** 16), m=st.sampled_from([3, 4]), gyro=st.booleans(), gate=st.sampled_from([0.0, 25.0]))
-def test_the_update_is_the_textbook_kalman_update_and_compiles_to_the_bit(seed, m, gyro, gate):
+def test_the_update_is_the_textbook_kalman_update_and_compiles_to_the_plain_one(seed, m, gyro, gate):
     rng = np.random.default_rng(seed)
     n = 9
     P = _random_covariance(rng, n)
@@ -108,7 +112,9 @@ def test_the_update_is_the_textbook_kalman_update_and_compiles_to_the_bit(seed, 
     args = (P, innov, R, gyro, dt, C, var0, residual, var, gate)
     code, P_c, dx_c = kernels.kernel("update")(*args)
     code_p, P_p, dx_p = kernels.update(*args)
-    assert code == code_p and np.array_equal(P_c, P_p) and np.array_equal(dx_c, dx_p)
+    assert code == code_p
+    np.testing.assert_allclose(P_c, P_p, **SAME)
+    np.testing.assert_allclose(dx_c, dx_p, **SAME)
     # the textbook: the gyro's row (on the state augmented with θ(t0)), then the fix's H = [I_m 0]
     Pk, xk = P.copy(), np.zeros(n)
     if gyro:
@@ -135,6 +141,7 @@ def test_a_field_run_is_the_same_with_the_plain_functions(monkeypatch):
     monkeypatch.setattr(kernels, "kernel", lambda name: getattr(kernels, name))
     plain = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     assert len(compiled.log["t"]) > 100
-    for key in ("steering_command", "implement_error", "x", "y"):
-        assert np.array_equal(compiled.log[key], plain.log[key]), key
-    assert np.array_equal(np.asarray(compiled.estimates["covariance"]), np.asarray(plain.estimates["covariance"]))
+    for key in ("steering_command", "implement_error", "x", "y"):  # (the same bits with this project's wheels)
+        np.testing.assert_allclose(compiled.log[key], plain.log[key], rtol=0, atol=1e-9, err_msg=key)
+    np.testing.assert_allclose(np.asarray(compiled.estimates["covariance"]), np.asarray(plain.estimates["covariance"]),
+                               rtol=1e-9, atol=1e-15)

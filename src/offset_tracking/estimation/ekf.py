@@ -128,8 +128,8 @@ class EstimatorParams(Parameters):
         by σ_β over a correlation length ℓ_c moves O sideways at σ_v = v σ_β, a random walk of
         intensity σ_v √(2 ℓ_c / v) over longer times (the library's slope, ±10 % grass patches
         over 5 m across 0.1 rad at 1 m/s: 0.0093 m/√s); at least 0.003, which is also the
-        default without a slope (the slope's steady slip is what the patches scale) and
-        standalone; in [0, 1].
+        default without a slope and a slip offset (the steady slip is what the patches scale)
+        and standalone; in [0, 1].
     process_heading, process_steering : float
         Random-walk intensities (rad/√s 0.002, rad/√s 0.005) for what the models miss; in
         [0, 1].
@@ -472,6 +472,7 @@ class Estimator:
         self.actuator = actuator
         self.limit = float(limit)
         self.predictor = Predictor(wheelbase, actuator, params.step, initial_steering, limit=limit)
+        kernels.warm_up()  # (compiled or loaded now, not in the first control step)
         self._k_transition = kernels.kernel("transition")
         self._k_covariance = kernels.kernel("propagate_covariance")
         self._k_update = kernels.kernel("update")

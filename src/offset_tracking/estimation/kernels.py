@@ -7,12 +7,16 @@ plain Python with NumPy that is ~100 µs, most of it the interpreter's and NumPy
 overhead on 9 × 9 matrices; compiled, a few µs.
 
 Each function is written once. :func:`kernel` returns its compiled version (Numba's
-``njit(cache=True)``; compiled at the first call and cached on disk next to this file, ~2 s the
-first time), or the plain function itself with ``OFFSET_TRACKING_NO_JIT=1`` set, or if Numba is
-missing. The two do the same floating-point operations in the same order, and the matrix
-products and the Cholesky solve go to the same BLAS and LAPACK (SciPy's ``cython_lapack.dposv``,
-what ``scipy.linalg.lapack.dposv`` calls), so the results agree to the bit (tested), and
-agree with the NumPy code they replaced (checked on whole field runs).
+``njit(cache=True)``; compiled at the first call and cached on disk next to this file: 15–25 s
+the first time, about 0.5 s to load after; :class:`~.ekf.Estimator` calls them once when it is
+built, so that a control loop never waits for them), or the plain function itself with
+``OFFSET_TRACKING_NO_JIT=1`` set, or if Numba is missing. The two do the same floating-point
+operations in the same order; the Cholesky solve is the same LAPACK routine in both (SciPy's
+``cython_lapack.dposv``, what ``scipy.linalg.lapack.dposv`` calls), and the compiled matrix
+products go to SciPy's BLAS where the plain ones go to NumPy's. With the wheels this project
+installs (NumPy's and SciPy's OpenBLAS) the two give the same bits (the compiled and plain functions agree to the bit on
+random inputs, and with the NumPy code they replaced on whole field runs); other builds of the
+two libraries may differ in the last bits (the tests allow 1e-12 relative there).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from scipy.linalg import cython_lapack as _cython_lapack
 
 from ..plant.slip import GRAVITY
 
-__all__ = ["kernel", "propagate", "transition", "propagate_covariance", "update"]
+__all__ = ["kernel", "propagate", "transition", "propagate_covariance", "update", "warm_up"]
 
 _TH, _D, _BG = 2, 3, 8  # the state's heading, actuator angle and (ninth) gyro-bias indices
 
@@ -40,11 +44,14 @@ def _lapack_dposv():
     api.PyCapsule_GetName.argtypes = [ctypes.py_object]
     api.PyCapsule_GetPointer.restype = ctypes.c_void_p
     api.PyCapsule_GetPointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
-    address = api.PyCapsule_GetPointer(capsule, api.PyCapsule_GetName(capsule))
-    return ctypes.CFUNCTYPE(None, *[ctypes.c_void_p] * 8)(address)
+    signature = api.PyCapsule_GetName(capsule)
+    address = api.PyCapsule_GetPointer(capsule, signature)
+    # its integers: C int (LP64, SciPy's wheels) or 64-bit (an ILP64 build)
+    wide = b"int64" in signature or b"long" in signature
+    return ctypes.CFUNCTYPE(None, *[ctypes.c_void_p] * 8)(address), np.int64 if wide else np.int32
 
 
-_DPOSV = _lapack_dposv()
+_DPOSV, _LAPACK_INT = _lapack_dposv()
 
 
 def propagate(x, y, th, d, t0, n, rest, speed, use_slip, b_r, k_r, b_f, k_f, gnx, gny, times, values, k, initial,
@@ -219,7 +226,7 @@ def update(P, innov, R, gyro, dt, C, var0, residual, var, gate):
             a[j, i] = S[i, j]
         for j in range(k):
             b[j, i] = rhs[i, j]
-    ints = np.array([m, k, m, m, 0], dtype=np.int32)  # n, nrhs, lda, ldb, info
+    ints = np.array([m, k, m, m, 0], dtype=_LAPACK_INT)  # n, nrhs, lda, ldb, info
     uplo = np.array([85], dtype=np.uint8)  # "U"
     _DPOSV(uplo.ctypes, ints[0:].ctypes, ints[1:].ctypes, a.ctypes, ints[2:].ctypes, b.ctypes, ints[3:].ctypes,
            ints[4:].ctypes)
@@ -256,7 +263,7 @@ def kernel(name: str):
     -------
     callable
     """
-    if name not in __all__[1:]:
+    if name not in __all__[1:5]:
         raise ValueError(f"no kernel {name!r}")
     compiled = _COMPILED.get(name)
     if compiled is None:
@@ -269,7 +276,10 @@ def kernel(name: str):
             else:
                 if name == "update":  # dposv by a symbol's name (an address would not cache)
                     function = _with_dposv_symbol(function)
-                compiled = numba.njit(cache=True, nogil=True)(function)
+                try:
+                    compiled = numba.njit(cache=True, nogil=True)(function)
+                except RuntimeError:  # no writable cache folder: compiled in each process instead
+                    compiled = numba.njit(cache=False, nogil=True)(function)
         _COMPILED[name] = compiled
     return compiled
 
@@ -287,3 +297,24 @@ def _with_dposv_symbol(function):
     external = nb_types.ExternalFunction("offset_tracking_dposv", nb_types.void(*[nb_types.voidptr] * 8))
     return types.FunctionType(function.__code__, {**function.__globals__, "_DPOSV": external}, function.__name__,
                               function.__defaults__, function.__closure__)
+
+
+_WARM = False
+
+
+def warm_up() -> None:
+    """Call each compiled kernel once on small inputs (compiling it, or loading it from the disk
+    cache), so that the first control step does not wait for it; once per process."""
+    global _WARM
+    if _WARM:
+        return
+    P, v = np.eye(9) * 1e-4, np.zeros(9)
+    kernel("propagate")(0.0, 0.0, 0.0, 0.0, 0.0, 2, 0.01, 1.0, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(1),
+                        np.zeros(1), 0, 0.0, (0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5), np.empty(0), 0,
+                        np.empty(0))
+    Phi = kernel("transition")(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.5, 0.0, 0.0, -1.0, True, 9, 0.1)
+    kernel("propagate_covariance")(P, Phi, P, 0.1, v)
+    kernel("propagate_covariance")(P, Phi, P, 0.1, np.empty(0))
+    for m in (3, 4):
+        kernel("update")(P, np.zeros(m), np.eye(m) * 1e-4, True, 0.1, v, 1e-4, 0.0, 1e-6, 30.0)
+    _WARM = True

@@ -320,7 +320,10 @@ class TrackingSetup:
         if kind == "none" or (kind == "auto" and scenario is None):
             return LatestInputs()
         if scenario is not None:
-            estimator = scenario.with_changes(estimator={"kind": kind}).build_estimator()
+            changes: dict[str, Any] = {"estimator": {"kind": kind}}
+            if self.values.get("cruise_speed"):  # the speed driven: the position noise's default follows it
+                changes["simulation"] = {**scenario.simulation.model_dump(), "speed": self.values["cruise_speed"]}
+            estimator = scenario.with_changes(**changes).build_estimator()
             return LatestInputs() if estimator is None else EstimatorInputs(estimator)
         actuator = getattr(law, "actuator", None) or ActuatorParams()
         return EstimatorInputs(Estimator(EstimatorParams(), law.geometry.wheelbase, actuator,
