@@ -138,7 +138,8 @@ def test_the_update_is_the_textbook_kalman_update_and_compiles_to_the_plain_one(
 def test_a_field_run_is_the_same_with_the_plain_functions(monkeypatch):
     sc = load_scenario("path1_rear_field").with_changes(simulation={"max_time": 8.0, "seed": 5})
     compiled = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
-    monkeypatch.setattr(kernels, "kernel", lambda name: getattr(kernels, name))
+    monkeypatch.setenv("OFFSET_TRACKING_NO_JIT", "1")  # the plain functions, for the estimators built from now on
+    monkeypatch.setattr(kernels, "_COMPILED", {})
     plain = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     assert len(compiled.log["t"]) > 100
     for key in ("steering_command", "implement_error", "x", "y"):  # (the same bits with this project's wheels)

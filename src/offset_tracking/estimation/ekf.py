@@ -70,7 +70,7 @@ from ..parameters import Parameters
 from ..plant.actuator import ActuatorParams
 from ..plant.sensors import MEMS_RATE_BIAS, MEMS_RATE_NOISE, GNSSParams, IMUParams
 from ..plant.slip import GRAVITY, GROUND_PRESETS, SlipParams
-from . import kernels
+from .kernels import kernel, warm_up
 from .predictor import Predictor
 
 __all__ = ["EstimatorParams", "Estimator", "Estimate", "STATE_NAMES", "SLIP_NAMES", "carry_over", "patch_drift"]
@@ -472,10 +472,10 @@ class Estimator:
         self.actuator = actuator
         self.limit = float(limit)
         self.predictor = Predictor(wheelbase, actuator, params.step, initial_steering, limit=limit)
-        kernels.warm_up()  # (compiled or loaded now, not in the first control step)
-        self._k_transition = kernels.kernel("transition")
-        self._k_covariance = kernels.kernel("propagate_covariance")
-        self._k_update = kernels.kernel("update")
+        warm_up()  # (compiled or loaded now, not in the first control step)
+        self._k_transition = kernel("transition")
+        self._k_covariance = kernel("propagate_covariance")
+        self._k_update = kernel("update")
         self._initial_steering = float(initial_steering)
         p = params
         self._R_fix = np.diag([p.position_noise ** 2, p.position_noise ** 2, p.heading_noise ** 2])

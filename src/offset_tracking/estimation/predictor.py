@@ -16,7 +16,7 @@ import numpy as np
 
 from ..plant.actuator import ActuatorParams
 from ..plant.slip import GRAVITY
-from . import kernels
+from .kernels import kernel, propagate
 
 __all__ = ["Predictor"]
 
@@ -52,8 +52,8 @@ class Predictor:
         self._mean_factor = (tc / self.step) * (1.0 - self._decay) if tc > 0 else 0.0
         self._constants = (self.step, self.limit, actuator.dead_band, actuator.rate_limit, actuator.dead_time,
                            self._decay, self._mean_factor, float(tc), self.wheelbase)
-        self._kernel = kernels.kernel("propagate")
-        self._compiled = self._kernel is not kernels.propagate  # (then it reads the commands from arrays)
+        self._kernel = kernel("propagate")
+        self._compiled = self._kernel is not propagate  # (then it reads the commands from arrays)
         self.reset(initial_command)
 
     def reset(self, initial_command: float = 0.0) -> None:
