@@ -247,6 +247,7 @@ def update(P, innov, R, gyro, dt, C, var0, residual, var, gate):
     return code, P, dx
 
 
+_KERNELS = ("propagate", "transition", "propagate_covariance", "update")
 _COMPILED: dict[str, object] = {}
 
 
@@ -263,7 +264,7 @@ def kernel(name: str):
     -------
     callable
     """
-    if name not in __all__[1:5]:
+    if name not in _KERNELS:
         raise ValueError(f"no kernel {name!r}")
     compiled = _COMPILED.get(name)
     if compiled is None:

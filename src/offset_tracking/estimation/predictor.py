@@ -179,21 +179,17 @@ class Predictor:
         if samples:
             while si < len(samples) and samples[si] < t0 - 1e-9:
                 si += 1
-        if not self._compiled:
-            out = [0.0] * (len(samples) - si if samples else 0)
-            x, y, th, d, m = self._kernel(x, y, th, d, t0, n, rest, speed, slip is not None, b_r, k_r, b_f, k_f,
-                                        gnx, gny, times, self._values, k, self.initial_command, self._constants,
-                                        samples or (), si, out)
-        else:
+        left = len(samples) - si if samples else 0
+        if self._compiled:  # the compiled loop reads arrays
             nk = len(times)
-            out = np.empty(len(samples) - si) if samples else _NO_SAMPLES
-            x, y, th, d, m = self._kernel(x, y, th, d, t0, n, rest, speed, slip is not None, b_r, k_r, b_f, k_f,
-                                       gnx, gny, self._buffer[0, :nk], self._buffer[1, :nk], k, self.initial_command,
-                                       self._constants,
-                                       np.array(samples, dtype=float) if samples else _NO_SAMPLES, si, out)
-            out = out.tolist() if m else out
+            commands = (self._buffer[0, :nk], self._buffer[1, :nk])
+            samples, out = (np.array(samples, dtype=float), np.empty(left)) if left else (_NO_SAMPLES, _NO_SAMPLES)
+        else:
+            commands, samples, out = (times, self._values), samples or (), [0.0] * left
+        x, y, th, d, m = self._kernel(x, y, th, d, t0, n, rest, speed, slip is not None, b_r, k_r, b_f, k_f, gnx, gny,
+                                      *commands, k, self.initial_command, self._constants, samples, si, out)
         if m:
-            sampled.extend(out[:m])
+            sampled.extend(out[:m].tolist() if self._compiled else out[:m])
         return x, y, th, d
 
 
