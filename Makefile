@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)  ## end-to-end demo on the built-in paper-like scenario (figures under out/)
 	MPLBACKEND=Agg $(BIN)/offset-tracking demo --out out
 
-test: $(STAMP)  ## the whole test suite
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+TEST_WORKERS ?= 2
+
+test: $(STAMP)  ## the whole test suite, on TEST_WORKERS processes, each test file in one of them
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 reproduce: $(STAMP)  ## the paper's two experiments: out/reproduce/report.md (about 2 min on 2 cores)
 	MPLBACKEND=Agg $(BIN)/offset-tracking reproduce --out out/reproduce

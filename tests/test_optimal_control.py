@@ -141,16 +141,39 @@ def test_a_compiled_build_leaves_nothing_in_the_working_directory(tmp_path, monk
     loaded (they piled up there: 58 MB after a few demos)."""
     import os
 
-    from offset_tracking.controllers.optimal_control import _build_folder
+    from offset_tracking.controllers import optimal_control
 
-    monkeypatch.chdir(tmp_path)
-    before = set(os.listdir(_build_folder()))
+    build = tmp_path / "build"
+    build.mkdir()
+    monkeypatch.setattr(optimal_control, "_build_folder", lambda: str(build))  # not another process's builds
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
     nmpc = NMPC(NMPCParams(rate_weight=0.0123), SHORT.vehicle, SHORT.implement, SHORT.actuator)  # not cached yet
     cmd = _one_step(nmpc, SHORT)
     assert nmpc.compiled and cmd.status in (Status.OK, Status.SATURATED)
-    assert os.listdir(tmp_path) == [] and os.getcwd() == str(tmp_path)
-    assert set(os.listdir(_build_folder())) - before == set()  # the C, object and library gone once loaded
+    assert os.listdir(work) == [] and os.getcwd() == str(work)
+    assert os.listdir(build) == []  # the C, object and library gone once loaded
     assert _one_step(nmpc, SHORT).status in (Status.OK, Status.SATURATED)  # and the loaded problem still solves
+
+
+def test_a_build_does_not_touch_what_another_process_writes_in_the_build_folder(tmp_path, monkeypatch):
+    """Builds in other processes at the same time (a sweep's workers, the test processes) share
+    the user's build folder: each build runs in its own subfolder, removed after, and leaves what
+    another one wrote meanwhile alone (a build used to remove every new .c/.o/.so in the folder)."""
+    import os
+
+    from offset_tracking.controllers import optimal_control
+
+    monkeypatch.setattr(optimal_control, "_build_folder", lambda: str(tmp_path))
+    with optimal_control.building():
+        mine = os.getcwd()
+        assert os.path.dirname(mine) == str(tmp_path)
+        assert optimal_control.in_build_folder({})["jit_options"]["directory"] == mine
+        (tmp_path / "jit_other_process.c").write_text("/* another build under way */")
+        open("jit_mine.c", "w").close()
+    assert os.listdir(tmp_path) == ["jit_other_process.c"]
+    assert optimal_control.in_build_folder({})["jit_options"]["directory"] == str(tmp_path)
 
 
 def test_an_nmpc_problem_is_built_once_per_path_and_robot_in_a_process():

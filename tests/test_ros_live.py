@@ -37,6 +37,9 @@ START = 1000.0  # s: the robot's sim time at the start (a whole number of contro
 ORIGIN = (45.76, 3.11)  # the robot's local frame, for NavSatFix
 STARTUP = 20.0  # s: the longest a node may take to be ready (it takes about 1 s)
 
+# `make test` runs the suite on two processes, file by file (pytest-xdist, --dist loadfile): this
+# module's tests run in one process, one ROS graph at a time.
+
 
 # ---- processes ------------------------------------------------------------------------------
 

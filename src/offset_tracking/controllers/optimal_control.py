@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import shutil
 import tempfile
 import threading
 import time
@@ -59,9 +60,13 @@ def _build_folder() -> str:
     return folder
 
 
+_BUILDING: list[str] = []  # the private folder of the build under way in this process (building())
+
+
 def in_build_folder(options: dict) -> dict:
     """``options`` with the compiler's objects and libraries in a folder of the system's temporary
-    directory (one per user, ``offset-tracking-casadi-UID``), not in the working directory.
+    directory (one per user, ``offset-tracking-casadi-UID``), not in the working directory; inside
+    :func:`building`, in that build's own subfolder.
 
     Parameters
     ----------
@@ -73,31 +78,32 @@ def in_build_folder(options: dict) -> dict:
     dict
         A copy of ``options`` with the build folder set.
     """
+    folder = _BUILDING[-1] if _BUILDING else _build_folder()
     return {**options, "jit_cleanup": False,  # building() removes what the build wrote
-            "jit_options": {**options.get("jit_options", {}), "directory": _build_folder(), "cleanup": False}}
+            "jit_options": {**options.get("jit_options", {}), "directory": folder, "cleanup": False}}
 
 
 @contextlib.contextmanager
 def building() -> Iterator[None]:
     """Build a compiled problem inside this context: CasADi writes a solver's generated C to the
     working directory and removes it only when the problem is unloaded (which a cached problem
-    never is before the process exits), so the build runs with the build folder of
-    :func:`in_build_folder` as the working directory (under a lock; restored after), and what it
-    wrote there (the C, the object, the library) is removed once the library is loaded."""
+    never is before the process exits), so the build runs in a subfolder of its own of the folder
+    of :func:`in_build_folder` as the working directory (under a lock; restored after), and that
+    subfolder, with what the build wrote there (the C, the object, the library), is removed once
+    the library is loaded. Its own subfolder, so that builds in other processes at the same time
+    (a sweep's workers) neither see nor remove each other's files."""
     with _BUILD_LOCK:
-        before, folder = os.getcwd(), _build_folder()
-        existing = set(os.listdir(folder))
+        before, folder = os.getcwd(), tempfile.mkdtemp(prefix="build-", dir=_build_folder())
+        _BUILDING.append(folder)
         os.chdir(folder)
         try:
             yield
         finally:
             os.chdir(before)
-            # the generated C, its object and its library: compiled and loaded (a loaded library
-            # stays mapped once its file is gone), so nothing piles up in the folder run after run
-            for name in set(os.listdir(folder)) - existing:
-                if name.endswith((".c", ".o", ".so", ".dylib", ".dll")):
-                    with contextlib.suppress(OSError):
-                        os.remove(os.path.join(folder, name))
+            _BUILDING.pop()
+            # compiled and loaded (a loaded library stays mapped once its file is gone), so
+            # nothing piles up run after run
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 class PathSplines:
