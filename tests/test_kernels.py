@@ -2,7 +2,8 @@
 scalar loop; to rounding where matrix products run, which compiled go to SciPy's BLAS and plain to
 NumPy's: the same bits with the wheels this project installs, not necessarily with other builds),
 the filter's update the textbook Kalman update, the Jacobian the model's derivative, and a whole
-field run the same with the plain functions as with the compiled ones."""
+field run the same with the plain functions as with the compiled ones (the path's kernels too,
+:mod:`offset_tracking.geometry.kernels`, tested in test_geometry_kernels.py)."""
 
 import math
 
@@ -12,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from offset_tracking.estimation import kernels
+from offset_tracking.geometry import kernels as geometry_kernels
 from offset_tracking.plant.slip import GRAVITY
 from offset_tracking.scenario import load_scenario
 from offset_tracking.simulation import simulate
@@ -139,7 +141,8 @@ def test_a_field_run_is_the_same_with_the_plain_functions(monkeypatch):
     sc = load_scenario("path1_rear_field").with_changes(simulation={"max_time": 8.0, "seed": 5})
     compiled = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     monkeypatch.setenv("OFFSET_TRACKING_NO_JIT", "1")  # the plain functions, for the estimators built from now on
-    monkeypatch.setattr(kernels, "_COMPILED", {})
+    monkeypatch.setattr(kernels._KERNELS, "compiled", {})
+    monkeypatch.setattr(geometry_kernels._KERNELS, "compiled", {})  # the path's pose and projection too
     plain = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     assert len(compiled.log["t"]) > 100
     for key in ("steering_command", "implement_error", "x", "y"):  # (the same bits with this project's wheels)

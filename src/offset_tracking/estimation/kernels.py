@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 
 import numpy as np
 from scipy.linalg import cython_lapack as _cython_lapack
 
+from .._jit import Kernels, with_globals
 from ..plant.slip import GRAVITY
 
 __all__ = ["kernel", "propagate", "transition", "propagate_covariance", "update", "warm_up"]
@@ -247,10 +247,6 @@ def update(P, innov, R, gyro, dt, C, var0, residual, var, gate):
     return code, P, dx
 
 
-_KERNELS = ("propagate", "transition", "propagate_covariance", "update")
-_COMPILED: dict[str, object] = {}
-
-
 def kernel(name: str):
     """The function ``name`` of this module compiled by Numba (at its first call; cached on
     disk), or the plain function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba.
@@ -264,40 +260,24 @@ def kernel(name: str):
     -------
     callable
     """
-    if name not in _KERNELS:
-        raise ValueError(f"no kernel {name!r}")
-    compiled = _COMPILED.get(name)
-    if compiled is None:
-        compiled = function = globals()[name]
-        if not os.environ.get("OFFSET_TRACKING_NO_JIT"):
-            try:
-                import numba
-            except ImportError:
-                pass
-            else:
-                if name == "update":  # dposv by a symbol's name (an address would not cache)
-                    function = _with_dposv_symbol(function)
-                try:
-                    compiled = numba.njit(cache=True, nogil=True)(function)
-                except RuntimeError:  # no writable cache folder: compiled in each process instead
-                    compiled = numba.njit(cache=False, nogil=True)(function)
-        _COMPILED[name] = compiled
-    return compiled
+    return _KERNELS(name)
 
 
 def _with_dposv_symbol(function):
     """``function`` with its global ``_DPOSV`` the external symbol ``offset_tracking_dposv``,
     registered with LLVM as SciPy's dposv: compiled code that calls it can be cached on disk (a
     ctypes function's address is not the same from one process to the next)."""
-    import types
-
     from llvmlite import binding
     from numba.core import types as nb_types
 
     binding.add_symbol("offset_tracking_dposv", ctypes.cast(_DPOSV, ctypes.c_void_p).value)
     external = nb_types.ExternalFunction("offset_tracking_dposv", nb_types.void(*[nb_types.voidptr] * 8))
-    return types.FunctionType(function.__code__, {**function.__globals__, "_DPOSV": external}, function.__name__,
-                              function.__defaults__, function.__closure__)
+    return with_globals(function, {"_DPOSV": external})
+
+
+# dposv bound by its symbol's name where compiled (an address would not cache)
+_KERNELS = Kernels(globals(), ("propagate", "transition", "propagate_covariance", "update"),
+                   prepare={"update": _with_dposv_symbol})
 
 
 _WARM = False

@@ -31,6 +31,9 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .kernels import integrate_piece as _integrate_piece
+from .kernels import kernel, warm_up
+
 __all__ = [
     "Primitive",
     "straight",
@@ -42,10 +45,6 @@ __all__ = [
     "MAX_PIECES",
 ]
 
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
-_GL_NODES = 0.5 * (_GL_NODES + 1.0)  # mapped to [0, 1]
-_GL_WEIGHTS = 0.5 * _GL_WEIGHTS  # weights sum to 1
-_GL = tuple(zip(_GL_NODES.tolist(), _GL_WEIGHTS.tolist()))
 _GLOBAL_MARGIN = 5.0  # m of straight extension searched by a projection without a hint
 SMOOTHING_PER_NOISE2 = 1.0e4  # m: λ of the smoothing spline per noise² (Path.from_points, docs/real-data.md)
 #: The most pieces a path may have (100 km at the default 0.1 m spacing; ~0.2 GB): a builder asked
@@ -258,6 +257,10 @@ class Path:
         self._c0_list = self._c0.tolist()
         self._dc_list = self._dc.tolist()
         self._n = n
+        # the same, one array for the compiled pose and projection (geometry/kernels.py)
+        self._table = np.ascontiguousarray(np.vstack([s, self._x, self._y, self._th, np.r_[self._c0, 0.0],
+                                                      np.r_[self._dc, 0.0]]))
+        warm_up()  # the kernels compiled (or loaded) now, not in the first control step
         self._extremes: tuple[tuple[float, float], tuple[float, float]] | None = None
         self.max_piece_length = float(np.max(np.diff(s)))
 
@@ -514,20 +517,7 @@ class Path:
         curvature : float
             c(s) (1/m, left-positive).
         """
-        if s < 0.0:
-            th = self._th_list[0]
-            return self._x_list[0] + s * math.cos(th), self._y_list[0] + s * math.sin(th), th, 0.0
-        if s > self._s_list[-1]:
-            th = self._th_list[-1]
-            u = s - self._s_list[-1]
-            return self._x_list[-1] + u * math.cos(th), self._y_list[-1] + u * math.sin(th), th, 0.0
-        k = self._piece(s)
-        u = s - self._s_list[k]
-        c0 = self._c0_list[k]
-        dc = self._dc_list[k]
-        th0 = self._th_list[k]
-        x, y, th = _integrate_piece(self._x_list[k], self._y_list[k], th0, c0, dc, u)
-        return x, y, th, c0 + dc * u
+        return kernel("pose")(s, self._table)
 
     def curvature(self, s: float) -> float:
         """Curvature c(s) (1/m, left-positive); 0 on the straight extensions.
@@ -744,75 +734,4 @@ class Path:
             lo, hi = s_min, s_max
         if not hi > lo:
             hi = lo + 1e-9
-        i0 = bisect.bisect_right(self._s_list, lo)
-        i1 = bisect.bisect_left(self._s_list, hi)
-        cand_s = [lo] + self._s_list[i0:i1] + [hi]
-        x_lo, y_lo, _, _ = self.pose(lo)
-        x_hi, y_hi, _, _ = self.pose(hi)
-        xs = [x_lo] + self._x_list[i0:i1] + [x_hi]
-        ys = [y_lo] + self._y_list[i0:i1] + [y_hi]
-        if len(cand_s) > 400:  # a long (global) search: vectorised
-            d2 = ((np.asarray(xs) - x) ** 2 + (np.asarray(ys) - y) ** 2).tolist()
-        else:  # the tracking window (~40 samples): plain Python is cheaper than numpy's overhead
-            d2 = [(px - x) * (px - x) + (py - y) * (py - y) for px, py in zip(xs, ys, strict=True)]
-        n = len(d2)
-        # Local minima of the sampled distance (window ends count when the distance rises inward).
-        minima = [i for i in range(1, n - 1) if d2[i] <= d2[i - 1] and d2[i] <= d2[i + 1]]
-        if d2[0] <= d2[1]:
-            minima.append(0)
-        if d2[-1] <= d2[-2]:
-            minima.append(n - 1)
-        if s_hint is None:
-            best = min(minima, key=lambda i: d2[i])
-        else:
-            best = min(minima, key=lambda i: (abs(cand_s[i] - s_hint), d2[i]))
-        a = cand_s[max(best - 1, 0)]
-        b = cand_s[min(best + 1, n - 1)]
-        return self._refine(x, y, cand_s[best], a, b)
-
-    def _refine(self, x: float, y: float, s0: float, a: float, b: float
-                ) -> tuple[float, float, float, float, float]:
-        """Newton iterations on f(s) = (P − p(s))·t(s) = 0, kept inside the bracket [a, b]:
-        (s, signed lateral distance, heading and curvature at s, f(s))."""
-        s = s0
-        for _ in range(12):
-            px, py, th, c = self.pose(s)
-            ct, st = math.cos(th), math.sin(th)
-            dx, dy = x - px, y - py
-            f = dx * ct + dy * st
-            lateral = -dx * st + dy * ct
-            fp = -1.0 + c * lateral
-            if fp < -1e-6:
-                step = -f / fp
-            else:  # beyond the centre of curvature: the distance is not convex here; walk to the bracket
-                step = f
-            s_new = min(max(s + step, a), b)
-            if abs(s_new - s) < 1e-11:
-                if s_new == s:
-                    return s, lateral, th, c, f
-                s = s_new  # (evaluated once more: at a curvature jump the last step may cross it)
-                break
-            s = s_new
-        px, py, th, c = self.pose(s)
-        ct, st = math.cos(th), math.sin(th)
-        return s, -(x - px) * st + (y - py) * ct, th, c, (x - px) * ct + (y - py) * st
-
-
-def _integrate_piece(x: float, y: float, th0: float, c0: float, dc: float, u: float) -> tuple[float, float, float]:
-    """Pose after ``u`` metres on a clothoid piece starting at (x, y, th0) with curvature c0 + dc·σ.
-
-    Lines and arcs (dc = 0) are integrated in closed form (the chord along the mean heading);
-    clothoids by the 5-node Gauss–Legendre rule."""
-    if dc == 0.0:
-        half = 0.5 * c0 * u
-        chord = u * (1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half)
-        mid = th0 + half
-        return x + chord * math.cos(mid), y + chord * math.sin(mid), th0 + 2.0 * half
-    sx = 0.0
-    sy = 0.0
-    for node, weight in _GL:
-        sig = node * u
-        th = th0 + sig * (c0 + 0.5 * dc * sig)
-        sx += weight * math.cos(th)
-        sy += weight * math.sin(th)
-    return x + u * sx, y + u * sy, th0 + u * (c0 + 0.5 * dc * u)
+        return kernel("project")(x, y, lo, hi, s_hint is not None, 0.0 if s_hint is None else s_hint, self._table)
