@@ -38,7 +38,8 @@ def step_costs(sc, law: str) -> dict[str, float]:
         row = {"estimator": float(np.median(est) * 1e6), "law": float(np.median(run.controller_seconds) * 1e6),
                "total": float(np.median(total) * 1e6), "p99": float(np.percentile(total, 99) * 1e6),
                "fix_steps": float(np.median(total[arrived]) * 1e6) if arrived.any() else math.nan,
-               "other_steps": float(np.median(total[~arrived]) * 1e6)}
+               "other_steps": float(np.median(total[~arrived]) * 1e6), "first": float(total[0] * 1e6),
+               "worst": float(np.max(total) * 1e6)}
         if best is None or row["total"] < best["total"]:
             best = row
     return best
@@ -80,11 +81,12 @@ def main() -> None:
     print(f"Per control step on path1_rear_field ({platform.machine()}, CPython {platform.python_version()}; "
           f"median of the least disturbed of {REPEATS} runs, µs):\n")
     print("| what | estimator | law | estimator + law (p99) | × paper's law alone | steps a fix arrived in "
-          "/ the others |")
-    print("|---|---:|---:|---:|---:|---:|")
+          "/ the others | the first step / the slowest |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for name, r in rows.items():
         print(f"| {name} | {r['estimator']:.0f} | {r['law']:.0f} | {r['total']:.0f} ({r['p99']:.0f}) | "
-              f"{r['total'] / ref:.1f} | {r['fix_steps']:.0f} / {r['other_steps']:.0f} |")
+              f"{r['total'] / ref:.1f} | {r['fix_steps']:.0f} / {r['other_steps']:.0f} | "
+              f"{r['first']:.0f} / {r['worst']:.0f} |")
     print("\n(The median of the whole run sits where the two kinds of step meet: at 20 Hz with 10 Hz fixes, "
           "about half the steps filter a fix.)")
     cost = filterpy_cost()

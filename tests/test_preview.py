@@ -190,3 +190,35 @@ def test_field_grade_holds_a_tight_arc_without_steady_error(i_s, direction):
     assert steady["on"] < 1e-3 < 0.01 < steady["off"], steady
     assert steady["auto"] == steady["on" if i_s > 0 else "off"]  # auto: on ahead of the axle only
     assert steady["inversion"] < 1e-3, steady  # the nominal is the exact steady turn: no map needed
+
+
+@pytest.mark.parametrize("name, plant, law", [("path1_rear_field", None, "optimal_preview"),
+                                              ("uturn_rear", "field_slope", "optimal_preview"),
+                                              ("path1_sideshift", "field_slope", "sideshift_coordinated"),
+                                              ("path1_towed", "field_slope", "towed_preview")])
+def test_prepare_builds_what_the_field_grades_first_step_needs(name, plant, law):
+    """The field grade's first step used to build its margins, tables and slip response (0.1–0.5 s,
+    where a control period is 0.05 s): prepare() builds them, and the first second of steps adds
+    nothing to what it built."""
+    from offset_tracking.scenario.plants import with_plant
+
+    sc = load_scenario(name)
+    sc = (with_plant(sc, plant) if plant else sc).with_changes(simulation={"max_time": 1.0})
+    law_ = sc.build_controller(sc.params_for(law))
+
+    def built():
+        return (dict(law_._margins), dict(law_._tables), dict(law_._nominal_tables), law_._slip_response_held,
+                getattr(law_, "_towed_field_gains", None))
+
+    prepared, prepare = [], law_.prepare
+
+    def prepare_and_look(*args, **kwargs):  # what the simulator's call to prepare() built
+        prepare(*args, **kwargs)
+        prepared.append(built())
+
+    law_.prepare = prepare_and_look
+    run = simulate(sc, law_)
+    assert len(prepared) == 1 and prepared[0][1]  # the preview's sums at least
+    assert len(run.log["t"]) >= 15 and run.statuses.get("ok", 0) > 0
+    for a, b in zip(prepared[0], built(), strict=True):
+        assert (a.keys() == b.keys()) if isinstance(a, dict) else (a is b)

@@ -112,6 +112,7 @@ and read from tables, so a step costs what the curvature preview did.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import functools
 import math
 import warnings
@@ -570,6 +571,7 @@ class OptimalPreview(Law):
         self._heading_grid: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
         self._tables: dict = {}  # (path, step, gains) → the field path's precomputed sums
         self._field_gains: dict = {}
+        self._margins: dict[float, dict] = {}  # margins() per model speed
         self._nominal_tables: dict = {}  # (path, speed, design) → the nominal's previewed changes
         self._inversion_choice: dict = {}  # id(path) → (path, whether its steps regulate about the nominal)
         self._nominal_held = None  # (path, its nominal)
@@ -799,15 +801,41 @@ class OptimalPreview(Law):
 
     def prepare(self, path, speed: float, exact: bool = False) -> None:
         """Build the path's nominal (and decide ``feedforward``'s choice) and, for a field actuator
-        (dead time in the law's model), its slip response and the precise design's factor at
-        ``speed``, before the first step: on a long path they take up to a few tenths of a second
-        (cached per path and vehicle in the process)."""
-        if self.actuator.dead_time > 0.0 and self.params.precise_rate_scale != 1.0:
+        (dead time in the law's model), its slip response, the precise design's factor and the
+        stability margins the first step checks at ``speed``, before the first step: on a long
+        path they take up to a few tenths of a second (cached per path and vehicle in the
+        process; the margins per law and speed)."""
+        # the field path runs with an estimate (real sensors: an estimator, unless turned off) or
+        # with dead time to compensate: what its first step would compute otherwise, built now
+        field = not exact or (self.actuator.dead_time > 0.0 and self.params.delay_compensation == "auto")
+        if field and self.params.precise_rate_scale != 1.0:
             self.precise_scale(speed)  # the precise design's factor (a bisection when it is raised)
-        if path is None or not self._inversion_on(path):
+        if field and self.implement.towed is None:  # (a towed law's field grade prepares its own)
+            with contextlib.suppress(np.linalg.LinAlgError):  # (no LQ solution: the step says so)
+                self._prepare_field(path, speed)
+        elif path is not None:
+            self._inversion_on(path)
+
+    def _prepare_field(self, path, speed: float) -> None:
+        """The mounted field path's first step, computed before it: the margins it checks (tens of
+        ms), the preview's sums along ``path`` and, about a nominal, the slip response and the
+        nominal's feed-forward tables of both designs, with and without the slip's columns
+        (about 15 ms each)."""
+        self.margins(speed)
+        if path is None:
             return
-        if self.actuator.dead_time > 0.0:
-            self._slip_nominal_on(path)
+        designs = [self.field_gains(speed)]
+        if self.params.precise_rate_scale != 1.0:
+            designs.append(self.field_gains(speed, True))
+        for (_, _, g, *_), slip, step in designs:
+            self._field_tables(path, step, g, slip)
+        if not self._inversion_on(path):
+            return
+        slip = self._slip_nominal_on(path)
+        rho, heading_weight = self.field_rate_weight(), self.params.heading_weight + self.params.crab_weight
+        for rate_weight in dict.fromkeys((rho, rho * self.precise_scale(speed))):
+            for coeffs in ((None, (0.0,) * 8) if slip else (None,)):
+                self._nominal_feedforward(path, 0.0, speed, rate_weight, heading_weight, coeffs)
 
     def _slip_response(self, path):
         """The nominal's slip response (:func:`~.inversion.slip_response_for`), held for the path."""
@@ -947,8 +975,17 @@ class OptimalPreview(Law):
           loop does not correct as the linear blend does (:meth:`blend_settles`); inf when it does
           from all of them (computed only when ``blend_rate_safe_error`` is below the band);
         - ``precise_rate_scale``: ρ's factor of the precise design at this speed
-          (:meth:`precise_scale`)."""
+          (:meth:`precise_scale`).
+
+        Computed once per model speed (:meth:`prepare` does it before the first step: it takes
+        tens of ms, which a control step cannot spare)."""
         v, _ = self.model_speed(speed)
+        cached = self._margins.get(v)
+        if cached is None:
+            cached = self._margins[v] = self._compute_margins(speed, v)
+        return dict(cached)
+
+    def _compute_margins(self, speed: float, v: float) -> dict[str, float]:
         delay, rate_safe = self._loop_margins(self.field_gains(speed), v)
         precise_delay, precise_safe, blend_safe = delay, rate_safe, rate_safe  # one design
         settle = math.inf

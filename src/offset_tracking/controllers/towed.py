@@ -100,6 +100,7 @@ and ``towed_preview`` is ``optimal_preview``: each falls back to the mounted imp
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 from typing import ClassVar, Literal
@@ -439,6 +440,13 @@ class TowedPreview(OptimalPreview):
         super().prepare(path, speed, exact)
         if on and path is not None and self.rate_weight_for(speed, path) >= self.params.rate_weight:
             self._design_exact(False)
+        if (not exact and self.implement.towed is not None and self.params.field_grade and path is not None
+                and self.implement.side_shift is None):  # the field grade's first step, built now
+            with contextlib.suppress(np.linalg.LinAlgError):  # (the step says so)
+                _, _, g, _, _, slip, step = self._towed_field_design(speed)
+                self._field_tables(path, step, g, slip)
+                if self._inversion_on(path):
+                    self._nominal_feedforward(path, 0.0, speed, self.params.rate_weight, self.params.heading_weight)
 
     def rate_weight_for(self, speed: float, path) -> float:
         """ρ of the law without an estimate (module docstring): ``rate_weight`` on real
@@ -563,25 +571,31 @@ class TowedPreview(OptimalPreview):
             psi = math.remainder(heading - th2, math.tau)
         return x, y_w, heading, d, psi
 
+    def _towed_field_design(self, speed: float) -> tuple:
+        """The field grade's gains at ``speed`` (the last speed's kept): (K, n0, g, const,
+        f_r_sum, the slip gains, step); raises numpy.linalg.LinAlgError without an LQ solution."""
+        cached = self._towed_field_gains
+        if cached is not None and cached[0] == speed:
+            return cached[1]
+        towed, p = self.implement.towed, self.params
+        v, step = self.model_speed(speed)  # and the bend weights of the in-line lever
+        K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, v, self.actuator.time_constant,
+                                                       step, p.preview, p.rate_weight, p.heading_weight,
+                                                       p.use_curvature, self._cell_means())
+        slip = towed_slip_gains(self.geometry.wheelbase, towed, v, self.actuator.time_constant, step, p.preview,
+                                p.rate_weight, p.heading_weight)
+        design = (K, n0, g, const, f_r_sum, slip, step)
+        self._towed_field_gains = (speed, design)
+        return design
+
     def _steer_towed_field(self, obs: Observation) -> tuple[float, Status, str]:
         """The field grade (module docstring): the towed law on the state predicted over the dead
         time, the estimated slip previewed along the path."""
         towed, p, est, path = self.implement.towed, self.params, obs.estimate, obs.path
-        cached = self._towed_field_gains
-        if cached is not None and cached[0] == obs.speed:
-            K, n0, g, const, f_r_sum, slip, step = cached[1]
-        else:
-            speed, step = self.model_speed(obs.speed)  # and the bend weights of the in-line lever
-            try:
-                K, n0, g, const, f_r_sum = towed_preview_gains(self.geometry.wheelbase, towed, speed,
-                                                               self.actuator.time_constant, step, p.preview,
-                                                               p.rate_weight, p.heading_weight, p.use_curvature,
-                                                               self._cell_means())
-                slip = towed_slip_gains(self.geometry.wheelbase, towed, speed, self.actuator.time_constant, step,
-                                        p.preview, p.rate_weight, p.heading_weight)
-            except np.linalg.LinAlgError as exc:
-                return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
-            self._towed_field_gains = (obs.speed, (K, n0, g, const, f_r_sum, slip, step))
+        try:
+            K, n0, g, const, f_r_sum, slip, step = self._towed_field_design(obs.speed)
+        except np.linalg.LinAlgError as exc:
+            return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
         if not self._primed:  # the command in force when the law takes over (a moving start)
             self._primed = True
             if math.isfinite(est.last_command):
