@@ -84,3 +84,20 @@ def test_a_point_beyond_the_ends_projects_on_the_straight_extensions():
                                                              y0 - 2.0 * math.sin(th0) + 0.3 * math.cos(th0))
     assert foot == pytest.approx(-2.0, abs=1e-9) and lateral == pytest.approx(0.3, abs=1e-9)
     assert heading == pytest.approx(th0) and curvature == 0.0 and abs(along) < 1e-9
+
+
+@settings(max_examples=300, deadline=None)
+@given(s=st.floats(0.0, LENGTH), offset=st.floats(-0.4, 0.4), start=st.floats(-0.3, 0.3))
+def test_the_foot_near_a_known_one_is_the_projections_compiled_and_plain(s, offset, start):
+    """Newton from a foot point a few decimetres off (the field-grade laws' use): the compiled and
+    plain functions to the bit, and the foot the windowed projection finds, away from the U-turn
+    whose centre is 0.6 m off (where four steps from 0.3 m away need not converge)."""
+    x, y, th, _ = PATH.pose(s)
+    px, py = x - offset * math.sin(th), y + offset * math.cos(th)
+    args = (px, py, s + start, TABLE)
+    got = kernels.kernel("foot_near")(*args)
+    assert got == tuple(float(v) for v in kernels.foot_near(*args))
+    curvature = max(abs(PATH.curvature(v)) for v in np.linspace(s - 0.8, s + 0.8, 33))
+    if curvature < 0.5:
+        ref = PATH._project(px, py, s - 1.0, s + 1.0, s)
+        assert got[0] == pytest.approx(ref[0], abs=1e-7) and got[1] == pytest.approx(ref[1], abs=1e-9)

@@ -230,14 +230,4 @@ def local_projection(path: Path, x: float, y: float, s: float) -> tuple[float, f
     tuple of float
         (s, lateral error, path heading, curvature) at the foot point: m, m (left-positive), rad, 1/m.
     """
-    for _ in range(4):
-        px, py, th, c = path.pose(s)
-        dx, dy = x - px, y - py
-        cos_t, sin_t = math.cos(th), math.sin(th)
-        along = dx * cos_t + dy * sin_t
-        lat = dy * cos_t - dx * sin_t
-        if abs(along) < 1e-9:
-            return s, lat, th, c
-        s += along / max(1.0 - c * lat, 0.1)
-    px, py, th, c = path.pose(s)
-    return s, (y - py) * math.cos(th) - (x - px) * math.sin(th), th, c
+    return path.foot_near(x, y, s)

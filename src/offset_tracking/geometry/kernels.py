@@ -21,7 +21,7 @@ import numpy as np
 
 from .._jit import Kernels
 
-__all__ = ["kernel", "integrate_piece", "pose", "project", "warm_up"]
+__all__ = ["kernel", "integrate_piece", "pose", "project", "foot_near", "warm_up"]
 
 _nodes, _weights = np.polynomial.legendre.leggauss(5)
 #: The 5-node Gauss–Legendre rule on [0, 1] (weights summing to 1).
@@ -149,8 +149,26 @@ def project(x: float, y: float, lo: float, hi: float, hinted: bool, s_hint: floa
     return _refine(x, y, cand[best], a, b, table)
 
 
-_KERNELS = Kernels(globals(), ("integrate_piece", "pose", "_refine", "project"),
-                   calls={"pose": ("integrate_piece",), "_refine": ("pose",), "project": ("pose", "_refine")})
+def foot_near(x: float, y: float, s: float, table: np.ndarray) -> tuple[float, float, float, float]:
+    """The foot point of (x, y) near ``s`` by Newton's method on (P − Γ(s))·t(s) = 0 (four steps at
+    most, then the last one's foot): (s, lateral error, path heading, curvature) (see
+    :meth:`~.path.Path.foot_near`)."""
+    for _ in range(4):
+        px, py, th, c = pose(s, table)
+        dx, dy = x - px, y - py
+        cos_t, sin_t = math.cos(th), math.sin(th)
+        along = dx * cos_t + dy * sin_t
+        lat = dy * cos_t - dx * sin_t
+        if abs(along) < 1e-9:
+            return s, lat, th, c
+        s += along / max(1.0 - c * lat, 0.1)
+    px, py, th, c = pose(s, table)
+    return s, (y - py) * math.cos(th) - (x - px) * math.sin(th), th, c
+
+
+_KERNELS = Kernels(globals(), ("integrate_piece", "pose", "_refine", "project", "foot_near"),
+                   calls={"pose": ("integrate_piece",), "_refine": ("pose",), "project": ("pose", "_refine"),
+                          "foot_near": ("pose",)})
 
 
 def kernel(name: str):
@@ -160,7 +178,7 @@ def kernel(name: str):
     Parameters
     ----------
     name : str
-        "integrate_piece", "pose", "_refine" or "project".
+        "integrate_piece", "pose", "_refine", "project" or "foot_near".
 
     Returns
     -------
@@ -181,4 +199,5 @@ def warm_up() -> None:
     table = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
     kernel("pose")(0.5, table)
     kernel("project")(0.5, 0.1, 0.0, 1.0, True, 0.5, table)
+    kernel("foot_near")(0.5, 0.1, 0.4, table)
     _WARM.append(True)

@@ -713,6 +713,27 @@ class Path:
         s, lateral, _, _, _ = self._project(x, y, s_min, s_max, s_hint)
         return s, lateral
 
+    def foot_near(self, x: float, y: float, s: float) -> tuple[float, float, float, float]:
+        """Foot point of (x, y) near ``s`` by Newton's method on (P − Γ(s))·t(s) = 0 (at most four
+        steps), for a point a few decimetres from a known foot point (what the field-grade laws
+        use for the state predicted over the dead time); no window, no branch choice: use
+        :class:`~.tracker.PathTracker` for a point whose foot is not known.
+
+        Parameters
+        ----------
+        x, y : float
+            The point (m, world frame).
+        s : float
+            m, arc length to start from (a foot point near it).
+
+        Returns
+        -------
+        tuple of float
+            (s, lateral error, path heading, curvature) at the foot point: m, m (left-positive),
+            rad, 1/m.
+        """
+        return kernel("foot_near")(x, y, s, self._table)
+
     def _project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
                  s_hint: float | None = None) -> tuple[float, float, float, float, float]:
         """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
