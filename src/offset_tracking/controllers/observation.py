@@ -212,22 +212,20 @@ class Observer:
 
 
 def local_projection(path: Path, x: float, y: float, s: float) -> tuple[float, float, float, float]:
-    """Foot point of (x, y) near ``s`` by Newton's method on (P − Γ(s))·t(s) = 0, for a point that
-    moved a few decimetres from a known foot point (what the field-grade laws use for the state
-    predicted over the dead time).
+    """``path.foot_near(x, y, s)`` (:meth:`~offset_tracking.geometry.Path.foot_near`): the foot
+    point near a known one, by Newton's method, for the state the field-grade laws predict over
+    the dead time.
 
     Parameters
     ----------
     path : Path
         The reference path.
-    x, y : float
-        The point (m, world frame).
-    s : float
-        m, arc length to start from (a foot point near it).
+    x, y, s : float
+        The point (m, world frame) and the arc length (m) to start from.
 
     Returns
     -------
     tuple of float
-        (s, lateral error, path heading, curvature) at the foot point: m, m (left-positive), rad, 1/m.
+        (s, lateral error, path heading, curvature): m, m, rad, 1/m.
     """
     return path.foot_near(x, y, s)
