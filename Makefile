@@ -17,7 +17,7 @@ demo: $(STAMP)  ## end-to-end demo on the built-in paper-like scenario (figures 
 
 TEST_WORKERS ?= 2
 
-test: $(STAMP)  ## the whole test suite, on TEST_WORKERS processes, each test file in one of them
+test: $(STAMP)  ## the whole test suite, on TEST_WORKERS processes, each test file in one of them (0: in pytest's own)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 reproduce: $(STAMP)  ## the paper's two experiments: out/reproduce/report.md (about 2 min on 2 cores)

@@ -11,9 +11,11 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
 from offset_tracking.geometry import Path, arc, clothoid, straight
+from offset_tracking._jit import jit_enabled
 from offset_tracking.geometry import kernels
 
 pytest.importorskip("numba")
+needs_jit = pytest.mark.skipif(not jit_enabled(), reason="OFFSET_TRACKING_NO_JIT is set: nothing compiled to compare")
 
 # lines, arcs and clothoids (both kinds of piece), curvature jumps, and a tight U-turn (radius 0.6 m)
 PATH = Path.from_primitives([straight(6, "L1"), clothoid(4, 0.0, 0.25, "in"), arc(4, 4, "left", "C"),
@@ -28,6 +30,7 @@ def _plain(name):
     return getattr(kernels, name)
 
 
+@needs_jit
 @settings(max_examples=300, deadline=None)
 @given(s=st.floats(-3.0, LENGTH + 3.0))
 def test_the_compiled_pose_is_the_plain_one_to_the_bit(s):
@@ -35,6 +38,7 @@ def test_the_compiled_pose_is_the_plain_one_to_the_bit(s):
     assert compiled_pose(s, TABLE) == tuple(float(v) for v in _plain("pose")(s, TABLE))
 
 
+@needs_jit
 @settings(max_examples=300, deadline=None)
 @given(s=st.floats(0.0, LENGTH), offset=st.floats(-2.0, 2.0), back=st.floats(0.05, 3.0), ahead=st.floats(0.05, 5.0),
        hint=st.floats(-1.0, 1.0), hinted=st.booleans())
@@ -86,6 +90,7 @@ def test_a_point_beyond_the_ends_projects_on_the_straight_extensions():
     assert heading == pytest.approx(th0) and curvature == 0.0 and abs(along) < 1e-9
 
 
+@needs_jit
 @settings(max_examples=300, deadline=None)
 @given(s=st.floats(0.0, LENGTH), offset=st.floats(-0.4, 0.4), start=st.floats(-0.3, 0.3))
 def test_the_foot_near_a_known_one_is_the_projections_compiled_and_plain(s, offset, start):
@@ -101,3 +106,11 @@ def test_the_foot_near_a_known_one_is_the_projections_compiled_and_plain(s, offs
     if curvature < 0.5:
         ref = PATH._project(px, py, s - 1.0, s + 1.0, s)
         assert got[0] == pytest.approx(ref[0], abs=1e-7) and got[1] == pytest.approx(ref[1], abs=1e-9)
+
+
+@pytest.mark.parametrize("point, window", [((math.nan, 1.0), {}), ((1.0, math.nan), {"s_min": 0.0, "s_max": 5.0,
+                                                                                       "s_hint": 2.0}),
+                                           ((1.0, 0.5), {"s_min": math.nan})])
+def test_a_non_finite_point_or_window_is_refused_not_projected_to_nan(point, window):
+    with pytest.raises(ValueError):
+        PATH._project(*point, **window)

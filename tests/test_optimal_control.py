@@ -176,6 +176,22 @@ def test_a_build_does_not_touch_what_another_process_writes_in_the_build_folder(
     assert optimal_control.in_build_folder({})["jit_options"]["directory"] == str(tmp_path)
 
 
+def test_another_thread_outside_a_build_gets_the_shared_build_folder(tmp_path, monkeypatch):
+    """The build under way is this thread's: another thread asking for the build folder meanwhile
+    gets the shared one, not the private subfolder that the build removes when it ends."""
+    import threading
+
+    from offset_tracking.controllers import optimal_control
+
+    monkeypatch.setattr(optimal_control, "_build_folder", lambda: str(tmp_path))
+    seen = []
+    with optimal_control.building():
+        thread = threading.Thread(target=lambda: seen.append(optimal_control.in_build_folder({})))
+        thread.start()
+        thread.join(10)
+    assert seen[0]["jit_options"]["directory"] == str(tmp_path)
+
+
 def test_an_nmpc_problem_is_built_once_per_path_and_robot_in_a_process():
     a, b = SHORT.build_path(), SHORT.build_path()
     assert a is not b and a.fingerprint() == b.fingerprint()

@@ -220,5 +220,8 @@ def test_prepare_builds_what_the_field_grades_first_step_needs(name, plant, law)
     run = simulate(sc, law_)
     assert len(prepared) == 1 and prepared[0][1]  # the preview's sums at least
     assert len(run.log["t"]) >= 15 and run.statuses.get("ok", 0) > 0
-    for a, b in zip(prepared[0], built(), strict=True):
-        assert (a.keys() == b.keys()) if isinstance(a, dict) else (a is b)
+    for a, b in zip(prepared[0], built(), strict=True):  # the same entries, not rebuilt
+        if isinstance(a, dict):
+            assert a.keys() == b.keys() and all(a[k] is b[k] for k in a)
+        else:
+            assert a is b

@@ -60,13 +60,13 @@ def _build_folder() -> str:
     return folder
 
 
-_BUILDING: list[str] = []  # the private folder of the build under way in this process (building())
+_BUILDING = threading.local()  # .folder: the private folder of the build under way in this thread (building())
 
 
 def in_build_folder(options: dict) -> dict:
     """``options`` with the compiler's objects and libraries in a folder of the system's temporary
     directory (one per user, ``offset-tracking-casadi-UID``), not in the working directory; inside
-    :func:`building`, in that build's own subfolder.
+    :func:`building` (in the thread that entered it), in that build's own subfolder.
 
     Parameters
     ----------
@@ -78,7 +78,7 @@ def in_build_folder(options: dict) -> dict:
     dict
         A copy of ``options`` with the build folder set.
     """
-    folder = _BUILDING[-1] if _BUILDING else _build_folder()
+    folder = getattr(_BUILDING, "folder", None) or _build_folder()
     return {**options, "jit_cleanup": False,  # building() removes what the build wrote
             "jit_options": {**options.get("jit_options", {}), "directory": folder, "cleanup": False}}
 
@@ -94,13 +94,13 @@ def building() -> Iterator[None]:
     (a sweep's workers) neither see nor remove each other's files."""
     with _BUILD_LOCK:
         before, folder = os.getcwd(), tempfile.mkdtemp(prefix="build-", dir=_build_folder())
-        _BUILDING.append(folder)
-        os.chdir(folder)
         try:
+            _BUILDING.folder = folder
+            os.chdir(folder)
             yield
         finally:
             os.chdir(before)
-            _BUILDING.pop()
+            _BUILDING.folder = None
             # compiled and loaded (a loaded library stays mapped once its file is gone), so
             # nothing piles up run after run
             shutil.rmtree(folder, ignore_errors=True)

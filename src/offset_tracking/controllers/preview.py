@@ -800,11 +800,15 @@ class OptimalPreview(Law):
         return total
 
     def prepare(self, path, speed: float, exact: bool = False) -> None:
-        """Build the path's nominal (and decide ``feedforward``'s choice) and, for a field actuator
-        (dead time in the law's model), its slip response, the precise design's factor and the
-        stability margins the first step checks at ``speed``, before the first step: on a long
-        path they take up to a few tenths of a second (cached per path and vehicle in the
-        process; the margins per law and speed)."""
+        """Build the path's nominal (and decide ``feedforward``'s choice) and, where the field path
+        is expected (real sensors, ``exact`` false: an estimator unless it is turned off; or dead
+        time in the law's model with ``delay_compensation = "auto"``), what its first step reads:
+        the slip response, the precise design's factor, the stability margins it checks, the
+        preview's sums and the nominal's feed-forward tables at ``speed``, before the first step:
+        on a long path they take up to a few tenths of a second (cached per path and vehicle in
+        the process; the margins per law and speed). The step decides by what it is given (an
+        estimate): one that takes the field path unprepared (exact sensors with an estimator)
+        builds them then, as before."""
         # the field path runs with an estimate (real sensors: an estimator, unless turned off) or
         # with dead time to compensate: what its first step would compute otherwise, built now
         field = not exact or (self.actuator.dead_time > 0.0 and self.params.delay_compensation == "auto")

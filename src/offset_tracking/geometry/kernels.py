@@ -3,7 +3,9 @@
 A control step projects the robot and the implement on the path, and the simulator projects the
 true implement for its metrics: in plain Python each projection costs ~17 µs (a scan of the ~25
 samples of the tracking window, then Newton's iterations on the foot point, each a pose on a
-clothoid piece); compiled, about 1 µs. :class:`~.path.Path` calls these through :func:`kernel`.
+clothoid piece); compiled, about 2 µs (most of it the call). The plain functions, which index
+NumPy arrays, are slower than the list-based code they replaced (about 5 times): they are the
+fallback, not the fast path. :class:`~.path.Path` calls these through :func:`kernel`.
 
 The path is the array ``table`` of shape (6, n + 1) for n pieces: the knots' arc length, x, y and
 heading, then each piece's start curvature and curvature slope (the last column's two are 0).
@@ -144,6 +146,8 @@ def project(x: float, y: float, lo: float, hi: float, hinted: bool, s_hint: floa
         gap = abs(cand[i] - s_hint) if hinted else 0.0
         if best < 0 or gap < best_gap or (gap == best_gap and d2[i] < best_d2):
             best, best_gap, best_d2 = i, gap, d2[i]
+    if best < 0:  # every comparison false: a NaN point or window (the scan it replaced raised too)
+        raise ValueError("no local minimum of the distance in the window: a non-finite point or window")
     a = cand[max(best - 1, 0)]
     b = cand[min(best + 1, n - 1)]
     return _refine(x, y, cand[best], a, b, table)
@@ -193,7 +197,9 @@ _WARM: list[bool] = []
 def warm_up() -> None:
     """Call each compiled kernel once (compiling it, about 3 s, or loading it from the disk cache,
     about 0.5 s), so that the first projection of a control loop does not wait for it; once per
-    process (:class:`~.path.Path` calls it when a path is built)."""
+    process (:class:`~.path.Path` calls it when a path is built). For float arguments, what the
+    package passes: other types (an int, a float32, a 0-d array) compile again at their first
+    call."""
     if _WARM:
         return
     table = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
