@@ -2,8 +2,9 @@
 the paper's law measured in the same runs; and, for the record, what a filterpy EKF predict/update
 of the same size costs (why the filter is written by hand).
 
-Each configuration runs path1_rear_field (1160 steps) ``REPEATS`` times; the table keeps the run
-with the lowest median (the least disturbed by other work on the machine). Prints a Markdown table.
+Each configuration runs path1_rear_field (1160 steps) ``REPEATS`` times, the configurations in
+turn (a change of the machine's speed reaches them all); the table keeps each one's run with the
+lowest median (the least disturbed by other work on the machine). Prints a Markdown table.
 Run: python benchmarks/estimator_bench.py (``make bench`` runs it; BENCH_REPEATS sets the runs per
 configuration, default 5)
 """
@@ -25,23 +26,32 @@ REPEATS = int(os.environ.get("BENCH_REPEATS", "5"))
 
 
 def step_costs(sc, law: str) -> dict[str, float]:
-    best = None
+    """The per-step figures (µs) of one run of ``law`` on ``sc``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        run = simulate(sc, sc.build_controller(sc.params_for(law)))
+    est = run.estimates["seconds"] if run.estimates else np.zeros_like(run.controller_seconds)
+    total = est + run.controller_seconds
+    # the steps a fix arrived in (its age back to the latency): with an estimator, those that filter it
+    age = np.asarray(run.log["measurement_age"])
+    arrived = np.r_[False, np.diff(age) < 0]
+    return {"estimator": float(np.median(est) * 1e6), "law": float(np.median(run.controller_seconds) * 1e6),
+            "total": float(np.median(total) * 1e6), "p99": float(np.percentile(total, 99) * 1e6),
+            "fix_steps": float(np.median(total[arrived]) * 1e6) if arrived.any() else math.nan,
+            "other_steps": float(np.median(total[~arrived]) * 1e6), "first": float(total[0] * 1e6),
+            "worst": float(np.max(total) * 1e6)}
+
+
+def least_disturbed(configs: dict[str, tuple]) -> dict[str, dict[str, float]]:
+    """Each configuration (name → (scenario, law)) run ``REPEATS`` times, the configurations in
+    turn (so that a change of the machine's speed during the benchmark reaches them all alike);
+    for each, the run with the lowest median step."""
+    best: dict[str, dict[str, float]] = {}
     for _ in range(REPEATS):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            run = simulate(sc, sc.build_controller(sc.params_for(law)))
-        est = run.estimates["seconds"] if run.estimates else np.zeros_like(run.controller_seconds)
-        total = est + run.controller_seconds
-        # the steps a fix arrived in (its age back to the latency): with an estimator, those that filter it
-        age = np.asarray(run.log["measurement_age"])
-        arrived = np.r_[False, np.diff(age) < 0]
-        row = {"estimator": float(np.median(est) * 1e6), "law": float(np.median(run.controller_seconds) * 1e6),
-               "total": float(np.median(total) * 1e6), "p99": float(np.percentile(total, 99) * 1e6),
-               "fix_steps": float(np.median(total[arrived]) * 1e6) if arrived.any() else math.nan,
-               "other_steps": float(np.median(total[~arrived]) * 1e6), "first": float(total[0] * 1e6),
-               "worst": float(np.max(total) * 1e6)}
-        if best is None or row["total"] < best["total"]:
-            best = row
+        for name, (sc, law) in configs.items():
+            row = step_costs(sc, law)
+            if name not in best or row["total"] < best[name]["total"]:
+                best[name] = row
     return best
 
 
@@ -69,14 +79,14 @@ def filterpy_cost() -> float | None:
 
 def main() -> None:
     field = load_scenario("path1_rear_field")
-    rows = {
-        "optimal_predictive, raw sensors (no estimator)": step_costs(field.with_changes(estimator={"kind": "none"}),
-                                                                    "optimal_predictive"),
-        "optimal_predictive + estimator": step_costs(field, "optimal_predictive"),
-        "optimal_preview (field grade) + estimator": step_costs(field, "optimal_preview"),
-        "optimal_preview (field grade) + estimator, front": step_costs(
+    rows = least_disturbed({
+        "optimal_predictive, raw sensors (no estimator)": (field.with_changes(estimator={"kind": "none"}),
+                                                           "optimal_predictive"),
+        "optimal_predictive + estimator": (field, "optimal_predictive"),
+        "optimal_preview (field grade) + estimator": (field, "optimal_preview"),
+        "optimal_preview (field grade) + estimator, front": (
             field.with_changes(implement={"longitudinal": 2.0, "lateral": -0.5}), "optimal_preview"),
-    }
+    })
     ref = rows["optimal_predictive, raw sensors (no estimator)"]["total"]
     print(f"Per control step on path1_rear_field ({platform.machine()}, CPython {platform.python_version()}; "
           f"median of the least disturbed of {REPEATS} runs, µs):\n")

@@ -81,10 +81,10 @@ class Kernels:
         self.compiled: MutableMapping[str, Callable] = {}
 
     def __call__(self, name: str) -> Callable:
-        if name not in self.names:
-            raise ValueError(f"no kernel {name!r}")
         function = self.compiled.get(name)
         if function is None:
+            if name not in self.names:
+                raise ValueError(f"no kernel {name!r}")
             function = self._namespace[name]
             if jit_enabled():
                 if name in self._calls:
