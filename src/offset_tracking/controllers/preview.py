@@ -667,11 +667,14 @@ class OptimalPreview(Law):
         return (1.0 - f) * float(weights @ grid[i:i + n]) + f * float(weights @ grid[i + 1:i + n + 1])
 
     def _steer(self, obs: Observation) -> tuple[float, Status, str]:
-        field_grade = obs.estimate is not None or (self.actuator.dead_time > 0
-                                                    and self.params.delay_compensation == "auto")
-        if field_grade and obs.path is not None:
+        if self._field_grade(obs.estimate is not None) and obs.path is not None:
             return self._steer_field(obs)
         return self._steer_plain(obs)
+
+    def _field_grade(self, estimated: bool) -> bool:
+        """Whether a step takes the field path: with a state estimate (``estimated``), or with dead
+        time in the law's model to compensate (``delay_compensation = "auto"``)."""
+        return estimated or (self.actuator.dead_time > 0.0 and self.params.delay_compensation == "auto")
 
     def _steer_plain(self, obs: Observation) -> tuple[float, Status, str]:
         """The law on the observation as it is (no estimator, no dead time to compensate)."""
@@ -809,9 +812,9 @@ class OptimalPreview(Law):
         the process; the margins per law and speed). The step decides by what it is given (an
         estimate): one that takes the field path unprepared (exact sensors with an estimator)
         builds them then, as before."""
-        # the field path runs with an estimate (real sensors: an estimator, unless turned off) or
-        # with dead time to compensate: what its first step would compute otherwise, built now
-        field = not exact or (self.actuator.dead_time > 0.0 and self.params.delay_compensation == "auto")
+        # real sensors: an estimate expected (an estimator, unless turned off); what the field
+        # path's first step would compute otherwise, built now
+        field = self._field_grade(not exact)
         if field and self.params.precise_rate_scale != 1.0:
             self.precise_scale(speed)  # the precise design's factor (a bisection when it is raised)
         if field and self.implement.towed is None:  # (a towed law's field grade prepares its own)

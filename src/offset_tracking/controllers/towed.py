@@ -440,8 +440,7 @@ class TowedPreview(OptimalPreview):
         super().prepare(path, speed, exact)
         if on and path is not None and self.rate_weight_for(speed, path) >= self.params.rate_weight:
             self._design_exact(False)
-        if (not exact and self.implement.towed is not None and self.params.field_grade and path is not None
-                and self.implement.side_shift is None):  # the field grade's first step, built now
+        if self.implement.towed is not None and self._towed_field_grade(not exact, path):  # its first step, built now
             with contextlib.suppress(np.linalg.LinAlgError):  # (the step says so)
                 _, _, g, _, _, slip, step = self._towed_field_design(speed)
                 self._field_tables(path, step, g, slip)
@@ -513,8 +512,7 @@ class TowedPreview(OptimalPreview):
             return self._last, Status.INVALID_INPUT, f"hitch angle {obs.hitch_angle}: not measured, holding"
         if obs.estimate is not None and self._exact:  # the field grade keeps its own design
             self._design_exact(False)
-        if (self.params.field_grade and obs.estimate is not None and obs.path is not None
-                and self.implement.side_shift is None):
+        if self._towed_field_grade(obs.estimate is not None, obs.path):
             return self._steer_towed_field(obs)
         p = self.params
         try:
@@ -570,6 +568,11 @@ class TowedPreview(OptimalPreview):
                 th += h * omega
             psi = math.remainder(heading - th2, math.tau)
         return x, y_w, heading, d, psi
+
+    def _towed_field_grade(self, estimated: bool, path) -> bool:
+        """Whether a towed implement's step takes the field grade: ``field_grade``, a state
+        estimate (``estimated``), a path and no side-shift."""
+        return self.params.field_grade and estimated and path is not None and self.implement.side_shift is None
 
     def _towed_field_design(self, speed: float) -> tuple:
         """The field grade's gains at ``speed`` (the last speed's kept): (K, n0, g, const,

@@ -191,7 +191,7 @@ def kernel(name: str):
     return _KERNELS(name)
 
 
-_WARM: list[bool] = []
+_WARM = False
 
 
 def warm_up() -> None:
@@ -200,10 +200,11 @@ def warm_up() -> None:
     process (:class:`~.path.Path` calls it when a path is built). For float arguments, what the
     package passes: other types (an int, a float32, a 0-d array) compile again at their first
     call."""
+    global _WARM
     if _WARM:
         return
     table = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
     kernel("pose")(0.5, table)
     kernel("project")(0.5, 0.1, 0.0, 1.0, True, 0.5, table)
     kernel("foot_near")(0.5, 0.1, 0.4, table)
-    _WARM.append(True)
+    _WARM = True
