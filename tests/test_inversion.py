@@ -291,7 +291,7 @@ def test_the_slip_response_is_the_first_order_of_the_exact_nominal_with_slip(i_s
     halved, and for the field's slips at 2 m/s (~0.03–0.06 rad) it is within 6 mm / mrad, where the
     slip-free nominal is 2–7 cm / cmrad off. (The second order is mostly the slip's dependence on its own
     steering, k v² / L = 0.08 per rad of δ*.)"""
-    from offset_tracking.controllers.inversion import slip_response
+    from offset_tracking.controllers.inversion import nominal_for, slip_response
     path = Path.from_primitives([straight(12.0), clothoid(4.0, 0.0, 0.2), arc(5.0, 5.0 * (math.pi - 0.8), "left"),
                                  clothoid(4.0, 0.2, 0.0), straight(12.0)])
     imp = Implement(i_s, -0.5)
@@ -330,10 +330,16 @@ def test_the_slip_response_is_the_first_order_of_the_exact_nominal_with_slip(i_s
     y_p, th_p, d_p = _crab_turn(5.0, "left", imp, h, 0.0)
     y_m, th_m, d_m = _crab_turn(5.0, "left", imp, -h, 0.0)
     derivative = ((y_p - y_m) / (2 * h), (th_p - th_m) / (2 * h), (d_p - d_m) / (2 * h))
-    i, _ = steady.index(40.0)
-    row = steady.combined(i, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # per unit b_R
-    assert row[:3] == pytest.approx(derivative, abs=1e-5)
-    assert steady.combined(i, (0.0,) * 4 + (1.0, 0.0, 0.0, 0.0))[:3] == (0.0, 0.0, -1.0)  # per unit b_F
+    nominal = nominal_for(long_arc, imp, L, LIMIT)
+    s = steady.start + steady.step * round((40.0 - steady.start) / steady.step)  # a grid point
+
+    def change(coeffs):  # (Δy*, Δθ*, Δδ*) that Nominal.state adds for the coefficients
+        y, _, _, d, _, dth = nominal.state(s, 0.0, 0.0, steady, coeffs)
+        y_0, _, _, d_0, _, _ = nominal.state(s, 0.0, 0.0)
+        return y - y_0, dth, d - d_0
+
+    assert change((1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) == pytest.approx(derivative, abs=1e-5)  # per unit b_R
+    assert change((0.0,) * 4 + (1.0, 0.0, 0.0, 0.0)) == (0.0, 0.0, -1.0)  # per unit b_F
 
 
 @settings(max_examples=10, deadline=None)

@@ -3,7 +3,8 @@ scalar loop; to rounding where matrix products run, which compiled go to SciPy's
 NumPy's: the same bits with the wheels this project installs, not necessarily with other builds),
 the filter's update the textbook Kalman update, the Jacobian the model's derivative, and a whole
 field run the same with the plain functions as with the compiled ones (the path's kernels too,
-:mod:`offset_tracking.geometry.kernels`, tested in test_geometry_kernels.py)."""
+:mod:`offset_tracking.geometry.kernels`, tested in test_geometry_kernels.py, and the preview law's,
+:mod:`offset_tracking.controllers.kernels`, in test_controller_kernels.py)."""
 
 import math
 
@@ -12,6 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from offset_tracking.controllers import inversion
+from offset_tracking.controllers import kernels as controller_kernels
 from offset_tracking.estimation import kernels
 from offset_tracking.geometry import kernels as geometry_kernels
 from offset_tracking.plant.slip import GRAVITY
@@ -41,8 +44,11 @@ def test_the_compiled_propagation_is_the_plain_one_to_the_bit(th, d, slip, speed
     samples = np.sort(rng.uniform(0.0, 0.5, 4))
     args = (0.1, -0.2, th, d, 0.3, n, rest, speed, bool(seed % 2), *[s * 0.1 for s in slip], 0.3, -0.5)
     out_c, out_p = np.zeros(4), [0.0] * 4
-    got = kernels.kernel("propagate")(*args, times, values, 2, 0.05, CONSTANTS, samples, 0, out_c)
-    want = kernels.propagate(*args, times.tolist(), values.tolist(), 2, 0.05, CONSTANTS, samples.tolist(), 0, out_p)
+    # the compiled loop reads the first 30 of longer buffers (a NaN beyond them would show), the
+    # constants as an array, as the predictor passes them
+    padded_t, padded_v = np.r_[times, np.full(10, np.nan)], np.r_[values, np.full(10, np.nan)]
+    got = kernels.kernel("propagate")(*args, padded_t, padded_v, 30, 2, 0.05, np.array(CONSTANTS), samples, 0, out_c)
+    want = kernels.propagate(*args, times.tolist(), values.tolist(), 30, 2, 0.05, CONSTANTS, samples.tolist(), 0, out_p)
     assert got == want
     assert out_c.tolist()[:got[4]] == out_p[:got[4]]
 
@@ -143,6 +149,9 @@ def test_a_field_run_is_the_same_with_the_plain_functions(monkeypatch):
     monkeypatch.setenv("OFFSET_TRACKING_NO_JIT", "1")  # the plain functions, for the estimators built from now on
     monkeypatch.setattr(kernels._KERNELS, "compiled", {})
     monkeypatch.setattr(geometry_kernels._KERNELS, "compiled", {})  # the path's pose and projection too
+    monkeypatch.setattr(controller_kernels._KERNELS, "compiled", {})  # and the preview law's reads of the nominal
+    monkeypatch.setattr(inversion, "_CACHE", {})  # (a nominal holds the kernel it was built with)
+    monkeypatch.setattr(inversion, "_SLIP_CACHE", {})
     plain = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
     assert len(compiled.log["t"]) > 100
     for key in ("steering_command", "implement_error", "x", "y"):  # (the same bits with this project's wheels)

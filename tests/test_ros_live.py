@@ -46,14 +46,16 @@ STARTUP = 20.0  # s: the longest a node may take to be ready (it takes about 1 s
 
 @pytest.fixture(scope="module", autouse=True)
 def compiled_kernels():
-    """The path's and the estimator's Numba kernels compiled (on a fresh clone, 15–25 s) in this
-    process, into their disk cache, before any node starts: a node then loads them in about a
-    second, well within STARTUP."""
+    """The path's, the estimator's and the preview laws' Numba kernels compiled (on a fresh clone,
+    15–25 s) in this process, into their disk cache, before any node starts: a node then loads
+    them in about a second, well within STARTUP."""
+    from offset_tracking.controllers import kernels as controller_kernels
     from offset_tracking.estimation import kernels as estimation_kernels
     from offset_tracking.geometry import kernels as geometry_kernels
 
     geometry_kernels.warm_up()
     estimation_kernels.warm_up()
+    controller_kernels.warm_up()
 
 
 @pytest.fixture(scope="module")

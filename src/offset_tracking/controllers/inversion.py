@@ -40,6 +40,7 @@ import numpy as np
 
 from ..geometry.path import Path
 from ..plant.vehicle import Implement
+from .kernels import grid_index, kernel
 from .observation import local_projection
 
 __all__ = ["Nominal", "SlipResponse", "SLIP_BASIS", "stable_inversion", "nominal_for", "slip_response",
@@ -53,16 +54,7 @@ __all__ = ["Nominal", "SlipResponse", "SLIP_BASIS", "stable_inversion", "nominal
 STEP_SLOPE = 1.0
 
 
-def _grid_index(s: float, start: float, step: float, n: int) -> tuple[int, float]:
-    """(i, w): ``s`` between the points i and i + 1 of the grid ``start + step k`` (n points), at
-    weight w of i + 1; the end points beyond it."""
-    pos = (s - start) / step
-    if pos <= 0.0:
-        return 0, 0.0
-    if pos >= n - 1:
-        return n - 2, 1.0
-    i = int(pos)
-    return i, pos - i
+_NO_FLAT = np.zeros((24, 2))  # (no slip response)
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,22 +104,31 @@ class Nominal:
         rows = list(zip(self.lateral.tolist(), self.heading.tolist(), self.implement_heading.tolist(),
                         self.steering.tolist(), self.steering_slope.tolist(), self.advance.tolist()))
         object.__setattr__(self, "_rows", rows)
+        # the same rows as one array, for the compiled reads (:func:`.kernels.nominal_state`)
+        object.__setattr__(self, "_table", np.ascontiguousarray(np.array(rows).T))
+        object.__setattr__(self, "_state", kernel("nominal_state"))
 
     def at(self, s: float, path_heading: float) -> tuple[float, float, float, float]:
         """(y*, θ̃*, θ̃_2*, δ*) at O's arc length ``s``, the heading errors off ``path_heading``
         (the path's heading at s, rad) (linear interpolation; the end values beyond the grid, where
         the path runs straight and the nominal is at rest)."""
-        i, f = self._index(s)
-        g = 1.0 - f
-        y0, th0, th20, d0, _, _ = self._rows[i]
-        y1, th1, th21, d1, _, _ = self._rows[i + 1]
-        theta = g * th0 + f * th1
-        theta_2 = g * th20 + f * th21
-        return (g * y0 + f * y1, math.remainder(theta - path_heading, math.tau),
-                math.remainder(theta_2 - path_heading, math.tau), g * d0 + f * d1)
+        y, theta, theta_2, d, _, _ = self.state(s, 0.0, 0.0)
+        return y, math.remainder(theta - path_heading, math.tau), math.remainder(theta_2 - path_heading, math.tau), d
+
+    def state(self, s: float, half_step: float, lag: float, response: SlipResponse | None = None,
+              coeffs: tuple | None = None) -> tuple[float, float, float, float, float, float]:
+        """(y*, θ*, θ_2*, δ*, u*, Δθ*) at O's arc length ``s`` (:func:`.kernels.nominal_state`):
+        the headings unwrapped, u* = δ* + ``lag`` dδ*/dℓ at s − ``half_step`` ds/dℓ; with the slip
+        ``response`` and its ``coeffs`` (c_R,0..3, c_F,0..3), its first-order change added (Δθ*
+        that of both headings, not added)."""
+        if response is None or coeffs is None:
+            return self._state(self._table, self.start, self.step, s, half_step, lag, _NO_FLAT, 0.0, 1.0, False,
+                               0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return self._state(self._table, self.start, self.step, s, half_step, lag, response._flat, response.start,
+                           response.step, True, *coeffs)
 
     def _index(self, s: float) -> tuple[int, float]:
-        return _grid_index(s, self.start, self.step, len(self.lateral))
+        return grid_index(s, self.start, self.step, len(self.lateral))
 
     @property
     def steps(self) -> bool:
@@ -141,11 +142,7 @@ class Nominal:
 
     def command_at(self, s: float, lag: float) -> float:
         """u*(s) = δ*(s) + ``lag`` dδ*/dℓ at one arc length (:meth:`command`)."""
-        i, f = self._index(s)
-        g = 1.0 - f
-        _, _, _, d0, k0, _ = self._rows[i]
-        _, _, _, d1, k1, _ = self._rows[i + 1]
-        return g * d0 + f * d1 + lag * (g * k0 + f * k1)
+        return self.state(s, 0.0, lag)[4]
 
     @property
     def grid(self) -> np.ndarray:
@@ -405,8 +402,8 @@ class SlipResponse:
     nominal's own grid: for each basis q_j of :data:`SLIP_BASIS`, the change of (y*, θ*, δ*,
     dδ*/dℓ) per unit coefficient c_j of the rear axle's β_R (through the zero dynamics: the working
     point stays on the path), and of (δ*, dδ*/dℓ) per unit c_j of the front axle's β_F (δ* − β_F:
-    the front slip only asks for more steering). :meth:`combined` gives the change for given
-    coefficients at a grid point, from its 24 numbers held as plain floats.
+    the front slip only asks for more steering). :meth:`Nominal.state` adds the change for given
+    coefficients (:func:`.kernels.nominal_state`, reading the 24 rows as one array).
 
     A law adds Σ_j c_R,j (rear row)_j + Σ_j c_F,j (front row)_j to the nominal it regulates about,
     c from the estimator's slip model at the time: the slip's effect linearised about the nominal
@@ -424,22 +421,7 @@ class SlipResponse:
         # per grid point: y (rear, 4 bases), θ (rear, 4), δ (rear 4, front 4), dδ/dℓ (rear 4, front 4)
         r, f = self.rear, self.front
         flat = np.concatenate([r[:, 0], r[:, 1], r[:, 2], f[:, 0], r[:, 3], f[:, 1]])
-        object.__setattr__(self, "_rows", flat.T.tolist())
-
-    def index(self, s: float) -> tuple[int, float]:
-        """(i, w): O's arc length ``s`` lies between grid points i and i + 1, at weight w of i + 1
-        (the end points beyond the grid)."""
-        return _grid_index(s, self.start, self.step, len(self._rows))
-
-    def combined(self, i: int, coeffs: tuple) -> tuple[float, float, float, float]:
-        """(Δy*, Δθ*, Δδ*, Δ(dδ*/dℓ)) at grid point ``i`` for the coefficients (c_R,0..3,
-        c_F,0..3) of :data:`SLIP_BASIS`."""
-        a, b, c, d, e, f, g, h = coeffs
-        r = self._rows[i]
-        return (a * r[0] + b * r[1] + c * r[2] + d * r[3],
-                a * r[4] + b * r[5] + c * r[6] + d * r[7],
-                a * r[8] + b * r[9] + c * r[10] + d * r[11] + e * r[12] + f * r[13] + g * r[14] + h * r[15],
-                a * r[16] + b * r[17] + c * r[18] + d * r[19] + e * r[20] + f * r[21] + g * r[22] + h * r[23])
+        object.__setattr__(self, "_flat", np.ascontiguousarray(flat))
 
 
 def slip_response(path: Path, implement: Implement, wheelbase: float, steering_limit: float,

@@ -111,7 +111,6 @@ and read from tables, so a step costs what the curvature preview did.
 
 from __future__ import annotations
 
-import bisect
 import contextlib
 import functools
 import math
@@ -127,6 +126,7 @@ from ..plant.slip import GRAVITY
 from ..plant.vehicle import Implement, steady_turning_offset
 from .base import Law, LawParams, Observation, Status
 from .inversion import nominal_for, slip_response_for
+from .kernels import kernel, warm_up
 from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
@@ -579,6 +579,8 @@ class OptimalPreview(Law):
         self._slip_choice = None  # (path, whether the slip enters the nominal)
         self._precise = 0.0  # λ, the precise design's share
         self._primed = False
+        warm_up()  # the compiled reads of the nominal (:mod:`.kernels`), before the first step
+        self._feedforward_at = kernel("feedforward_at")
 
     def reset(self) -> None:
         super().reset()
@@ -737,14 +739,17 @@ class OptimalPreview(Law):
         are those of a zero-order hold over the step (O travels h = v T, its foot point h ds/dℓ),
         u*_k = u* half a step ahead, with u* = δ* + v τ dδ*/dℓ (the command that leads the lagged
         actuator onto δ*). With the slip's ``coeffs`` (:meth:`_slip_coefficients`), plus the slip
-        response's first-order change (:meth:`_with_slip`)."""
+        response's first-order change (:meth:`~.inversion.Nominal.state`)."""
         nominal = self._nominal(path)
-        y_n, th_n, th2_n, d_n = nominal.at(s, path_heading)
-        half = 0.5 * step * nominal.advance_at(s)
         v, _ = self.model_speed(speed)  # the speed the changes' table takes (above 0.05 m/s)
-        lag = v * self.actuator.time_constant
-        state = (y_n, th_n, th2_n, d_n, nominal.command_at(s - half, lag))
-        return state if coeffs is None else self._with_slip(path, state, coeffs, s, half, lag)
+        response = None if coeffs is None else self._slip_response(path)
+        y_n, theta, theta_2, d_n, u_n, dth = nominal.state(s, 0.5 * step, v * self.actuator.time_constant, response,
+                                                           coeffs)
+        th_n, th2_n = math.remainder(theta - path_heading, math.tau), math.remainder(theta_2 - path_heading, math.tau)
+        if response is not None:
+            th_n += dth
+            th2_n += dth
+        return y_n, th_n, th2_n, d_n, u_n
 
     def _nominal_feedforward(self, path, s: float, speed: float, rate_weight: float, heading_weight: float,
                              coeffs: tuple | None = None) -> float:
@@ -768,39 +773,23 @@ class OptimalPreview(Law):
             lag = v * self.actuator.time_constant
             zeros = np.zeros(len(f) - 1)
 
-            def sums(changes: np.ndarray) -> list[float]:
-                return np.correlate(np.concatenate([changes, zeros]), f, "valid").tolist()
+            def sums(changes: np.ndarray) -> np.ndarray:
+                return np.correlate(np.concatenate([changes, zeros]), f, "valid")
 
-            table = sums(nominal.command(at + half, lag) - nominal.command(at - half, lag))
+            columns = [sums(nominal.command(at + half, lag) - nominal.command(at - half, lag))]
             if coeffs is not None:  # the slip response's commands δ_j + lag slope_j, per basis
                 response, grid = self._slip_response(path), nominal.grid
-                columns = [sums(np.interp(at + half, grid, d + lag * k) - np.interp(at - half, grid, d + lag * k))
-                           for d, k in [(response.rear[j, 2], response.rear[j, 3]) for j in range(4)]
-                           + [(response.front[j, 0], response.front[j, 1]) for j in range(4)]]
-                table = [tuple(row) for row in zip(table, *columns)]
-            cached = (path, at.tolist(), table)
+                columns += [sums(np.interp(at + half, grid, d + lag * k) - np.interp(at - half, grid, d + lag * k))
+                            for d, k in [(response.rear[j, 2], response.rear[j, 3]) for j in range(4)]
+                            + [(response.front[j, 0], response.front[j, 1]) for j in range(4)]]
+            cached = (path, at, np.column_stack(columns))
             if len(self._nominal_tables) >= 8:
                 self._nominal_tables.clear()
             self._nominal_tables[key] = cached
         _, at, table = cached
-        if s <= at[0] or s >= at[-1]:
-            return 0.0
-        j = bisect.bisect_right(at, s) - 1  # np.interp's arithmetic, on plain floats
-        w = (s - at[j]) / (at[j + 1] - at[j])
         if coeffs is None:
-            return (table[j + 1] - table[j]) / (at[j + 1] - at[j]) * (s - at[j]) + table[j]
-        r0, r1 = table[j], table[j + 1]
-        c1, c2, c3, c4, c5, c6, c7, c8 = coeffs  # (written out: Σ c_k (r0_k + w (r1_k − r0_k)) in order)
-        total = r0[0] + w * (r1[0] - r0[0])
-        total += c1 * (r0[1] + w * (r1[1] - r0[1]))
-        total += c2 * (r0[2] + w * (r1[2] - r0[2]))
-        total += c3 * (r0[3] + w * (r1[3] - r0[3]))
-        total += c4 * (r0[4] + w * (r1[4] - r0[4]))
-        total += c5 * (r0[5] + w * (r1[5] - r0[5]))
-        total += c6 * (r0[6] + w * (r1[6] - r0[6]))
-        total += c7 * (r0[7] + w * (r1[7] - r0[7]))
-        total += c8 * (r0[8] + w * (r1[8] - r0[8]))
-        return total
+            return self._feedforward_at(at, table, s, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return self._feedforward_at(at, table, s, True, *coeffs)  # Σ c_k (r0_k + w (r1_k − r0_k)), in order
 
     def prepare(self, path, speed: float, exact: bool = False) -> None:
         """Build the path's nominal (and decide ``feedforward``'s choice) and, where the field path
@@ -876,27 +865,6 @@ class OptimalPreview(Law):
         k_r, k_f = est.rear_gain, est.front_gain
         return (est.rear_offset, k_r * GRAVITY * ny, -k_r * GRAVITY * nx, -k_r * v2_l,
                 est.front_offset, k_f * GRAVITY * ny, -k_f * GRAVITY * nx, -k_f * v2_l)
-
-    def _with_slip(self, path, nominal: tuple, coeffs: tuple, s: float, half: float, lag: float) -> tuple:
-        """The nominal state ``nominal`` plus the slip response's first-order change, (y*, θ̃*, θ̃_2*,
-        δ*) at ``s`` and u*_(k−1) = δ* + ``lag`` dδ*/dℓ at s − ``half`` (as :meth:`_nominal_state`)."""
-        response = self._slip_response(path)
-        y_n, th_n, th2_n, d_n, u_n = nominal
-        i, w = response.index(s)
-        row0, row1 = response.combined(i, coeffs), response.combined(i + 1, coeffs)
-        g = 1.0 - w
-        dth = g * row0[1] + w * row1[1]
-        y_n += g * row0[0] + w * row1[0]
-        th_n += dth
-        th2_n += dth
-        d_n += g * row0[2] + w * row1[2]
-        j, w = response.index(s - half)
-        if j == i - 1:  # half a step back is in the cell before (the usual case): its upper row is known
-            row0, row1 = response.combined(j, coeffs), row0
-        elif j != i:
-            row0, row1 = response.combined(j, coeffs), response.combined(j + 1, coeffs)
-        u_n += (1.0 - w) * (row0[2] + lag * row0[3]) + w * (row1[2] + lag * row1[3])
-        return y_n, th_n, th2_n, d_n, u_n
 
     def _nominal_gains(self, speed: float, step: float, rate_weight: float, heading_weight: float) -> np.ndarray:
         """The preview gains of the nominal's command changes (:func:`nominal_gains`) of this law's

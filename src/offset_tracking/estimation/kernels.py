@@ -54,17 +54,18 @@ def _lapack_dposv():
 _DPOSV, _LAPACK_INT = _lapack_dposv()
 
 
-def propagate(x, y, th, d, t0, n, rest, speed, use_slip, b_r, k_r, b_f, k_f, gnx, gny, times, values, k, initial,
+def propagate(x, y, th, d, t0, n, rest, speed, use_slip, b_r, k_r, b_f, k_f, gnx, gny, times, values, nk, k, initial,
               constants, samples, si, out):
     """The models run forward (:meth:`~offset_tracking.estimation.Predictor.run`): ``n`` steps of
-    h from ``t0`` (the last one ``rest`` long), the commands (``times``, ``values``) read from
-    index ``k`` on (−1: the ``initial`` command), the actuator's angle at each of
+    h from ``t0`` (the last one ``rest`` long), the first ``nk`` commands (``times``, ``values``:
+    longer buffers are read only that far) from index ``k`` on (−1: the ``initial`` command), the
+    actuator's angle at each of
     ``samples[si:]`` that falls in the run written to ``out``. ``constants``: (h, δ_max, dead
     band, rate limit, dead time, e^(−h/τ), the mean's factor (τ/h)(1 − e^(−h/τ)), τ, L); g n_x,
     g n_y the terrain's. Returns (X, Y, θ, δ, the number of angles written)."""
-    h, limit, band, max_rate, dead, decay, mean_factor, tc, L = constants
+    h, limit, band, max_rate, dead = constants[0], constants[1], constants[2], constants[3], constants[4]
+    decay, mean_factor, tc, L = constants[5], constants[6], constants[7], constants[8]
     tan, cos, sin = math.tan, math.cos, math.sin
-    nk = len(times)
     u = values[k] if k >= 0 else initial
     # the next command's time (inf: none), the command clipped to the limit
     next_t = times[k + 1] if k + 1 < nk else math.inf
@@ -291,8 +292,8 @@ def warm_up() -> None:
         return
     P, v = np.eye(9) * 1e-4, np.zeros(9)
     kernel("propagate")(0.0, 0.0, 0.0, 0.0, 0.0, 2, 0.01, 1.0, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(1),
-                        np.zeros(1), 0, 0.0, (0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5), np.empty(0), 0,
-                        np.empty(0))
+                        np.zeros(1), 1, 0, 0.0, np.array([0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5]), np.empty(0),
+                        0, np.empty(0))
     Phi = kernel("transition")(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.5, 0.0, 0.0, -1.0, True, 9, 0.1)
     kernel("propagate_covariance")(P, Phi, P, 0.1, v)
     kernel("propagate_covariance")(P, Phi, P, 0.1, np.empty(0))

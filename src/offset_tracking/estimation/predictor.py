@@ -54,6 +54,8 @@ class Predictor:
                            self._decay, self._mean_factor, float(tc), self.wheelbase)
         self._kernel = kernel("propagate")
         self._compiled = self._kernel is not propagate  # (then it reads the commands from arrays)
+        if self._compiled:  # (an array's type is read faster than a tuple's at each call)
+            self._constants = np.array(self._constants)
         self.reset(initial_command)
 
     def reset(self, initial_command: float = 0.0) -> None:
@@ -69,6 +71,7 @@ class Predictor:
         self._values: list[float] = []
         if self._compiled:  # the same, as arrays for the compiled loop (rows: times, values)
             self._buffer = np.empty((2, 64))
+            self._rows = (self._buffer[0], self._buffer[1])  # (the whole rows: a slice per call costs more)
 
     @property
     def last_command(self) -> float:
@@ -98,6 +101,7 @@ class Predictor:
             n = len(self._times)
             if n > self._buffer.shape[1]:
                 self._buffer = np.concatenate([self._buffer, np.empty_like(self._buffer)], axis=1)
+                self._rows = (self._buffer[0], self._buffer[1])
             self._buffer[0, n - 1] = t
             self._buffer[1, n - 1] = u
 
@@ -181,13 +185,13 @@ class Predictor:
                 si += 1
         left = len(samples) - si if samples else 0
         if self._compiled:  # the compiled loop reads arrays
-            nk = len(times)
-            commands = (self._buffer[0, :nk], self._buffer[1, :nk])
+            commands = self._rows
             samples, out = (np.array(samples, dtype=float), np.empty(left)) if left else (_NO_SAMPLES, _NO_SAMPLES)
         else:
             commands, samples, out = (times, self._values), samples or (), [0.0] * left
         x, y, th, d, m = self._kernel(x, y, th, d, t0, n, rest, speed, slip is not None, b_r, k_r, b_f, k_f, gnx, gny,
-                                      *commands, k, self.initial_command, self._constants, samples, si, out)
+                                      *commands, len(times), k, self.initial_command, self._constants, samples, si,
+                                      out)
         if m:
             sampled.extend(out[:m].tolist() if self._compiled else out[:m])
         return x, y, th, d

@@ -1,0 +1,104 @@
+"""The preview laws' compiled reads of the nominal: the same as the plain functions to the bit, and
+the interpolation they document, checked against NumPy's ``np.interp`` of the nominal's and the
+slip response's own arrays."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from offset_tracking._jit import jit_enabled
+from offset_tracking.controllers import kernels
+from offset_tracking.controllers.inversion import nominal_for, slip_response_for
+from offset_tracking.geometry import Path, arc, clothoid, straight
+from offset_tracking.plant.vehicle import Implement
+
+pytest.importorskip("numba")
+needs_jit = pytest.mark.skipif(not jit_enabled(), reason="OFFSET_TRACKING_NO_JIT is set: nothing compiled to compare")
+
+L, LIMIT = 1.2, 0.6
+PATH = Path.from_primitives([straight(6.0), clothoid(3.0, 0.0, 0.2), arc(5.0, 6.0, "left"), clothoid(3.0, 0.2, 0.0),
+                             straight(6.0)])
+IMPLEMENT = Implement(-1.5, 0.3)
+NOMINAL = nominal_for(PATH, IMPLEMENT, L, LIMIT)
+RESPONSE = slip_response_for(PATH, IMPLEMENT, L, LIMIT)
+COEFFS = st.tuples(*[st.floats(-0.05, 0.05)] * 8)
+
+
+def _state(function, s, half_step, lag, slip, coeffs):
+    flat, start, step = (RESPONSE._flat, RESPONSE.start, RESPONSE.step) if slip else (np.zeros((24, 2)), 0.0, 1.0)
+    return function(NOMINAL._table, NOMINAL.start, NOMINAL.step, s, half_step, lag, flat, start, step, slip, *coeffs)
+
+
+@needs_jit
+@settings(max_examples=300, deadline=None)
+@given(s=st.floats(-2.0, PATH.length + 2.0), half_step=st.floats(0.0, 0.1), lag=st.floats(0.0, 0.5),
+       slip=st.booleans(), coeffs=COEFFS)
+def test_the_compiled_nominal_state_is_the_plain_one_to_the_bit(s, half_step, lag, slip, coeffs):
+    compiled = kernels.kernel("nominal_state")
+    assert compiled is not kernels.nominal_state
+    got = _state(compiled, s, half_step, lag, slip, coeffs)
+    assert got == tuple(float(v) for v in _state(kernels.nominal_state, s, half_step, lag, slip, coeffs))
+
+
+@settings(max_examples=200, deadline=None)
+@given(s=st.floats(0.5, PATH.length - 0.5), half_step=st.floats(0.0, 0.1), lag=st.floats(0.0, 0.5), coeffs=COEFFS)
+def test_the_nominal_state_interpolates_the_nominal_and_its_slip_response(s, half_step, lag, coeffs):
+    """y*, θ*, θ_2*, δ* at s, u* = δ* + lag dδ*/dℓ at s − half_step ds/dℓ, each plus Σ c_j times the
+    slip response's row (the front axle's for δ* and its slope too), by ``np.interp``."""
+    grid = NOMINAL.grid
+    at = lambda values, where: float(np.interp(where, grid, values))  # noqa: E731
+    y, th, th2, d, u, dth = NOMINAL.state(s, half_step, lag, RESPONSE, coeffs)
+    back = s - half_step * at(NOMINAL.advance, s)
+    r_grid = RESPONSE.start + RESPONSE.step * np.arange(RESPONSE.rear.shape[2])
+    c_r, c_f = coeffs[:4], coeffs[4:]
+
+    def slip(q_rear, q_front, where):
+        total = sum(c * np.interp(where, r_grid, RESPONSE.rear[j, q_rear]) for j, c in enumerate(c_r))
+        if q_front is not None:
+            total += sum(c * np.interp(where, r_grid, RESPONSE.front[j, q_front]) for j, c in enumerate(c_f))
+        return float(total)
+
+    want = (at(NOMINAL.lateral, s) + slip(0, None, s), at(NOMINAL.heading, s), at(NOMINAL.implement_heading, s),
+            at(NOMINAL.steering, s) + slip(2, 0, s),
+            at(NOMINAL.steering, back) + lag * at(NOMINAL.steering_slope, back)
+            + slip(2, 0, back) + lag * slip(3, 1, back),
+            slip(1, None, s))
+    assert (y, th, th2, d, u, dth) == pytest.approx(want, abs=1e-12)
+    # without the response: the nominal alone, and Nominal.at the heading errors off the path's
+    y_0, th_0, th2_0, d_0, u_0, dth_0 = NOMINAL.state(s, half_step, lag)
+    assert (y_0, d_0, dth_0) == pytest.approx((at(NOMINAL.lateral, s), at(NOMINAL.steering, s), 0.0), abs=1e-12)
+    heading = PATH.pose(s)[2]
+    assert NOMINAL.at(s, heading)[1] == pytest.approx(math.remainder(th_0 - heading, math.tau), abs=1e-15)
+
+
+def _table(rng, n, columns):
+    at = np.cumsum(rng.uniform(0.01, 0.2, n))
+    return at, rng.normal(size=(n, columns))
+
+
+@needs_jit
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), where=st.floats(-0.5, 1.5), slip=st.booleans(), coeffs=COEFFS)
+def test_the_compiled_feedforward_read_is_the_plain_one_to_the_bit(seed, where, slip, coeffs):
+    at, table = _table(np.random.default_rng(seed), 40, 9)
+    s = at[0] + where * (at[-1] - at[0])
+    compiled = kernels.kernel("feedforward_at")
+    assert compiled(at, table, s, slip, *coeffs) == float(kernels.feedforward_at(at, table, s, slip, *coeffs))
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), where=st.floats(-0.5, 1.5), coeffs=COEFFS)
+def test_the_feedforward_read_interpolates_its_table(seed, where, coeffs):
+    """Column 0 plus Σ c_k column k, each by ``np.interp`` over ``at``; 0 outside the table; one
+    column only without the slip."""
+    at, table = _table(np.random.default_rng(seed), 40, 9)
+    s = at[0] + where * (at[-1] - at[0])
+    inside = at[0] < s < at[-1]
+    want = np.interp(s, at, table[:, 0]) + sum(c * np.interp(s, at, table[:, k + 1]) for k, c in enumerate(coeffs))
+    fn = kernels.kernel("feedforward_at")
+    assert fn(at, table, s, True, *coeffs) == pytest.approx(want if inside else 0.0, abs=1e-12)
+    assert fn(at, table[:, :1].copy(), s, False, *coeffs) == pytest.approx(
+        np.interp(s, at, table[:, 0]) if inside else 0.0, abs=1e-12)
