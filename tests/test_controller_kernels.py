@@ -102,3 +102,19 @@ def test_the_feedforward_read_interpolates_its_table(seed, where, coeffs):
     assert fn(at, table, s, True, *coeffs) == pytest.approx(want if inside else 0.0, abs=1e-12)
     assert fn(at, table[:, :1].copy(), s, False, *coeffs) == pytest.approx(
         np.interp(s, at, table[:, 0]) if inside else 0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_nan_arc_length_raises_instead_of_reading_anywhere(compiled):
+    """As the plain code's int(nan) did: the law's step then reports invalid input (unchecked, the
+    compiled read would index the tables at an undefined place)."""
+    state = kernels.kernel("nominal_state") if compiled else kernels.nominal_state
+    read = kernels.kernel("feedforward_at") if compiled else kernels.feedforward_at
+    with pytest.raises(ValueError, match="NaN arc length"):
+        _state(state, math.nan, 0.05, 0.1, True, (0.0,) * 8)
+    at, table = _table(np.random.default_rng(0), 10, 9)
+    with pytest.raises(ValueError, match="NaN arc length"):
+        read(at, table, math.nan, True, *(0.0,) * 8)
+    # an infinite one reads the ends, as before
+    assert _state(state, math.inf, 0.0, 0.0, False, (0.0,) * 8)[0] == NOMINAL.lateral[-1]
+    assert read(at, table, math.inf, False, *(0.0,) * 8) == 0.0

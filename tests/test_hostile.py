@@ -244,6 +244,34 @@ def test_a_single_outlier_fix_does_not_end_a_run(monkeypatch, estimator):
     assert run.metrics["all"]["max_abs"] < 0.3
 
 
+def test_a_nan_pose_in_one_step_does_not_stick_in_the_preview_laws_prediction():
+    """The field grade without an estimator predicts over the dead time from the raw pose and the
+    commands it sent. One observation whose pose is NaN (a hand-built or replayed one: its errors
+    finite) is refused that step; no NaN enters the commands it predicts with, and the run goes
+    on (the compiled reads of the nominal raise on a NaN arc length, as the plain code did)."""
+    from offset_tracking.scenario.plants import with_plant
+
+    sc = with_plant(load_scenario("path1_rear"), "field_slope").with_changes(estimator={"kind": "none"})
+    law = sc.build_controller(sc.params_for("optimal_preview"))
+    original, calls = law.compute, {"n": 0}
+
+    def compute(obs):
+        calls["n"] += 1
+        if calls["n"] == 300:
+            obs.position_x = math.nan
+        return original(obs)
+
+    law.compute = compute
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        run = simulate(sc, law)
+    status = list(run.log["status"])
+    assert status[299] == "invalid_input" and status[300:310] == ["ok"] * 10
+    assert run.termination == "end" and run.statuses["invalid_input"] == 1
+    assert law._predictor is not None and all(math.isfinite(u) for u in law._predictor._values)
+    assert run.metrics["all"]["max_abs"] < 0.3
+
+
 def test_the_log_counts_every_status():
     run = simulate(load_scenario("path1_rear_field"))
     assert sum(run.statuses.values()) == len(run.log["t"])

@@ -159,7 +159,9 @@ def test_steady_state_shift_puts_the_working_point_on_the_circle(c, i_s, i_y):
     # the working point in the frame of the centre: the axle at (0, −sign r0), heading +x
     wx, wy = i_s, -sign * r0 + i_y
     assert math.hypot(wx, wy) == pytest.approx(radius, abs=1e-9)
-    assert math.tan(wheelbase * c + dd) / wheelbase == pytest.approx(sign / r0, rel=1e-9)
+    # (as an angle: with the axle near the circle's centre, r0 → 0, tan δ / L is ~1e7 and its
+    # rounding ~1e-9 relative; the angle itself is well conditioned)
+    assert wheelbase * c + dd == pytest.approx(math.atan(wheelbase * sign / r0), abs=1e-12)
 
 
 def test_steady_state_shift_vanishes_on_a_straight_and_to_first_order():

@@ -7,11 +7,12 @@ nominal reads the nominal state at O's foot point, the slip response's first-ord
 a table along the path. Written as methods on plain floats those reads were about 15 µs of the
 step (a dozen Python calls); compiled, one call each.
 
-Each function does the same floating-point operations in the same order as the methods it
-serves (:meth:`~.inversion.Nominal.at`, :meth:`~.inversion.Nominal.advance_at`,
-:meth:`~.inversion.Nominal.command_at`, :meth:`~.inversion.SlipResponse.combined`,
-``OptimalPreview._with_slip`` and the table read of ``OptimalPreview._nominal_feedforward``), so
-that the compiled and the plain versions give the same bits (tested over random inputs).
+Each function does the same floating-point operations in the same order as the Python methods
+it replaced (the nominal's and the slip response's interpolation, the slip response's sums per
+basis, and the table read of ``OptimalPreview._nominal_feedforward``; the same bits on whole
+runs), and the compiled and the plain versions give the same bits (tested over random inputs).
+A NaN arc length raises ValueError, as the plain code's ``int(nan)`` did, so that the law's step
+reports invalid input instead of carrying a NaN on.
 :func:`kernel` returns the compiled one (cached on disk next to this file), or the plain function
 with ``OFFSET_TRACKING_NO_JIT=1`` set or without Numba (:mod:`offset_tracking._jit`).
 
@@ -22,6 +23,7 @@ The heading errors are wrapped by the caller (``math.remainder``, which Numba do
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -34,6 +36,8 @@ def grid_index(s, start, step, n):
     """(i, w): ``s`` between the points i and i + 1 of the grid ``start + step k`` (n points), at
     weight w of i + 1; the end points beyond it."""
     pos = (s - start) / step
+    if math.isnan(pos):  # (as int(nan) in the plain code: the law's step reports invalid input)
+        raise ValueError("the nominal read at a NaN arc length")
     if pos <= 0.0:
         return 0, 0.0
     if pos >= n - 1:
@@ -116,7 +120,10 @@ def nominal_state(table, start, step, s, half_step, lag, flat, r_start, r_step, 
 def feedforward_at(at, table, s, use_slip, c1, c2, c3, c4, c5, c6, c7, c8):
     """Σ f_i Δu*_(k+i) at O's arc length ``s`` from the table ``table`` (rows at the arc lengths
     ``at``, increasing): column 0 the nominal's, columns 1–8 the slip response's per basis,
-    weighted by ``c1`` … ``c8`` with ``use_slip``; linear interpolation, 0 outside the table."""
+    weighted by ``c1`` … ``c8`` with ``use_slip``; linear interpolation, 0 outside the table.
+    Raises ValueError at a NaN ``s``."""
+    if math.isnan(s):
+        raise ValueError("the feed-forward read at a NaN arc length")
     if s <= at[0] or s >= at[-1]:
         return 0.0
     j = np.searchsorted(at, s, side="right") - 1  # (bisect.bisect_right)
