@@ -118,3 +118,15 @@ def test_a_nan_arc_length_raises_instead_of_reading_anywhere(compiled):
     # an infinite one reads the ends, as before
     assert _state(state, math.inf, 0.0, 0.0, False, (0.0,) * 8)[0] == NOMINAL.lateral[-1]
     assert read(at, table, math.inf, False, *(0.0,) * 8) == 0.0
+
+
+@needs_jit
+def test_integer_arguments_reuse_the_compiled_float_version():
+    """``Nominal.at``/``command_at``/``state`` pass floats: an int from a caller does not compile
+    another version of the kernel (about a second at its first call)."""
+    compiled = kernels.kernel("nominal_state")
+    NOMINAL.at(3.0, 0.0)
+    before = list(compiled.signatures)
+    assert NOMINAL.at(3, 0) == NOMINAL.at(3.0, 0.0)
+    assert NOMINAL.command_at(2, 1) == NOMINAL.command_at(2.0, 1.0)
+    assert list(compiled.signatures) == before

@@ -107,6 +107,7 @@ class Nominal:
         # the same rows as one array, for the compiled reads (:func:`.kernels.nominal_state`)
         object.__setattr__(self, "_table", np.ascontiguousarray(np.array(rows).T))
         object.__setattr__(self, "_state", kernel("nominal_state"))
+        object.__setattr__(self, "_grid", (float(self.start), float(self.step)))  # (floats: one compiled version)
 
     def at(self, s: float, path_heading: float) -> tuple[float, float, float, float]:
         """(y*, θ̃*, θ̃_2*, δ*) at O's arc length ``s``, the heading errors off ``path_heading``
@@ -121,11 +122,13 @@ class Nominal:
         the headings unwrapped, u* = δ* + ``lag`` dδ*/dℓ at s − ``half_step`` ds/dℓ; with the slip
         ``response`` and its ``coeffs`` (c_R,0..3, c_F,0..3), its first-order change added (Δθ*
         that of both headings, not added)."""
+        start, step = self._grid
+        s, half_step, lag = float(s), float(half_step), float(lag)  # (an int would compile another version)
         if response is None or coeffs is None:
-            return self._state(self._table, self.start, self.step, s, half_step, lag, _NO_FLAT, 0.0, 1.0, False,
+            return self._state(self._table, start, step, s, half_step, lag, _NO_FLAT, 0.0, 1.0, False,
                                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        return self._state(self._table, self.start, self.step, s, half_step, lag, response._flat, response.start,
-                           response.step, True, *coeffs)
+        return self._state(self._table, start, step, s, half_step, lag, response._flat, float(response.start),
+                           float(response.step), True, *coeffs)
 
     def _index(self, s: float) -> tuple[int, float]:
         return grid_index(s, self.start, self.step, len(self.lateral))
