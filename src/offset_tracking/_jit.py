@@ -1,7 +1,8 @@
 """Compiling the project's inner loops with Numba, or not.
 
-:func:`compiled` is how :mod:`offset_tracking.geometry.kernels` and
-:mod:`offset_tracking.estimation.kernels` compile their plain functions: Numba's
+:func:`compiled` is how :mod:`offset_tracking.geometry.kernels`,
+:mod:`offset_tracking.estimation.kernels` and :mod:`offset_tracking.controllers.kernels` compile
+their plain functions (through a :class:`Kernels` registry each): Numba's
 ``njit(cache=True, nogil=True)`` (compiled at the first call and cached on disk next to the
 module), or the plain function itself with ``OFFSET_TRACKING_NO_JIT=1`` set or where Numba is
 not installed.
@@ -81,6 +82,9 @@ class Kernels:
         self.compiled: MutableMapping[str, Callable] = {}
 
     def __call__(self, name: str) -> Callable:
+        """The kernel ``name``: compiled at its first request (cached on disk by Numba), or the
+        plain function when :func:`jit_enabled` is false; ValueError for a name not in ``names``.
+        Each kernel module binds its registry as its ``kernel``."""
         function = self.compiled.get(name)
         if function is None:
             if name not in self.names:

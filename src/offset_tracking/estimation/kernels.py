@@ -22,6 +22,7 @@ two libraries may differ in the last bits (the tests allow 1e-12 relative there)
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 
 import numpy as np
@@ -248,22 +249,6 @@ def update(P, innov, R, gyro, dt, C, var0, residual, var, gate):
     return code, P, dx
 
 
-def kernel(name: str):
-    """The function ``name`` of this module compiled by Numba (at its first call; cached on
-    disk), or the plain function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba.
-
-    Parameters
-    ----------
-    name : str
-        "propagate", "transition", "propagate_covariance" or "update".
-
-    Returns
-    -------
-    callable
-    """
-    return _KERNELS(name)
-
-
 def _with_dposv_symbol(function):
     """``function`` with its global ``_DPOSV`` the external symbol ``offset_tracking_dposv``,
     registered with LLVM as SciPy's dposv: compiled code that calls it can be cached on disk (a
@@ -280,16 +265,16 @@ def _with_dposv_symbol(function):
 _KERNELS = Kernels(globals(), ("propagate", "transition", "propagate_covariance", "update"),
                    prepare={"update": _with_dposv_symbol})
 
+#: ``kernel(name)``: the function ``name`` of this module ("propagate", "transition",
+#: "propagate_covariance", "update") compiled by Numba at its first call and cached on disk, or the
+#: plain function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba (:class:`~offset_tracking._jit.Kernels`).
+kernel = _KERNELS
 
-_WARM = False
 
-
+@functools.cache
 def warm_up() -> None:
     """Call each compiled kernel once on small inputs (compiling it, or loading it from the disk
     cache), so that the first control step does not wait for it; once per process."""
-    global _WARM
-    if _WARM:
-        return
     P, v = np.eye(9) * 1e-4, np.zeros(9)
     kernel("propagate")(0.0, 0.0, 0.0, 0.0, 0.0, 2, 0.01, 1.0, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(1),
                         np.zeros(1), 1, 0, 0.0, np.array([0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5]), np.empty(0),
@@ -299,4 +284,3 @@ def warm_up() -> None:
     kernel("propagate_covariance")(P, Phi, P, 0.1, np.empty(0))
     for m in (3, 4):
         kernel("update")(P, np.zeros(m), np.eye(m) * 1e-4, True, 0.1, v, 1e-4, 0.0, 1e-6, 30.0)
-    _WARM = True

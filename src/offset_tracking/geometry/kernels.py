@@ -17,6 +17,7 @@ bits on whole field runs).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -175,36 +176,20 @@ _KERNELS = Kernels(globals(), ("integrate_piece", "pose", "_refine", "project", 
                           "foot_near": ("pose",)})
 
 
-def kernel(name: str):
-    """The function ``name`` of this module compiled by Numba (at its first call; cached on
-    disk), or the plain function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba.
-
-    Parameters
-    ----------
-    name : str
-        "integrate_piece", "pose", "_refine", "project" or "foot_near".
-
-    Returns
-    -------
-    callable
-    """
-    return _KERNELS(name)
+#: ``kernel(name)``: the function ``name`` of this module ("integrate_piece", "pose", "_refine",
+#: "project", "foot_near") compiled by Numba at its first call and cached on disk, or the plain
+#: function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba (:class:`~offset_tracking._jit.Kernels`).
+kernel = _KERNELS
 
 
-_WARM = False
-
-
+@functools.cache
 def warm_up() -> None:
     """Call each compiled kernel once (compiling it, about 3 s, or loading it from the disk cache,
     about 0.5 s), so that the first projection of a control loop does not wait for it; once per
     process (:class:`~.path.Path` calls it when a path is built). For float arguments, what the
     package passes: other types (an int, a float32, a 0-d array) compile again at their first
     call."""
-    global _WARM
-    if _WARM:
-        return
     table = np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
     kernel("pose")(0.5, table)
     kernel("project")(0.5, 0.1, 0.0, 1.0, True, 0.5, table)
     kernel("foot_near")(0.5, 0.1, 0.4, table)
-    _WARM = True
