@@ -100,12 +100,10 @@ class Nominal:
     def __post_init__(self) -> None:
         for name in ("lateral", "heading", "steering", "steering_slope", "advance", "implement_heading"):
             getattr(self, name).setflags(write=False)
-        # the rows as plain floats, for the per-step reads (a law reads a few per control step)
-        rows = list(zip(self.lateral.tolist(), self.heading.tolist(), self.implement_heading.tolist(),
-                        self.steering.tolist(), self.steering_slope.tolist(), self.advance.tolist()))
-        object.__setattr__(self, "_rows", rows)
-        # the same rows as one array, for the compiled reads (:func:`.kernels.nominal_state`)
-        object.__setattr__(self, "_table", np.ascontiguousarray(np.array(rows).T))
+        # the rows as one array, for the compiled per-step reads (:func:`.kernels.nominal_state`)
+        object.__setattr__(self, "_table", np.ascontiguousarray(np.vstack(
+            [self.lateral, self.heading, self.implement_heading, self.steering, self.steering_slope, self.advance]),
+            dtype=float))
         object.__setattr__(self, "_state", kernel("nominal_state"))
         object.__setattr__(self, "_grid", (float(self.start), float(self.step)))  # (floats: one compiled version)
 
@@ -141,7 +139,7 @@ class Nominal:
     def advance_at(self, s: float) -> float:
         """ds/dℓ at O's arc length ``s`` (linear interpolation)."""
         i, f = self._index(s)
-        return (1.0 - f) * self._rows[i][5] + f * self._rows[i + 1][5]
+        return (1.0 - f) * self.advance[i] + f * self.advance[i + 1]
 
     def command_at(self, s: float, lag: float) -> float:
         """u*(s) = δ*(s) + ``lag`` dδ*/dℓ at one arc length (:meth:`command`)."""
