@@ -130,3 +130,43 @@ def test_integer_arguments_reuse_the_compiled_float_version():
     assert NOMINAL.at(3, 0) == NOMINAL.at(3.0, 0.0)
     assert NOMINAL.command_at(2, 1) == NOMINAL.command_at(2.0, 1.0)
     assert list(compiled.signatures) == before
+
+
+def _blend_inputs(seed):
+    rng = np.random.default_rng(seed)
+    at_m, margin = _table(rng, 30, 9)
+    at_p, precise = _table(rng, 30, 9)
+    return rng.normal(size=10), at_m, margin, at_p, precise, tuple(rng.normal(scale=0.1, size=10))
+
+
+@needs_jit
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), share=st.sampled_from([0.0, 1.0, 0.3, 0.999]) | st.floats(0.0, 1.0),
+       where=st.floats(-0.2, 1.2), correct=st.booleans(), slip=st.booleans(), coeffs=COEFFS)
+def test_the_compiled_blended_step_is_the_plain_one_to_the_bit(seed, share, where, correct, slip, coeffs):
+    gains, at_m, margin, at_p, precise, x = _blend_inputs(seed)
+    s = at_m[0] + where * (at_m[-1] - at_m[0])
+    args = (gains, at_m, margin, at_p, precise, share, *x, correct, s, slip, *coeffs)
+    compiled = kernels.kernel("blended_du")
+    assert compiled is not kernels.blended_du
+    assert compiled(*args) == float(kernels.blended_du(*args))
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), share=st.floats(0.0, 1.0), where=st.floats(0.05, 0.95), correct=st.booleans(),
+       coeffs=COEFFS)
+def test_the_blended_step_is_the_two_designs_mixed_by_their_share(seed, share, where, correct, coeffs):
+    """(1 − λ) Δu_margin + λ Δu_precise, each −ff − K (x − x*) − Σ f_r (Δy + I_s Δθ̃ − e_I) with
+    its own gains and its own feed-forward table (read by ``np.interp``)."""
+    gains, at_m, margin, at_p, precise, x = _blend_inputs(seed)
+    y, th, d, u, y_n, th_n, d_n, u_n, e_i, i_s = x
+    s = max(at_m[0], at_p[0]) + where * (min(at_m[-1], at_p[-1]) - max(at_m[0], at_p[0]))
+
+    def design(g, at, table):
+        ff = np.interp(s, at, table[:, 0]) + sum(c * np.interp(s, at, table[:, k + 1]) for k, c in enumerate(coeffs))
+        du = -ff - float(np.dot(g[:4], [y - y_n, th - th_n, d - d_n, u - u_n]))
+        return du - (g[4] * (y - y_n + i_s * (th - th_n) - e_i) if correct else 0.0)
+
+    want = (1.0 - share) * design(gains[:5], at_m, margin) + share * design(gains[5:], at_p, precise)
+    got = kernels.kernel("blended_du")(gains, at_m, margin, at_p, precise, share, *x, correct, s, True, *coeffs)
+    assert got == pytest.approx(want, abs=1e-9)

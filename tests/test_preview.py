@@ -227,3 +227,29 @@ def test_prepare_builds_what_the_field_grades_first_step_needs(name, plant, law)
             assert a.keys() == b.keys() and all(a[k] is b[k] for k in a)
         else:
             assert a is b
+
+
+@pytest.mark.parametrize("name, plant, estimator", [("path1_rear_field", None, None),
+                                                    ("sinuous_row_front", "field_flat", None),
+                                                    ("path1_rear", "field_slope", {"kind": "none"})])
+def test_the_planned_field_step_is_the_general_one_to_the_bit(name, plant, estimator):
+    """A field step about the nominal takes its compiled plan (:meth:`OptimalPreview._nominal_plan`);
+    with the plan withheld, every step takes the general code (both designs through ``_field_du``):
+    the same commands to the bit, with the estimator's slip in the nominal and, with the estimator
+    off (the dead time compensated from the raw fixes), without it."""
+    from offset_tracking.scenario.plants import with_plant
+
+    sc = load_scenario(name)
+    sc = with_plant(sc, plant) if plant else sc
+    sc = (sc.with_changes(estimator=estimator) if estimator else sc).with_changes(simulation={"max_time": 25.0})
+    runs, planned = [], []
+    for withhold in (False, True):
+        law = sc.build_controller(sc.params_for("optimal_preview"))
+        general = law._planned_du
+        if withhold:
+            law._nominal_plan = lambda *args: None
+        else:  # count the steps that took the plan
+            law._planned_du = lambda *args: planned.append(1) or general(*args)
+        runs.append(np.asarray(simulate(sc, law).log["steering_command"]))
+    assert len(planned) > 0.9 * len(runs[0])
+    assert np.array_equal(runs[0], runs[1])

@@ -29,7 +29,7 @@ import numpy as np
 
 from .._jit import Kernels
 
-__all__ = ["kernel", "grid_index", "nominal_state", "feedforward_at", "warm_up"]
+__all__ = ["kernel", "grid_index", "nominal_state", "feedforward_at", "nominal_du", "blended_du", "warm_up"]
 
 
 def grid_index(s, start, step, n):
@@ -143,8 +143,40 @@ def feedforward_at(at, table, s, use_slip, c1, c2, c3, c4, c5, c6, c7, c8):
     return total
 
 
-_KERNELS = Kernels(globals(), ("grid_index", "_combined", "nominal_state", "feedforward_at"),
-                   calls={"nominal_state": ("grid_index", "_combined")})
+def nominal_du(gains, first, y, th, d, u, y_n, th_n, d_n, u_n, e_i, i_s, correct, ff):
+    """Δu of one design regulating about the nominal (``OptimalPreview._nominal_du``): −``ff`` −
+    K (x − x*), and with ``correct`` − Σ f_r ((y − y*) + I_s (θ̃ − θ̃*) − e_I); K and Σ f_r are
+    ``gains[first:first + 5]``."""
+    dy, dth = y - y_n, th - th_n
+    du = -ff - (gains[first] * dy + gains[first + 1] * dth + gains[first + 2] * (d - d_n)
+                + gains[first + 3] * (u - u_n))
+    if correct:
+        du -= gains[first + 4] * (dy + i_s * dth - e_i)
+    return du
+
+
+def blended_du(gains, at_m, margin, at_p, precise, share, y, th, d, u, y_n, th_n, d_n, u_n, e_i, i_s, correct, s,
+               use_slip, c1, c2, c3, c4, c5, c6, c7, c8):
+    """A field step's Δu about the nominal, the two designs blended: (1 − λ) Δu_margin + λ
+    Δu_precise with λ = ``share`` (only the margin design's below λ = 1 … only the precise one's
+    above λ = 0, as ``OptimalPreview._steer_field``), each :func:`nominal_du` with its
+    feed-forward read from its table (:func:`feedforward_at`: ``margin`` on the arc lengths
+    ``at_m``, ``precise`` on ``at_p``). ``gains``: K and Σ f_r of the margin design, then of the
+    precise one."""
+    du = 0.0
+    if share < 1.0:
+        ff = feedforward_at(at_m, margin, s, use_slip, c1, c2, c3, c4, c5, c6, c7, c8)
+        du = nominal_du(gains, 0, y, th, d, u, y_n, th_n, d_n, u_n, e_i, i_s, correct, ff)
+    if share > 0.0:
+        ff = feedforward_at(at_p, precise, s, use_slip, c1, c2, c3, c4, c5, c6, c7, c8)
+        du = (1.0 - share) * du + share * nominal_du(gains, 5, y, th, d, u, y_n, th_n, d_n, u_n, e_i, i_s, correct,
+                                                     ff)
+    return du
+
+
+_KERNELS = Kernels(globals(), ("grid_index", "_combined", "nominal_state", "feedforward_at", "nominal_du",
+                               "blended_du"),
+                   calls={"nominal_state": ("grid_index", "_combined"), "blended_du": ("feedforward_at", "nominal_du")})
 
 
 #: ``kernel(name)``: the function ``name`` of this module ("nominal_state", "feedforward_at",
@@ -162,3 +194,6 @@ def warm_up() -> None:
     for slip in (False, True):
         kernel("nominal_state")(table, 0.0, 1.0, 0.5, 0.05, 0.1, flat, 0.0, 1.0, slip, *(0.0,) * 8)
         kernel("feedforward_at")(np.array([0.0, 1.0, 2.0]), np.zeros((3, 9)), 0.5, slip, *(0.0,) * 8)
+        at = np.array([0.0, 1.0, 2.0])
+        kernel("blended_du")(np.zeros(10), at, np.zeros((3, 9)), at, np.zeros((3, 9)), 0.5,
+                             *(0.0,) * 10, True, 0.5, slip, *(0.0,) * 8)

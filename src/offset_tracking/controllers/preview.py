@@ -249,6 +249,10 @@ def steady_state_shift(curvature: float, wheelbase: float, implement: Implement)
     return y_exact - (c * i_s * i_s / 2.0 - i_y), sign * math.atan(wheelbase / r0) - wheelbase * c
 
 
+_NO_COEFFS = (0.0,) * 8  # (the slip's coefficients when none enter the nominal)
+_NO_FLAT = np.zeros((24, 2))  # (no slip response, for the compiled nominal read)
+
+
 def _feedback(K: np.ndarray, y: float, th: float, d: float, u: float) -> float:
     """K x of the four-state model, x = (y, θ̃, δ, u_prev), on plain floats (indexing K gives NumPy
     scalars, which made every product of a step slower; the sum is the same, left to right)."""
@@ -579,14 +583,18 @@ class OptimalPreview(Law):
         self._slip_choice = None  # (path, whether the slip enters the nominal)
         self._precise = 0.0  # λ, the precise design's share
         self._primed = False
+        self._plan = None  # (path, speed, designs, what a step about the nominal reads: _nominal_plan)
         warm_up()  # the compiled reads of the nominal (:mod:`.kernels`), before the first step
         self._feedforward_at = kernel("feedforward_at")
+        self._state = kernel("nominal_state")
+        self._blended_du = kernel("blended_du")
 
     def reset(self) -> None:
         super().reset()
         self._grid_key = None
         self._primed = False
         self._precise = 0.0
+        self._plan = None
         if self._predictor is not None:
             self._predictor.reset()
 
@@ -758,8 +766,17 @@ class OptimalPreview(Law):
         foot point advancing h ds/dℓ per step, so that the i-th gain meets the i-th step's change.
         With the slip's ``coeffs`` (:meth:`_slip_coefficients`), the same sums of the slip
         response's command changes, weighted by them, are added (one table per basis)."""
+        at, table = self._feedforward_table(path, speed, rate_weight, heading_weight, coeffs is not None)
+        if coeffs is None:
+            return self._feedforward_at(at, table, s, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return self._feedforward_at(at, table, s, True, *coeffs)  # Σ c_k (r0_k + w (r1_k − r0_k)), in order
+
+    def _feedforward_table(self, path, speed: float, rate_weight: float, heading_weight: float,
+                           slip: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(arc lengths, table) of :meth:`_nominal_feedforward`: column 0 the nominal's sums, with
+        ``slip`` columns 1–8 the slip response's per basis (built once per path, speed and design)."""
         v, step = self.model_speed(speed)
-        key = (id(path), v, rate_weight, heading_weight, coeffs is not None)
+        key = (id(path), v, rate_weight, heading_weight, slip)
         cached = self._nominal_tables.get(key)
         if cached is None or cached[0] is not path:
             f = self._nominal_gains(v, step, rate_weight, heading_weight)
@@ -777,7 +794,7 @@ class OptimalPreview(Law):
                 return np.correlate(np.concatenate([changes, zeros]), f, "valid")
 
             columns = [sums(nominal.command(at + half, lag) - nominal.command(at - half, lag))]
-            if coeffs is not None:  # the slip response's commands δ_j + lag slope_j, per basis
+            if slip:  # the slip response's commands δ_j + lag slope_j, per basis
                 response, grid = self._slip_response(path), nominal.grid
                 columns += [sums(np.interp(at + half, grid, d + lag * k) - np.interp(at - half, grid, d + lag * k))
                             for d, k in [(response.rear[j, 2], response.rear[j, 3]) for j in range(4)]
@@ -786,10 +803,7 @@ class OptimalPreview(Law):
             if len(self._nominal_tables) >= 8:
                 self._nominal_tables.clear()
             self._nominal_tables[key] = cached
-        _, at, table = cached
-        if coeffs is None:
-            return self._feedforward_at(at, table, s, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        return self._feedforward_at(at, table, s, True, *coeffs)  # Σ c_k (r0_k + w (r1_k − r0_k)), in order
+        return cached[1], cached[2]
 
     def prepare(self, path, speed: float, exact: bool = False) -> None:
         """Build the path's nominal (and decide ``feedforward``'s choice) and, where the field path
@@ -1135,6 +1149,85 @@ class OptimalPreview(Law):
         s_i, e_i, _, _ = _local_projection(path, x + i_s * cos_h - i_y * sin_h, y_w + i_s * sin_h + i_y * cos_h,
                                            obs.implement_s + ahead)
         u = self._last
+        plan = self._nominal_plan(path, obs.speed, margin, precise)
+        coeffs = None
+        if plan is not None and est is not None:
+            coeffs = self._slip_coefficients(est)
+            if not (any(coeffs) and plan[5] is not None):  # no slip estimated, or no slip nominal
+                coeffs = None
+        if plan is not None and (coeffs is not None or est is None or not self.params.slip_preview):
+            du = self._planned_du(plan, (y, th, d, u), s_o, th_path, e_i, coeffs)
+        else:
+            du = self._general_du(obs, margin, precise, ahead, (y, th, d, u, s_o, th_path, e_i))
+        max_du = self.actuator.rate_limit * self.control_period
+        detail = ""
+        if abs(du) > max_du:
+            du = math.copysign(max_du, du)
+            detail = "command change limited to the steering rate"
+        command = self._last + du
+        detail = start_up or detail
+        if self._predictor is not None and est is None:
+            limit = self.geometry.steering_limit
+            self._predictor.command(obs.time, min(max(command, -limit), limit))
+            self._predictor.forget_before(obs.time - 3.0)
+        return command, Status.OK, detail
+
+    def _nominal_plan(self, path, speed: float, margin, precise):
+        """What a field step about the nominal reads that depends on the path and the speed alone,
+        gathered once per path, speed and pair of designs (:meth:`field_gains`' entries): the
+        nominal's rows and grid, the model's half step and lag, the slip response's rows (None
+        without the slip nominal), both designs' K and Σ f_r in one array, and their feed-forward
+        tables without and with the slip's columns (:meth:`_feedforward_table`); None where the
+        steps do not regulate about the nominal (:meth:`_inversion_on`)."""
+        held = self._plan
+        if held is not None and held[0] is path and held[1] == speed and held[2] is margin and held[3] is precise:
+            return held[4]
+        plan = None
+        if self._inversion_on(path):
+            nominal = self._nominal(path)
+            v, step = self.model_speed(speed)
+            slip = self._slip_nominal_on(path)
+            response = self._slip_response(path) if slip else None
+            rho, heading_weight = self.field_rate_weight(), self.params.heading_weight + self.params.crab_weight
+            rates = (rho, rho * self.precise_scale(speed))
+            tables = {flag: [self._feedforward_table(path, speed, r, heading_weight, flag) for r in rates]
+                      for flag in ((False, True) if slip else (False,))}
+            gains = np.array([*margin[0][0].tolist(), margin[0][4], *precise[0][0].tolist(), precise[0][4]])
+            plan = (nominal._table, *nominal._grid, float(0.5 * margin[2]), float(v * self.actuator.time_constant),
+                    None if response is None else (response._flat, float(response.start), float(response.step)),
+                    gains, tables, bool(self.params.output_correction))
+        self._plan = (path, speed, margin, precise, plan)
+        return plan
+
+    def _planned_du(self, plan, x: tuple, s_o: float, th_path: float, e_i: float, coeffs: tuple | None) -> float:
+        """Δu of a field step about the nominal from its :meth:`_nominal_plan` (the same numbers as
+        :meth:`_general_du`, in two compiled calls: the nominal state, then both designs'
+        Δu blended, :func:`.kernels.blended_du`); x = (y, θ̃, δ, u_prev) predicted, ``coeffs`` the
+        slip's (or None)."""
+        table, start, step, half, lag, response, gains, tables, correct = plan
+        slip = coeffs is not None
+        if slip:
+            y_n, theta, _, d_n, u_n, dth = self._state(table, start, step, s_o, half, lag, *response, True, *coeffs)
+            th_n = math.remainder(theta - th_path, math.tau) + dth
+        else:
+            coeffs = _NO_COEFFS
+            y_n, theta, _, d_n, u_n, _ = self._state(table, start, step, s_o, half, lag, _NO_FLAT, 0.0, 1.0, False,
+                                                     *coeffs)
+            th_n = math.remainder(theta - th_path, math.tau)
+        (at_m, margin), (at_p, precise) = tables[slip]
+        share = self.precise_share(e_i)
+        y, th, d, u = x
+        return self._blended_du(gains, at_m, margin, at_p, precise, share, y, th, d, u, y_n, th_n, d_n, u_n, e_i,
+                                self.implement.longitudinal, correct, s_o, slip, *coeffs)
+
+    def _general_du(self, obs: Observation, margin, precise, ahead: float, x: tuple) -> float:
+        """Δu of a field step (both designs blended, :meth:`_field_du`) where :meth:`_planned_du`
+        does not apply: the curvature preview (no nominal), or about the nominal with the slip
+        preview's sums instead of the slip nominal; x = (y, θ̃, δ, u_prev, s of O's foot point,
+        the path's heading there, e_I), predicted; ``ahead`` the foot point's move along the path
+        over the prediction."""
+        path, est, i_s = obs.path, obs.estimate, self.implement.longitudinal
+        y, th, d, u, s_o, th_path, e_i = x
         nominal = None
         coeffs = None
         if self._inversion_on(path):
@@ -1152,18 +1245,7 @@ class OptimalPreview(Law):
         du = 0.0 if share >= 1.0 else self._field_du(obs, margin, state, rho)
         if share > 0.0:
             du = (1.0 - share) * du + share * self._field_du(obs, precise, state, rho * self.precise_scale(obs.speed))
-        max_du = self.actuator.rate_limit * self.control_period
-        detail = ""
-        if abs(du) > max_du:
-            du = math.copysign(max_du, du)
-            detail = "command change limited to the steering rate"
-        command = self._last + du
-        detail = start_up or detail
-        if self._predictor is not None and est is None:
-            limit = self.geometry.steering_limit
-            self._predictor.command(obs.time, min(max(command, -limit), limit))
-            self._predictor.forget_before(obs.time - 3.0)
-        return command, Status.OK, detail
+        return du
 
     def _field_du(self, obs: Observation, gains, state: tuple, rate_weight: float) -> float:
         """Δu of one design (its gains as :meth:`field_gains` gives them, its ρ ``rate_weight``) on
