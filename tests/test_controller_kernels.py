@@ -170,3 +170,50 @@ def test_the_blended_step_is_the_two_designs_mixed_by_their_share(seed, share, w
     want = (1.0 - share) * design(gains[:5], at_m, margin) + share * design(gains[5:], at_p, precise)
     got = kernels.kernel("blended_du")(gains, at_m, margin, at_p, precise, share, *x, correct, s, True, *coeffs)
     assert got == pytest.approx(want, abs=1e-9)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@settings(max_examples=400, deadline=None)
+@given(x=st.floats(-1e6, 1e6) | st.integers(-40, 40).map(lambda k: k * math.pi),
+       y=st.sampled_from([math.tau, 1.0, 0.5, 3.0]) | st.floats(1e-3, 1e3))
+def test_the_kernels_remainder_is_maths_to_the_bit(compiled, x, y):
+    """Exact multiples, halfway cases (k π of τ: to the even multiple) and arbitrary values."""
+    fn = kernels.kernel("remainder") if compiled else kernels.remainder
+    got, want = fn(x, y), math.remainder(x, y)
+    assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_kernels_remainder_at_special_values(compiled):
+    fn = kernels.kernel("remainder") if compiled else kernels.remainder
+    for halfway in (0.5, 1.5, 2.5, -2.5):  # even multiples: 0, 2, 2, −2
+        assert fn(halfway, 1.0) == math.remainder(halfway, 1.0)
+    assert math.isnan(fn(math.nan, math.tau)) and fn(1.0, math.inf) == 1.0
+    for x, y in ((math.inf, math.tau), (1.0, 0.0)):
+        with pytest.raises(ValueError):
+            math.remainder(x, y)
+        with pytest.raises(ValueError):
+            fn(x, y)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), s=st.floats(-2.0, PATH.length + 2.0), heading=st.floats(-10.0, 10.0),
+       share=st.floats(0.0, 1.0), slip=st.booleans(), correct=st.booleans(), coeffs=COEFFS)
+def test_the_nominal_step_is_the_state_the_heading_error_and_the_blend_to_the_bit(seed, s, heading, share, slip,
+                                                                                   correct, coeffs):
+    """:func:`nominal_step` (compiled and plain) = :func:`nominal_state`, math.remainder of its
+    heading off the path's, and :func:`blended_du`, called one after the other."""
+    gains, _, margin, _, precise, x = _blend_inputs(seed)
+    at = np.linspace(-1.0, PATH.length + 1.0, 30)
+    y, th, d, u, e_i = x[:5]
+    coeffs = coeffs if slip else (0.0,) * 8
+    flat, r_start, r_step = (RESPONSE._flat, RESPONSE.start, RESPONSE.step) if slip else (np.zeros((24, 2)), 0.0, 1.0)
+    head = (NOMINAL._table, NOMINAL.start, NOMINAL.step, s, 0.05, 0.1, flat, r_start, r_step, slip, *coeffs)
+    y_n, theta, _, d_n, u_n, dth = kernels.nominal_state(*head)
+    th_n = math.remainder(theta - heading, math.tau) + (dth if slip else 0.0)
+    want = kernels.blended_du(gains, at, margin, at, precise, share, y, th, d, u, y_n, th_n, d_n, u_n, e_i, -1.5,
+                              correct, s, slip, *coeffs)
+    args = (*head, heading, gains, at, margin, at, precise, share, y, th, d, u, e_i, -1.5, correct)
+    assert kernels.nominal_step(*args) == want
+    if jit_enabled():
+        assert kernels.kernel("nominal_step")(*args) == float(want)

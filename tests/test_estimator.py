@@ -505,7 +505,14 @@ def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned(m
     original = ekf.Estimator._update
 
     def update(self, x, y, heading):
-        before = (list(self._core), self._bias, self._P.copy(), self._clone, self._residual, self._core_t)
+        # the prior at t1: the covariance's last chunk is still pending (applied with the update)
+        P1, clone = self._P.copy(), self._clone
+        if self._pending is not None:
+            Phi, Q, span = self._pending
+            P1 = Phi @ P1 @ Phi.T + Q * span
+            if clone is not None:
+                clone = (*clone[:2], Phi @ clone[2], clone[3])
+        before = (list(self._core), self._bias, P1, clone, self._residual, self._core_t)
         residual = self._gyro_residual(self._clone[0], self._core_t, self._clone[1]) if self._clone else None
         ok = original(self, x, y, heading)
         if ok and residual is not None:
@@ -620,7 +627,10 @@ def test_the_gyro_residual_is_zero_on_a_noise_free_plant_and_its_clone_follows_t
         expected = before
         for phi in phis:
             expected = phi @ expected
-        clones.append((self._clone[2].copy(), expected, len(phis)))
+        got = self._clone[2].copy()
+        if self._pending is not None:  # the last chunk's, applied with the update (kernels.filter_fix)
+            got = self._pending[0] @ got
+        clones.append((got, expected, len(phis)))
 
     monkeypatch.setattr(ekf.Estimator, "_gyro_residual", residual)
     monkeypatch.setattr(ekf.Estimator, "_propagate_core", propagate)

@@ -36,19 +36,22 @@ def _random_covariance(rng, n):
 
 @settings(max_examples=60, deadline=None)
 @given(th=st.floats(-3.0, 3.0), d=small, slip=st.tuples(small, small, small, small), speed=st.floats(0.0, 3.0),
-       n=st.integers(1, 40), rest=st.floats(0.001, 0.01), seed=st.integers(0, 2 ** 16))
-def test_the_compiled_propagation_is_the_plain_one_to_the_bit(th, d, slip, speed, n, rest, seed):
+       n=st.integers(0, 40), rest=st.floats(0.0, 0.01), start=st.floats(-0.1, 3.5), seed=st.integers(0, 2 ** 16))
+def test_the_compiled_propagation_is_the_plain_one_to_the_bit(th, d, slip, speed, n, rest, start, seed):
     rng = np.random.default_rng(seed)
     times = np.cumsum(rng.uniform(0.01, 0.1, 30))
     values = rng.uniform(-0.7, 0.7, 30)  # (beyond the limit too: clipped)
     samples = np.sort(rng.uniform(0.0, 0.5, 4))
-    args = (0.1, -0.2, th, d, 0.3, n, rest, speed, bool(seed % 2), *[s * 0.1 for s in slip], 0.3, -0.5)
+    # from a start before, among or after the commands (the one in force found by bisection), over
+    # n steps and a rest (none: a span of at most 1e-12 s runs nothing)
+    args = (0.1, -0.2, th, d, start, start + n * 0.01 + rest, speed, bool(seed % 2), *[s * 0.1 for s in slip], 0.03,
+            -0.05)
     out_c, out_p = np.zeros(4), [0.0] * 4
     # the compiled loop reads the first 30 of longer buffers (a NaN beyond them would show), the
     # constants as an array, as the predictor passes them
     padded_t, padded_v = np.r_[times, np.full(10, np.nan)], np.r_[values, np.full(10, np.nan)]
-    got = kernels.kernel("propagate")(*args, padded_t, padded_v, 30, 2, 0.05, np.array(CONSTANTS), samples, 0, out_c)
-    want = kernels.propagate(*args, times.tolist(), values.tolist(), 30, 2, 0.05, CONSTANTS, samples.tolist(), 0, out_p)
+    got = kernels.kernel("propagate")(*args, padded_t, padded_v, 30, 0.05, np.array(CONSTANTS), samples, 0, out_c)
+    want = kernels.propagate(*args, times.tolist(), values.tolist(), 30, 0.05, CONSTANTS, samples.tolist(), 0, out_p)
     assert got == want
     assert out_c.tolist()[:got[4]] == out_p[:got[4]]
 
@@ -100,11 +103,15 @@ def test_the_covariance_propagation_is_phi_p_phi_t_plus_q_dt(seed, clone):
     c = rng.normal(size=9) if clone else np.empty(0)
     got = kernels.kernel("propagate_covariance")(P, Phi, Q, 0.1, c)
     want = kernels.propagate_covariance(P, Phi, Q, 0.1, c)
-    np.testing.assert_allclose(got[0], want[0], **SAME)
-    np.testing.assert_allclose(got[1], want[1], **SAME)
-    np.testing.assert_allclose(got[0], Phi @ P @ Phi.T + 0.1 * Q, rtol=1e-14, atol=1e-18)
+    # loops on both sides (no BLAS): the same bits; the result symmetric to the bit
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    np.testing.assert_array_equal(got[0], got[0].T)
+    # NumPy's products sum in another order: rounding of the terms' size (cancellation)
+    scale = 1e-15 * np.abs(Phi).max() ** 2 * np.abs(P).max()
+    np.testing.assert_allclose(got[0], Phi @ P @ Phi.T + 0.1 * Q, rtol=1e-12, atol=scale)
     if clone:
-        np.testing.assert_allclose(got[1], Phi @ c, rtol=1e-14, atol=1e-18)
+        np.testing.assert_allclose(got[1], Phi @ c, rtol=1e-12, atol=1e-15 * np.abs(Phi).max() * np.abs(c).max())
 
 
 @settings(max_examples=60, deadline=None)
@@ -158,3 +165,22 @@ def test_a_field_run_is_the_same_with_the_plain_functions(monkeypatch):
         np.testing.assert_allclose(compiled.log[key], plain.log[key], rtol=0, atol=1e-9, err_msg=key)
     np.testing.assert_allclose(np.asarray(compiled.estimates["covariance"]), np.asarray(plain.estimates["covariance"]),
                                rtol=1e-9, atol=1e-15)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), m=st.sampled_from([3, 4]), gyro=st.booleans(), gate=st.sampled_from([0.0, 25.0]))
+def test_the_fused_filter_step_is_the_covariance_step_then_the_update(seed, m, gyro, gate):
+    """filter_fix (the last chunk's covariance step and the update at the fix in one call) is
+    propagate_covariance then update, the clone propagated as the update's C, to the bit,
+    compiled and plain."""
+    rng = np.random.default_rng(seed)
+    P, Phi, Q = _random_covariance(rng, 9), np.eye(9) + 0.05 * rng.normal(size=(9, 9)), np.diag(rng.uniform(0, 1e-4, 9))
+    clone = P[:, 2] * 0.5 if gyro else np.empty(0)
+    innov, R = rng.normal(size=m) * 0.01, np.diag(rng.uniform(1e-5, 1e-3, m))
+    rest = (gyro, 0.1, P[2, 2], rng.normal() * 0.01, 1e-6, gate)
+    for compiled in (True, False):
+        get = kernels.kernel if compiled else (lambda name: getattr(kernels, name))
+        P1, C = get("propagate_covariance")(P, Phi, Q, 0.1, clone)
+        want = get("update")(P1, innov, R, rest[0], rest[1], C if gyro else np.empty(0), *rest[2:])
+        got = get("filter_fix")(P, Phi, Q, 0.1, clone, innov, R, *rest)
+        assert got[0] == want[0] and np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2])

@@ -236,9 +236,11 @@ class Controller(ABC):
         if obs.lost:
             return SteeringCommand(self._last, Status.LOST_PATH,
                                    f"lateral error {obs.lateral_error:.2f} m: path lost, holding last command")
-        values = (obs.lateral_error, obs.heading_error, obs.curvature, obs.implement_error,
-                  obs.steering_measured, obs.s)
-        if not all(math.isfinite(v) for v in values):
+        finite = math.isfinite  # (one call each: a generator over them cost more than the checks)
+        if not (finite(obs.lateral_error) and finite(obs.heading_error) and finite(obs.curvature)
+                and finite(obs.implement_error) and finite(obs.steering_measured) and finite(obs.s)):
+            values = (obs.lateral_error, obs.heading_error, obs.curvature, obs.implement_error,
+                      obs.steering_measured, obs.s)
             return SteeringCommand(self._last, Status.INVALID_INPUT,
                                    "non-finite measurement (y, θ̃, c, e_I, δ_m, s) = "
                                    f"{tuple(round(v, 4) for v in values)}: holding last command")

@@ -5,19 +5,23 @@ A field step of :class:`~.preview.OptimalPreview` (and of the towed law) regulat
 nominal reads the nominal state at O's foot point, the slip response's first-order change
 (:class:`~.inversion.SlipResponse`) and, per design, the nominal's previewed command changes from
 a table along the path. Written as methods on plain floats those reads were about 15 µs of the
-step (a dozen Python calls); compiled, one call each.
+step (a dozen Python calls); compiled, one call each. The mounted law's field step about the
+nominal makes a single call (:func:`nominal_step`: the nominal state, its heading error and both
+designs' Δu blended, :func:`blended_du`); the towed law and the other paths call the reads
+(:func:`nominal_state`, :func:`feedforward_at`) one by one.
 
 Each function does the same floating-point operations in the same order as the Python methods
 it replaced (the nominal's and the slip response's interpolation, the slip response's sums per
-basis, and the table read of ``OptimalPreview._nominal_feedforward``; the same bits on whole
-runs), and the compiled and the plain versions give the same bits (tested over random inputs).
-A NaN arc length raises ValueError, as the plain code's ``int(nan)`` did, so that the law's step
-reports invalid input instead of carrying a NaN on.
+basis, the table read of ``OptimalPreview._nominal_feedforward``, ``_nominal_du`` and the blend
+of ``_field_du``'s two designs; the same bits on whole runs), and the compiled and the plain
+versions give the same bits (tested over random inputs). A NaN arc length raises ValueError, as
+the plain code's ``int(nan)`` did, so that the law's step reports invalid input instead of
+carrying a NaN on.
 :func:`kernel` returns the compiled one (cached on disk next to this file), or the plain function
 with ``OFFSET_TRACKING_NO_JIT=1`` set or without Numba (:mod:`offset_tracking._jit`).
 
-The heading errors are wrapped by the caller (``math.remainder``, which Numba does not have):
-:func:`nominal_state` returns the nominal's headings along the path unwrapped.
+:func:`nominal_state` returns the nominal's headings along the path unwrapped; :func:`remainder`
+is ``math.remainder`` (which Numba does not have) computed as CPython does, exactly.
 """
 
 from __future__ import annotations
@@ -29,7 +33,8 @@ import numpy as np
 
 from .._jit import Kernels
 
-__all__ = ["kernel", "grid_index", "nominal_state", "feedforward_at", "nominal_du", "blended_du", "warm_up"]
+__all__ = ["kernel", "grid_index", "nominal_state", "feedforward_at", "nominal_du", "blended_du", "remainder",
+           "nominal_step", "warm_up"]
 
 
 def grid_index(s, start, step, n):
@@ -174,13 +179,51 @@ def blended_du(gains, at_m, margin, at_p, precise, share, y, th, d, u, y_n, th_n
     return du
 
 
+def remainder(x, y):
+    """``math.remainder(x, y)`` (which Numba does not have), step for step as CPython computes it
+    (exact: fmod is, and so is the complement it compares with); ValueError for an infinite
+    ``x``, as ``math.remainder`` raises; NaN for a NaN."""
+    if math.isnan(x) or math.isnan(y):
+        return x + y
+    if math.isinf(x) or y == 0.0:
+        raise ValueError("math domain error")
+    if math.isinf(y):
+        return x
+    absx, absy = abs(x), abs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:  # halfway: the even multiple
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+def nominal_step(table, start, step, s, half_step, lag, flat, r_start, r_step, use_slip, c1, c2, c3, c4, c5, c6,
+                 c7, c8, path_heading, gains, at_m, margin, at_p, precise, share, y, th, d, u, e_i, i_s, correct):
+    """A field step's Δu about the nominal in one call: the nominal state at ``s``
+    (:func:`nominal_state`), its heading error off the path's heading ``path_heading`` (wrapped
+    by :func:`remainder`, plus the slip response's change with ``use_slip``), then both designs'
+    Δu blended (:func:`blended_du`); the same operations as ``OptimalPreview._general_du``."""
+    y_n, theta, _, d_n, u_n, dth = nominal_state(table, start, step, s, half_step, lag, flat, r_start, r_step,
+                                                 use_slip, c1, c2, c3, c4, c5, c6, c7, c8)
+    th_n = remainder(theta - path_heading, 2.0 * math.pi)
+    if use_slip:
+        th_n += dth
+    return blended_du(gains, at_m, margin, at_p, precise, share, y, th, d, u, y_n, th_n, d_n, u_n, e_i, i_s, correct,
+                      s, use_slip, c1, c2, c3, c4, c5, c6, c7, c8)
+
+
 _KERNELS = Kernels(globals(), ("grid_index", "_combined", "nominal_state", "feedforward_at", "nominal_du",
-                               "blended_du"),
-                   calls={"nominal_state": ("grid_index", "_combined"), "blended_du": ("feedforward_at", "nominal_du")})
+                               "blended_du", "remainder", "nominal_step"),
+                   calls={"nominal_state": ("grid_index", "_combined"), "blended_du": ("feedforward_at", "nominal_du"),
+                          "nominal_step": ("nominal_state", "remainder", "blended_du")})
 
 
 #: ``kernel(name)``: the function ``name`` of this module ("nominal_state", "feedforward_at",
-#: "grid_index") compiled by Numba at its first call and cached on disk, or the plain function
+#: "grid_index", "nominal_du", "blended_du", "remainder", "nominal_step") compiled by Numba at its first call and cached on disk, or the plain function
 #: with ``OFFSET_TRACKING_NO_JIT`` set or without Numba (:class:`~offset_tracking._jit.Kernels`).
 kernel = _KERNELS
 
@@ -197,3 +240,5 @@ def warm_up() -> None:
         at = np.array([0.0, 1.0, 2.0])
         kernel("blended_du")(np.zeros(10), at, np.zeros((3, 9)), at, np.zeros((3, 9)), 0.5,
                              *(0.0,) * 10, True, 0.5, slip, *(0.0,) * 8)
+        kernel("nominal_step")(table, 0.0, 1.0, 0.5, 0.05, 0.1, flat, 0.0, 1.0, slip, *(0.0,) * 8, 0.0, np.zeros(10),
+                               at, np.zeros((3, 9)), at, np.zeros((3, 9)), 0.5, *(0.0,) * 6, True)

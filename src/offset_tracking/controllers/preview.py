@@ -127,7 +127,6 @@ from ..plant.vehicle import Implement, steady_turning_offset
 from .base import Law, LawParams, Observation, Status
 from .inversion import nominal_for, slip_response_for
 from .kernels import kernel, warm_up
-from .observation import local_projection as _local_projection
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
            "steady_state_shift", "steady_map_enabled", "lever_curvature", "lever_mean", "least_passing"]
@@ -586,8 +585,7 @@ class OptimalPreview(Law):
         self._plan = None  # (path, speed, designs, what a step about the nominal reads: _nominal_plan)
         warm_up()  # the compiled reads of the nominal (:mod:`.kernels`), before the first step
         self._feedforward_at = kernel("feedforward_at")
-        self._state = kernel("nominal_state")
-        self._blended_du = kernel("blended_du")
+        self._step = kernel("nominal_step")
 
     def reset(self) -> None:
         super().reset()
@@ -1126,11 +1124,16 @@ class OptimalPreview(Law):
         return self._precise
 
     def _steer_field(self, obs: Observation) -> tuple[float, Status, str]:
-        try:
-            margin = self.field_gains(obs.speed)
-            precise = self.field_gains(obs.speed, True) if self.params.precise_rate_scale != 1.0 else margin
-        except np.linalg.LinAlgError as exc:
-            return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
+        path, held = obs.path, self._plan
+        if held is not None and held[0] is path and held[1] == obs.speed and self._model_speed_last[0] == obs.speed:
+            margin, precise, plan = held[2], held[3], held[4]  # (the last step's speed, nothing asked since)
+        else:
+            try:
+                margin = self.field_gains(obs.speed)
+                precise = self.field_gains(obs.speed, True) if self.params.precise_rate_scale != 1.0 else margin
+            except np.linalg.LinAlgError as exc:
+                return self._last, Status.INVALID_INPUT, f"no LQ solution at {obs.speed} m/s ({exc}): holding"
+            plan = self._nominal_plan(path, obs.speed, margin, precise)
         est = obs.estimate
         start_up = ""
         if not self._primed:  # the command in force when the law takes over (a moving start)
@@ -1138,18 +1141,18 @@ class OptimalPreview(Law):
             if est is not None and math.isfinite(est.last_command):
                 self._last = min(max(est.last_command, -self.geometry.steering_limit), self.geometry.steering_limit)
             start_up = self._start_up_check(obs.speed)
-        path, i_s, i_y = obs.path, self.implement.longitudinal, self.implement.lateral
+        i_s, i_y = self.implement.longitudinal, self.implement.lateral
         x, y_w, heading, d = self._predicted_state(obs)
         # the foot points moved by the displacement along the path's tangent at the current one
+        # (path.foot_near: observation.local_projection, called directly)
         th_now = obs.heading - obs.heading_error
         ahead = (x - obs.position_x) * math.cos(th_now) + (y_w - obs.position_y) * math.sin(th_now)
-        s_o, y, th_path, _ = _local_projection(path, x, y_w, obs.s + ahead)
+        s_o, y, th_path, _ = path.foot_near(x, y_w, obs.s + ahead)
         th = math.remainder(heading - th_path, math.tau)
         cos_h, sin_h = math.cos(heading), math.sin(heading)
-        s_i, e_i, _, _ = _local_projection(path, x + i_s * cos_h - i_y * sin_h, y_w + i_s * sin_h + i_y * cos_h,
-                                           obs.implement_s + ahead)
+        s_i, e_i, _, _ = path.foot_near(x + i_s * cos_h - i_y * sin_h, y_w + i_s * sin_h + i_y * cos_h,
+                                        obs.implement_s + ahead)
         u = self._last
-        plan = self._nominal_plan(path, obs.speed, margin, precise)
         coeffs = None
         if plan is not None and est is not None:
             coeffs = self._slip_coefficients(est)
@@ -1201,24 +1204,20 @@ class OptimalPreview(Law):
 
     def _planned_du(self, plan, x: tuple, s_o: float, th_path: float, e_i: float, coeffs: tuple | None) -> float:
         """Δu of a field step about the nominal from its :meth:`_nominal_plan` (the same numbers as
-        :meth:`_general_du`, in two compiled calls: the nominal state, then both designs'
-        Δu blended, :func:`.kernels.blended_du`); x = (y, θ̃, δ, u_prev) predicted, ``coeffs`` the
-        slip's (or None)."""
+        :meth:`_general_du`, in one compiled call: the nominal state, its heading error, both
+        designs' Δu blended, :func:`.kernels.nominal_step`); x = (y, θ̃, δ, u_prev) predicted,
+        ``coeffs`` the slip's (or None)."""
         table, start, step, half, lag, response, gains, tables, correct = plan
-        slip = coeffs is not None
-        if slip:
-            y_n, theta, _, d_n, u_n, dth = self._state(table, start, step, s_o, half, lag, *response, True, *coeffs)
-            th_n = math.remainder(theta - th_path, math.tau) + dth
-        else:
-            coeffs = _NO_COEFFS
-            y_n, theta, _, d_n, u_n, _ = self._state(table, start, step, s_o, half, lag, _NO_FLAT, 0.0, 1.0, False,
-                                                     *coeffs)
-            th_n = math.remainder(theta - th_path, math.tau)
-        (at_m, margin), (at_p, precise) = tables[slip]
         share = self.precise_share(e_i)
         y, th, d, u = x
-        return self._blended_du(gains, at_m, margin, at_p, precise, share, y, th, d, u, y_n, th_n, d_n, u_n, e_i,
-                                self.implement.longitudinal, correct, s_o, slip, *coeffs)
+        if coeffs is None:
+            (at_m, margin), (at_p, precise) = tables[False]
+            return self._step(table, start, step, s_o, half, lag, _NO_FLAT, 0.0, 1.0, False, *_NO_COEFFS, th_path,
+                              gains, at_m, margin, at_p, precise, share, y, th, d, u, e_i, self.implement.longitudinal,
+                              correct)
+        (at_m, margin), (at_p, precise) = tables[True]
+        return self._step(table, start, step, s_o, half, lag, *response, True, *coeffs, th_path, gains, at_m, margin,
+                          at_p, precise, share, y, th, d, u, e_i, self.implement.longitudinal, correct)
 
     def _general_du(self, obs: Observation, margin, precise, ahead: float, x: tuple) -> float:
         """Δu of a field step (both designs blended, :meth:`_field_du`) where :meth:`_planned_du`

@@ -476,6 +476,7 @@ class Estimator:
         self._k_transition = kernel("transition")
         self._k_covariance = kernel("propagate_covariance")
         self._k_update = kernel("update")
+        self._k_filter = kernel("filter_fix")
         self._initial_steering = float(initial_steering)
         p = params
         self._R_fix = np.diag([p.position_noise ** 2, p.position_noise ** 2, p.heading_noise ** 2])
@@ -513,6 +514,7 @@ class Estimator:
         self._now_slip: list[float] | None = None
         self._previous: tuple | None = None  # (version, core, core time, P) before the last fix
         self._phi_cache: tuple | None = None
+        self._pending: tuple | None = None  # (Φ, Q, span) of the covariance's last chunk to a fix
         self._history: dict[int, tuple] = {}  # µs → (t, X, Y, θ, δ, core version) of the last now-states
         self._encoders: list[tuple[float, float]] = []
         self._rates: list[tuple[float, float, float]] = []  # the gyro's (time, mean rate, interval)
@@ -751,7 +753,9 @@ class Estimator:
 
     def _propagate_core(self, t1: float) -> None:
         """Mean and covariance of the core from its time to ``t1``; the encoder residuals of the
-        interval are gathered on the way."""
+        interval are gathered on the way. The covariance's last chunk is left to :meth:`_update`
+        (``_pending``; with the clone's covariance, ``_clone``, before it), which applies it in
+        the same compiled call as the update."""
         core = self._core
         self._encoders = [e for e in self._encoders if e[0] >= self._core_t - 1e-9]
         # readings strictly before t1 are sampled on the way; one at t1 waits for the next interval
@@ -763,13 +767,16 @@ class Estimator:
         state = list(core)
         clone = self._clone[2] if self._clone is not None else _NO_CLONE
         known = self._from_history(t1, times)
+        pending = None  # the last chunk's (Φ, Q, span): applied with the update (kernels.filter_fix)
         if known is not None:
             # the now-state went through t1 from this very core: its mean there is the prior
             prior, sampled = known
             while t < t1 - 1e-12:
                 t_next = min(t + _MAX_CHUNK, t1)
                 Phi = self._core_transition(state, round(t_next - t, 9))
-                P, clone = self._k_covariance(P, Phi, Q, t_next - t, clone)
+                if pending is not None:
+                    P, clone = self._k_covariance(P, *pending, clone)
+                pending = (Phi, Q, t_next - t)
                 t = t_next
             state[:4] = prior
         slip = tuple(core[4:]) if self.params.slip else None  # (for the models' branch below)
@@ -780,11 +787,14 @@ class Estimator:
             x, y, th, d = self.predictor.run(state[0], state[1], state[2], state[3], t, t_next, self._speed, slip,
                                              self._terrain, times, sampled)
             state[:4] = [x, y, th, d]
-            P, clone = self._k_covariance(P, Phi, Q, span, clone)
+            if pending is not None:
+                P, clone = self._k_covariance(P, *pending, clone)
+            pending = (Phi, Q, span)
             t = t_next
         self._core = state
         self._core_t = t1
-        self._P = P
+        self._P = P  # (before the pending chunk)
+        self._pending = pending
         if self._clone is not None:
             self._clone = (*self._clone[:2], clone, self._clone[3])
         n = len(sampled)
@@ -852,8 +862,13 @@ class Estimator:
             dt, (residual, var) = self._core_t - t0, gyro
         else:
             dt, C, var0, residual, var = 0.0, _NO_CLONE, 0.0, 0.0, 0.0
-        code, P, dx = self._k_update(P, np.array(innov), R, gyro is not None, dt, C, var0, residual, var,
-                                     float(self.params.gate))
+        pending, self._pending = self._pending, None
+        if pending is None:  # (no time to propagate over)
+            code, P, dx = self._k_update(P, np.array(innov), R, gyro is not None, dt, C, var0, residual, var,
+                                         float(self.params.gate))
+        else:  # the last chunk then the update, C propagated over it
+            code, P, dx = self._k_filter(P, *pending, clone[2] if clone is not None else _NO_CLONE, np.array(innov), R,
+                                         gyro is not None, dt, var0, residual, var, float(self.params.gate))
         if gyro is not None and code & 1:
             self.gyro_refused += 1
         if code & 2:

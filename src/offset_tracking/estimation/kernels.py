@@ -12,11 +12,12 @@ the first time, about 0.5 s to load after; :class:`~.ekf.Estimator` calls them o
 built, so that a control loop never waits for them), or the plain function itself with
 ``OFFSET_TRACKING_NO_JIT=1`` set, or if Numba is missing. The two do the same floating-point
 operations in the same order; the Cholesky solve is the same LAPACK routine in both (SciPy's
-``cython_lapack.dposv``, what ``scipy.linalg.lapack.dposv`` calls), and the compiled matrix
-products go to SciPy's BLAS where the plain ones go to NumPy's. With the wheels this project
-installs (NumPy's and SciPy's OpenBLAS) the two give the same bits (the compiled and plain functions agree to the bit on
-random inputs, and with the NumPy code they replaced on whole field runs); other builds of the
-two libraries may differ in the last bits (the tests allow 1e-12 relative there).
+``cython_lapack.dposv``, what ``scipy.linalg.lapack.dposv`` calls). The matrix products are
+written as loops (each sum left to right): on 9 × 9 matrices a product's call to BLAS and the
+arrays it hands back cost more than its arithmetic, and loops give the same bits compiled and
+plain on any build of NumPy and SciPy (they differ from BLAS's products in the last bits, 3e-14
+relative where terms cancel). :func:`filter_fix` applies the covariance's last step to a fix and
+the update there in one call (one call's overhead and no intermediate arrays handed back).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from scipy.linalg import cython_lapack as _cython_lapack
 from .._jit import Kernels, with_globals
 from ..plant.slip import GRAVITY
 
-__all__ = ["kernel", "propagate", "transition", "propagate_covariance", "update", "warm_up"]
+__all__ = ["kernel", "propagate", "transition", "propagate_covariance", "update", "filter_fix", "warm_up"]
 
 _TH, _D, _BG = 2, 3, 8  # the state's heading, actuator angle and (ninth) gyro-bias indices
 
@@ -55,17 +56,37 @@ def _lapack_dposv():
 _DPOSV, _LAPACK_INT = _lapack_dposv()
 
 
-def propagate(x, y, th, d, t0, n, rest, speed, use_slip, b_r, k_r, b_f, k_f, gnx, gny, times, values, nk, k, initial,
+def propagate(x, y, th, d, t0, t1, speed, use_slip, b_r, k_r, b_f, k_f, nx, ny, times, values, nk, initial,
               constants, samples, si, out):
-    """The models run forward (:meth:`~offset_tracking.estimation.Predictor.run`): ``n`` steps of
-    h from ``t0`` (the last one ``rest`` long), the first ``nk`` commands (``times``, ``values``:
-    longer buffers are read only that far) from index ``k`` on (−1: the ``initial`` command), the
-    actuator's angle at each of
-    ``samples[si:]`` that falls in the run written to ``out``. ``constants``: (h, δ_max, dead
-    band, rate limit, dead time, e^(−h/τ), the mean's factor (τ/h)(1 − e^(−h/τ)), τ, L); g n_x,
-    g n_y the terrain's. Returns (X, Y, θ, δ, the number of angles written)."""
+    """The models run forward (:meth:`~offset_tracking.estimation.Predictor.run`) from ``t0`` to
+    ``t1`` in steps of h (the last one the rest; none for a span of at most 1e-12 s), with the
+    first ``nk`` commands (``times``, ``values``: longer buffers are read only that far; before
+    the first, the ``initial`` command), the actuator's angle at each of ``samples[si:]`` that
+    falls in the run written to ``out``. ``constants``: (h, δ_max, dead band, rate limit, dead
+    time, e^(−h/τ), the mean's factor (τ/h)(1 − e^(−h/τ)), τ, L); (n_x, n_y) the terrain normal's
+    horizontal part. Returns (X, Y, θ, δ, the number of angles written)."""
     h, limit, band, max_rate, dead = constants[0], constants[1], constants[2], constants[3], constants[4]
     decay, mean_factor, tc, L = constants[5], constants[6], constants[7], constants[8]
+    span = t1 - t0
+    if span <= 1e-12:
+        return x, y, th, d, 0
+    n = int(span / h + 1e-6)
+    rest = span - n * h
+    if rest > 1e-9:
+        n += 1
+    else:
+        rest = h
+    # the command in force at t0 − dead time: the last one at or before it (bisect.bisect_right)
+    key = t0 - dead + 1e-9
+    lo, hi = 0, nk
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if key < times[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    k = lo - 1
+    gnx, gny = GRAVITY * nx, GRAVITY * ny
     tan, cos, sin = math.tan, math.cos, math.sin
     u = values[k] if k >= 0 else initial
     # the next command's time (inf: none), the command clipped to the limit
@@ -167,16 +188,46 @@ def transition(th, d, b_r, k_r, b_f, k_f, v, L, nx, ny, lag, slip, n, span):
     if not slip:
         A[:, 4:8] = 0.0
     A = A * span
-    return np.eye(n) + A + 0.5 * (A @ A)
+    Phi = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            total = 0.0
+            for k in range(n):
+                total += A[i, k] * A[k, j]
+            Phi[i, j] = ((1.0 if i == j else 0.0) + A[i, j]) + 0.5 * total
+    return Phi
 
 
 def propagate_covariance(P, Phi, Q, span, clone):
     """(Φ P Φᵀ + Q Δt, Φ c): the covariance over ``span`` s and the cloned heading's covariance
-    with the state ``clone`` (an empty array: none)."""
-    P = Phi @ P @ Phi.T + Q * span
+    with the state ``clone`` (an empty array: none). Written as loops (on 9 × 9 matrices a
+    product's call to BLAS costs more than its arithmetic); the upper triangle computed, the
+    lower one its mirror (the result exactly symmetric)."""
+    n = P.shape[0]
+    PhiP = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            total = 0.0
+            for k in range(n):
+                total += Phi[i, k] * P[k, j]
+            PhiP[i, j] = total
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            total = 0.0
+            for k in range(n):
+                total += PhiP[i, k] * Phi[j, k]
+            out[i, j] = total + Q[i, j] * span
+            out[j, i] = out[i, j]
     if clone.shape[0]:
-        clone = Phi @ clone
-    return P, clone
+        moved = np.empty(n)
+        for i in range(n):
+            total = 0.0
+            for k in range(n):
+                total += Phi[i, k] * clone[k]
+            moved[i] = total
+        clone = moved
+    return out, clone
 
 
 def update(P, innov, R, gyro, dt, C, var0, residual, var, gate):
@@ -232,21 +283,37 @@ def update(P, innov, R, gyro, dt, C, var0, residual, var, gate):
     uplo = np.array([85], dtype=np.uint8)  # "U"
     _DPOSV(uplo.ctypes, ints[0:].ctypes, ints[1:].ctypes, a.ctypes, ints[2:].ctypes, b.ctypes, ints[3:].ctypes,
            ints[4:].ctypes)
-    X = b.T.copy()
     if ints[4] != 0:  # (S is P's block plus a positive diagonal: not expected) the general solve
-        X = np.ascontiguousarray(np.linalg.solve(S, rhs))
-    nu = X[:, n]  # S⁻¹ ν
+        b = np.ascontiguousarray(np.linalg.solve(S, rhs).T)
+    # b[j, i] = (S⁻¹ rhs)[i, j]: its last row S⁻¹ ν, its first n rows Kᵀ's columns
     q = 0.0
     for i in range(m):
-        q += rhs[i, n] * nu[i]
+        q += rhs[i, n] * b[n, i]
     if gate > 0 and q > gate:
         return code | 2, P0, np.zeros(n)
-    PHt = np.ascontiguousarray(P[:, :m])
-    dx = PHt @ np.ascontiguousarray(nu)
-    if code == 0:
-        dx = dx + dx_gyro
-    P = P - PHt @ np.ascontiguousarray(X[:, :n])
-    return code, P, dx
+    # dx = P Hᵀ S⁻¹ ν and P − P Hᵀ S⁻¹ H P, P Hᵀ = P[:, :m] (loops: see propagate_covariance)
+    dx = np.empty(n)
+    out = np.empty((n, n))
+    for r in range(n):
+        total = 0.0
+        for i in range(m):
+            total += P[r, i] * b[n, i]
+        dx[r] = total + dx_gyro[r] if code == 0 else total
+        for c in range(n):
+            total = 0.0
+            for i in range(m):
+                total += P[r, i] * b[c, i]
+            out[r, c] = P[r, c] - total
+    return code, out, dx
+
+
+def filter_fix(P, Phi, Q, span, clone, innov, R, gyro, dt, var0, residual, var, gate):
+    """The covariance's last step to the fix (:func:`propagate_covariance` over ``span`` s, with
+    the cloned heading's covariance ``clone``) and the update there (:func:`update`, the clone's
+    covariance propagated as its ``C``) in one call (one call's overhead instead of two, and no
+    intermediate arrays handed back): what :func:`update` returns."""
+    P, C = propagate_covariance(P, Phi, Q, span, clone)
+    return update(P, innov, R, gyro, dt, C, var0, residual, var, gate)
 
 
 def _with_dposv_symbol(function):
@@ -262,11 +329,11 @@ def _with_dposv_symbol(function):
 
 
 # dposv bound by its symbol's name where compiled (an address would not cache)
-_KERNELS = Kernels(globals(), ("propagate", "transition", "propagate_covariance", "update"),
-                   prepare={"update": _with_dposv_symbol})
+_KERNELS = Kernels(globals(), ("propagate", "transition", "propagate_covariance", "update", "filter_fix"),
+                   calls={"filter_fix": ("propagate_covariance", "update")}, prepare={"update": _with_dposv_symbol})
 
 #: ``kernel(name)``: the function ``name`` of this module ("propagate", "transition",
-#: "propagate_covariance", "update") compiled by Numba at its first call and cached on disk, or the
+#: "propagate_covariance", "update", "filter_fix") compiled by Numba at its first call and cached on disk, or the
 #: plain function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba (:class:`~offset_tracking._jit.Kernels`).
 kernel = _KERNELS
 
@@ -276,11 +343,14 @@ def warm_up() -> None:
     """Call each compiled kernel once on small inputs (compiling it, or loading it from the disk
     cache), so that the first control step does not wait for it; once per process."""
     P, v = np.eye(9) * 1e-4, np.zeros(9)
-    kernel("propagate")(0.0, 0.0, 0.0, 0.0, 0.0, 2, 0.01, 1.0, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(1),
-                        np.zeros(1), 1, 0, 0.0, np.array([0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5]), np.empty(0),
+    kernel("propagate")(0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 1.0, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(1),
+                        np.zeros(1), 1, 0.0, np.array([0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5]), np.empty(0),
                         0, np.empty(0))
     Phi = kernel("transition")(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.5, 0.0, 0.0, -1.0, True, 9, 0.1)
     kernel("propagate_covariance")(P, Phi, P, 0.1, v)
     kernel("propagate_covariance")(P, Phi, P, 0.1, np.empty(0))
     for m in (3, 4):
         kernel("update")(P, np.zeros(m), np.eye(m) * 1e-4, True, 0.1, v, 1e-4, 0.0, 1e-6, 30.0)
+        for clone, gyro in ((v, True), (np.empty(0), False)):
+            kernel("filter_fix")(P, Phi, P, 0.1, clone, np.zeros(m), np.eye(m) * 1e-4, gyro, 0.1, 1e-4, 0.0, 1e-6,
+                                 30.0)

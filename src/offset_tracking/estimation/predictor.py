@@ -15,7 +15,6 @@ import math
 import numpy as np
 
 from ..plant.actuator import ActuatorParams
-from ..plant.slip import GRAVITY
 from .kernels import kernel, propagate
 
 __all__ = ["Predictor"]
@@ -165,20 +164,13 @@ class Predictor:
         tuple of float
             (X, Y, θ, δ) at ``t1``.
         """
-        span = t1 - t0
-        if span <= 1e-12:
+        b_r, k_r, b_f, k_f = slip if slip is not None else _NO_SLIP
+        if self._compiled and not samples:  # (every call but the filter's own propagation)
+            buffer_t, buffer_u = self._rows
+            x, y, th, d, _ = self._kernel(x, y, th, d, t0, t1, speed, slip is not None, b_r, k_r, b_f, k_f, terrain[0],
+                                          terrain[1], buffer_t, buffer_u, len(self._times), self.initial_command,
+                                          self._constants, _NO_SAMPLES, 0, _NO_SAMPLES)
             return x, y, th, d
-        h = self.step
-        n = int(span / h + 1e-6)
-        rest = span - n * h
-        if rest > 1e-9:
-            n += 1
-        else:
-            rest = h
-        times = self._times
-        k = bisect.bisect_right(times, t0 - self.actuator.dead_time + 1e-9) - 1
-        b_r, k_r, b_f, k_f = slip if slip is not None else (0.0, 0.0, 0.0, 0.0)
-        gnx, gny = GRAVITY * terrain[0], GRAVITY * terrain[1]
         si = 0
         if samples:
             while si < len(samples) and samples[si] < t0 - 1e-9:
@@ -188,13 +180,14 @@ class Predictor:
             commands = self._rows
             samples, out = (np.array(samples, dtype=float), np.empty(left)) if left else (_NO_SAMPLES, _NO_SAMPLES)
         else:
-            commands, samples, out = (times, self._values), samples or (), [0.0] * left
-        x, y, th, d, m = self._kernel(x, y, th, d, t0, n, rest, speed, slip is not None, b_r, k_r, b_f, k_f, gnx, gny,
-                                      *commands, len(times), k, self.initial_command, self._constants, samples, si,
-                                      out)
+            commands, samples, out = (self._times, self._values), samples or (), [0.0] * left
+        x, y, th, d, m = self._kernel(x, y, th, d, t0, t1, speed, slip is not None, b_r, k_r, b_f, k_f, terrain[0],
+                                      terrain[1], *commands, len(self._times), self.initial_command, self._constants,
+                                      samples, si, out)
         if m:
             sampled.extend(out[:m].tolist() if self._compiled else out[:m])
         return x, y, th, d
 
 
 _NO_SAMPLES = np.empty(0)
+_NO_SLIP = (0.0, 0.0, 0.0, 0.0)
