@@ -504,7 +504,7 @@ def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned(m
     seen = []
     original = ekf.Estimator._update
 
-    def update(self, x, y, heading):
+    def update(self, x, y, heading, speed):
         # the prior at t1: the covariance's last chunk is still pending (applied with the update)
         P1, clone = self._P.copy(), self._clone
         if self._pending is not None:
@@ -514,7 +514,7 @@ def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned(m
                 clone = (*clone[:2], Phi @ clone[2], clone[3])
         before = (list(self._core), self._bias, P1, clone, self._residual, self._core_t)
         residual = self._gyro_residual(self._clone[0], self._core_t, self._clone[1]) if self._clone else None
-        ok = original(self, x, y, heading)
+        ok = original(self, x, y, heading, speed)
         if ok and residual is not None:
             seen.append((before, residual, (x, y, heading), list(self._core) + [self._bias], self._P.copy()))
         return ok
@@ -715,3 +715,127 @@ def test_the_position_noise_default_is_the_drift_the_ground_patches_leave():
     assert flat.process_position == 0.003 and EstimatorParams().for_plant().process_position == 0.003
     given = FIELD.with_changes(estimator={"process_position": 0.001}).estimator_params()
     assert given.process_position == 0.001
+
+
+def test_the_prediction_made_with_the_estimate_is_the_one_predict_made(monkeypatch):
+    """Once a law asks for the latest estimate's prediction over the dead time, the estimator
+    makes it with each estimate (one compiled call for both, Predictor.run_pair); kept from
+    doing so, every step's predict() propagates it as before: the same commands, poses and
+    estimates to the bit, on the field plant with its fixes, their deferral and a crab start."""
+    import offset_tracking.estimation.ekf as ekf
+
+    sc = load_scenario("path1_rear_field_crab").with_changes(simulation={"max_time": 20.0, "seed": 2})
+    runs, paired = [], []
+    original, pair = ekf.Estimator.predict, Predictor.run_pair
+
+    def predict(self, est, horizon):  # asked for, but never made with the estimate
+        state = original(self, est, horizon)
+        self._eager = False
+        return state
+
+    for eager in (True, False):
+        if not eager:
+            monkeypatch.setattr(ekf.Estimator, "predict", predict)
+        monkeypatch.setattr(Predictor, "run_pair", lambda self, *a: paired.append(eager) or pair(self, *a))
+        run = simulate(sc, sc.build_controller(sc.params_for("optimal_preview")))
+        runs.append([np.asarray(run.log[k]) for k in ("steering_command", "x", "y")]
+                    + [np.asarray(run.estimates[k]) for k in ("x", "heading", "covariance")])
+        monkeypatch.undo()
+    assert paired.count(True) > 0.9 * len(runs[0][0]) and False not in paired
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_pair_of_runs_is_the_two_runs(compiled, monkeypatch):
+    """Predictor.run_pair: the now-state's run then the prediction's (from the first's end, or
+    from a state of its own, each with its slip), the same bits as two calls of run()."""
+    if not compiled:
+        monkeypatch.setenv("OFFSET_TRACKING_NO_JIT", "1")
+        from offset_tracking.estimation import kernels
+        monkeypatch.setattr(kernels._KERNELS, "compiled", {})
+    act = ActuatorParams(time_constant=0.12, dead_time=0.25, rate_limit=0.5, dead_band=0.002)
+    p = Predictor(1.2, act)
+    rng = np.random.default_rng(4)
+    for i in range(30):
+        p.command(0.05 * i, float(rng.uniform(-0.3, 0.3)))
+    state, slip, slip2, terrain = (0.5, -0.2, 0.3, 0.01), (0.01, 0.1, -0.02, 0.05), (0.0, 0.1, 0.0, 0.05), (0.03, -0.05)
+    for ahead in (None, (0.6, -0.1, 0.31, 0.02)):
+        for s1, s2 in ((slip, slip2), (None, None)):
+            now, pred = p.run_pair(state, 1.0, 1.05, s1, ahead, 1.2, 1.3, s2, 1.1, terrain)
+            want_now = p.run(*state, 1.0, 1.05, 1.1, s1, terrain)
+            want = p.run(*(want_now if ahead is None else ahead), 1.2, 1.3, 1.1, s2, terrain)
+            assert tuple(now) == want_now and tuple(pred) == want
+
+
+STEER = math.atan(1.5 / 10.0)  # the angle of the 10 m circle with L = 1.5 m
+
+
+def _drive_split(split, outliers=(), steps=160, latency=2):
+    """An estimator fed through step() on a 10 m circle at 0.5 m/s with noisy fixes at 10 Hz (taken
+    ``latency`` control steps before they arrive), a gyro and an encoder, some fixes ``outliers``
+    (5 m off); its update split over two steps (``split``) or all in the step a fix arrives.
+    Returns each step's estimate and logged covariance, the counters and the final slip state."""
+    rng = np.random.default_rng(11)
+    est = Estimator(EstimatorParams(), 1.5, HYDRAULIC)
+    if not split:  # step() as before the split: the whole filter in the step a fix arrives
+        fix = est.fix
+        est.fix = lambda *a, defer_update=False: fix(*a)
+    out = []
+    for k in range(steps):
+        t = 0.05 * k
+        taken = t - 0.05 * latency
+        arrived = None
+        if k % 2 == 0 and taken >= 0.0:
+            heading = 0.05 * taken
+            x, y = 10.0 * math.sin(heading), 10.0 * (1.0 - math.cos(heading))
+            x, y = x + rng.normal(0.0, 0.01), y + rng.normal(0.0, 0.01) + (5.0 if k in outliers else 0.0)
+            arrived = (taken, x, y, heading + rng.normal(0.0, 0.004))
+        e = est.step(t, 0.5, STEER + rng.normal(0.0, 0.002), arrived, (0.0, 0.0), 0.05 + rng.normal(0.0, 0.002))
+        if e is not None:
+            out.append((e.x, e.y, e.heading, e.steering, e.rear_offset, e.front_gain, e.version, e.ahead(),
+                        e.covariance().tolist()))
+        est.command(t, STEER)
+    return out, (est.fixes_used, est.fixes_refused, est.gyro_refused), est.slip_state(), est.covariance().tolist()
+
+
+@pytest.mark.parametrize("outliers", [(), (60, 100)])
+def test_the_update_split_over_two_steps_gives_the_same_estimates(outliers):
+    """step() leaves a fix's update to the next step (the estimate of the step it arrives in does
+    not use it: ``defer``): every estimate, its prediction over the dead time, every logged
+    covariance (of the estimate's version), the counters and the state at the end are those of
+    the whole filter run in the step the fix arrives, to the bit, with outliers refused too."""
+    split, whole = _drive_split(True, outliers), _drive_split(False, outliers)
+    assert len(split[0]) > 100
+    if outliers:
+        assert split[1][1] == len(outliers)
+    assert split == whole
+
+
+def test_a_waiting_update_runs_before_what_needs_it():
+    """A fix taken with its update left waiting: another fix, the covariance of the newest
+    version, the slip state and the gyro's bias each run it first; an estimate in the step it
+    arrived in does not (it is deferred) and the next one does."""
+    est = Estimator(EstimatorParams(), 1.5, HYDRAULIC)
+    for k in range(10):
+        t = 0.05 * k
+        est.speed(t, 1.0)
+        if k % 2 == 0:
+            assert est.fix(t, t, 0.0, 0.0, defer_update=True)
+        est.estimate(t)
+        est.command(t, 0.0)
+    used = est.fixes_used
+    assert est.fix(0.5, 0.5, 0.0, 0.0, defer_update=True) and est.fixes_used == used  # waits
+    est.estimate(0.5)
+    assert est.fixes_used == used and est._waiting is not None  # the deferred step: not yet
+    est.estimate(0.55)
+    assert est.fixes_used == used + 1 and est._waiting is None
+    def next_fix(**kw):
+        t = round(est._core_t + 0.1, 9)
+        return est.fix(t, t, 0.0, 0.0, **kw)
+
+    for ask in (lambda: est.covariance(), lambda: est.slip_state(), lambda: est.gyro_bias, next_fix):
+        assert next_fix(defer_update=True)
+        before = est.fixes_used
+        ask()
+        assert est._waiting is None and est.fixes_used == before + (2 if ask is next_fix else 1)

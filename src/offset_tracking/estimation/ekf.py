@@ -51,6 +51,13 @@ with the commands sent since (the age is compensated, not ignored), and :meth:`E
 propagates it further over the actuator's dead time with the commands already in the pipeline:
 that is the delay compensation, exact on a noise-free plant whose model is known.
 
+With ``defer`` (the default) the estimate uses a fix one control step after it arrives, so that
+no step pays for both the filter and the re-propagation to now; through :meth:`Estimator.step`
+(the simulator, the ROS node's core) the filter's own work is split between those two steps as
+well: the propagation to the fix in the step it arrives, its update in the next (the same
+numbers: nothing in between uses the update). The prediction over the dead time, once a law
+asks for it, is made with each estimate, in the same compiled call.
+
 The filter is written by hand rather than with filterpy: a filterpy ``ExtendedKalmanFilter``
 predict/update pair costs more than the whole budget of a control step (estimator and law
 ≤ 100 µs in CPython; see ``benchmarks/estimator_bench.py``), and the delayed fixes need the
@@ -60,7 +67,9 @@ buffered re-propagation anyway. What filterpy would give (the update equations) 
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, field
+from operator import itemgetter
 from typing import Any, ClassVar, Literal, Mapping
 
 import numpy as np
@@ -172,7 +181,8 @@ class EstimatorParams(Parameters):
         A fix is filtered in the step it arrives and its correction brought to *now* at the next
         step (the estimate uses it one control period later; the age compensation makes that
         exact in the models): no step pays for both the filter and a full re-propagation. False:
-        both in the step it arrives.
+        both in the step it arrives. With it, :meth:`Estimator.step` also splits the filter's
+        work between the two steps (``Estimator.fix(..., defer_update=True)``), the same numbers.
     gyro : bool, default True
         Use the gyro's yaw rate where readings come (:meth:`Estimator.gyro`).
     rate_noise : float, optional
@@ -515,6 +525,7 @@ class Estimator:
         self._previous: tuple | None = None  # (version, core, core time, P) before the last fix
         self._phi_cache: tuple | None = None
         self._pending: tuple | None = None  # (Φ, Q, span) of the covariance's last chunk to a fix
+        self._waiting: tuple | None = None  # a fix whose update waits for the next step (_filter's arguments)
         self._history: dict[int, tuple] = {}  # µs → (t, X, Y, θ, δ, core version) of the last now-states
         self._encoders: list[tuple[float, float]] = []
         self._rates: list[tuple[float, float, float]] = []  # the gyro's (time, mean rate, interval)
@@ -527,6 +538,7 @@ class Estimator:
         self._pending_attitude: tuple[float, float, float] | None = None
         self._imu_dt, self._imu_k = -1.0, 0.0
         self._ahead: tuple[float, tuple[float, float, float, float]] | None = None  # (time of the estimate, state)
+        self._eager = False  # whether estimate() makes the prediction over the dead time (predict() asked for it)
         self._core_version = 0  # fixes filtered
         self._now_version = -1  # the core version the now-state was propagated from
         self._calls = 0  # estimate() calls
@@ -634,14 +646,14 @@ class Estimator:
         model's heading change over it, per second, and its white part's variance; None without
         readings covering at least half of it."""
         rates = self._rates
-        n = 0
-        while n < len(rates) and rates[n][0] <= t0 + 1e-9:
+        n, count, first, last = 0, len(rates), t0 + 1e-9, t1 + 1e-9
+        while n < count and rates[n][0] <= first:
             n += 1
         if n:
             del rates[:n]
         covered = total = 0.0
         for t, rate, span in rates:
-            if t > t1 + 1e-9:
+            if t > last:
                 break
             covered += span
             total += rate * span
@@ -668,7 +680,7 @@ class Estimator:
             self._terrain = (ox + k * (nx - ox), oy + k * (ny - oy))
         self._imu_t = float(t)
 
-    def fix(self, t_taken: float, x: float, y: float, heading: float) -> bool:
+    def fix(self, t_taken: float, x: float, y: float, heading: float, *, defer_update: bool = False) -> bool:
         """A GNSS fix of the antenna: filtered at the time it was taken (see the module docstring).
 
         Parameters
@@ -680,11 +692,22 @@ class Estimator:
         heading : float
             rad, the dual-antenna heading.
 
+        defer_update : bool, default False
+            With ``defer`` (:class:`EstimatorParams`), leave the fix's update to the next
+            :meth:`estimate` after this step's: that estimate does not use the fix yet (it is
+            deferred), so the filter's work is split between the two steps, the propagation to the
+            fix in this one and the update in the next, with the same results (what
+            :meth:`step` does). The fix is then counted used or refused when its update runs, and
+            this returns True for a fix taken to be filtered. Anything that needs the fix's
+            update before (another fix, :meth:`covariance` of its version, :meth:`slip_state`,
+            :attr:`gyro_bias`) runs it first.
+
         Returns
         -------
         bool
             False if it is refused: non-finite, not after the last one used, or an outlier (gate).
         """
+        self._complete()  # (a fix whose update waits: before this one)
         if not (math.isfinite(t_taken) and math.isfinite(x) and math.isfinite(y) and math.isfinite(heading)):
             self.fixes_refused += 1
             return False
@@ -708,17 +731,37 @@ class Estimator:
         self._clone = ((self._core_t, self._core[_TH], self._P[:, _TH].copy(), self._P[_TH, _TH])
                        if self._rates else None)
         self._propagate_core(t_taken)
-        if not self._update(x, y, heading):
+        waiting = (x, y, heading, saved, previous, self._speed, self._calls, len(self._encoders))
+        if defer_update and self.params.defer:
+            self._waiting = waiting
+            return True
+        return self._filter(*waiting)
+
+    def _filter(self, x: float, y: float, heading: float, saved: tuple, previous: tuple, speed: float, calls: int,
+                kept: int) -> bool:
+        """The update of a fix the core was propagated to (:meth:`_update`) and what follows it;
+        ``speed`` and ``calls`` those when it arrived, ``kept`` the encoder readings left then
+        (those after it, read since, go back with a refused fix's state)."""
+        if not self._update(x, y, heading, speed):
+            since = self._encoders[kept:]
             self._core, self._core_t, self._P, self._encoders = saved
+            self._encoders = self._encoders + since if since else self._encoders
             self.fixes_refused += 1
             return False
         self._previous = previous
         self.fixes_used += 1
         self._core_version += 1
-        self._core_calls = self._calls
+        self._core_calls = calls
         if self.fixes_used % 8 == 0:  # (the commands' list grows by two per fix: pruned now and then)
             self.predictor.forget_before(self._core_t - 1.0)
         return True
+
+    def _complete(self) -> None:
+        """Run the update of a fix that waits for it (``fix(..., defer_update=True)``), if any."""
+        waiting = self._waiting
+        if waiting is not None:
+            self._waiting = None
+            self._filter(*waiting)
 
     # ---- the filter --------------------------------------------------------------------------
 
@@ -757,9 +800,10 @@ class Estimator:
         (``_pending``; with the clone's covariance, ``_clone``, before it), which applies it in
         the same compiled call as the update."""
         core = self._core
-        self._encoders = [e for e in self._encoders if e[0] >= self._core_t - 1e-9]
+        start, end = self._core_t - 1e-9, t1 - 1e-9
+        self._encoders = [e for e in self._encoders if e[0] >= start]
         # readings strictly before t1 are sampled on the way; one at t1 waits for the next interval
-        times = [e[0] for e in self._encoders if e[0] < t1 - 1e-9]
+        times = [e[0] for e in self._encoders if e[0] < end]
         sampled: list[float] = []
         t = self._core_t
         P = self._P
@@ -802,7 +846,7 @@ class Estimator:
         if n:
             used = self._encoders[:n]
             self._encoders = self._encoders[n:]
-            self._residual = (sum(e[1] for e in used) / n - sum(sampled) / n, n)
+            self._residual = (sum(map(itemgetter(1), used)) / n - sum(sampled) / n, n)
 
     def _from_history(self, t1: float, encoder_times: list[float]):
         """(prior mean (X, Y, θ, δ) at ``t1``, the model's angle at each encoder time) from the
@@ -820,7 +864,7 @@ class Estimator:
             angles.append(e[4])
         return list(entry[1:5]), angles
 
-    def _update(self, x: float, y: float, heading: float) -> bool:
+    def _update(self, x: float, y: float, heading: float, speed: float) -> bool:
         """The measurement update at the core time (:func:`.kernels.update`); False (nothing
         changed) for an outlier.
 
@@ -873,9 +917,9 @@ class Estimator:
             self.gyro_refused += 1
         if code & 2:
             return False
-        if self._speed < self.params.min_speed:
+        if speed < self.params.min_speed:  # (the speed when the fix arrived)
             dx[4:8] = 0.0
-        self._core = [c + e for c, e in zip(core, dx.tolist())]  # (the first eight)
+        self._core = list(map(operator.add, core, dx.tolist()))  # (the first eight)
         if n == 9:
             self._bias += dx.item(_BG)
         self._P = 0.5 * (P + P.T) if self.fixes_used % 8 == 0 else P  # keep it symmetric (rounding)
@@ -896,6 +940,9 @@ class Estimator:
         Estimate or None
             None before the first fix.
         """
+        waiting = self._waiting
+        if waiting is not None and waiting[6] != self._calls:  # (not in the step the fix arrived in)
+            self._complete()
         core = self._core
         if core is None:
             return None
@@ -906,23 +953,31 @@ class Estimator:
             and self._now_version == self._core_version - 1)
         if sync or self._now is None or t < self._now_t:
             slip = tuple(core[4:]) if self.params.slip else None
-            x, y, th, d = self.predictor.run(core[0], core[1], core[2], core[3], self._core_t, t, self._speed, slip,
-                                             self._terrain)
+            start, t0 = (core[0], core[1], core[2], core[3]), self._core_t
             self._now_version = self._core_version
             self._ahead = None
         else:
             # between fixes (or the step a fix is filtered in, deferred): carry the now-state on
             slip = tuple(self._now_slip) if self.params.slip else None
-            x, y, th, d = self.predictor.run(*self._now, self._now_t, t, self._speed, slip, self._terrain)
+            start, t0 = self._now, self._now_t
+        if self._now_version == self._core_version or self._now_slip is None:
+            self._now_slip = core[4:]
+        s = self._now_slip if self.params.slip else (0.0, 0.0, 0.0, 0.0)
+        if self._eager:  # the prediction over the dead time too, as predict() would make it (one call)
+            cached, dead = self._ahead, self.actuator.dead_time
+            carried = cached is not None and cached[0] < t
+            (x, y, th, d), ahead = self.predictor.run_pair(
+                start, t0, t, slip, cached[1] if carried else None, cached[0] + dead if carried else t, t + dead,
+                (s[0], s[1], s[2], s[3]) if self.params.slip else None, self._speed, self._terrain)
+            self._ahead = (t, ahead)
+        else:
+            x, y, th, d = self.predictor.run(*start, t0, t, self._speed, slip, self._terrain)
         self._now = (x, y, th, d)
         self._now_t = t
         hist = self._history
         hist[round(t * 1e6)] = (t, x, y, th, d, self._now_version)
         if len(hist) > 40:
             del hist[next(iter(hist))]
-        if self._now_version == self._core_version or self._now_slip is None:
-            self._now_slip = core[4:]
-        s = self._now_slip if self.params.slip else (0.0, 0.0, 0.0, 0.0)
         return Estimate(t, x, y, th, d, s[0], s[1], s[2], s[3], self._terrain, self._speed, t - self._core_t,
                         self.predictor.last_command, self.actuator.dead_time, self, self._now_version)
 
@@ -931,7 +986,10 @@ class Estimator:
 
         Over the dead time, for the latest estimate, the previous step's prediction is carried on
         by one period (the models are deterministic between fixes: the same result, five times
-        cheaper); after a fix, or for any other horizon, it is propagated from the estimate.
+        cheaper); after a fix, or for any other horizon, it is propagated from the estimate. Once
+        asked for the latest estimate over the dead time, the estimator makes that prediction with
+        each estimate, in the same compiled call as the estimate (:meth:`Predictor.run_pair`: the
+        same numbers; it needs no command sent after the estimate's time), and returns it here.
 
         Parameters
         ----------
@@ -945,10 +1003,14 @@ class Estimator:
         tuple of float
             (X, Y, θ, δ): m, m, rad, rad.
         """
-        slip = (est.rear_offset, est.rear_gain, est.front_offset, est.front_gain) if self.params.slip else None
-        t1 = est.time + horizon
         latest = est.time == self._now_t and horizon == self.actuator.dead_time
         cached = self._ahead
+        if latest:
+            if self._eager and cached is not None and cached[0] == est.time:  # made with the estimate
+                return cached[1]
+            self._eager = True  # asked for at every step: estimate() makes it from now on
+        slip = (est.rear_offset, est.rear_gain, est.front_offset, est.front_gain) if self.params.slip else None
+        t1 = est.time + horizon
         if latest and cached is not None and cached[0] < est.time:
             state = self.predictor.run(*cached[1], cached[0] + horizon, t1, est.speed, slip, est.terrain)
         else:
@@ -980,10 +1042,15 @@ class Estimator:
         """
         if self._core is None:
             raise RuntimeError("no fix yet")
-        core, core_t, P = self._core, self._core_t, self._P
-        if version is not None and version != self._core_version and self._previous is not None \
-                and self._previous[0] == version:
-            _, core, core_t, P = self._previous
+        waiting = self._waiting
+        if waiting is not None and version is not None and version == waiting[4][0]:
+            _, core, core_t, P = waiting[4]  # (the version before a fix whose update waits: not run for it)
+        else:
+            self._complete()
+            core, core_t, P = self._core, self._core_t, self._P
+            if version is not None and version != self._core_version and self._previous is not None \
+                    and self._previous[0] == version:
+                _, core, core_t, P = self._previous
         if t is not None and t > core_t:
             P, _ = self._k_covariance(P, self._transition(core, t - core_t), self._Q, t - core_t, _NO_CLONE)
         return P[:8, :8].copy()
@@ -991,6 +1058,7 @@ class Estimator:
     @property
     def gyro_bias(self) -> float:
         """rad/s, the gyro's bias as estimated (0 without the gyro or before its readings)."""
+        self._complete()
         return self._bias
 
     def slip_state(self) -> dict[str, float]:
@@ -1002,6 +1070,7 @@ class Estimator:
             :data:`SLIP_NAMES` and ``terrain_x``, ``terrain_y`` (the ``prior_*`` and
             ``prior_terrain`` of :class:`EstimatorParams`).
         """
+        self._complete()
         core = self._core or [0.0] * 8
         return {**dict(zip(SLIP_NAMES, core[4:])), "terrain_x": self._terrain[0], "terrain_y": self._terrain[1]}
 
@@ -1039,7 +1108,7 @@ class Estimator:
         if encoder is not None:
             self.encoder(t, encoder)
         if fix is not None:
-            self.fix(*fix)
+            self.fix(*fix, defer_update=True)
         return self.estimate(t)
 
 

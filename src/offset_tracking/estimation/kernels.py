@@ -32,7 +32,8 @@ from scipy.linalg import cython_lapack as _cython_lapack
 from .._jit import Kernels, with_globals
 from ..plant.slip import GRAVITY
 
-__all__ = ["kernel", "propagate", "transition", "propagate_covariance", "update", "filter_fix", "warm_up"]
+__all__ = ["kernel", "propagate", "propagate_pair", "transition", "propagate_covariance", "update", "filter_fix",
+           "warm_up"]
 
 _TH, _D, _BG = 2, 3, 8  # the state's heading, actuator angle and (ninth) gyro-bias indices
 
@@ -161,6 +162,23 @@ def propagate(x, y, th, d, t0, t1, speed, use_slip, b_r, k_r, b_f, k_f, nx, ny, 
         y += chord * sin(mid)
         th += dth
     return x, y, th, d, m
+
+
+def propagate_pair(x, y, th, d, t0, t1, b_r, k_r, b_f, k_f, xa, ya, tha, da, ta0, ta1, from_now, c_r, g_r, c_f, g_f,
+                   use_slip, speed, nx, ny, times, values, nk, initial, constants):
+    """Two runs of :func:`propagate` in one call (the estimate's now-state and its prediction
+    over the dead time, :meth:`~offset_tracking.estimation.Estimator.estimate`): (X, Y, θ, δ)
+    from ``t0`` to ``t1`` with the slip (b_R, k_R, b_F, k_F), then from ``ta0`` to ``ta1`` with
+    the slip (``c_r``, ``g_r``, ``c_f``, ``g_f``), started at (``xa``, ``ya``, ``tha``, ``da``) or,
+    with ``from_now``, at the first run's end. Returns both ends, eight floats."""
+    none = np.empty(0)
+    x, y, th, d, _ = propagate(x, y, th, d, t0, t1, speed, use_slip, b_r, k_r, b_f, k_f, nx, ny, times, values, nk,
+                               initial, constants, none, 0, none)
+    if from_now:
+        xa, ya, tha, da = x, y, th, d
+    xa, ya, tha, da, _ = propagate(xa, ya, tha, da, ta0, ta1, speed, use_slip, c_r, g_r, c_f, g_f, nx, ny, times,
+                                   values, nk, initial, constants, none, 0, none)
+    return x, y, th, d, xa, ya, tha, da
 
 
 def transition(th, d, b_r, k_r, b_f, k_f, v, L, nx, ny, lag, slip, n, span):
@@ -329,10 +347,12 @@ def _with_dposv_symbol(function):
 
 
 # dposv bound by its symbol's name where compiled (an address would not cache)
-_KERNELS = Kernels(globals(), ("propagate", "transition", "propagate_covariance", "update", "filter_fix"),
-                   calls={"filter_fix": ("propagate_covariance", "update")}, prepare={"update": _with_dposv_symbol})
+_KERNELS = Kernels(globals(), ("propagate", "propagate_pair", "transition", "propagate_covariance", "update",
+                               "filter_fix"),
+                   calls={"filter_fix": ("propagate_covariance", "update"), "propagate_pair": ("propagate",)},
+                   prepare={"update": _with_dposv_symbol})
 
-#: ``kernel(name)``: the function ``name`` of this module ("propagate", "transition",
+#: ``kernel(name)``: the function ``name`` of this module ("propagate", "propagate_pair", "transition",
 #: "propagate_covariance", "update", "filter_fix") compiled by Numba at its first call and cached on disk, or the
 #: plain function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba (:class:`~offset_tracking._jit.Kernels`).
 kernel = _KERNELS
@@ -346,6 +366,10 @@ def warm_up() -> None:
     kernel("propagate")(0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 1.0, True, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(1),
                         np.zeros(1), 1, 0.0, np.array([0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5]), np.empty(0),
                         0, np.empty(0))
+    for slip in (True, False):
+        kernel("propagate_pair")(*(0.0,) * 4, 0.0, 0.02, *(0.0,) * 8, 0.0, 0.02, True, *(0.0,) * 4, slip, 1.0, 0.0, 0.0,
+                                 np.zeros(1), np.zeros(1), 1, 0.0,
+                                 np.array([0.01, 0.6, 0.0, 0.5, 0.0, 0.9, 0.95, 0.3, 1.5]))
     Phi = kernel("transition")(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.5, 0.0, 0.0, -1.0, True, 9, 0.1)
     kernel("propagate_covariance")(P, Phi, P, 0.1, v)
     kernel("propagate_covariance")(P, Phi, P, 0.1, np.empty(0))

@@ -52,6 +52,7 @@ class Predictor:
         self._constants = (self.step, self.limit, actuator.dead_band, actuator.rate_limit, actuator.dead_time,
                            self._decay, self._mean_factor, float(tc), self.wheelbase)
         self._kernel = kernel("propagate")
+        self._pair = kernel("propagate_pair")
         self._compiled = self._kernel is not propagate  # (then it reads the commands from arrays)
         if self._compiled:  # (an array's type is read faster than a tuple's at each call)
             self._constants = np.array(self._constants)
@@ -187,6 +188,29 @@ class Predictor:
         if m:
             sampled.extend(out[:m].tolist() if self._compiled else out[:m])
         return x, y, th, d
+
+
+    def run_pair(self, state: tuple, t0: float, t1: float, slip: tuple[float, float, float, float] | None,
+                 ahead: tuple | None, ta0: float, ta1: float, ahead_slip: tuple[float, float, float, float] | None,
+                 speed: float, terrain: tuple[float, float]) -> tuple[tuple, tuple]:
+        """Two runs in one call (:func:`.kernels.propagate_pair`): ``state`` (X, Y, θ, δ) from ``t0``
+        to ``t1`` with ``slip``, then ``ahead`` (or, None, that run's end) from ``ta0`` to ``ta1``
+        with ``ahead_slip`` (both None or neither); the same numbers as two calls of :meth:`run`.
+
+        Returns
+        -------
+        tuple of tuple
+            The two ends, (X, Y, θ, δ) each.
+        """
+        if not self._compiled:
+            now = self.run(*state, t0, t1, speed, slip, terrain)
+            return now, self.run(*(now if ahead is None else ahead), ta0, ta1, speed, ahead_slip, terrain)
+        buffer_t, buffer_u = self._rows
+        out = self._pair(*state, t0, t1, *(slip if slip is not None else _NO_SLIP), *(ahead or state), ta0, ta1,
+                         ahead is None, *(ahead_slip if ahead_slip is not None else _NO_SLIP), slip is not None, speed,
+                         terrain[0], terrain[1], buffer_t, buffer_u, len(self._times), self.initial_command,
+                         self._constants)
+        return out[:4], out[4:]
 
 
 _NO_SAMPLES = np.empty(0)

@@ -329,7 +329,7 @@ class EstimatorInputs:
         if self._heading is not None:
             heading = self._heading[1]
             for t, x, y in self._positions:
-                est.fix(t, x, y, heading)
+                est.fix(t, x, y, heading, defer_update=True)  # (its update at the next step: split)
             self._positions = []
         state = est.estimate(self._time(now))
         if state is None:
