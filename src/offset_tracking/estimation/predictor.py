@@ -193,9 +193,27 @@ class Predictor:
     def run_pair(self, state: tuple, t0: float, t1: float, slip: tuple[float, float, float, float] | None,
                  ahead: tuple | None, ta0: float, ta1: float, ahead_slip: tuple[float, float, float, float] | None,
                  speed: float, terrain: tuple[float, float]) -> tuple[tuple, tuple]:
-        """Two runs in one call (:func:`.kernels.propagate_pair`): ``state`` (X, Y, θ, δ) from ``t0``
-        to ``t1`` with ``slip``, then ``ahead`` (or, None, that run's end) from ``ta0`` to ``ta1``
-        with ``ahead_slip`` (both None or neither); the same numbers as two calls of :meth:`run`.
+        """Two runs in one call (:func:`.kernels.propagate_pair`): the same numbers as two calls of
+        :meth:`run`.
+
+        Parameters
+        ----------
+        state : tuple of float
+            (X, Y, θ, δ) at ``t0``: m, m, rad, rad.
+        t0, t1 : float
+            s, the first run's span.
+        slip : tuple of float or None
+            Its slip model (b_R, k_R, b_F, k_F), or None.
+        ahead : tuple of float or None
+            The second run's state at ``ta0``; None: the first run's end.
+        ta0, ta1 : float
+            s, the second run's span.
+        ahead_slip : tuple of float or None
+            Its slip model (None exactly when ``slip`` is None).
+        speed : float
+            m/s at O, held.
+        terrain : tuple of float
+            (n_x, n_y), the terrain normal's horizontal part.
 
         Returns
         -------
