@@ -108,6 +108,18 @@ def test_the_foot_near_a_known_one_is_the_projections_compiled_and_plain(s, offs
         assert got[0] == pytest.approx(ref[0], abs=1e-7) and got[1] == pytest.approx(ref[1], abs=1e-9)
 
 
+@settings(max_examples=200, deadline=None)
+@given(s=st.floats(0.0, LENGTH), offsets=st.tuples(*[st.floats(-0.4, 0.4)] * 2), lever=st.floats(-2.0, 2.0))
+def test_two_feet_in_one_call_are_each_ones_foot(s, offsets, lever):
+    """Path.feet_near (compiled, and its kernel plain): the two points' foot_near, to the bit."""
+    x, y, th, _ = PATH.pose(s)
+    a = (x - offsets[0] * math.sin(th), y + offsets[0] * math.cos(th), s)
+    b = (a[0] + lever * math.cos(th), a[1] + lever * math.sin(th) + offsets[1], s + lever)
+    want = PATH.foot_near(*a) + PATH.foot_near(*b)
+    assert PATH.feet_near(*a, *b) == want
+    assert tuple(float(v) for v in kernels.feet_near(*a, *b, TABLE)) == want
+
+
 @pytest.mark.parametrize("point, window", [((math.nan, 1.0), {}), ((1.0, math.nan), {"s_min": 0.0, "s_max": 5.0,
                                                                                        "s_hint": 2.0}),
                                            ((1.0, 0.5), {"s_min": math.nan})])

@@ -1144,14 +1144,13 @@ class OptimalPreview(Law):
         i_s, i_y = self.implement.longitudinal, self.implement.lateral
         x, y_w, heading, d = self._predicted_state(obs)
         # the foot points moved by the displacement along the path's tangent at the current one
-        # (path.foot_near: observation.local_projection, called directly)
+        # (both in one call: path.feet_near, observation.local_projection's foot_near twice)
         th_now = obs.heading - obs.heading_error
         ahead = (x - obs.position_x) * math.cos(th_now) + (y_w - obs.position_y) * math.sin(th_now)
-        s_o, y, th_path, _ = path.foot_near(x, y_w, obs.s + ahead)
-        th = math.remainder(heading - th_path, math.tau)
         cos_h, sin_h = math.cos(heading), math.sin(heading)
-        s_i, e_i, _, _ = path.foot_near(x + i_s * cos_h - i_y * sin_h, y_w + i_s * sin_h + i_y * cos_h,
-                                        obs.implement_s + ahead)
+        s_o, y, th_path, _, s_i, e_i, _, _ = path.feet_near(x, y_w, obs.s + ahead, x + i_s * cos_h - i_y * sin_h,
+                                                            y_w + i_s * sin_h + i_y * cos_h, obs.implement_s + ahead)
+        th = math.remainder(heading - th_path, math.tau)
         u = self._last
         coeffs = None
         if plan is not None and est is not None:

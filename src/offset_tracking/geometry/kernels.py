@@ -171,13 +171,22 @@ def foot_near(x: float, y: float, s: float, table: np.ndarray) -> tuple[float, f
     return s, (y - py) * math.cos(th) - (x - px) * math.sin(th), th, c
 
 
-_KERNELS = Kernels(globals(), ("integrate_piece", "pose", "_refine", "project", "foot_near"),
+def feet_near(x1: float, y1: float, s1: float, x2: float, y2: float, s2: float,
+              table: np.ndarray) -> tuple[float, float, float, float, float, float, float, float]:
+    """:func:`foot_near` of two points in one call (a field-grade law's O and working point):
+    the first's four numbers, then the second's."""
+    a, b, c, d = foot_near(x1, y1, s1, table)
+    e, f, g, h = foot_near(x2, y2, s2, table)
+    return a, b, c, d, e, f, g, h
+
+
+_KERNELS = Kernels(globals(), ("integrate_piece", "pose", "_refine", "project", "foot_near", "feet_near"),
                    calls={"pose": ("integrate_piece",), "_refine": ("pose",), "project": ("pose", "_refine"),
-                          "foot_near": ("pose",)})
+                          "foot_near": ("pose",), "feet_near": ("foot_near",)})
 
 
 #: ``kernel(name)``: the function ``name`` of this module ("integrate_piece", "pose", "_refine",
-#: "project", "foot_near") compiled by Numba at its first call and cached on disk, or the plain
+#: "project", "foot_near", "feet_near") compiled by Numba at its first call and cached on disk, or the plain
 #: function with ``OFFSET_TRACKING_NO_JIT`` set or without Numba (:class:`~offset_tracking._jit.Kernels`).
 kernel = _KERNELS
 
@@ -193,3 +202,4 @@ def warm_up() -> None:
     kernel("pose")(0.5, table)
     kernel("project")(0.5, 0.1, 0.0, 1.0, True, 0.5, table)
     kernel("foot_near")(0.5, 0.1, 0.4, table)
+    kernel("feet_near")(0.5, 0.1, 0.4, 0.3, 0.1, 0.2, table)

@@ -734,6 +734,25 @@ class Path:
         """
         return kernel("foot_near")(x, y, s, self._table)
 
+    def feet_near(self, x1: float, y1: float, s1: float, x2: float, y2: float,
+                  s2: float) -> tuple[float, float, float, float, float, float, float, float]:
+        """:meth:`foot_near` of two points in one compiled call (the field-grade laws' O and
+        working point): the same numbers.
+
+        Parameters
+        ----------
+        x1, y1, s1 : float
+            The first point (m, world frame) and the arc length to start from (m).
+        x2, y2, s2 : float
+            The second's.
+
+        Returns
+        -------
+        tuple of float
+            The first's (s, lateral error, path heading, curvature), then the second's.
+        """
+        return kernel("feet_near")(x1, y1, s1, x2, y2, s2, self._table)
+
     def _project(self, x: float, y: float, s_min: float = -math.inf, s_max: float = math.inf,
                  s_hint: float | None = None) -> tuple[float, float, float, float, float]:
         """Foot point of (x, y) on the path restricted to ``[s_min, s_max]``: returns
