@@ -504,7 +504,7 @@ def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned(m
     seen = []
     original = ekf.Estimator._update
 
-    def update(self, x, y, heading, speed):
+    def update(self, x, y, heading, speed, gyro):
         # the prior at t1: the covariance's last chunk is still pending (applied with the update)
         P1, clone = self._P.copy(), self._clone
         if self._pending is not None:
@@ -513,8 +513,8 @@ def test_the_gyro_update_is_the_kalman_update_with_the_previous_heading_cloned(m
             if clone is not None:
                 clone = (*clone[:2], Phi @ clone[2], clone[3])
         before = (list(self._core), self._bias, P1, clone, self._residual, self._core_t)
-        residual = self._gyro_residual(self._clone[0], self._core_t, self._clone[1]) if self._clone else None
-        ok = original(self, x, y, heading, speed)
+        residual = gyro  # (the gyro's residual over the interval, computed when the fix arrived)
+        ok = original(self, x, y, heading, speed, gyro)
         if ok and residual is not None:
             seen.append((before, residual, (x, y, heading), list(self._core) + [self._bias], self._P.copy()))
         return ok
@@ -771,44 +771,86 @@ def test_a_pair_of_runs_is_the_two_runs(compiled, monkeypatch):
 STEER = math.atan(1.5 / 10.0)  # the angle of the 10 m circle with L = 1.5 m
 
 
-def _drive_split(split, outliers=(), steps=160, latency=2):
-    """An estimator fed through step() on a 10 m circle at 0.5 m/s with noisy fixes at 10 Hz (taken
-    ``latency`` control steps before they arrive), a gyro and an encoder, some fixes ``outliers``
-    (5 m off); its update split over two steps (``split``) or all in the step a fix arrives.
-    Returns each step's estimate and logged covariance, the counters and the final slip state."""
+def _drive_split(split, schedule, outliers=(), late=None, steps=120, ask=lambda k: True, gyro_rate=20):
+    """An estimator on a 10 m circle at about 0.5 m/s (the speed varies by 2 %) with noisy fixes
+    (``schedule``: step → the times its fixes were taken), a gyro, an encoder and commands that
+    vary; the fixes ``outliers`` ((step, taken)) 5 m off; ``late``: step → the time of an encoder
+    reading that arrives in that step after its fix; the prediction over the dead time asked for
+    in the steps ``ask`` says (twice every 9th). The fixes' updates split over two steps
+    (``split``, what step() does) or the whole filter in the step a fix arrives. Returns each
+    step's estimate, predictions and logged covariance (not in the step a refused fix arrives in:
+    there the version before it is propagated with the lag judged at the fix's time, as for an
+    accepted one), the final slip state, counters and covariance."""
     rng = np.random.default_rng(11)
     est = Estimator(EstimatorParams(), 1.5, HYDRAULIC)
-    if not split:  # step() as before the split: the whole filter in the step a fix arrives
-        fix = est.fix
-        est.fix = lambda *a, defer_update=False: fix(*a)
     out = []
     for k in range(steps):
-        t = 0.05 * k
-        taken = t - 0.05 * latency
-        arrived = None
-        if k % 2 == 0 and taken >= 0.0:
+        t = round(0.05 * k, 9)
+        est.speed(t, 0.5 + 0.01 * (k % 3))
+        per_step = gyro_rate // 20
+        for i in range(per_step):  # the gyro's readings over the last period
+            est.gyro(round(t - 0.05 * (per_step - 1 - i) / per_step, 9), 0.05 + rng.normal(0.0, 0.002))
+        est.encoder(t, STEER + rng.normal(0.0, 0.002))
+        for taken in schedule.get(k, ()):
             heading = 0.05 * taken
-            x, y = 10.0 * math.sin(heading), 10.0 * (1.0 - math.cos(heading))
-            x, y = x + rng.normal(0.0, 0.01), y + rng.normal(0.0, 0.01) + (5.0 if k in outliers else 0.0)
-            arrived = (taken, x, y, heading + rng.normal(0.0, 0.004))
-        e = est.step(t, 0.5, STEER + rng.normal(0.0, 0.002), arrived, (0.0, 0.0), 0.05 + rng.normal(0.0, 0.002))
+            off = 5.0 if (k, taken) in outliers else 0.0
+            est.fix(taken, 10.0 * math.sin(heading) + rng.normal(0.0, 0.01),
+                    10.0 * (1.0 - math.cos(heading)) + rng.normal(0.0, 0.01) + off,
+                    heading + rng.normal(0.0, 0.004), defer_update=split)
+        if late and k in late:
+            est.encoder(late[k], STEER + 0.01)
+        e = est.estimate(t)
         if e is not None:
-            out.append((e.x, e.y, e.heading, e.steering, e.rear_offset, e.front_gain, e.version, e.ahead(),
-                        e.covariance().tolist()))
-        est.command(t, STEER)
-    return out, (est.fixes_used, est.fixes_refused, est.gyro_refused), est.slip_state(), est.covariance().tolist()
+            row = [e.x, e.y, e.heading, e.steering, e.rear_offset, e.front_gain, e.version]
+            if not any(step == k for step, _ in outliers):
+                row.append(e.covariance().tolist())
+            if ask(k):
+                row.append(e.ahead())
+            if k % 9 == 0:
+                row.append(e.ahead())
+            out.append(row)
+        est.command(t, STEER + 0.02 * math.sin(k))
+    slip = est.slip_state()
+    return out, slip, (est.fixes_used, est.fixes_refused, est.gyro_refused), est.covariance().tolist()
 
 
-@pytest.mark.parametrize("outliers", [(), (60, 100)])
-def test_the_update_split_over_two_steps_gives_the_same_estimates(outliers):
-    """step() leaves a fix's update to the next step (the estimate of the step it arrives in does
-    not use it: ``defer``): every estimate, its prediction over the dead time, every logged
-    covariance (of the estimate's version), the counters and the state at the end are those of
-    the whole filter run in the step the fix arrives, to the bit, with outliers refused too."""
-    split, whole = _drive_split(True, outliers), _drive_split(False, outliers)
+_EVERY_OTHER = {k: [round(0.05 * (k - 2), 9)] for k in range(2, 120, 2)}
+
+
+@pytest.mark.parametrize("case", ["every other step", "outliers", "a late encoder reading", "consecutive steps",
+                                  "two in one step", "two before the first estimate", "every step",
+                                  "not asked for every step", "a 200 Hz gyro over a long gap"])
+def test_the_update_split_over_two_steps_gives_the_same_estimates(case):
+    """step() leaves a fix's update to the next estimate where the estimate of the step it arrives
+    in would not use it (``defer``), and filters it at once otherwise: every estimate, its
+    predictions over the dead time, every logged covariance (of the estimate's version), the final
+    state and the counters are those of the whole filter run in the step the fix arrives, to the
+    bit: with outliers refused (and an encoder reading stamped before the fix arriving after
+    it), fixes in consecutive steps, two in one step, two before the first estimate, one every
+    step, and the prediction not asked for in some steps (or twice)."""
+    schedule, outliers, late, ask = dict(_EVERY_OTHER), (), None, (lambda k: True)
+    if case in ("outliers", "a late encoder reading"):
+        outliers = ((40, 1.9), (80, 3.9))
+        late = {40: 1.875} if case == "a late encoder reading" else None
+    elif case == "consecutive steps":
+        schedule[21] = [0.95]
+    elif case == "two in one step":
+        schedule[20] = [0.85, 0.9]
+    elif case == "two before the first estimate":
+        schedule[2] = [0.0, 0.025]
+    elif case == "every step":
+        schedule = {k: [round(0.05 * (k - 2), 9)] for k in range(2, 120)}
+    elif case == "not asked for every step":
+        ask = lambda k: k % 4 != 1  # noqa: E731 (skipped in steps that bring a fix to now)
+    steps, rate = 120, 20
+    if case == "a 200 Hz gyro over a long gap":  # 5.5 s of readings (1100) waiting for the fix after the gap
+        schedule = {k: v for k, v in _EVERY_OTHER.items() if k <= 20 or k >= 118}
+        schedule.update({k: [round(0.05 * (k - 10), 9)] for k in range(118, 150, 2)})
+        steps, rate = 150, 200
+    split = _drive_split(True, schedule, outliers, late, steps=steps, ask=ask, gyro_rate=rate)
+    whole = _drive_split(False, schedule, outliers, late, steps=steps, ask=ask, gyro_rate=rate)
     assert len(split[0]) > 100
-    if outliers:
-        assert split[1][1] == len(outliers)
+    assert split[2][1] == len(outliers)
     assert split == whole
 
 
@@ -834,8 +876,71 @@ def test_a_waiting_update_runs_before_what_needs_it():
         t = round(est._core_t + 0.1, 9)
         return est.fix(t, t, 0.0, 0.0, **kw)
 
+    now = 0.6
     for ask in (lambda: est.covariance(), lambda: est.slip_state(), lambda: est.gyro_bias, next_fix):
-        assert next_fix(defer_update=True)
+        now = round(now + 0.2, 9)
+        est.estimate(now)  # (deferred: the first estimate after the last fix's update)
+        est.estimate(now + 0.05)  # the now-state on the core: a fix now waits
+        assert next_fix(defer_update=True) and est._waiting is not None
         before = est.fixes_used
         ask()
         assert est._waiting is None and est.fixes_used == before + (2 if ask is next_fix else 1)
+    # a fix whose step's estimate would use it at once (the now-state behind the core) does not wait
+    assert next_fix(defer_update=True) and est._waiting is None
+
+
+@pytest.mark.parametrize("arrives", [1100, 1101])
+def test_a_waiting_update_has_the_gyro_readings_it_needs(arrives):
+    """At a 200 Hz control rate, with the gyro read every step and a 4.95 s gap in the fixes, the
+    gyro's list reaches its cap (1100 readings) about when the fix after the gap arrives: the
+    readings its update needs are taken when it arrives, so a reading in the step its update waits
+    for cannot push them out. The split and the whole filter in one step agree to the bit."""
+    fixes = {0: 0.0, 20: 0.05, arrives: 5.0}
+
+    def run(split):
+        rng = np.random.default_rng(1)
+        est = Estimator(EstimatorParams(gate=0.0), 1.5, HYDRAULIC)
+        out = []
+        for k in range(arrives + 10):
+            t = round(0.005 * k, 9)
+            fix = None
+            if k in fixes:
+                taken = fixes[k]
+                fix = (taken, 10.0 * math.sin(0.05 * taken), 10.0 * (1.0 - math.cos(0.05 * taken)), 0.05 * taken)
+            rate = 0.025 + rng.normal(0.0, 0.01)
+            if split or fix is None:
+                e = est.step(t, 0.5, STEER, fix, None, rate)
+            else:
+                est.speed(t, 0.5)
+                est.gyro(t, rate)
+                est.encoder(t, STEER)
+                est.fix(*fix)
+                e = est.estimate(t)
+            if e is not None:
+                out.append((e.x, e.y, e.heading, e.version))
+            est.command(t, STEER)
+        return out, est.gyro_bias, est.fixes_used, est.gyro_refused, est.covariance().tolist()
+
+    split, whole = run(True), run(False)
+    assert split[2] == 3
+    assert split == whole
+
+
+def test_the_prediction_made_with_the_estimate_when_not_asked_for_every_step(monkeypatch):
+    """Made with each estimate, the prediction over the dead time is taken only by a predict()
+    of that step: in a step that does not ask, the next one carries on from the last one asked
+    for, and a second ask in a step propagates from the estimate, as predict() did (the speed
+    varies from step to step, so a carry from a prediction not asked for would differ)."""
+    import offset_tracking.estimation.ekf as ekf
+
+    ask = lambda k: k % 4 != 1  # noqa: E731 (not in some of the steps that bring a fix to now)
+    made = _drive_split(True, _EVERY_OTHER, ask=ask)
+    original = ekf.Estimator.predict
+
+    def predict(self, est, horizon):  # asked for, but never made with the estimate
+        state = original(self, est, horizon)
+        self._eager = False
+        return state
+
+    monkeypatch.setattr(ekf.Estimator, "predict", predict)
+    assert made == _drive_split(True, _EVERY_OTHER, ask=ask)

@@ -526,6 +526,8 @@ class Estimator:
         self._phi_cache: tuple | None = None
         self._pending: tuple | None = None  # (Φ, Q, span) of the covariance's last chunk to a fix
         self._waiting: tuple | None = None  # a fix whose update waits for the next step (_filter's arguments)
+        self._arrived: list | None = None  # the encoder readings that came while it waits
+        self._tentative: tuple | None = None  # (time, the prediction over the dead time made with the estimate)
         self._history: dict[int, tuple] = {}  # µs → (t, X, Y, θ, δ, core version) of the last now-states
         self._encoders: list[tuple[float, float]] = []
         self._rates: list[tuple[float, float, float]] = []  # the gyro's (time, mean rate, interval)
@@ -598,6 +600,8 @@ class Estimator:
         angle : float
             δ_m (rad).
         """
+        if self._arrived is not None and math.isfinite(angle):  # (a fix waits: kept for its refusal)
+            self._arrived.append((float(t), float(angle)))
         if math.isfinite(angle) and (self._core is None or t > self._core_t):
             if self._core is None and not self.predictor._times:  # before anything: the angle held
                 self.predictor.initial_command = float(angle)
@@ -694,13 +698,19 @@ class Estimator:
 
         defer_update : bool, default False
             With ``defer`` (:class:`EstimatorParams`), leave the fix's update to the next
-            :meth:`estimate` after this step's: that estimate does not use the fix yet (it is
-            deferred), so the filter's work is split between the two steps, the propagation to the
-            fix in this one and the update in the next, with the same results (what
-            :meth:`step` does). The fix is then counted used or refused when its update runs, and
-            this returns True for a fix taken to be filtered. Anything that needs the fix's
-            update before (another fix, :meth:`covariance` of its version, :meth:`slip_state`,
-            :attr:`gyro_bias`) runs it first.
+            :meth:`estimate` after this step's where that estimate would not use the fix anyway
+            (it defers a fix one version ahead of its now-state; otherwise, e.g. a second fix in
+            the step, the fix is filtered at once): the filter's work is then split between the
+            two steps, the propagation to the fix (and the gyro's residual over the interval) in
+            this one and the update in the next, with the same results (what :meth:`step` does).
+            Such a fix is counted used or refused (``fixes_used``, ``fixes_refused``) when its
+            update runs, and this returns True for it. Anything that needs the update before
+            (another fix, :meth:`covariance` of a version after the fix's, :meth:`slip_state`,
+            :attr:`gyro_bias`) runs it first. Two things can differ from filtering at once, both
+            for a fix its update then refuses: in the step it arrives in, the estimate's
+            ``fix_age`` counts from it, and the covariance of the version before it is
+            propagated with the actuator's lag judged by the command at the fix's time (as for
+            an accepted fix) rather than the core's.
 
         Returns
         -------
@@ -731,21 +741,27 @@ class Estimator:
         self._clone = ((self._core_t, self._core[_TH], self._P[:, _TH].copy(), self._P[_TH, _TH])
                        if self._rates else None)
         self._propagate_core(t_taken)
-        waiting = (x, y, heading, saved, previous, self._speed, self._calls, len(self._encoders))
-        if defer_update and self.params.defer:
+        clone = self._clone
+        gyro = self._gyro_residual(clone[0], self._core_t, clone[1]) if clone is not None else None
+        waiting = (x, y, heading, gyro, saved, previous, self._speed, self._calls)
+        # deferred only where this step's estimate would not use the fix anyway (its now-state
+        # from the core as it was: the estimate defers a fix one version ahead of it)
+        if defer_update and self.params.defer and self._now is not None and self._now_version == self._core_version:
             self._waiting = waiting
+            self._arrived = []
             return True
         return self._filter(*waiting)
 
-    def _filter(self, x: float, y: float, heading: float, saved: tuple, previous: tuple, speed: float, calls: int,
-                kept: int) -> bool:
-        """The update of a fix the core was propagated to (:meth:`_update`) and what follows it;
-        ``speed`` and ``calls`` those when it arrived, ``kept`` the encoder readings left then
-        (those after it, read since, go back with a refused fix's state)."""
-        if not self._update(x, y, heading, speed):
-            since = self._encoders[kept:]
+    def _filter(self, x: float, y: float, heading: float, gyro: tuple | None, saved: tuple, previous: tuple,
+                speed: float, calls: int, arrived: list | None = None) -> bool:
+        """The update of a fix the core was propagated to (:meth:`_update`, with the gyro's
+        residual over the interval ``gyro``) and what follows it; ``speed`` and ``calls`` those
+        when it arrived, ``arrived`` the encoder readings that came while it waited (those after
+        the core before it go back with a refused fix's state, as they would have been taken)."""
+        if not self._update(x, y, heading, speed, gyro):
             self._core, self._core_t, self._P, self._encoders = saved
-            self._encoders = self._encoders + since if since else self._encoders
+            if arrived:
+                self._encoders = self._encoders + [e for e in arrived if e[0] > self._core_t]
             self.fixes_refused += 1
             return False
         self._previous = previous
@@ -760,14 +776,15 @@ class Estimator:
         """Run the update of a fix that waits for it (``fix(..., defer_update=True)``), if any."""
         waiting = self._waiting
         if waiting is not None:
-            self._waiting = None
-            self._filter(*waiting)
+            arrived, self._waiting, self._arrived = self._arrived, None, None
+            self._filter(*waiting, arrived)
 
     # ---- the filter --------------------------------------------------------------------------
 
     def _transition(self, state: list[float], span: float) -> np.ndarray:
         """Φ over ``span`` at ``state`` (:func:`.kernels.transition`), the actuator as its linear
-        lag: its sensitivity −1/τ, none while the rate limit binds (the angle moves at the limit)."""
+        lag: its sensitivity −1/τ, none while the rate limit binds (the angle moves at the limit),
+        judged by the command in force at the core's time less the dead time."""
         act = self.actuator
         tc = act.time_constant
         u = self.predictor.command_at(self._core_t - act.dead_time)
@@ -864,7 +881,7 @@ class Estimator:
             angles.append(e[4])
         return list(entry[1:5]), angles
 
-    def _update(self, x: float, y: float, heading: float, speed: float) -> bool:
+    def _update(self, x: float, y: float, heading: float, speed: float, gyro: tuple | None) -> bool:
         """The measurement update at the core time (:func:`.kernels.update`); False (nothing
         changed) for an outlier.
 
@@ -886,7 +903,6 @@ class Estimator:
         P[:m, :m] + R gives S⁻¹ P[:m] (= Kᵀ) and S⁻¹ ν at once."""
         core, P = self._core, self._P
         clone, self._clone = self._clone, None
-        gyro = self._gyro_residual(clone[0], self._core_t, clone[1]) if clone is not None else None
         dth = math.remainder(heading - core[_TH], math.tau)
         n = self._n
         if self._residual is not None:
@@ -941,7 +957,7 @@ class Estimator:
             None before the first fix.
         """
         waiting = self._waiting
-        if waiting is not None and waiting[6] != self._calls:  # (not in the step the fix arrived in)
+        if waiting is not None and waiting[7] != self._calls:  # (not in the step the fix arrived in)
             self._complete()
         core = self._core
         if core is None:
@@ -969,7 +985,7 @@ class Estimator:
             (x, y, th, d), ahead = self.predictor.run_pair(
                 start, t0, t, slip, cached[1] if carried else None, cached[0] + dead if carried else t, t + dead,
                 (s[0], s[1], s[2], s[3]) if self.params.slip else None, self._speed, self._terrain)
-            self._ahead = (t, ahead)
+            self._tentative = (t, ahead)  # (predict() takes it; a step that does not ask leaves it)
         else:
             x, y, th, d = self.predictor.run(*start, t0, t, self._speed, slip, self._terrain)
         self._now = (x, y, th, d)
@@ -989,7 +1005,9 @@ class Estimator:
         cheaper); after a fix, or for any other horizon, it is propagated from the estimate. Once
         asked for the latest estimate over the dead time, the estimator makes that prediction with
         each estimate, in the same compiled call as the estimate (:meth:`Predictor.run_pair`: the
-        same numbers; it needs no command sent after the estimate's time), and returns it here.
+        same numbers; it needs no command sent after the estimate's time), and returns it here;
+        only this call takes it (a step that does not ask leaves the last prediction asked for as
+        the one to carry on, and a second ask propagates from the estimate, as without it).
 
         Parameters
         ----------
@@ -1006,9 +1024,12 @@ class Estimator:
         latest = est.time == self._now_t and horizon == self.actuator.dead_time
         cached = self._ahead
         if latest:
-            if self._eager and cached is not None and cached[0] == est.time:  # made with the estimate
-                return cached[1]
-            self._eager = True  # asked for at every step: estimate() makes it from now on
+            made = self._tentative
+            if made is not None and made[0] == est.time:  # made with the estimate, as below
+                self._tentative = None
+                self._ahead = made
+                return made[1]
+            self._eager = True  # asked for: estimate() makes it from now on
         slip = (est.rear_offset, est.rear_gain, est.front_offset, est.front_gain) if self.params.slip else None
         t1 = est.time + horizon
         if latest and cached is not None and cached[0] < est.time:
@@ -1043,8 +1064,8 @@ class Estimator:
         if self._core is None:
             raise RuntimeError("no fix yet")
         waiting = self._waiting
-        if waiting is not None and version is not None and version == waiting[4][0]:
-            _, core, core_t, P = waiting[4]  # (the version before a fix whose update waits: not run for it)
+        if waiting is not None and version is not None and version == waiting[5][0]:
+            _, core, core_t, P = waiting[5]  # (the version before a fix whose update waits: not run for it)
         else:
             self._complete()
             core, core_t, P = self._core, self._core_t, self._P
