@@ -40,7 +40,7 @@ import numpy as np
 
 from ..geometry.path import Path
 from ..plant.vehicle import Implement
-from .kernels import grid_index, kernel
+from .kernels import NO_RESPONSE, grid_index, kernel
 from .observation import local_projection
 
 __all__ = ["Nominal", "SlipResponse", "SLIP_BASIS", "stable_inversion", "nominal_for", "slip_response",
@@ -54,7 +54,6 @@ __all__ = ["Nominal", "SlipResponse", "SLIP_BASIS", "stable_inversion", "nominal
 STEP_SLOPE = 1.0
 
 
-_NO_FLAT = np.zeros((24, 2))  # (no slip response)
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,7 +122,7 @@ class Nominal:
         start, step = self._grid
         s, half_step, lag = float(s), float(half_step), float(lag)  # (an int would compile another version)
         if response is None or coeffs is None:
-            return self._state(self._table, start, step, s, half_step, lag, _NO_FLAT, 0.0, 1.0, False,
+            return self._state(self._table, start, step, s, half_step, lag, NO_RESPONSE, 0.0, 1.0, False,
                                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         return self._state(self._table, start, step, s, half_step, lag, response._flat, float(response.start),
                            float(response.step), True, *coeffs)

@@ -33,8 +33,12 @@ import numpy as np
 
 from .._jit import Kernels
 
-__all__ = ["kernel", "grid_index", "nominal_state", "feedforward_at", "nominal_du", "blended_du", "remainder",
+__all__ = ["kernel", "NO_RESPONSE", "grid_index", "nominal_state", "feedforward_at", "nominal_du", "blended_du", "remainder",
            "nominal_step", "warm_up"]
+
+
+#: the slip response's rows where there is none (``nominal_state`` without slip reads no entry of it)
+NO_RESPONSE = np.zeros((24, 2))
 
 
 def grid_index(s, start, step, n):

@@ -115,7 +115,7 @@ import contextlib
 import functools
 import math
 import warnings
-from typing import ClassVar, Literal
+from typing import ClassVar, Literal, NamedTuple
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -126,7 +126,7 @@ from ..plant.slip import GRAVITY
 from ..plant.vehicle import Implement, steady_turning_offset
 from .base import Law, LawParams, Observation, Status
 from .inversion import nominal_for, slip_response_for
-from .kernels import kernel, warm_up
+from .kernels import NO_RESPONSE, kernel, warm_up
 
 __all__ = ["PreviewParams", "OptimalPreview", "preview_gains", "lq_preview", "fold_curvature_gains",
            "steady_state_shift", "steady_map_enabled", "lever_curvature", "lever_mean", "least_passing"]
@@ -249,7 +249,21 @@ def steady_state_shift(curvature: float, wheelbase: float, implement: Implement)
 
 
 _NO_COEFFS = (0.0,) * 8  # (the slip's coefficients when none enter the nominal)
-_NO_FLAT = np.zeros((24, 2))  # (no slip response, for the compiled nominal read)
+
+
+class _Plan(NamedTuple):
+    """What a field step about the nominal reads that depends on the path and the speed alone
+    (``OptimalPreview._nominal_plan``)."""
+
+    table: np.ndarray  # the nominal's rows
+    start: float  # m, its grid
+    step: float
+    half: float  # m, half a control step's travel
+    lag: float  # m, v τ
+    response: tuple | None  # the slip response's (rows, start, step); None without the slip nominal
+    gains: np.ndarray  # K and Σ f_r of the margin design, then the precise one's
+    tables: dict  # slip columns or not → both designs' (arc lengths, feed-forward table)
+    correct: bool  # output_correction
 
 
 def _feedback(K: np.ndarray, y: float, th: float, d: float, u: float) -> float:
@@ -1155,26 +1169,21 @@ class OptimalPreview(Law):
         coeffs = None
         if plan is not None and est is not None:
             coeffs = self._slip_coefficients(est)
-            if not (any(coeffs) and plan[5] is not None):  # no slip estimated, or no slip nominal
+            if not (any(coeffs) and plan.response is not None):  # no slip estimated, or no slip nominal
                 coeffs = None
         if plan is not None and (coeffs is not None or est is None or not self.params.slip_preview):
             du = self._planned_du(plan, (y, th, d, u), s_o, th_path, e_i, coeffs)
         else:
             du = self._general_du(obs, margin, precise, ahead, (y, th, d, u, s_o, th_path, e_i))
-        max_du = self.actuator.rate_limit * self.control_period
-        detail = ""
-        if abs(du) > max_du:
-            du = math.copysign(max_du, du)
-            detail = "command change limited to the steering rate"
-        command = self._last + du
+        command, status, detail = self._rate_limited(du)
         detail = start_up or detail
         if self._predictor is not None and est is None:
             limit = self.geometry.steering_limit
             self._predictor.command(obs.time, min(max(command, -limit), limit))
             self._predictor.forget_before(obs.time - 3.0)
-        return command, Status.OK, detail
+        return command, status, detail
 
-    def _nominal_plan(self, path, speed: float, margin, precise):
+    def _nominal_plan(self, path, speed: float, margin, precise) -> _Plan | None:
         """What a field step about the nominal reads that depends on the path and the speed alone,
         gathered once per path, speed and pair of designs (:meth:`field_gains`' entries): the
         nominal's rows and grid, the model's half step and lag, the slip response's rows (None
@@ -1195,13 +1204,13 @@ class OptimalPreview(Law):
             tables = {flag: [self._feedforward_table(path, speed, r, heading_weight, flag) for r in rates]
                       for flag in ((False, True) if slip else (False,))}
             gains = np.array([*margin[0][0].tolist(), margin[0][4], *precise[0][0].tolist(), precise[0][4]])
-            plan = (nominal._table, *nominal._grid, float(0.5 * margin[2]), float(v * self.actuator.time_constant),
-                    None if response is None else (response._flat, float(response.start), float(response.step)),
-                    gains, tables, bool(self.params.output_correction))
+            plan = _Plan(nominal._table, *nominal._grid, float(0.5 * margin[2]), float(v * self.actuator.time_constant),
+                         None if response is None else (response._flat, float(response.start), float(response.step)),
+                         gains, tables, bool(self.params.output_correction))
         self._plan = (path, speed, margin, precise, plan)
         return plan
 
-    def _planned_du(self, plan, x: tuple, s_o: float, th_path: float, e_i: float, coeffs: tuple | None) -> float:
+    def _planned_du(self, plan: _Plan, x: tuple, s_o: float, th_path: float, e_i: float, coeffs: tuple | None) -> float:
         """Δu of a field step about the nominal from its :meth:`_nominal_plan` (the same numbers as
         :meth:`_general_du`, in one compiled call: the nominal state, its heading error, both
         designs' Δu blended, :func:`.kernels.nominal_step`); x = (y, θ̃, δ, u_prev) predicted,
@@ -1211,7 +1220,7 @@ class OptimalPreview(Law):
         y, th, d, u = x
         if coeffs is None:
             (at_m, margin), (at_p, precise) = tables[False]
-            return self._step(table, start, step, s_o, half, lag, _NO_FLAT, 0.0, 1.0, False, *_NO_COEFFS, th_path,
+            return self._step(table, start, step, s_o, half, lag, NO_RESPONSE, 0.0, 1.0, False, *_NO_COEFFS, th_path,
                               gains, at_m, margin, at_p, precise, share, y, th, d, u, e_i, self.implement.longitudinal,
                               correct)
         (at_m, margin), (at_p, precise) = tables[True]

@@ -69,8 +69,7 @@ from __future__ import annotations
 import math
 import operator
 from dataclasses import dataclass, field
-from operator import itemgetter
-from typing import Any, ClassVar, Literal, Mapping
+from typing import Any, ClassVar, Literal, Mapping, NamedTuple
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -455,6 +454,20 @@ class Estimate:
         return out
 
 
+class _Waiting(NamedTuple):
+    """A fix whose update waits (``Estimator.fix(..., defer_update=True)``): ``Estimator._filter``'s
+    arguments."""
+
+    x: float
+    y: float
+    heading: float
+    gyro: tuple | None  # the gyro's residual over the fix interval, taken when it arrived
+    saved: tuple  # (core, core time, P, encoders) before it
+    previous: tuple  # (version, core, core time, P) before it
+    speed: float  # when it arrived
+    calls: int  # the estimate() count then
+
+
 class Estimator:
     """The extended Kalman filter of the module docstring.
 
@@ -525,7 +538,7 @@ class Estimator:
         self._previous: tuple | None = None  # (version, core, core time, P) before the last fix
         self._phi_cache: tuple | None = None
         self._pending: tuple | None = None  # (Φ, Q, span) of the covariance's last chunk to a fix
-        self._waiting: tuple | None = None  # a fix whose update waits for the next step (_filter's arguments)
+        self._waiting: _Waiting | None = None  # a fix whose update waits for the next step
         self._arrived: list | None = None  # the encoder readings that came while it waits
         self._tentative: tuple | None = None  # (time, the prediction over the dead time made with the estimate)
         self._history: dict[int, tuple] = {}  # µs → (t, X, Y, θ, δ, core version) of the last now-states
@@ -743,7 +756,7 @@ class Estimator:
         self._propagate_core(t_taken)
         clone = self._clone
         gyro = self._gyro_residual(clone[0], self._core_t, clone[1]) if clone is not None else None
-        waiting = (x, y, heading, gyro, saved, previous, self._speed, self._calls)
+        waiting = _Waiting(x, y, heading, gyro, saved, previous, self._speed, self._calls)
         # deferred only where this step's estimate would not use the fix anyway (its now-state
         # from the core as it was: the estimate defers a fix one version ahead of it)
         if defer_update and self.params.defer and self._now is not None and self._now_version == self._core_version:
@@ -863,7 +876,7 @@ class Estimator:
         if n:
             used = self._encoders[:n]
             self._encoders = self._encoders[n:]
-            self._residual = (sum(map(itemgetter(1), used)) / n - sum(sampled) / n, n)
+            self._residual = (sum(map(operator.itemgetter(1), used)) / n - sum(sampled) / n, n)
 
     def _from_history(self, t1: float, encoder_times: list[float]):
         """(prior mean (X, Y, θ, δ) at ``t1``, the model's angle at each encoder time) from the
@@ -957,7 +970,7 @@ class Estimator:
             None before the first fix.
         """
         waiting = self._waiting
-        if waiting is not None and waiting[7] != self._calls:  # (not in the step the fix arrived in)
+        if waiting is not None and waiting.calls != self._calls:  # (not in the step the fix arrived in)
             self._complete()
         core = self._core
         if core is None:
@@ -1064,8 +1077,8 @@ class Estimator:
         if self._core is None:
             raise RuntimeError("no fix yet")
         waiting = self._waiting
-        if waiting is not None and version is not None and version == waiting[5][0]:
-            _, core, core_t, P = waiting[5]  # (the version before a fix whose update waits: not run for it)
+        if waiting is not None and version is not None and version == waiting.previous[0]:
+            _, core, core_t, P = waiting.previous  # (the version before a fix whose update waits: not run for it)
         else:
             self._complete()
             core, core_t, P = self._core, self._core_t, self._P

@@ -181,6 +181,20 @@ def propagate_pair(x, y, th, d, t0, t1, b_r, k_r, b_f, k_f, xa, ya, tha, da, ta0
     return x, y, th, d, xa, ya, tha, da
 
 
+def _product(A, B):
+    """A B of two square matrices as loops, each entry's sum over k left to right (on 9 × 9
+    matrices a call to BLAS and the array it hands back cost more than the arithmetic)."""
+    n = A.shape[0]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            total = 0.0
+            for k in range(n):
+                total += A[i, k] * B[k, j]
+            out[i, j] = total
+    return out
+
+
 def transition(th, d, b_r, k_r, b_f, k_f, v, L, nx, ny, lag, slip, n, span):
     """Φ = I + A Δt + (A Δt)²/2 over ``span`` s, A = ∂ẋ/∂x of the continuous model (module
     docstring of :mod:`.ekf`) at heading θ, angle δ and the slip parameters; speed v, wheelbase
@@ -206,13 +220,11 @@ def transition(th, d, b_r, k_r, b_f, k_f, v, L, nx, ny, lag, slip, n, span):
     if not slip:
         A[:, 4:8] = 0.0
     A = A * span
+    A2 = _product(A, A)
     Phi = np.empty((n, n))
     for i in range(n):
         for j in range(n):
-            total = 0.0
-            for k in range(n):
-                total += A[i, k] * A[k, j]
-            Phi[i, j] = ((1.0 if i == j else 0.0) + A[i, j]) + 0.5 * total
+            Phi[i, j] = ((1.0 if i == j else 0.0) + A[i, j]) + 0.5 * A2[i, j]
     return Phi
 
 
@@ -222,13 +234,7 @@ def propagate_covariance(P, Phi, Q, span, clone):
     product's call to BLAS costs more than its arithmetic); the upper triangle computed, the
     lower one its mirror (the result exactly symmetric)."""
     n = P.shape[0]
-    PhiP = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            total = 0.0
-            for k in range(n):
-                total += Phi[i, k] * P[k, j]
-            PhiP[i, j] = total
+    PhiP = _product(Phi, P)
     out = np.empty((n, n))
     for i in range(n):
         for j in range(i, n):
@@ -347,9 +353,10 @@ def _with_dposv_symbol(function):
 
 
 # dposv bound by its symbol's name where compiled (an address would not cache)
-_KERNELS = Kernels(globals(), ("propagate", "propagate_pair", "transition", "propagate_covariance", "update",
-                               "filter_fix"),
-                   calls={"filter_fix": ("propagate_covariance", "update"), "propagate_pair": ("propagate",)},
+_KERNELS = Kernels(globals(), ("propagate", "propagate_pair", "_product", "transition", "propagate_covariance",
+                               "update", "filter_fix"),
+                   calls={"filter_fix": ("propagate_covariance", "update"), "propagate_pair": ("propagate",),
+                          "transition": ("_product",), "propagate_covariance": ("_product",)},
                    prepare={"update": _with_dposv_symbol})
 
 #: ``kernel(name)``: the function ``name`` of this module ("propagate", "propagate_pair", "transition",
